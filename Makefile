@@ -1,0 +1,39 @@
+# Entry points. Every target bootstraps .venv from the pinned requirements on a fresh machine
+# that has nothing but Python 3.11 (and make).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+PKGS   := $(sort $(dir $(wildcard src/*/setup.py)))
+export OPENBLAS_NUM_THREADS ?= 1
+
+.PHONY: setup setup-train demo test bench colcon clean
+
+setup: $(VENV)/.core
+setup-train: $(VENV)/.train
+
+$(VENV)/.core: requirements.txt $(wildcard src/*/setup.py)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check pip==25.3
+	$(BIN)/pip install -q --disable-pip-version-check -r requirements.txt
+	$(BIN)/pip install -q --disable-pip-version-check --no-deps --no-build-isolation $(addprefix -e ,$(PKGS))
+	touch $@
+
+$(VENV)/.train: requirements-train.txt $(VENV)/.core
+	$(BIN)/pip install -q --disable-pip-version-check -r requirements-train.txt
+	touch $@
+
+demo: $(VENV)/.core
+	$(BIN)/bebop_batch_sim
+
+test: $(VENV)/.train
+	$(BIN)/python -m pytest tests
+
+bench: $(VENV)/.train
+	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+colcon: $(VENV)/.core
+	cd ros2_ws && ../$(BIN)/colcon build --symlink-install
+	@echo "executables: ros2_ws/install/<pkg>/lib/<pkg>/"
+
+clean:
+	rm -rf $(VENV) ros2_ws/build ros2_ws/install ros2_ws/log

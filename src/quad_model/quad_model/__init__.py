@@ -1,0 +1,10 @@
+"""Pure Bebop model: parameters, dynamics, frames, integrators, batch simulator (no rclpy)."""
+from .batch_sim import BatchResult, BatchSimulator, Disturbance
+from .crash import CrashRules
+from .dynamics import model_moments, specific_force, state_derivative
+from .params import BebopParams, ParameterError, RotorLimits, load_params
+from .trim import hover_command, hover_rpm, hover_state
+
+__all__ = ["BatchResult", "BatchSimulator", "Disturbance", "CrashRules", "model_moments",
+           "specific_force", "state_derivative", "BebopParams", "ParameterError", "RotorLimits",
+           "load_params", "hover_command", "hover_rpm", "hover_state"]
