@@ -1,0 +1,20 @@
+"""The graph's topic names and frame ids: the one place they are written (ARCHITECTURE.md).
+
+Names are relative so that a namespace (``-r __ns:=/bebop1``) moves a whole vehicle.
+Pure strings: no rclpy here, so pure code and tests can name topics too.
+"""
+CLOCK = "/clock"
+IMU = "imu"                              # sensor_msgs/Imu, FRD specific force and gyro
+ROTOR_SPEEDS = "rotor_speeds"            # sensor_msgs/JointState, rotor_1..4, velocity rad/s
+MOCAP_POSE = "optitrack/pose"            # geometry_msgs/PoseStamped, frame world_ned
+GROUND_TRUTH = "ground_truth/odom"       # nav_msgs/Odometry, never read by the flight stack
+STATE = "state/odom"                     # nav_msgs/Odometry from the EKF, twist in body frame
+MOMENT_EXT = "moment_ext"                # geometry_msgs/Vector3Stamped [N m]
+ROTOR_CMD = "rotor_cmd"                  # sensor_msgs/JointState, commanded rad/s
+EVENTS = "flight/events"                 # std_msgs/String, JSON: crashes, switches, failsafes, laps
+TARGET = "controller/target"             # geometry_msgs/PoseStamped: the controller's current target
+REFERENCE = "dfbc/reference"             # nav_msgs/Odometry: the DFBC reference sample
+
+WORLD_FRAME = "world_ned"
+BODY_FRAME = "base_link_frd"
+ROTOR_JOINTS = ("rotor_1", "rotor_2", "rotor_3", "rotor_4")
