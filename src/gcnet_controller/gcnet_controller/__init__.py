@@ -1,0 +1,1 @@
+"""G&CNet runtime: ONNX policy, target logic, and the thin controller node."""

@@ -1,0 +1,1 @@
+"""Offline pipeline that makes the G&CNets: OCP, datasets, training, export, evaluation."""
