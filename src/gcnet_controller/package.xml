@@ -3,7 +3,7 @@
 <package format="3">
   <name>gcnet_controller</name>
   <version>0.1.0</version>
-  <description>G<description>Pure Parrot Bebop model: parameters, dynamics, frames, integrators, batch simulator (no rclpy).</description>amp;CNet runtime policy (ONNX), waypoint logic and the controller node.</description>
+  <description>G&amp;CNet runtime policy (ONNX), waypoint logic and the controller node.</description>
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>python3-numpy</exec_depend>

@@ -3,7 +3,7 @@
 <package format="3">
   <name>gcnet_training</name>
   <version>0.1.0</version>
-  <description>Offline pipeline: energy-optimal OCP, datasets, G<description>Pure Parrot Bebop model: parameters, dynamics, frames, integrators, batch simulator (no rclpy).</description>amp;CNet training, ONNX export, evaluation (no rclpy).</description>
+  <description>Offline pipeline: energy-optimal OCP, datasets, G&amp;CNet training, ONNX export, evaluation (no rclpy).</description>
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>python3-numpy</exec_depend>
