@@ -18,3 +18,18 @@ REFERENCE = "dfbc/reference"             # nav_msgs/Odometry: the DFBC reference
 WORLD_FRAME = "world_ned"
 BODY_FRAME = "base_link_frd"
 ROTOR_JOINTS = ("rotor_1", "rotor_2", "rotor_3", "rotor_4")
+
+# ROS message type of each topic, for the recorder and the launcher's graph check
+TYPES = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    IMU: "sensor_msgs/msg/Imu",
+    ROTOR_SPEEDS: "sensor_msgs/msg/JointState",
+    MOCAP_POSE: "geometry_msgs/msg/PoseStamped",
+    GROUND_TRUTH: "nav_msgs/msg/Odometry",
+    STATE: "nav_msgs/msg/Odometry",
+    MOMENT_EXT: "geometry_msgs/msg/Vector3Stamped",
+    ROTOR_CMD: "sensor_msgs/msg/JointState",
+    EVENTS: "std_msgs/msg/String",
+    TARGET: "geometry_msgs/msg/PoseStamped",
+    REFERENCE: "nav_msgs/msg/Odometry",
+}

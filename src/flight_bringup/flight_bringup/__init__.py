@@ -1,0 +1,1 @@
+"""Flight graph bring-up: scenarios, the launcher, and the bag recorder."""

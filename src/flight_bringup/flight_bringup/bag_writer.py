@@ -1,0 +1,176 @@
+"""Crash-safe rosbag2 writer: a bag of closed segments, readable whatever happens to the writer.
+
+rosbags writes a storage file's index and the bag's metadata.yaml only on close, so a killed
+recorder would leave nothing readable. This writer closes a segment file every
+``segment_seconds`` (wall) and rewrites metadata.yaml atomically to list every closed segment,
+the way ``ros2 bag record --max-bag-duration`` splits a bag. A Ctrl-C or SIGTERM closes the
+open segment too; a SIGKILL loses at most the open segment. Any rosbag2 reader (rosbags,
+ros2 bag) opens the result as one bag.
+"""
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass, field
+from io import StringIO
+from pathlib import Path
+
+from rosbags.interfaces import Qos
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
+
+_STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+@dataclass
+class _Topic:
+    name: str
+    msgtype: str
+    qos: list[Qos]
+    count: int = 0
+
+
+@dataclass
+class _Segment:
+    path: str
+    start_ns: int
+    end_ns: int
+    count: int
+
+
+@dataclass
+class SegmentedBagWriter:
+    """Write raw CDR messages to a rosbag2 bag at ``path`` (must not exist).
+
+    storage: 'mcap' (default) or 'sqlite3'. Timestamps are integer nanoseconds.
+    """
+
+    path: Path
+    storage: str = "mcap"
+    segment_seconds: float = 1.0
+    topics: dict[str, _Topic] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.path = Path(self.path)
+        if self.storage not in _STORAGES:
+            raise ValueError(f"unknown bag storage {self.storage!r}; use one of {sorted(_STORAGES)}")
+        if self.path.exists():
+            raise FileExistsError(f"bag {self.path} exists already; not overwriting")
+        self.path.mkdir(parents=True)
+        self._segments: list[_Segment] = []
+        self._writer: Writer | None = None
+        self._conns: dict[str, object] = {}
+        self._seg_start = self._seg_end = None
+        self._seg_count = 0
+        self._opened_at = 0.0
+        self._write_metadata()
+
+    def add_topic(self, name: str, msgtype: str, qos: list[Qos] | None = None) -> None:
+        """Register a topic (msgtype like 'sensor_msgs/msg/Imu') before writing to it."""
+        if name in self.topics:
+            return
+        if msgtype not in TYPESTORE.types:
+            raise ValueError(f"message type {msgtype!r} of topic {name!r} is unknown to the ROS 2 Jazzy typestore")
+        self.topics[name] = _Topic(name, msgtype, list(qos or []))
+        if self._writer is not None:
+            self._add_connection(self.topics[name])
+
+    def write(self, topic: str, t_ns: int, data: bytes) -> None:
+        """Append one serialized message; rotates the segment when it is old enough."""
+        if topic not in self.topics:
+            raise KeyError(f"topic {topic!r} was not added to the bag")
+        if self._writer is None:
+            self._open_segment()
+        self._writer.write(self._conns[topic], int(t_ns), data)
+        self.topics[topic].count += 1
+        self._seg_count += 1
+        self._seg_start = t_ns if self._seg_start is None else min(self._seg_start, t_ns)
+        self._seg_end = t_ns if self._seg_end is None else max(self._seg_end, t_ns)
+        if time.monotonic() - self._opened_at >= self.segment_seconds:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the open segment (if any) and publish it in metadata.yaml."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        writer.close()
+        index = len(self._segments)
+        plugin_suffix = _STORAGES[self.storage][1]
+        name = f"{self.path.name}_{index}{plugin_suffix}"
+        tmp_dir = self._tmp_dir(index)
+        (tmp_dir / f"{tmp_dir.name}{plugin_suffix}").replace(self.path / name)
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+        self._segments.append(_Segment(name, self._seg_start or 0, self._seg_end or 0, self._seg_count))
+        self._write_metadata()
+
+    def close(self) -> None:
+        self.flush()
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics.values())
+
+    def _tmp_dir(self, index: int) -> Path:
+        return self.path / f".open_{index}"
+
+    def _open_segment(self) -> None:
+        plugin = _STORAGES[self.storage][0]
+        self._writer = Writer(self._tmp_dir(len(self._segments)), version=9, storage_plugin=plugin)
+        self._writer.open()
+        self._conns = {}
+        for topic in self.topics.values():
+            self._add_connection(topic)
+        self._seg_start = self._seg_end = None
+        self._seg_count = 0
+        self._opened_at = time.monotonic()
+
+    def _add_connection(self, topic: _Topic) -> None:
+        self._conns[topic.name] = self._writer.add_connection(
+            topic.name, topic.msgtype, typestore=TYPESTORE, offered_qos_profiles=topic.qos)
+
+    def _write_metadata(self) -> None:
+        segs = self._segments
+        start = min((s.start_ns for s in segs if s.count), default=0)
+        end = max((s.end_ns for s in segs if s.count), default=0)
+        # counts in metadata cover closed segments only: that is what a reader will find
+        closed = self._closed_counts()
+        info = {
+            "version": 9,
+            "storage_identifier": self.storage,
+            "relative_file_paths": [s.path for s in segs],
+            "duration": {"nanoseconds": max(0, end - start)},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": sum(s.count for s in segs),
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": t.name, "type": t.msgtype, "serialization_format": "cdr",
+                                    "offered_qos_profiles": dump_qos_v9(t.qos),
+                                    "type_description_hash": TYPESTORE.hash_rihs01(t.msgtype)},
+                 "message_count": closed.get(t.name, 0)}
+                for t in self.topics.values()],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [{"path": s.path, "starting_time": {"nanoseconds_since_epoch": s.start_ns},
+                       "duration": {"nanoseconds": max(0, s.end_ns - s.start_ns)}, "message_count": s.count}
+                      for s in segs],
+            "custom_data": None,
+            "ros_distro": "jazzy",
+        }
+        yaml = YAML(typ="safe")
+        yaml.default_flow_style = False
+        buf = StringIO()
+        yaml.dump({"rosbag2_bagfile_information": info}, buf)
+        tmp = self.path / "metadata.yaml.tmp"
+        tmp.write_text(buf.getvalue())
+        tmp.replace(self.path / "metadata.yaml")
+
+    def _closed_counts(self) -> dict[str, int]:
+        # per-topic totals minus what sits in the open segment
+        if self._writer is None:
+            return {t.name: t.count for t in self.topics.values()}
+        open_counts = self._writer.counts
+        by_topic = {c.topic: open_counts.get(c.id, 0) for c in self._writer.connections}
+        return {t.name: t.count - by_topic.get(t.name, 0) for t in self.topics.values()}

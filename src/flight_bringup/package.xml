@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>flight_bringup</name>
+  <version>0.1.0</version>
+  <description>Scenarios, the Python launcher, and the bag recorder of the flight graph.</description>
+  <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>quad_model</exec_depend>
+  <exec_depend>quad_sim</exec_depend>
+  <exec_depend>state_estimator</exec_depend>
+  <exec_depend>gcnet_controller</exec_depend>
+  <exec_depend>dfbc_indi</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

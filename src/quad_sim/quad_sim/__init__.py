@@ -1,0 +1,1 @@
+"""Simulated Bebop plant and mock OptiTrack: pure cores (plant.py, mocap.py) and thin nodes."""

@@ -1,0 +1,146 @@
+"""ROS boundary helpers shared by the nodes: stamps, QoS, message <-> array conversions, spinning.
+
+Nodes import this; pure code never does. Units follow REP-103 on the wire (rad/s for rotors).
+"""
+from __future__ import annotations
+
+import json
+import signal
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
+
+from quad_model import topics
+from quad_model.frames import euler_to_quat, quat_to_euler
+from quad_model.units import rad_s_to_rpm, rpm_to_rad_s
+
+# Lockstep streams: reliable, and deep enough that a Python stall never drops a message.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+# Latched: a late joiner still gets the start signal and the events.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+START_TOPIC = "flight/start"
+
+
+def stamp_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def to_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def imu_msg(ns: int, accel: np.ndarray, gyro: np.ndarray) -> Imu:
+    m = Imu()
+    m.header.stamp = to_stamp(ns)
+    m.header.frame_id = topics.BODY_FRAME
+    m.orientation_covariance[0] = -1.0  # no orientation estimate in this message
+    m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = map(float, accel)
+    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = map(float, gyro)
+    return m
+
+
+def rotor_msg(ns: int, w_rpm: np.ndarray) -> JointState:
+    """Rotor speeds [rpm] (4,) -> JointState rotor_1..4 with velocity in rad/s."""
+    m = JointState()
+    m.header.stamp = to_stamp(ns)
+    m.name = list(topics.ROTOR_JOINTS)
+    m.velocity = [float(v) for v in rpm_to_rad_s(np.asarray(w_rpm, dtype=float))]
+    return m
+
+
+def rotors_from_msg(m: JointState) -> np.ndarray:
+    """JointState rotor_1..4 (rad/s) -> (4,) rpm, in rotor order whatever the message order."""
+    if len(m.velocity) != 4 or len(m.name) != 4:
+        raise ValueError(f"rotor message must carry 4 named velocities, got names={list(m.name)}")
+    try:
+        idx = [list(m.name).index(j) for j in topics.ROTOR_JOINTS]
+    except ValueError:
+        raise ValueError(f"rotor message names must be {topics.ROTOR_JOINTS}, got {list(m.name)}") from None
+    return rad_s_to_rpm(np.asarray(m.velocity, dtype=float)[idx])
+
+
+def odom_msg(ns: int, x: np.ndarray, twist_body: bool, child: str = topics.BODY_FRAME) -> Odometry:
+    """(>=12,) state -> Odometry in world_ned; twist in body frame if twist_body else world."""
+    from quad_model.frames import body_velocity
+
+    m = Odometry()
+    m.header.stamp = to_stamp(ns)
+    m.header.frame_id = topics.WORLD_FRAME
+    m.child_frame_id = child
+    p = m.pose.pose.position
+    p.x, p.y, p.z = map(float, x[0:3])
+    q = euler_to_quat(x[6:9])
+    o = m.pose.pose.orientation
+    o.x, o.y, o.z, o.w = map(float, q)
+    v = body_velocity(x[6:9], x[3:6]) if twist_body else x[3:6]
+    m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = map(float, v)
+    m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z = map(float, x[9:12])
+    return m
+
+
+def state_from_odom(m: Odometry) -> np.ndarray:
+    """Odometry with a BODY-frame twist (state/odom) -> (12,) p, v_world, euler, rates."""
+    from quad_model.frames import rotation_matrix
+
+    p = m.pose.pose.position
+    o = m.pose.pose.orientation
+    euler = quat_to_euler(np.array([o.x, o.y, o.z, o.w]))
+    lin = m.twist.twist.linear
+    ang = m.twist.twist.angular
+    vb = np.array([lin.x, lin.y, lin.z])
+    v = rotation_matrix(euler) @ vb
+    return np.concatenate([[p.x, p.y, p.z], v, euler, [ang.x, ang.y, ang.z]])
+
+
+def pose_msg(ns: int, position: np.ndarray, quat: np.ndarray) -> PoseStamped:
+    m = PoseStamped()
+    m.header.stamp = to_stamp(ns)
+    m.header.frame_id = topics.WORLD_FRAME
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = map(float, position)
+    o = m.pose.orientation
+    o.x, o.y, o.z, o.w = map(float, quat)
+    return m
+
+
+def vector_msg(ns: int, v: np.ndarray, frame: str = topics.BODY_FRAME) -> Vector3Stamped:
+    m = Vector3Stamped()
+    m.header.stamp = to_stamp(ns)
+    m.header.frame_id = frame
+    m.vector.x, m.vector.y, m.vector.z = map(float, v)
+    return m
+
+
+def event_msg(kind: str, t: float, **fields: Any) -> String:
+    """A flight event as JSON: {"event": kind, "t": sim seconds, ...}."""
+    return String(data=json.dumps({"event": kind, "t": round(float(t), 6), **fields}))
+
+
+def spin_node(node: Node, run: Callable[[Any], None] | None = None) -> int:
+    """Spin a node with the EventsExecutor (or call ``run(executor)``) until SIGINT/SIGTERM."""
+    from rclpy.experimental import EventsExecutor
+
+    executor = EventsExecutor()
+    executor.add_node(node)
+    # SIGTERM ends a node like Ctrl-C does, so launchers can stop it cleanly
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    try:
+        if run is not None:
+            run(executor)
+        else:
+            executor.spin()
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
