@@ -1,0 +1,186 @@
+"""The runtime G&CNet policy: an ONNX model with its metadata, evaluated by onnxruntime.
+
+Pure (onnxruntime + numpy; no torch, no rclpy). The model takes the raw state relative to the
+target in SPEC order and units (p [m], v [m/s], Euler [rad], body rates [rad/s], rotor speeds
+[rpm], and for adaptive models M_ext [N m]) and returns u in [0, 1]^4; its normalization is
+inside the graph. A model is refused unless its metadata says what it is (the keys of
+REQUIRED_METADATA) and that matches what the caller expects.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+import onnxruntime as ort
+
+from quad_model import RotorLimits
+from quad_model.state import M_EXT_NAMES, M_EXT_UNITS, NX, NX_ADAPTIVE, STATE_NAMES, STATE_UNITS
+
+FORMAT_VERSION = "1"
+VARIANTS = ("nominal", "adaptive")
+TASKS = ("hover", "waypoint")
+
+# metadata_props every shipped model carries (strings; JSON where marked)
+REQUIRED_METADATA = (
+    "gcnet_format",          # FORMAT_VERSION
+    "input_names",           # JSON list, SPEC order
+    "input_units",           # JSON list
+    "output_names",          # JSON list ["u1".."u4"], normalized commands in [0, 1]
+    "variant",               # nominal | adaptive
+    "task",                  # hover | waypoint
+    "scenario",              # dataset scenario name
+    "rotor_limits",          # JSON {"name": ..., "w_min": rpm, "w_max": rpm}
+    "dataset_manifest_sha256",
+    "test_mse",
+)
+OUTPUT_NAMES = ("u1", "u2", "u3", "u4")
+
+
+class ModelError(ValueError):
+    """A model file is unusable or not the model the caller asked for (the message says why)."""
+
+
+def expected_inputs(variant: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(input names, units) of a variant, in SPEC order."""
+    if variant == "nominal":
+        return STATE_NAMES, STATE_UNITS
+    if variant == "adaptive":
+        return STATE_NAMES + M_EXT_NAMES, STATE_UNITS + M_EXT_UNITS
+    raise ModelError(f"unknown variant {variant!r}; known: {list(VARIANTS)}")
+
+
+def _json(meta: Mapping[str, str], key: str, path: str):
+    try:
+        return json.loads(meta[key])
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: metadata {key!r} is not valid JSON: {exc}") from None
+
+
+@dataclass
+class GcnetPolicy:
+    """A loaded, validated G&CNet. Call it on (n_inputs,) or (B, n_inputs) states."""
+
+    path: str
+    session: ort.InferenceSession
+    n_inputs: int
+    variant: str
+    task: str
+    limits: RotorLimits
+    input_names: tuple[str, ...]
+    metadata: dict
+    _input: str = ""
+    _output: str = ""
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, expect_variant: str | None = None,
+             expect_task: str | None = None, expect_limits: RotorLimits | None = None,
+             expect_n_inputs: int | None = None) -> "GcnetPolicy":
+        """Open an ONNX model and check it; ModelError names the first mismatch or missing key."""
+        path = str(path)
+        if not Path(path).is_file():
+            raise ModelError(f"no model file at {path}")
+        opts = ort.SessionOptions()
+        # a controller node shares a few cores with the plant and estimators: one thread
+        opts.intra_op_num_threads = 1
+        opts.inter_op_num_threads = 1
+        try:
+            session = ort.InferenceSession(path, sess_options=opts,
+                                           providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ModelError(f"{path}: onnxruntime cannot load it: {exc}") from None
+        meta = dict(session.get_modelmeta().custom_metadata_map)
+        missing = [k for k in REQUIRED_METADATA if k not in meta]
+        if missing:
+            raise ModelError(f"{path}: missing metadata key(s) {missing}; a G&CNet model must carry "
+                             f"{list(REQUIRED_METADATA)}")
+        if meta["gcnet_format"] != FORMAT_VERSION:
+            raise ModelError(f"{path}: metadata gcnet_format is {meta['gcnet_format']!r}, this "
+                             f"policy reads {FORMAT_VERSION!r}")
+        variant, task = meta["variant"], meta["task"]
+        if variant not in VARIANTS:
+            raise ModelError(f"{path}: metadata variant {variant!r} is not one of {list(VARIANTS)}")
+        if task not in TASKS:
+            raise ModelError(f"{path}: metadata task {task!r} is not one of {list(TASKS)}")
+        if expect_variant is not None and variant != expect_variant:
+            raise ModelError(f"{path}: model variant is {variant!r}, expected {expect_variant!r}")
+        if expect_task is not None and task != expect_task:
+            raise ModelError(f"{path}: model task is {task!r}, expected {expect_task!r}")
+
+        inputs, outputs = session.get_inputs(), session.get_outputs()
+        if len(inputs) != 1 or len(outputs) != 1:
+            raise ModelError(f"{path}: needs exactly one input and one output tensor, has "
+                             f"{len(inputs)} and {len(outputs)}")
+        shape_in, shape_out = inputs[0].shape, outputs[0].shape
+        if len(shape_in) != 2 or not isinstance(shape_in[1], int):
+            raise ModelError(f"{path}: input tensor shape {shape_in} is not (batch, n_inputs)")
+        if len(shape_out) != 2 or shape_out[1] != 4:
+            raise ModelError(f"{path}: output tensor shape {shape_out} is not (batch, 4)")
+        n_inputs = shape_in[1]
+        names = tuple(_json(meta, "input_names", path))
+        units = tuple(_json(meta, "input_units", path))
+        want_names, want_units = expected_inputs(variant)
+        want_n = NX_ADAPTIVE if variant == "adaptive" else NX
+        if n_inputs != want_n:
+            raise ModelError(f"{path}: a {variant} model must take {want_n} inputs, the graph "
+                             f"takes {n_inputs}")
+        if expect_n_inputs is not None and n_inputs != expect_n_inputs:
+            raise ModelError(f"{path}: model takes {n_inputs} inputs, expected {expect_n_inputs}")
+        if names != want_names:
+            raise ModelError(f"{path}: metadata input_names {list(names)} differ from the "
+                             f"{variant} inputs {list(want_names)}")
+        if units != want_units:
+            raise ModelError(f"{path}: metadata input_units {list(units)} differ from "
+                             f"{list(want_units)}")
+        if tuple(_json(meta, "output_names", path)) != OUTPUT_NAMES:
+            raise ModelError(f"{path}: metadata output_names must be {list(OUTPUT_NAMES)}")
+        lim = _json(meta, "rotor_limits", path)
+        try:
+            limits = RotorLimits(float(lim["w_min"]), float(lim["w_max"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"{path}: metadata rotor_limits {meta['rotor_limits']!r} is not "
+                             f'{{"w_min": rpm, "w_max": rpm}}: {exc}') from None
+        if expect_limits is not None and (
+                not math.isclose(limits.w_min, expect_limits.w_min)
+                or not math.isclose(limits.w_max, expect_limits.w_max)):
+            raise ModelError(f"{path}: model rotor limits {limits.w_min:g}..{limits.w_max:g} rpm, "
+                             f"expected {expect_limits.w_min:g}..{expect_limits.w_max:g} rpm")
+        return cls(path, session, n_inputs, variant, task, limits, names, meta,
+                   inputs[0].name, outputs[0].name)
+
+    @property
+    def adaptive(self) -> bool:
+        return self.variant == "adaptive"
+
+    @property
+    def test_mse(self) -> float:
+        return float(self.metadata["test_mse"])
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """(n_inputs,) or (B, n_inputs) raw states -> (4,) or (B, 4) commands in [0, 1].
+
+        A non-finite input raises ValueError: a controller must never turn garbage into a command.
+        """
+        a = np.asarray(x, dtype=np.float64)
+        single = a.ndim == 1
+        if single:
+            a = a[None, :]
+        if a.ndim != 2 or a.shape[1] != self.n_inputs:
+            raise ValueError(f"policy input must have shape ({self.n_inputs},) or "
+                             f"(B, {self.n_inputs}), got {np.shape(x)}")
+        with np.errstate(over="ignore"):
+            # a value beyond float32 range becomes inf here and is refused with the rest
+            a = a.astype(np.float32)
+        finite = np.isfinite(a)
+        if not finite.all():
+            rows, cols = np.nonzero(~finite)
+            bad = sorted({self.input_names[c] for c in cols})
+            raise ValueError(f"non-finite policy input in {bad} (rows {sorted(set(rows.tolist()))[:10]})")
+        u = self.session.run([self._output], {self._input: a})[0]
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"{self.path}: model produced a non-finite command")
+        return u[0] if single else u

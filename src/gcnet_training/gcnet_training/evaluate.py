@@ -1,0 +1,358 @@
+"""Offline closed-loop evaluation of a G&CNet in quad_model.BatchSimulator (issue 4).
+
+Held-out initial states (never seen in training) come from two places: the dataset's test split
+(its x0 with the optimal T and energy the OCP found) and fresh states drawn uniformly from the
+scenario's box with another seed and solved here with the same OCP (cached in an .npz). Each is
+flown by the ONNX policy through gcnet_controller.GcnetPolicy (the runtime code) in the problem
+frame, target at the origin.
+
+Metrics per initial state:
+  hover     reach and hold: within 0.1 m, 0.1 m/s and 5 deg (roll, pitch, yaw) from
+            T_opt + 2 s at the latest until the end of the flight; arrival time = the start of
+            the final stay inside that tolerance
+  waypoint  pass: through the 0.1 m sphere around the origin with yaw and the velocity
+            direction within 5 deg of pi/4 (velocity direction: the 3-D angle to the heading
+            (cos pi/4, sin pi/4, 0)); arrival time = the first such instant
+  energy    integral of ||u||^2 over [0, T_opt] against the optimal energy of the same state
+  crash     quad_model crash rules in the problem frame (see CRASH_RULES)
+
+Adaptive models fly under the constant M_ext of each initial state as a real disturbance, with
+the true M_ext as input; the contrast runs the nominal model (hover) or the adaptive model fed
+M_ext = 0 (waypoint) under the same disturbance.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gcnet_controller.policy import GcnetPolicy
+from quad_model import BatchSimulator, CrashRules, Disturbance, load_params
+from quad_model.state import NX
+
+from .scenario_info import scenario_info
+from .scenarios import load_scenario
+
+# problem frame: the target is at the origin, so the 0 m NED floor of the default rules would be
+# the target height; a floor 3 m below it and a 10 m arena half-size keep the rules meaningful
+CRASH_RULES = CrashRules(ground_z=3.0, arena_half_size=10.0)
+POS_TOL = 0.1            # m
+VEL_TOL = 0.1            # m/s
+ANG_TOL = math.radians(5.0)
+HOLD_MARGIN = 2.0        # s after T_opt by which the hover target must be reached
+HOVER_TAIL = 4.0         # s flown after the largest T_opt (hold check window)
+WAYPOINT_TAIL = 1.0      # s flown after the largest T_opt
+FRESH_SEED = 20_240_901  # fresh held-out states: a seed no dataset uses (checked)
+
+
+@dataclass
+class HeldOut:
+    """Held-out initial states. x0 (B, nx) SPEC units; T_opt, E_opt (B,); source (B,) str."""
+
+    x0: np.ndarray
+    T_opt: np.ndarray
+    E_opt: np.ndarray
+    source: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.x0)
+
+    @staticmethod
+    def concat(parts: list["HeldOut"]) -> "HeldOut":
+        parts = [p for p in parts if len(p)]
+        return HeldOut(*(np.concatenate([getattr(p, f) for p in parts])
+                         for f in ("x0", "T_opt", "E_opt", "source")))
+
+
+def _shard_path(data_dir: Path, entry: dict) -> Path:
+    for cand in (data_dir / entry["file"], data_dir / "shards" / entry["file"]):
+        if cand.is_file():
+            return cand
+    raise FileNotFoundError(f"{data_dir}: shard {entry['file']!r} of the manifest is missing")
+
+
+def dataset_initial_states(data_dir: str | os.PathLike, split: str = "test") -> HeldOut:
+    """x0, T, energy of the successful trajectories of a dataset split ('test', 'train', 'all')."""
+    from .dataset import is_test  # the dataset engineer's split rule (contract)
+
+    data_dir = Path(data_dir)
+    manifest = json.loads((data_dir / "manifest.json").read_text())
+    xs, Ts, Es = [], [], []
+    for entry in manifest.get("shards", []):
+        with np.load(_shard_path(data_dir, entry)) as z:
+            ok = np.asarray(z["success"], dtype=bool)
+            if split != "all":
+                test = np.asarray(is_test(z["traj_id"], manifest), dtype=bool)
+                ok &= test if split == "test" else ~test
+            xs.append(z["x0"][ok]), Ts.append(z["T"][ok]), Es.append(z["energy"][ok])
+    if not xs:
+        raise ValueError(f"{data_dir}: the manifest lists no shards")
+    x0 = np.concatenate(xs)
+    return HeldOut(x0, np.concatenate(Ts), np.concatenate(Es),
+                   np.full(len(x0), f"{split}-split", dtype=object))
+
+
+def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100,
+                cache: str | os.PathLike | None = None, log=print) -> HeldOut:
+    """n fresh initial states drawn uniformly from the box (seed), solved with the OCP.
+
+    Failed solves are dropped (reported). With ``cache``, solved states are stored there (.npz,
+    written atomically every 50 solves) and a later call continues from them.
+    """
+    from .ocp import EnergyOptimalOCP
+
+    scen = load_scenario(scenario_name)
+    x_all = scen.sample_uniform(np.random.default_rng(seed), n)
+    done = {"x0": np.zeros((0, scen.nx)), "T": np.zeros(0), "energy": np.zeros(0),
+            "success": np.zeros(0, dtype=bool)}
+    cache_path = Path(cache) if cache is not None else None
+    if cache_path is not None and cache_path.is_file():
+        with np.load(cache_path) as z:
+            if int(z["seed"]) != seed or int(z["N"]) != N or str(z["scenario"]) != scenario_name:
+                raise ValueError(f"{cache_path} holds another scenario/seed/N; remove it or pick another")
+            done = {k: z[k] for k in done}
+        if not np.allclose(done["x0"], x_all[:len(done["x0"])]):
+            raise ValueError(f"{cache_path}: cached states are not the ones of seed {seed}")
+    ocp = EnergyOptimalOCP(scen, N=N) if len(done["x0"]) < n else None
+    t0 = time.monotonic()
+
+    def save():
+        if cache_path is None:
+            return
+        cache_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache_path.with_name(cache_path.stem + ".tmp.npz")
+        np.savez(tmp, scenario=scenario_name, seed=seed, N=N, **done)
+        os.replace(tmp, cache_path)
+
+    for i in range(len(done["x0"]), n):
+        sol = ocp.solve(x_all[i])
+        for k, v in (("x0", x_all[i][None]), ("T", [sol.T]), ("energy", [sol.energy]),
+                     ("success", [sol.success])):
+            done[k] = np.concatenate([done[k], np.asarray(v, dtype=done[k].dtype)])
+        if (i + 1) % 50 == 0 or i + 1 == n:
+            save()
+            log(f"{scenario_name}: solved {i + 1}/{n} fresh states "
+                f"({int(done['success'].sum())} ok, {time.monotonic() - t0:.0f} s)")
+    ok = done["success"].astype(bool)
+    if (~ok).any():
+        log(f"{scenario_name}: {int((~ok).sum())} fresh solves failed and are left out")
+    x0 = done["x0"][ok]
+    return HeldOut(x0, done["T"][ok], done["energy"][ok], np.full(len(x0), "fresh", dtype=object))
+
+
+def assert_unseen(held: HeldOut, data_dir: str | os.PathLike) -> int:
+    """Raise if any held-out x0 equals a training-split x0; return the number of train x0."""
+    train = dataset_initial_states(data_dir, "train").x0
+    if len(train) and len(held):
+        seen = {row.tobytes() for row in np.ascontiguousarray(train, dtype=np.float64)}
+        clash = [i for i, row in enumerate(np.ascontiguousarray(held.x0, dtype=np.float64))
+                 if row.tobytes() in seen]
+        if clash:
+            raise ValueError(f"{len(clash)} held-out initial states are in the training split")
+    return len(train)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass
+class FlightMetrics:
+    """Per initial state (B,) arrays of one closed-loop condition."""
+
+    success: np.ndarray        # bool: hover reach and hold / waypoint pass
+    crashed: np.ndarray        # bool
+    crash_reason: np.ndarray   # str
+    arrival: np.ndarray        # [s], nan if never
+    energy: np.ndarray         # integral ||u||^2 over [0, T_opt]
+    T_opt: np.ndarray
+    E_opt: np.ndarray
+    final_pos_err: np.ndarray  # [m] at the end (hover) / closest approach (waypoint)
+    sample_xy: np.ndarray      # (K, b, 3) positions of a few vehicles for plots
+
+    def summary(self) -> dict:
+        ok = self.success
+        er = self.energy / self.E_opt
+        ar = self.arrival / self.T_opt
+        fine = ~self.crashed
+        return {
+            "n": int(len(ok)),
+            "success_fraction": float(np.mean(ok)),
+            "crashes": int(self.crashed.sum()),
+            "crash_reasons": {r: int(np.sum(self.crash_reason == r)) for r in set(self.crash_reason) if r},
+            "energy_ratio_median": float(np.median(er[fine])) if fine.any() else math.nan,
+            "energy_ratio_p05": float(np.percentile(er[fine], 5)) if fine.any() else math.nan,
+            "energy_ratio_p95": float(np.percentile(er[fine], 95)) if fine.any() else math.nan,
+            "arrival_ratio_median": float(np.nanmedian(ar[ok])) if ok.any() else math.nan,
+            "arrival_minus_Topt_median_s": float(np.nanmedian((self.arrival - self.T_opt)[ok])) if ok.any() else math.nan,
+            "final_pos_err_median_m": float(np.median(self.final_pos_err[fine])) if fine.any() else math.nan,
+        }
+
+
+def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarray,
+        m_ext: np.ndarray | None = None, feed_m_ext: bool = True, dt: float = 1e-3,
+        n_plot: int = 25) -> FlightMetrics:
+    """Fly (B, 16) states x0 under ``policy``; m_ext (B, 3) [N m] is a real disturbance.
+
+    feed_m_ext: an adaptive policy gets the true m_ext as input (else zeros); a nominal policy
+    never gets it.
+    """
+    x0 = np.asarray(x0, dtype=float)[:, :NX]
+    B = len(x0)
+    p = load_params()
+    task = policy.task
+    sim = BatchSimulator(p, policy.limits, dt=dt, crash_rules=CRASH_RULES)
+    m_in = None
+    if policy.adaptive:
+        m_in = (m_ext if (m_ext is not None and feed_m_ext) else np.zeros((B, 3))).astype(float)
+    energy = np.zeros(B)
+    last_out = np.zeros(B)          # hover: last instant outside the tolerance
+    passed_at = np.full(B, np.nan)  # waypoint: first pass instant
+    closest = np.full(B, np.inf)
+    heading = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0])
+
+    def control(t: float, x: np.ndarray) -> np.ndarray:
+        inp = x if m_in is None else np.hstack([x, m_in])
+        u = np.asarray(policy(inp), dtype=float)
+        energy[:] += np.where(t < T_opt, np.sum(u * u, axis=1) * dt, 0.0)
+        pos = np.linalg.norm(x[:, 0:3], axis=1)
+        if task == "hover":
+            inside = ((pos < POS_TOL) & (np.linalg.norm(x[:, 3:6], axis=1) < VEL_TOL)
+                      & (np.max(np.abs(_wrap(x[:, 6:9])), axis=1) < ANG_TOL))
+            last_out[~inside] = t + dt
+        else:
+            closest[:] = np.minimum(closest, pos)
+            v = x[:, 3:6]
+            speed = np.linalg.norm(v, axis=1)
+            cosang = (v @ heading) / np.maximum(speed, 1e-9)
+            ok = ((pos < POS_TOL) & (np.abs(_wrap(x[:, 8] - math.pi / 4)) < ANG_TOL)
+                  & (cosang > math.cos(ANG_TOL)))
+            passed_at[:] = np.where(np.isnan(passed_at) & ok, t, passed_at)
+        return u
+
+    duration = float(np.max(T_opt)) + (HOVER_TAIL if task == "hover" else WAYPOINT_TAIL)
+    dist = Disturbance(moment=m_ext) if m_ext is not None else None
+    res = sim.run(x0, control, duration, control_period=None, disturbance=dist, record_every=20)
+    crashed = res.crashed
+    if task == "hover":
+        t_end = res.t[-1]
+        arrival = np.where(last_out < t_end - 1e-9, last_out, np.nan)
+        success = ~crashed & (arrival <= T_opt + HOLD_MARGIN)
+        final_err = np.linalg.norm(res.final_state[:, 0:3], axis=1)
+    else:
+        arrival = passed_at
+        success = ~crashed & ~np.isnan(passed_at)
+        final_err = closest
+    idx = np.linspace(0, B - 1, min(n_plot, B)).astype(int)
+    return FlightMetrics(success, crashed, np.asarray(res.crash_reason, dtype=str), arrival,
+                         energy, np.asarray(T_opt, float), np.asarray(E_opt, float), final_err,
+                         res.x[:, idx, 0:3])
+
+
+def evaluate(model: str | os.PathLike, held: HeldOut, scenario_name: str,
+             contrast_model: str | os.PathLike | None = None) -> dict[str, FlightMetrics]:
+    """Closed-loop conditions of a model on held-out states -> {condition label: metrics}."""
+    info = scenario_info(scenario_name)
+    pol = GcnetPolicy.load(model, expect_variant=info.variant, expect_task=info.task,
+                           expect_limits=info.limits())
+    out: dict[str, FlightMetrics] = {}
+    if not info.adaptive:
+        out["nominal model, no M_ext"] = fly(pol, held.x0, held.T_opt, held.E_opt)
+        return out
+    m_ext = held.x0[:, NX:NX + 3]
+    out["adaptive model, M_ext known"] = fly(pol, held.x0, held.T_opt, held.E_opt, m_ext)
+    if contrast_model is not None:
+        nom = GcnetPolicy.load(contrast_model, expect_variant="nominal", expect_task=info.task,
+                               expect_limits=info.limits())
+        out["nominal model, same M_ext"] = fly(nom, held.x0, held.T_opt, held.E_opt, m_ext)
+    out["adaptive model fed M_ext = 0, same M_ext"] = fly(pol, held.x0, held.T_opt, held.E_opt,
+                                                          m_ext, feed_m_ext=False)
+    return out
+
+
+def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_name: str,
+                 held: HeldOut, results: dict[str, FlightMetrics], command: str = "") -> dict:
+    """report.md, report.png and metrics.json into out_dir; returns the metrics dict."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    info = scenario_info(scenario_name)
+    pol = GcnetPolicy.load(model)
+    summaries = {label: m.summary() for label, m in results.items()}
+    sources = {s: int(np.sum(held.source == s)) for s in sorted(set(held.source))}
+    metrics = {"model": str(model), "scenario": scenario_name, "n_held_out": len(held),
+               "sources": sources, "test_mse": pol.test_mse,
+               "criteria": {"pos_tol_m": POS_TOL, "vel_tol_m_s": VEL_TOL,
+                            "ang_tol_deg": math.degrees(ANG_TOL), "hold_margin_s": HOLD_MARGIN,
+                            "crash_rules": asdict(CRASH_RULES)},
+               "conditions": summaries, "command": command}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1, default=str))
+
+    what = ("reach and hold (0.1 m, 0.1 m/s, 5 deg by T_opt + 2 s, until the end)"
+            if info.task == "hover" else
+            "pass through the 0.1 m sphere with yaw and velocity direction within 5 deg of pi/4")
+    lines = [f"# Closed-loop evaluation: {scenario_name}", "",
+             f"Model `{model}` (test MSE {pol.test_mse:.3e}), {len(held)} held-out initial "
+             f"states ({', '.join(f'{v} {k}' for k, v in sources.items())}), never in the "
+             f"training split; flown in quad_model.BatchSimulator (RK4, dt 1 ms, policy every "
+             f"step) in the problem frame with crash floor 3 m below the target and a 10 m "
+             f"arena half-size.", "", f"Success = {what}.", "",
+             "| condition | n | success | crashes | energy / optimal (median, p5-p95) | "
+             "arrival / T_opt (median) | arrival - T_opt (median) |",
+             "|---|---|---|---|---|---|---|"]
+    for label, s in summaries.items():
+        lines.append(f"| {label} | {s['n']} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
+                     f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
+                     f"{s['arrival_ratio_median']:.3f} | {s['arrival_minus_Topt_median_s']:+.3f} s |")
+    lines += ["", "![evaluation](report.png)", ""]
+    if command:
+        lines += ["Command:", "", "```", command, "```", ""]
+    (out / "report.md").write_text("\n".join(lines))
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    ax = axes[0, 0]
+    for label, m in results.items():
+        er = (m.energy / m.E_opt)[~m.crashed]
+        ax.hist(np.clip(er, 0.8, 1.5), bins=70, range=(0.8, 1.5), histtype="step", label=label)
+    ax.axvline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("energy over [0, T_opt] / optimal energy (clipped to 0.8..1.5)")
+    ax.set_ylabel("initial states")
+    ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    for label, m in results.items():
+        ar = (m.arrival / m.T_opt)[m.success]
+        ax.hist(np.clip(ar, 0.0, 3.0), bins=60, range=(0, 3), histtype="step", label=label)
+    ax.axvline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("arrival time / T_opt (successful flights)")
+    ax.legend(fontsize=7)
+    first = next(iter(results.values()))
+    ax = axes[1, 0]
+    for i in range(first.sample_xy.shape[1]):
+        ax.plot(first.sample_xy[:, i, 1], first.sample_xy[:, i, 0], lw=0.8)
+    ax.plot(0, 0, "k+", ms=12)
+    ax.set_xlabel("y east [m]")
+    ax.set_ylabel("x north [m]")
+    ax.set_title(f"top view, {first.sample_xy.shape[1]} flights: {next(iter(results))}", fontsize=8)
+    ax.set_aspect("equal", "datalim")
+    ax = axes[1, 1]
+    for label, m in results.items():
+        e = np.sort(m.final_pos_err[~m.crashed])
+        ax.semilogx(np.maximum(e, 1e-4), np.linspace(0, 1, len(e)), label=label)
+    ax.axvline(POS_TOL, color="k", lw=0.8)
+    ax.set_xlabel("final position error [m]" if info.task == "hover" else "closest approach [m]")
+    ax.set_ylabel("fraction of initial states")
+    ax.legend(fontsize=7)
+    fig.suptitle(f"{scenario_name}: {len(held)} held-out initial states")
+    fig.tight_layout()
+    fig.savefig(out / "report.png", dpi=100)
+    plt.close(fig)
+    return metrics

@@ -1,0 +1,90 @@
+"""gcnet-eval: closed-loop evaluation of an ONNX G&CNet on held-out initial states.
+
+  gcnet-eval --model runs/hover_nominal/hover_nominal.onnx --data data/hover_nominal \\
+             --out runs/eval/hover_nominal --n-min 1000
+
+Held-out states: the dataset's test split, topped up to --n-min with fresh states from the
+scenario's box (seed --seed), solved with the OCP and cached in --fresh-cache (default
+<out>/fresh_<scenario>_seed<seed>.npz). ``--solve-only`` only fills that cache.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .evaluate import FRESH_SEED, HeldOut, assert_unseen, dataset_initial_states, evaluate, solve_fresh, write_report
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="gcnet-eval", description=__doc__.split("\n")[0])
+    ap.add_argument("--model", help="ONNX model to evaluate")
+    ap.add_argument("--data", help="the model's dataset folder (its test split is held out)")
+    ap.add_argument("--scenario", help="scenario name (default: the dataset manifest's)")
+    ap.add_argument("--out", help="report folder")
+    ap.add_argument("--n-min", type=int, default=1000, help="held-out states at least")
+    ap.add_argument("--fresh", type=int, default=None,
+                    help="fresh states to draw (default: enough to reach --n-min, +5%% for failures)")
+    ap.add_argument("--fresh-cache", default=None, help=".npz cache of the solved fresh states")
+    ap.add_argument("--seed", type=int, default=FRESH_SEED, help="seed of the fresh states")
+    ap.add_argument("--ocp-n", type=int, default=100, help="collocation intervals of the fresh solves")
+    ap.add_argument("--contrast", default=None,
+                    help="nominal model flown under the same M_ext (adaptive hover)")
+    ap.add_argument("--solve-only", action="store_true", help="only solve and cache fresh states")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    command = "gcnet-eval " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    try:
+        scenario = args.scenario
+        test = None
+        if args.data:
+            manifest = json.loads((Path(args.data) / "manifest.json").read_text())
+            scenario = scenario or manifest["scenario"]
+            if manifest.get("seed") == args.seed:
+                raise ValueError(f"--seed {args.seed} is the dataset's own seed; pick another")
+            test = dataset_initial_states(args.data, "test")
+        if scenario is None:
+            raise ValueError("give --data or --scenario")
+        n_test = 0 if test is None else len(test)
+        n_fresh = args.fresh if args.fresh is not None else max(0, int(np.ceil((args.n_min - n_test) * 1.05)))
+        cache = args.fresh_cache
+        if cache is None and n_fresh:
+            if not args.out:
+                raise ValueError("give --out or --fresh-cache")
+            cache = str(Path(args.out) / f"fresh_{scenario}_seed{args.seed}.npz")
+        fresh = solve_fresh(scenario, n_fresh, args.seed, args.ocp_n, cache,
+                            log=lambda s: print(s, flush=True)) if n_fresh else None
+        if args.solve_only:
+            return 0
+        if not (args.model and args.out):
+            raise ValueError("give --model and --out (or --solve-only)")
+        held = HeldOut.concat([h for h in (test, fresh) if h is not None])
+        if args.data:
+            n_train = assert_unseen(held, args.data)
+            print(f"{len(held)} held-out states ({n_test} test split, {len(held) - n_test} fresh); "
+                  f"none among the {n_train} training x0", flush=True)
+        if len(held) < args.n_min:
+            print(f"warning: only {len(held)} held-out states (< {args.n_min})", flush=True)
+        results = evaluate(args.model, held, scenario, args.contrast)
+        metrics = write_report(args.out, args.model, scenario, held, results, command)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"gcnet-eval: error: {exc}", file=sys.stderr)
+        return 2
+    for label, s in metrics["conditions"].items():
+        print(f"{label:45s} success {100 * s['success_fraction']:6.2f} %  crashes {s['crashes']:4d}  "
+              f"energy/opt median {s['energy_ratio_median']:.4f}  arrival/T_opt {s['arrival_ratio_median']:.3f}")
+    print(f"report: {Path(args.out) / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,166 @@
+"""ONNX export of a trained G&CNet, normalization inside the graph, metadata in the file.
+
+The exported graph maps the raw state (B, n_inputs) in SPEC order and units to u (B, 4) in
+[0, 1]. It uses torch's legacy TorchScript exporter (no onnxscript, weights inside the file;
+FINDINGS). The metadata keys are those gcnet_controller.policy.REQUIRED_METADATA demands, plus
+provenance (dataset size, training time, framework versions, normalization statistics).
+
+Run: gcnet-export runs/hover_nominal --out src/gcnet_controller/gcnet_controller/models/hover_nominal.onnx
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+
+from gcnet_controller.policy import FORMAT_VERSION, OUTPUT_NAMES, GcnetPolicy
+
+from .network import GcNet
+from .scenario_info import scenario_info
+from .train import load_best
+
+OPSET = 17
+INPUT_NAME = "x"
+OUTPUT_NAME = "u"
+PARITY_TOL = 1e-5
+
+
+class _Exportable(torch.nn.Module):
+    """GcNet.forward as the traced graph (normalization included)."""
+
+    def __init__(self, net: GcNet):
+        super().__init__()
+        self.net = net
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+def build_metadata(rec: dict) -> dict[str, str]:
+    """metadata_props (str -> str) of a best.pt record."""
+    info = scenario_info(rec["scenario"])
+    lim = info.limits()
+    model_state = rec["model"]
+    return {
+        "gcnet_format": FORMAT_VERSION,
+        "input_names": json.dumps(list(info.input_names)),
+        "input_units": json.dumps(list(info.input_units)),
+        "output_names": json.dumps(list(OUTPUT_NAMES)),
+        "output_units": json.dumps(["1"] * 4),
+        "output_meaning": "normalized rotor command u in [0,1]; rpm = w_min + (w_max - w_min) u",
+        "input_frame": "state relative to the target: NED position, world velocity, ZYX Euler, "
+                       "FRD body rates, rotor speeds rpm (1 FL, 2 FR, 3 BR, 4 BL), M_ext FRD",
+        "variant": info.variant,
+        "task": info.task,
+        "scenario": info.name,
+        "rotor_limits": json.dumps({"name": info.limits_name, "w_min": lim.w_min, "w_max": lim.w_max}),
+        "dataset_manifest_sha256": rec["manifest_sha256"],
+        "dataset_trajectories_train": str(rec["n_traj_train"]),
+        "dataset_trajectories_test": str(rec["n_traj_test"]),
+        "dataset_samples_train": str(rec["n_samples_train"]),
+        "dataset_samples_test": str(rec["n_samples_test"]),
+        "test_mse": repr(float(rec["test_mse"])),
+        "best_epoch": str(rec["best_epoch"]),
+        "epochs_run": str(rec["epochs_run"]),
+        "training_time_s": f"{rec['training_time_s']:.1f}",
+        "hidden_layers": json.dumps(rec["hidden"]),
+        "normalization_mean": json.dumps([float(v) for v in model_state["in_mean"]]),
+        "normalization_std": json.dumps([float(v) for v in model_state["in_std"]]),
+        "train_config": json.dumps(rec["config"]),
+        "train_command": rec.get("command", ""),
+        "framework_versions": json.dumps(rec["versions"]),
+    }
+
+
+def to_onnx_bytes(net: GcNet) -> bytes:
+    """Serialized ONNX graph of a GcNet with a dynamic batch axis."""
+    net = net.eval()
+    buf = io.BytesIO()
+    dummy = torch.zeros(1, net.n_inputs)
+    with warnings.catch_warnings():
+        # the legacy exporter is chosen on purpose (no onnxscript, weights inside; FINDINGS)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(_Exportable(net), (dummy,), buf, dynamo=False, opset_version=OPSET,
+                          input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
+                          dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}})
+    return buf.getvalue()
+
+
+def parity_inputs(net: GcNet, n: int = 10_000, seed: int = 0) -> np.ndarray:
+    """(n, n_inputs) float32 random raw states spread over +-3 std of the training statistics."""
+    rng = np.random.default_rng(seed)
+    mean = net.in_mean.numpy().astype(np.float64)
+    std = net.in_std.numpy().astype(np.float64)
+    return (mean + std * rng.uniform(-3.0, 3.0, (n, net.n_inputs))).astype(np.float32)
+
+
+def parity_error(net: GcNet, onnx_path: str | os.PathLike, n: int = 10_000, seed: int = 0) -> float:
+    """Max |u_onnxruntime - u_torch| over n random inputs."""
+    x = parity_inputs(net, n, seed)
+    with torch.no_grad():
+        u_torch = net(torch.from_numpy(x)).numpy()
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    u_ort = sess.run(None, {sess.get_inputs()[0].name: x})[0]
+    return float(np.max(np.abs(u_ort - u_torch)))
+
+
+def export_onnx(run: str | os.PathLike, out_path: str | os.PathLike,
+                extra_metadata: dict[str, str] | None = None, check_parity: bool = True) -> dict:
+    """Export a training folder's best.pt (or a best.pt path) to ``out_path``; return metadata.
+
+    The file is written atomically, then loaded back through GcnetPolicy (so the shipped file is
+    proven loadable) and checked against torch on 10,000 random inputs (max error <= 1e-5).
+    """
+    net, rec = load_best(run)
+    model = onnx.load_from_string(to_onnx_bytes(net))
+    meta = build_metadata(rec)
+    meta.update(extra_metadata or {})
+    del model.metadata_props[:]
+    for key, value in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, str(value)
+    model.doc_string = (f"G&CNet {meta['scenario']}: raw state ({len(json.loads(meta['input_names']))},) "
+                        f"in SPEC units -> u in [0,1]^4")
+    onnx.checker.check_model(model)
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    onnx.save_model(model, str(tmp))
+    try:
+        info = scenario_info(rec["scenario"])
+        GcnetPolicy.load(tmp, expect_variant=info.variant, expect_task=info.task,
+                         expect_limits=info.limits())
+        if check_parity:
+            err = parity_error(net, tmp)
+            if not err <= PARITY_TOL:
+                raise RuntimeError(f"ONNX/torch parity error {err:.2e} exceeds {PARITY_TOL:g}")
+            meta["parity_max_abs_error"] = f"{err:.2e}"
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return meta
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="gcnet-export", description=__doc__.split("\n")[0])
+    ap.add_argument("run", help="training folder (with best.pt) or a best.pt file")
+    ap.add_argument("--out", required=True, help="ONNX file to write")
+    args = ap.parse_args(argv)
+    meta = export_onnx(args.run, args.out)
+    print(f"wrote {args.out}: {meta['scenario']}, test MSE {float(meta['test_mse']):.3e}, "
+          f"parity {meta.get('parity_max_abs_error')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

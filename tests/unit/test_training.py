@@ -1,0 +1,118 @@
+"""gcnet_training: a small training on real OCP solutions learns, resumes exactly, exports with parity."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from gcnet_controller.policy import REQUIRED_METADATA, GcnetPolicy
+from gcnet_training.export import export_onnx, parity_error
+from gcnet_training.network import GcNet
+from gcnet_training.ocp import EnergyOptimalOCP
+from gcnet_training.scenario_info import scenario_info
+from gcnet_training.scenarios import load_scenario
+from gcnet_training.train import BEST, CHECKPOINT, LOSS_CURVE, TrainConfig, TrainingData, load_best, train
+
+N_TRAJ = 16
+N_INTERVALS = 12   # coarse collocation: enough for a learning check, ~0.1 s per solve
+
+
+@pytest.fixture(scope="module")
+def small_data() -> TrainingData:
+    """A tiny hover_nominal dataset solved with the real OCP (14 train / 2 test trajectories).
+
+    Built in memory in the dataset's sample layout (node and midpoint samples of each
+    trajectory, split by trajectory) rather than through shards on disk.
+    """
+    scen = load_scenario("hover_nominal")
+    ocp = EnergyOptimalOCP(scen, N=N_INTERVALS)
+    x0s = scen.sample_uniform(np.random.default_rng(3), N_TRAJ)
+    sols = [ocp.solve(x0) for x0 in x0s]
+    sols = [s for s in sols if s.success]
+    assert len(sols) >= N_TRAJ - 2, "the OCP failed on too many small problems"
+    test = sols[-2:]
+    train_ = sols[:-2]
+
+    def stack(ss):
+        return np.concatenate([s.x for s in ss]), np.concatenate([s.u for s in ss])
+
+    x_tr, u_tr = stack(train_)
+    x_te, u_te = stack(test)
+    return TrainingData(scenario_info("hover_nominal"), "f" * 64, x_tr, u_tr, x_te, u_te,
+                        len(train_), len(test), len(sols), "<in-memory>")
+
+
+def _quiet(_msg: str) -> None:
+    pass
+
+
+def test_small_training_reduces_loss(small_data, tmp_path):
+    res = train(small_data, tmp_path, TrainConfig(epochs=60, seed=1, early_stop_patience=60),
+                log=_quiet)
+    h = res.history
+    assert res.epochs_run == 60
+    assert h[-1]["train_mse"] < 0.2 * h[0]["train_mse"]
+    assert res.best_test_mse < h[0]["test_mse"]
+    for name in (CHECKPOINT, BEST, LOSS_CURVE, "history.json", "result.json"):
+        assert (tmp_path / name).is_file(), name
+    # normalization statistics are those of the training split only
+    net, rec = load_best(tmp_path)
+    np.testing.assert_allclose(net.in_mean.numpy(), small_data.x_train.mean(0), rtol=1e-5, atol=1e-6)
+    std = small_data.x_train.std(0)
+    np.testing.assert_allclose(net.in_std.numpy()[std > 1e-8], std[std > 1e-8], rtol=1e-5)
+    assert rec["test_mse"] == res.best_test_mse
+
+
+def test_interrupted_training_resumes_identically(small_data, tmp_path):
+    cfg = dict(seed=2, early_stop_patience=100)
+    full = train(small_data, tmp_path / "full", TrainConfig(epochs=6, **cfg), log=_quiet)
+    train(small_data, tmp_path / "cut", TrainConfig(epochs=3, **cfg), log=_quiet)
+    msgs = []
+    resumed = train(small_data, tmp_path / "cut", TrainConfig(epochs=6, **cfg), log=msgs.append)
+    assert any("resumed" in m and "epoch 3" in m for m in msgs)
+    assert [h["test_mse"] for h in resumed.history] == pytest.approx([h["test_mse"] for h in full.history], rel=1e-6)
+    a = torch.load(tmp_path / "full" / CHECKPOINT, weights_only=False)["model"]
+    b = torch.load(tmp_path / "cut" / CHECKPOINT, weights_only=False)["model"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k])
+
+
+def test_resume_refuses_other_data(small_data, tmp_path):
+    train(small_data, tmp_path, TrainConfig(epochs=1), log=_quiet)
+    other = TrainingData(**{**small_data.__dict__, "manifest_sha256": "e" * 64})
+    with pytest.raises(ValueError, match="another dataset snapshot"):
+        train(other, tmp_path, TrainConfig(epochs=2), log=_quiet)
+    train(other, tmp_path, TrainConfig(epochs=1), fresh=True, log=_quiet)
+
+
+def test_export_parity_and_metadata(small_data, tmp_path):
+    train(small_data, tmp_path, TrainConfig(epochs=3), log=_quiet)
+    path = tmp_path / "hover_nominal.onnx"
+    meta = export_onnx(tmp_path, path)
+    net, rec = load_best(tmp_path)
+    # the raw state goes in (normalization inside the graph): 10,000 random inputs agree
+    assert parity_error(net, path, n=10_000, seed=5) <= 1e-5
+    props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+    for key in REQUIRED_METADATA + ("training_time_s", "framework_versions", "dataset_trajectories_train"):
+        assert key in props, key
+    assert props["dataset_manifest_sha256"] == "f" * 64
+    assert json.loads(props["rotor_limits"]) == {"name": "hover", "w_min": 5000.0, "w_max": 10000.0}
+    assert float(props["test_mse"]) == pytest.approx(rec["test_mse"])
+    assert meta["variant"] == "nominal" and meta["task"] == "hover"
+    pol = GcnetPolicy.load(path, expect_variant="nominal", expect_task="hover")
+    x = small_data.x_test[:50]
+    with torch.no_grad():
+        ref = net(torch.from_numpy(x.astype(np.float32))).numpy()
+    np.testing.assert_allclose(pol(x), ref, atol=1e-5)
+
+
+def test_network_shape_and_range():
+    net = GcNet(19)
+    assert [m.out_features for m in net.mlp if isinstance(m, torch.nn.Linear)] == [120, 120, 120, 4]
+    u = net(torch.randn(5, 19) * 1e4)
+    assert u.shape == (5, 4) and torch.all((u >= 0) & (u <= 1))
+    with pytest.raises(ValueError, match="finite"):
+        net.set_normalization(np.full(19, np.nan), np.ones(19))
