@@ -134,7 +134,8 @@ class PlantNode(Node):
     def run(self, executor) -> None:
         while rclpy.ok() and not self.started:
             executor.spin_once(timeout_sec=0.05)
-        self.pub_event.publish(ros_io.event_msg("start", 0.0, lockstep=self.lockstep))
+        self.pub_event.publish(ros_io.event_msg("start", 0.0, lockstep=self.lockstep, w_min=self.lim.w_min,
+                                                w_max=self.lim.w_max, control_rate=1e9 / self.tick_ns))
         n_ticks = int(round(self.duration * 1e9 / self.tick_ns))
         wall0 = time.monotonic()
         end_reason = "duration"

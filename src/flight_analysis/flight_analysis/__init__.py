@@ -1,0 +1,1 @@
+"""Offline analysis of recorded flights: bag reading, metrics, plots, reports (no rclpy)."""

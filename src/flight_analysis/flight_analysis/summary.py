@@ -1,0 +1,87 @@
+"""The figures of one flight, from its bag: end, crash, energy, errors, timing."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .bag_reader import Flight, read_flight
+
+
+def energy(t: np.ndarray, u: np.ndarray) -> float:
+    """Integral of ||u||^2 dt [s] for commands u (K, 4) held from t[k] to t[k+1] (zero-order hold)."""
+    if len(t) < 2:
+        return 0.0
+    return float(np.sum(np.sum(u[:-1] ** 2, axis=1) * np.diff(t)))
+
+
+def normalized_commands(flight: Flight) -> np.ndarray | None:
+    """rotor_cmd as u in [0, 1] (K, 4) with the rotor limits the plant announced."""
+    lim = flight.rotor_limits()
+    if flight.cmd is None or lim is None:
+        return None
+    return (flight.cmd.v - lim[0]) / (lim[1] - lim[0])
+
+
+def estimator_errors(flight: Flight) -> dict | None:
+    """RMSE of state/odom against ground truth at matching stamps: position [m], velocity [m/s],
+    attitude [deg]."""
+    if flight.state is None or flight.truth is None or len(flight.state) == 0:
+        return None
+    idx = np.searchsorted(flight.truth.t, flight.state.t)
+    ok = (idx < len(flight.truth.t))
+    idx = idx[ok]
+    ok[ok] = np.abs(flight.truth.t[idx] - flight.state.t[ok]) < 1e-6
+    if not ok.any():
+        return None
+    est = flight.state.v[ok]
+    tru = flight.truth.v[np.searchsorted(flight.truth.t, flight.state.t[ok])]
+    datt = np.angle(np.exp(1j * (est[:, 6:9] - tru[:, 6:9])))
+    return {"position_rmse_m": float(np.sqrt(np.mean(np.sum((est[:, 0:3] - tru[:, 0:3]) ** 2, axis=1)))),
+            "velocity_rmse_m_s": float(np.sqrt(np.mean(np.sum((est[:, 3:6] - tru[:, 3:6]) ** 2, axis=1)))),
+            "attitude_rmse_deg": float(np.degrees(np.sqrt(np.mean(np.sum(datt ** 2, axis=1)))))}
+
+
+def summarize_bag(path: str | Path) -> dict:
+    """A JSON-able summary of a flight bag."""
+    flight = read_flight(path)
+    end = flight.event("end") or {}
+    crash = flight.event("crash")
+    out: dict = {"bag": str(path), "messages": int(sum(flight.counts.values())),
+                 "sim_time_s": end.get("t"), "end": end.get("reason", "missing (plant did not finish)"),
+                 "crashed": crash is not None, "crash_reason": crash.get("reason") if crash else None,
+                 "cmd_timeouts": end.get("cmd_timeouts"), "real_time_factor": end.get("real_time_factor")}
+    u = normalized_commands(flight)
+    if u is not None:
+        out["energy"] = round(energy(flight.cmd.t, u), 4)
+        out["saturated_fraction"] = round(float(np.mean((u <= 1e-3) | (u >= 1 - 1e-3))), 4)
+    if flight.truth is not None and len(flight.truth):
+        out["final_position"] = [round(float(v), 3) for v in flight.truth.v[-1, 0:3]]
+        out["max_tilt_deg"] = round(float(np.degrees(np.max(np.abs(flight.truth.v[:, 6:8])))), 2)
+    errs = estimator_errors(flight)
+    if errs:
+        out["estimator"] = {k: round(v, 4) for k, v in errs.items()}
+    switches = [e for e in flight.events if e.get("event") == "target"]
+    if switches:
+        out["target_switches"] = len(switches)
+    failsafes = [e for e in flight.events if e.get("event") == "failsafe"]
+    out["failsafes"] = len(failsafes)
+    return out
+
+
+def format_summary(summary: dict) -> str:
+    """Human-readable lines of a summary."""
+    lines = [f"bag: {summary['bag']}  ({summary['messages']} messages)",
+             f"flown: {summary.get('sim_time_s')} sim s, end: {summary['end']}"
+             + (f", CRASH ({summary['crash_reason']})" if summary["crashed"] else ", no crash"),
+             f"real-time factor: {summary.get('real_time_factor')}, command timeouts: {summary.get('cmd_timeouts')}"]
+    if "energy" in summary:
+        lines.append(f"energy E = int ||u||^2 dt: {summary['energy']:.3f}, saturated commands: "
+                     f"{100 * summary['saturated_fraction']:.1f}%")
+    if "final_position" in summary:
+        lines.append(f"final position (NED): {summary['final_position']} m, max tilt {summary['max_tilt_deg']} deg")
+    if "estimator" in summary:
+        e = summary["estimator"]
+        lines.append(f"EKF vs truth: position {100 * e['position_rmse_m']:.2f} cm, velocity "
+                     f"{100 * e['velocity_rmse_m_s']:.2f} cm/s, attitude {e['attitude_rmse_deg']:.2f} deg RMSE")
+    return "\n".join(lines)

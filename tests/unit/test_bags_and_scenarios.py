@@ -1,0 +1,121 @@
+"""Crash-safe bag writing, bag summaries, and scenario validation."""
+import time
+
+import numpy as np
+import pytest
+import yaml
+from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import Reader
+
+from flight_analysis.bag_reader import deserialize, read_flight
+from flight_analysis.summary import energy, summarize_bag
+from flight_bringup.bag_writer import SegmentedBagWriter
+from flight_bringup.scenario import ScenarioError, load_scenario
+from quad_model import topics
+from quad_sim import ros_io
+
+
+def _write_cmds(writer, n, u_rpm, t0=0):
+    for k in range(n):
+        ns = t0 + k * 2_000_000
+        writer.write("/rotor_cmd", ns, serialize_message(ros_io.rotor_msg(ns, np.full(4, u_rpm))))
+
+
+def test_unclosed_bag_is_readable_up_to_its_last_segment(tmp_path):
+    bag = tmp_path / "bag"
+    w = SegmentedBagWriter(bag, segment_seconds=0.02)
+    w.add_topic("/rotor_cmd", topics.TYPES[topics.ROTOR_CMD])
+    _write_cmds(w, 50, 7000.0)
+    time.sleep(0.03)
+    _write_cmds(w, 1, 7000.0, t0=100_000_000)   # closes the first segment
+    _write_cmds(w, 30, 7000.0, t0=200_000_000)   # still open: lost if the process dies now
+    with Reader(bag) as r:                       # no close(): as after a SIGKILL
+        assert r.message_count == 51
+        msgs = [deserialize(raw, c.msgtype) for c, _, raw in r.messages()]
+    assert len(msgs) == 51 and list(msgs[0].name) == list(topics.ROTOR_JOINTS)
+    w.close()
+    with Reader(bag) as r:
+        assert r.message_count == 81
+
+
+def test_sqlite_storage_and_refusals(tmp_path):
+    w = SegmentedBagWriter(tmp_path / "b", storage="sqlite3")
+    w.add_topic("/rotor_cmd", topics.TYPES[topics.ROTOR_CMD])
+    _write_cmds(w, 5, 6000.0)
+    w.close()
+    with Reader(tmp_path / "b") as r:
+        assert r.message_count == 5
+    with pytest.raises(FileExistsError):
+        SegmentedBagWriter(tmp_path / "b")
+    with pytest.raises(ValueError, match="storage"):
+        SegmentedBagWriter(tmp_path / "c", storage="rosbag1")
+    w = SegmentedBagWriter(tmp_path / "d")
+    with pytest.raises(ValueError, match="unknown"):
+        w.add_topic("/x", "my_msgs/msg/Nope")
+
+
+def test_summary_energy_of_a_constant_command(tmp_path):
+    """Hover-level u = 0.5 on four rotors for 1 s costs E = 4 * 0.25 * 1 = 1."""
+    bag = tmp_path / "bag"
+    w = SegmentedBagWriter(bag)
+    w.add_topic("/rotor_cmd", topics.TYPES[topics.ROTOR_CMD])
+    w.add_topic("/flight/events", topics.TYPES[topics.EVENTS])
+    w.write("/flight/events", 0, serialize_message(ros_io.event_msg("start", 0.0, w_min=5000.0, w_max=10000.0)))
+    _write_cmds(w, 501, 7500.0)  # 0..1 s at 500 Hz
+    w.write("/flight/events", 10**9, serialize_message(ros_io.event_msg("end", 1.0, reason="duration")))
+    w.close()
+    s = summarize_bag(bag)
+    assert s["energy"] == pytest.approx(1.0, rel=1e-9)
+    assert s["end"] == "duration" and not s["crashed"]
+    assert energy(np.array([0.0]), np.zeros((1, 4))) == 0.0
+    f = read_flight(bag)
+    assert f.rotor_limits() == (5000.0, 10000.0)
+
+
+def _scenario(tmp_path, text):
+    p = tmp_path / "s.yaml"
+    p.write_text(text)
+    return p
+
+
+GOOD = """
+duration: 2.0
+controller: {type: gcnet, model: hover_nominal, targets: [[0, 0, -1.5]]}
+"""
+
+
+def test_scenario_loads_and_makes_node_parameters(tmp_path):
+    s = load_scenario(_scenario(tmp_path, GOOD + "disturbances: {side_weight: {moment: [-0.06, 0, 0], mass: 0.04}}\n"
+                                "mocap: {dropouts: [[1.0, 1.5]]}\n"))
+    assert s.nodes == ["plant", "ekf", "gcnet_controller"]
+    p = s.node_parameters()
+    assert p["plant"]["disturbances"]["side_weight_moment"] == [-0.06, 0.0, 0.0]
+    assert p["plant"]["mocap"]["dropouts"] == [1.0, 1.5]
+    assert p["gcnet_controller"]["targets"] == [0.0, 0.0, -1.5]
+    assert p["gcnet_controller"]["use_sim_time"] is True
+    yaml.safe_dump(p)  # a params file can hold it
+    adaptive = load_scenario(_scenario(tmp_path, GOOD.replace("hover_nominal", "hover_adaptive")))
+    assert "moment_estimator" in adaptive.nodes
+
+
+@pytest.mark.parametrize("text, words", [
+    (GOOD + "durration: 3\n", ["durration", "unknown"]),
+    (GOOD.replace("duration: 2.0", "duration: -1"), ["duration", "positive"]),
+    (GOOD.replace("gcnet", "pid"), ["controller.type"]),
+    (GOOD + "disturbances: {constant_moment: [1, 2]}\n", ["constant_moment"]),
+    (GOOD + "mocap: {rate: fast}\n", ["mocap.rate"]),
+    ("controller: {type: gcnet, model: m}\n", ["controller.targets"]),
+    ("duration: [1\n", ["malformed YAML"]),
+])
+def test_bad_scenarios_name_file_and_key(tmp_path, text, words):
+    path = _scenario(tmp_path, text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value)
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_unknown_scenario_name():
+    with pytest.raises(ScenarioError, match="no scenario"):
+        load_scenario("no_such_scenario")
