@@ -1,0 +1,385 @@
+"""Error-state EKF fusing IMU (prediction) and motion-capture poses (update), latency handled.
+
+State. Nominal (16): position p (3) world NED [m], velocity v (3) world [m/s], attitude q (4)
+unit quaternion (x, y, z, w) body FRD -> world NED, accelerometer bias b_a (3) [m/s^2], gyro
+bias b_g (3) [rad/s]. Error state (15): dp, dv, dtheta, db_a, db_g, where the attitude error
+dtheta is a rotation vector in the BODY frame (R_true = R Exp(dtheta)): an error-state
+("multiplicative") filter keeps the quaternion unit and the covariance 15 x 15, without the
+singularities of Euler angles.
+
+Prediction from IMU sample k over (t_{k-1}, t_k] with the mean of samples k-1 and k
+(specific force f FRD [m/s^2], gyro w [rad/s]): a = R (f - b_a) + g e_z, q <- q Exp((w - b_g) dt).
+
+Latency. Poses carry their CAPTURE stamp s. The filter keeps a history of IMU inputs and of the
+state after each of them; a pose is applied by rewinding to s (the stored state before s,
+propagated the fraction of an IMU interval up to s), updating there, and re-propagating the
+stored inputs to the newest sample.
+
+Determinism. A pose with capture stamp s is applied at the first IMU sample whose stamp is
+>= s + mocap_apply_delay, poses due at one sample in order of s. Thus the output at sample k
+depends only on the IMU samples up to k and on the poses with s + delay <= t_k, never on the
+order in which messages arrived; a pose that arrives after its sample was processed is
+dropped and counted (``stats.poses_late``): raise the delay above the mocap latency.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .config import EKF_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
+from .so3 import quat_conj, quat_exp, quat_log, quat_mul, quat_to_rot, rot_to_euler, skew
+
+NX_NOMINAL = 16
+NX_ERROR = 15
+_I3 = np.eye(3)
+_I15 = np.eye(NX_ERROR)
+_MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])   # error-state entries a pose measures: dp, dtheta
+
+
+class InputRejected(ValueError):
+    """A sample was not used (non-finite, out of order, malformed); the message says why."""
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """EKF tuning. Noise as continuous densities; all times in seconds (see config/estimators.yaml)."""
+
+    gravity: float                   # m/s^2, from quad_model's parameters
+    accel_noise_density: float       # m/s^2/sqrt(Hz)
+    gyro_noise_density: float        # rad/s/sqrt(Hz)
+    accel_bias_random_walk: float    # m/s^3/sqrt(Hz)
+    gyro_bias_random_walk: float     # rad/s^2/sqrt(Hz)
+    mocap_position_std: float        # m
+    mocap_attitude_std: float        # rad
+    mocap_apply_delay: float         # s
+    history_duration: float          # s
+    compensate_latency: bool
+    init_velocity_std: float         # m/s
+    init_accel_bias_std: float       # m/s^2
+    init_gyro_bias_std: float        # rad/s
+    max_imu_gap: float               # s
+
+    def __post_init__(self) -> None:
+        require_positive(self, "gravity", "accel_noise_density", "gyro_noise_density", "accel_bias_random_walk",
+                         "gyro_bias_random_walk", "mocap_position_std", "mocap_attitude_std",
+                         "history_duration", "init_velocity_std", "init_accel_bias_std",
+                         "init_gyro_bias_std", "max_imu_gap")
+        if self.mocap_apply_delay < 0.0:
+            raise ConfigError(f"EkfConfig.mocap_apply_delay must be >= 0, got {self.mocap_apply_delay}")
+        if self.history_duration <= self.mocap_apply_delay:
+            raise ConfigError(f"EkfConfig.history_duration ({self.history_duration} s) must exceed "
+                              f"mocap_apply_delay ({self.mocap_apply_delay} s): poses are applied from history")
+
+    @classmethod
+    def load(cls, gravity: float, path: str | os.PathLike | None = None, **overrides: Any) -> "EkfConfig":
+        """Defaults of config/estimators.yaml (or ``path``), with keyword overrides."""
+        data = node_parameters(EKF_SECTION, path)
+        unknown = sorted(set(overrides) - set(data))
+        if unknown:
+            raise ConfigError(f"unknown EKF parameter(s) {unknown}; known: {sorted(data)}")
+        data.update(overrides)
+        return dataclass_from_mapping(cls, data, str(path or "estimators.yaml"), gravity=float(gravity))
+
+
+@dataclass
+class EkfStats:
+    """Counters of what happened to the inputs."""
+
+    imu_used: int = 0
+    imu_rejected: int = 0
+    poses_queued: int = 0
+    poses_applied: int = 0
+    poses_rejected: int = 0    # non-finite or malformed
+    poses_late: int = 0        # arrived after the imu sample at which they were due
+    poses_stale: int = 0       # capture stamp older than the kept history
+    poses_duplicate: int = 0   # a second pose with a stamp already queued
+    resets: int = 0            # imu stamp gaps longer than max_imu_gap
+
+
+@dataclass(frozen=True)
+class EkfEstimate:
+    """The filter's output at one imu stamp. Vectors (3,), quaternion (4,) (x, y, z, w)."""
+
+    stamp: float                 # s, the imu stamp
+    position: np.ndarray         # m, world NED
+    velocity_world: np.ndarray   # m/s
+    velocity_body: np.ndarray    # m/s, FRD
+    quaternion: np.ndarray       # body FRD -> world NED
+    euler: np.ndarray            # rad, ZYX (phi, theta, psi)
+    body_rates: np.ndarray       # rad/s, bias-corrected gyro
+    accel_bias: np.ndarray       # m/s^2
+    gyro_bias: np.ndarray        # rad/s
+    covariance: np.ndarray = field(repr=False)  # (15, 15) of (dp, dv, dtheta_body, db_a, db_g)
+
+    def pose_covariance(self) -> np.ndarray:
+        """(6, 6) covariance of (position, attitude error about the body axes)."""
+        return self.covariance[np.ix_(_MEAS_IDX, _MEAS_IDX)].copy()
+
+    def twist_covariance(self, gyro_noise_var: float) -> np.ndarray:
+        """(6, 6) covariance of (body velocity, body rates); ``gyro_noise_var`` per sample [rad^2/s^2]."""
+        R = quat_to_rot(self.quaternion)
+        out = np.zeros((6, 6))
+        out[:3, :3] = R.T @ self.covariance[3:6, 3:6] @ R
+        out[3:, 3:] = self.covariance[12:15, 12:15] + gyro_noise_var * _I3
+        return out
+
+
+class _Entry:
+    """One imu sample of the history: its stamp, the mean input over the interval ending here,
+    the raw sample, and the state after propagating to its stamp (None before initialization)."""
+
+    __slots__ = ("t", "f", "w", "f_mid", "w_mid", "x", "P")
+
+    def __init__(self, t: float, f: np.ndarray, w: np.ndarray, f_mid, w_mid):
+        self.t, self.f, self.w, self.f_mid, self.w_mid = t, f, w, f_mid, w_mid
+        self.x: np.ndarray | None = None
+        self.P: np.ndarray | None = None
+
+
+class MocapImuEkf:
+    """Latency-compensating error-state EKF. Feed ``add_imu`` at the imu rate and ``add_pose`` as
+    poses arrive (any order); ``add_imu`` returns the estimate at that imu stamp once initialized."""
+
+    def __init__(self, config: EkfConfig):
+        self.config = config
+        self.stats = EkfStats()
+        c = config
+        self._g = np.array([0.0, 0.0, c.gravity])
+        self._q_diag = np.concatenate([np.zeros(3), np.full(3, c.accel_noise_density ** 2),
+                                       np.full(3, c.gyro_noise_density ** 2),
+                                       np.full(3, c.accel_bias_random_walk ** 2),
+                                       np.full(3, c.gyro_bias_random_walk ** 2)])
+        self._r_meas = np.diag(np.concatenate([np.full(3, c.mocap_position_std ** 2),
+                                               np.full(3, c.mocap_attitude_std ** 2)]))
+        self._p0_diag = np.concatenate([np.full(3, c.mocap_position_std ** 2), np.full(3, c.init_velocity_std ** 2),
+                                        np.full(3, c.mocap_attitude_std ** 2), np.full(3, c.init_accel_bias_std ** 2),
+                                        np.full(3, c.init_gyro_bias_std ** 2)])
+        self._F = _I15.copy()   # transition matrix workspace: only its dt-dependent blocks change
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything but the counters; the next applied pose initializes again."""
+        self._hist: list[_Entry] = []
+        self._pending: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._anchor: tuple[float, np.ndarray, np.ndarray] | None = None  # last update (s, x, P)
+        self._initialized = False
+
+    @property
+    def initialized(self) -> bool:
+        """True once a pose has been applied (and no reset since)."""
+        return self._initialized
+
+    @property
+    def last_stamp(self) -> float | None:
+        """Stamp of the newest accepted imu sample [s]."""
+        return self._hist[-1].t if self._hist else None
+
+    # ---------------------------------------------------------------- inputs
+    def add_pose(self, stamp: float, position: np.ndarray, quaternion: np.ndarray) -> bool:
+        """Queue a pose with CAPTURE ``stamp`` [s], position (3,) NED [m], quaternion (4,) (x, y, z, w).
+
+        Returns False for a pose that can no longer be applied (late, duplicate); raises
+        InputRejected for a malformed one. Either way the counters say so.
+        """
+        pos = np.asarray(position, dtype=float).reshape(-1)
+        quat = np.asarray(quaternion, dtype=float).reshape(-1)
+        problem = None
+        if pos.shape != (3,) or quat.shape != (4,):
+            problem = f"position must have 3 and quaternion 4 entries, got {pos.shape} and {quat.shape}"
+        elif not (math.isfinite(stamp) and np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
+            problem = f"non-finite pose (stamp {stamp}, position {pos}, quaternion {quat})"
+        elif not 0.5 < float(np.linalg.norm(quat)) < 1.5:
+            problem = f"quaternion {quat} is far from unit norm ({np.linalg.norm(quat):.3g})"
+        if problem:
+            self.stats.poses_rejected += 1
+            raise InputRejected(f"pose rejected: {problem}")
+        last = self.last_stamp
+        if last is not None and last >= stamp + self.config.mocap_apply_delay:
+            self.stats.poses_late += 1
+            return False
+        if stamp in self._pending:
+            self.stats.poses_duplicate += 1
+            return False
+        self._pending[stamp] = (pos, quat / np.linalg.norm(quat))
+        self.stats.poses_queued += 1
+        return True
+
+    def add_imu(self, stamp: float, specific_force: np.ndarray, gyro: np.ndarray) -> EkfEstimate | None:
+        """Take the imu sample at ``stamp`` [s]: specific force (3,) FRD [m/s^2], gyro (3,) [rad/s].
+
+        Returns the estimate at ``stamp``, or None before the first pose has been applied.
+        Raises InputRejected (and counts it) for a non-finite or out-of-order sample, which
+        leaves the filter as it was.
+        """
+        f = np.asarray(specific_force, dtype=float).reshape(-1)
+        w = np.asarray(gyro, dtype=float).reshape(-1)
+        problem = None
+        last = self.last_stamp
+        if f.shape != (3,) or w.shape != (3,):
+            problem = f"specific force and gyro must have 3 entries, got {f.shape} and {w.shape}"
+        elif not (math.isfinite(stamp) and math.isfinite(float(f @ f)) and math.isfinite(float(w @ w))):
+            problem = f"non-finite sample (stamp {stamp}, specific force {f}, gyro {w})"
+        elif last is not None and stamp <= last:
+            problem = f"stamp {stamp:.6f} s is not after the previous imu stamp {last:.6f} s"
+        if problem:
+            self.stats.imu_rejected += 1
+            raise InputRejected(f"imu sample rejected: {problem}")
+        if last is not None and stamp - last > self.config.max_imu_gap:
+            # a time jump (paused or restarted plant): propagating across it would be fiction
+            self.stats.resets += 1
+            pending = {s: v for s, v in self._pending.items() if s >= last}
+            self.reset()
+            self._pending = pending
+            last = None
+        self.stats.imu_used += 1
+        if last is None:
+            entry = _Entry(stamp, f, w, None, None)
+        else:
+            prev = self._hist[-1]
+            entry = _Entry(stamp, f, w, 0.5 * (prev.f + f), 0.5 * (prev.w + w))
+            if prev.x is not None:
+                entry.x, entry.P = self._propagate(prev.x, prev.P, entry.f_mid, entry.w_mid, stamp - prev.t)
+        self._hist.append(entry)
+        self._apply_due_poses(stamp)
+        self._trim(stamp)
+        return self._estimate(entry) if entry.x is not None else None
+
+    def estimate(self) -> EkfEstimate | None:
+        """The estimate at the newest imu stamp (None before initialization)."""
+        if not self._hist or self._hist[-1].x is None:
+            return None
+        return self._estimate(self._hist[-1])
+
+    # ---------------------------------------------------------------- internals
+    def _apply_due_poses(self, now: float) -> None:
+        delay = self.config.mocap_apply_delay
+        due = sorted(s for s in self._pending if now >= s + delay)
+        for s in due:
+            pos, quat = self._pending.pop(s)
+            if not self.config.compensate_latency:
+                s = now  # the naive filter: the pose is taken as a measurement of this tick
+            self._apply_pose(s, pos, quat)
+
+    def _apply_pose(self, s: float, pos: np.ndarray, quat: np.ndarray) -> None:
+        hist = self._hist
+        if s < hist[0].t:
+            self.stats.poses_stale += 1
+            return
+        j = len(hist) - 1
+        while hist[j].t > s:
+            j -= 1
+        if not self._initialized:
+            x = np.concatenate([pos, np.zeros(3), quat, np.zeros(6)])
+            P = np.diag(self._p0_diag)
+            self._initialized = True
+        else:
+            a = self._anchor
+            if a is not None and a[0] >= hist[j].t:
+                # an earlier update inside this same interval: start from it, not from before it
+                t0, x, P = a
+            else:
+                t0, x, P = hist[j].t, hist[j].x, hist[j].P
+            if s > t0:
+                nxt = hist[j + 1]
+                x, P = self._propagate(x, P, nxt.f_mid, nxt.w_mid, s - t0)
+            x, P = self._update(x, P, pos, quat)
+        self.stats.poses_applied += 1
+        self._anchor = (s, x, P)
+        # re-propagate the stored inputs from s up to the newest sample
+        t0 = s
+        for e in hist[j + 1:]:
+            x, P = self._propagate(x, P, e.f_mid, e.w_mid, e.t - t0)
+            e.x, e.P = x, P
+            t0 = e.t
+        if j == len(hist) - 1:
+            # s is the newest stamp itself: the state there is the updated one
+            hist[j].x, hist[j].P = x, P
+
+    def _propagate(self, x: np.ndarray, P: np.ndarray, f: np.ndarray, w: np.ndarray, dt: float):
+        """(16,), (15, 15), mean inputs over dt [s] -> state and covariance dt later.
+
+        Written on Python floats: this runs ~1,700 times a second (500 Hz plus the history
+        re-propagated at every pose), and small-array numpy calls cost more than the math.
+        """
+        px, py, pz, vx, vy, vz, qx, qy, qz, qw, bax, bay, baz, bgx, bgy, bgz = x.tolist()
+        fx, fy, fz = f.tolist()
+        wx, wy, wz = w.tolist()
+        ax, ay, az = fx - bax, fy - bay, fz - baz
+        # R(q), body to world
+        r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
+        r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
+        r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
+        awx = r00 * ax + r01 * ay + r02 * az
+        awy = r10 * ax + r11 * ay + r12 * az
+        awz = r20 * ax + r21 * ay + r22 * az + self._g[2]
+        h = 0.5 * dt * dt
+        # q <- q Exp(om dt)
+        ox, oy, oz = (wx - bgx) * dt, (wy - bgy) * dt, (wz - bgz) * dt
+        ang = math.sqrt(ox * ox + oy * oy + oz * oz)
+        sc = 0.5 - ang * ang / 48.0 if ang < 1e-4 else math.sin(0.5 * ang) / ang
+        dx_, dy_, dz_, dw_ = sc * ox, sc * oy, sc * oz, math.cos(0.5 * ang)
+        nx_ = qw * dx_ + qx * dw_ + qy * dz_ - qz * dy_
+        ny_ = qw * dy_ - qx * dz_ + qy * dw_ + qz * dx_
+        nz_ = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw_
+        nw_ = qw * dw_ - qx * dx_ - qy * dy_ - qz * dz_
+        nn = 1.0 / math.sqrt(nx_ * nx_ + ny_ * ny_ + nz_ * nz_ + nw_ * nw_)
+        xn = np.array([px + vx * dt + h * awx, py + vy * dt + h * awy, pz + vz * dt + h * awz,
+                       vx + awx * dt, vy + awy * dt, vz + awz * dt,
+                       nx_ * nn, ny_ * nn, nz_ * nn, nw_ * nn, bax, bay, baz, bgx, bgy, bgz])
+        F = self._F
+        F[0, 3] = F[1, 4] = F[2, 5] = dt
+        F[6, 12] = F[7, 13] = F[8, 14] = -dt
+        m = -dt
+        # d(dv)/d(dtheta) = -R [a]x dt
+        F[3:6, 6:9] = ((m * (r01 * az - r02 * ay), m * (r02 * ax - r00 * az), m * (r00 * ay - r01 * ax)),
+                       (m * (r11 * az - r12 * ay), m * (r12 * ax - r10 * az), m * (r10 * ay - r11 * ax)),
+                       (m * (r21 * az - r22 * ay), m * (r22 * ax - r20 * az), m * (r20 * ay - r21 * ax)))
+        F[3:6, 9:12] = ((m * r00, m * r01, m * r02), (m * r10, m * r11, m * r12), (m * r20, m * r21, m * r22))
+        # d(dtheta)/d(dtheta) = Exp(-om dt) = R(dq)^T
+        F[6:9, 6:9] = ((1 - 2 * (dy_ * dy_ + dz_ * dz_), 2 * (dx_ * dy_ + dz_ * dw_), 2 * (dx_ * dz_ - dy_ * dw_)),
+                       (2 * (dx_ * dy_ - dz_ * dw_), 1 - 2 * (dx_ * dx_ + dz_ * dz_), 2 * (dy_ * dz_ + dx_ * dw_)),
+                       (2 * (dx_ * dz_ + dy_ * dw_), 2 * (dy_ * dz_ - dx_ * dw_), 1 - 2 * (dx_ * dx_ + dy_ * dy_)))
+        Pn = F @ P @ F.T
+        Pn.flat[::NX_ERROR + 1] += self._q_diag * dt
+        return xn, Pn
+
+    def _update(self, x: np.ndarray, P: np.ndarray, pos: np.ndarray, quat: np.ndarray):
+        """Pose update: residual of position and of attitude (body-frame rotation vector)."""
+        r = np.empty(6)
+        r[:3] = pos - x[0:3]
+        r[3:] = quat_log(quat_mul(quat_conj(x[6:10]), quat))
+        PHt = P[:, _MEAS_IDX]
+        S = PHt[_MEAS_IDX, :] + self._r_meas
+        K = np.linalg.solve(S, PHt.T).T
+        dx = K @ r
+        # P - K S K^T (= (I - KH) P), symmetrized below; with S > 0 this stays positive definite
+        Pn = P - K @ PHt.T
+        xn = x.copy()
+        xn[0:6] += dx[0:6]
+        qn = quat_mul(x[6:10], quat_exp(dx[6:9]))
+        xn[6:10] = qn / math.sqrt(float(qn @ qn))
+        xn[10:16] += dx[9:15]
+        # the reset of the attitude error into q turns its covariance by -dtheta/2: first order in
+        # a correction of ~1e-3 rad, below rounding of what matters here, so it is left out
+        return xn, 0.5 * (Pn + Pn.T)
+
+    def _trim(self, now: float) -> None:
+        keep_from = now - self.config.history_duration
+        hist = self._hist
+        if len(hist) > 8 and hist[8].t < keep_from:
+            n = 0
+            while n < len(hist) - 2 and hist[n + 1].t < keep_from:
+                n += 1
+            del hist[:n]
+
+    def _estimate(self, e: _Entry) -> EkfEstimate:
+        x = e.x
+        R = quat_to_rot(x[6:10])
+        return EkfEstimate(stamp=e.t, position=x[0:3].copy(), velocity_world=x[3:6].copy(),
+                           velocity_body=R.T @ x[3:6], quaternion=x[6:10].copy(), euler=rot_to_euler(R),
+                           body_rates=e.w - x[13:16], accel_bias=x[10:13].copy(), gyro_bias=x[13:16].copy(),
+                           covariance=e.P.copy())
