@@ -22,5 +22,7 @@ setup(
         "gcnet-dataset = gcnet_training.dataset_cli:main",
         "gcnet-train = gcnet_training.train_cli:main",
         "gcnet-eval = gcnet_training.evaluate_cli:main",
+        "gcnet-export = gcnet_training.export:main",
+        "gcnet-ship = gcnet_training.model_card:main",
     ]},
 )

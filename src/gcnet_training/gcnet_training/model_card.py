@@ -1,0 +1,159 @@
+"""gcnet-ship: put a trained, exported and evaluated model into gcnet_controller/models/.
+
+  gcnet-ship --name hover_nominal --run runs/hover_nominal --eval runs/eval/hover_nominal \\
+             [--sweep runs/sweep/hover_nominal_*] [--commands commands.txt]
+
+Copies <run>/<scenario>.onnx to models/<name>.onnx, the loss curve and evaluation figure to
+models/<name>_loss.png and models/<name>_eval.png, and writes the model card models/<name>.md:
+dataset size, training time, test MSE (against the paper's 3e-4, with test MSE against
+dataset size when sweep runs are given), the closed-loop figures and the exact commands.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+from .train import LOSS_CURVE, RESULT, load_best
+
+PAPER_MSE = 3e-4
+
+
+def default_models_dir() -> Path:
+    import gcnet_controller
+
+    return Path(gcnet_controller.__file__).resolve().parent / "models"
+
+
+def plot_size_curve(points: list[tuple[int, float]], path: Path, title: str) -> None:
+    """Test MSE against the number of training trajectories (log-log)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = sorted(points)
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.loglog([p[0] for p in pts], [p[1] for p in pts], "o-")
+    ax.axhline(PAPER_MSE, color="gray", ls="--", label="paper 3e-4")
+    ax.set_xlabel("training trajectories")
+    ax.set_ylabel("best test MSE")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
+               sweep: list[Path], commands: list[str]) -> Path:
+    """Ship one model; returns the card path."""
+    _, rec = load_best(run)
+    onnx_src = run / f"{rec['scenario']}.onnx"
+    if not onnx_src.is_file():
+        raise FileNotFoundError(f"{onnx_src} missing: export the run first (gcnet-export)")
+    metrics = json.loads((eval_dir / "metrics.json").read_text())
+    result = json.loads((run / RESULT).read_text()) if (run / RESULT).is_file() else {}
+    models_dir.mkdir(parents=True, exist_ok=True)
+    tmp = models_dir / f".{name}.onnx.tmp"
+    shutil.copyfile(onnx_src, tmp)
+    os.replace(tmp, models_dir / f"{name}.onnx")
+    shutil.copyfile(run / LOSS_CURVE, models_dir / f"{name}_loss.png")
+    shutil.copyfile(eval_dir / "report.png", models_dir / f"{name}_eval.png")
+
+    mse = float(rec["test_mse"])
+    reached = mse <= PAPER_MSE
+    lim = metrics.get("criteria", {})
+    lines = [f"# G&CNet model card: {name}", "",
+             f"`{name}.onnx`: scenario `{rec['scenario']}`, variant `{rec['variant']}`, task "
+             f"`{rec['task']}`, {rec['n_inputs']} inputs (SPEC order and units, state relative to "
+             f"the target{', M_ext in N m appended' if rec['variant'] == 'adaptive' else ''}), "
+             f"4 outputs u in [0, 1] (rotor limits `{rec['limits_name']}`). Network "
+             f"{rec['n_inputs']}-{'-'.join(map(str, rec['hidden']))}-4, ReLU, sigmoid output; input "
+             f"normalization (training-split mean/std) inside the graph. Load it with "
+             f"`gcnet_controller.policy.GcnetPolicy.load(model_path('{name}'), "
+             f"expect_variant='{rec['variant']}', expect_task='{rec['task']}')`.", "",
+             "## Data and training", "",
+             f"- dataset manifest sha256 `{rec['manifest_sha256']}` ({rec['data_dir']})",
+             f"- {rec['n_traj_train']} training / {rec['n_traj_test']} test trajectories "
+             f"(split by trajectory), {rec['n_samples_train']} / {rec['n_samples_test']} samples "
+             f"(node and midpoint samples of the N = 100 Hermite-Simpson solutions)",
+             f"- training: {rec['epochs_run']} epochs, best at epoch {rec['best_epoch']}, "
+             f"{rec['training_time_s'] / 60:.1f} min on 1 CPU thread (nice 19, a 2-core machine "
+             f"shared with other jobs); stop: {result.get('stop_reason', '?')}",
+             f"- Adam lr {rec['config']['lr']:g} with ReduceLROnPlateau (x{rec['config']['lr_factor']}, "
+             f"patience {rec['config']['lr_patience']}), batch {rec['config']['batch_size']}, MSE loss, "
+             f"seed {rec['config']['seed']}",
+             f"- framework versions: {', '.join(f'{k} {v}' for k, v in rec['versions'].items())}", "",
+             f"**Test MSE {mse:.3e}** (paper: 3e-4): "
+             + ("goal reached." if reached else
+                f"goal NOT reached, {mse / PAPER_MSE:.1f}x the paper's figure; the paper used "
+                f"{'100,000' if rec['task'] == 'hover' else '10,000'} trajectories, this model "
+                f"{rec['n_traj_train'] + rec['n_traj_test']}. Retrain on a bigger dataset with the "
+                f"same commands."), "",
+             f"![loss curve]({name}_loss.png)", ""]
+    if sweep:
+        pts = []
+        for s in sweep:
+            r = json.loads((s / RESULT).read_text())
+            pts.append((int(r["n_traj_train"]), float(r["best_test_mse"])))
+        pts.append((int(rec["n_traj_train"]), mse))
+        plot_size_curve(pts, models_dir / f"{name}_size.png", f"{name}: test MSE vs dataset size")
+        lines += ["Test MSE against dataset size (same test split; the smaller runs use a random "
+                  "subset of the training trajectories and may have a shorter time budget):", "",
+                  "| training trajectories | best test MSE |", "|---|---|"]
+        lines += [f"| {n} | {m:.3e} |" for n, m in sorted(set(pts))]
+        lines += ["", f"![test MSE vs dataset size]({name}_size.png)", ""]
+    lines += ["## Closed-loop evaluation (offline, quad_model.BatchSimulator)", "",
+              f"{metrics['n_held_out']} held-out initial states never seen in training "
+              f"({', '.join(f'{v} {k}' for k, v in metrics['sources'].items())}; fresh states: "
+              f"uniform in the scenario box with another seed, solved with the same OCP for their "
+              f"optimal T and energy). RK4 at 1 ms, policy every step, problem frame (target at "
+              f"the origin), crash rules: floor {lim.get('crash_rules', {}).get('ground_z')} m below "
+              f"the target, arena half-size {lim.get('crash_rules', {}).get('arena_half_size')} m, "
+              f"tilt > 80 deg for 0.1 s.", "",
+              ("Success: within 0.1 m, 0.1 m/s and 5 deg of the hover target by T_opt + 2 s and "
+               "until the end of the flight (T_opt_max + 4 s)." if rec["task"] == "hover" else
+               "Success: passes through the 0.1 m sphere around the waypoint with yaw and velocity "
+               "direction within 5 deg of pi/4."), "",
+              "| condition | success | crashes | energy over [0, T_opt] / optimal: median (p5-p95) "
+              "| arrival / T_opt median |", "|---|---|---|---|---|"]
+    for label, s in metrics["conditions"].items():
+        lines.append(f"| {label} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
+                     f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
+                     f"{s['arrival_ratio_median']:.3f} |")
+    lines += ["", f"![evaluation]({name}_eval.png)", "", "## Commands that made it", "", "```"]
+    lines += commands or [rec.get("command", ""), metrics.get("command", "")]
+    lines += ["```", ""]
+    card = models_dir / f"{name}.md"
+    card.write_text("\n".join(lines))
+    return card
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="gcnet-ship", description=__doc__.split("\n")[0])
+    ap.add_argument("--name", required=True, help="shipped model name, e.g. hover_nominal")
+    ap.add_argument("--run", required=True, help="training folder (best.pt, <scenario>.onnx)")
+    ap.add_argument("--eval", required=True, help="gcnet-eval output folder (metrics.json)")
+    ap.add_argument("--sweep", nargs="*", default=[], help="training folders on data subsets")
+    ap.add_argument("--commands", default=None, help="text file with the exact commands")
+    ap.add_argument("--models-dir", default=None, help="default: gcnet_controller/models")
+    args = ap.parse_args(argv)
+    commands = Path(args.commands).read_text().strip().splitlines() if args.commands else []
+    try:
+        card = write_card(args.name, Path(args.run), Path(args.eval),
+                          Path(args.models_dir) if args.models_dir else default_models_dir(),
+                          [Path(s) for s in args.sweep], commands)
+    except (FileNotFoundError, KeyError, ValueError) as exc:
+        print(f"gcnet-ship: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {card}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
