@@ -59,6 +59,18 @@ def _consumers(s: Scenario) -> dict[str, tuple[str, list[str]]]:
     return table
 
 
+def _prune(d: dict) -> dict:
+    """Drop empty mappings: a params file cannot hold a parameter without a value."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            v = _prune(v)
+            if not v:
+                continue
+        out[k] = v
+    return out
+
+
 def _free_domain_id() -> int:
     # Fast DDS ports stay below 65535 for ids up to 232; keep clear of the default 0
     return random.SystemRandom().randint(20, 220)
@@ -122,10 +134,12 @@ class _Graph:
 
 def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", run_name: str | None = None,
                  overrides: dict | None = None, match_timeout: float = 60.0, wall_timeout: float | None = None,
-                 progress: bool = True, param_overrides: dict | None = None) -> RunResult:
+                 progress: bool = True, param_overrides: dict | None = None,
+                 on_started=None) -> RunResult:
     """Fly one scenario through the ROS 2 graph; returns the bag path and the flight's summary.
 
     ``param_overrides``: {node: {param: value}} merged over the scenario's node parameters.
+    ``on_started``: called with {node: subprocess.Popen} once the graph is matched (for monitors).
     Raises LaunchError naming the node when a node dies or the graph does not come up.
     """
     import rclpy
@@ -150,7 +164,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     for node, extra in (param_overrides or {}).items():
         params.setdefault(node, {}).update(extra)
     params_file = run_dir / "params.yaml"
-    params_file.write_text(yaml.safe_dump({n: {"ros__parameters": p} for n, p in params.items()}, sort_keys=False))
+    params_file.write_text(yaml.safe_dump({n: {"ros__parameters": _prune(p)} for n, p in params.items()},
+                                          sort_keys=False))
     (run_dir / "scenario.yaml").write_text(yaml.safe_dump(s.raw, sort_keys=False))
 
     domain = _free_domain_id()
@@ -178,6 +193,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         node.create_subscription(Clock, topics.CLOCK, lambda m: sim_t.__setitem__(0, ros_io.stamp_ns(m.clock) * 1e-9),
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         start_pub = node.create_publisher(Empty, ros_io.START_TOPIC, ros_io.LATCHED_QOS)
+        if on_started is not None:
+            on_started(dict(graph.procs))
         start_pub.publish(Empty())
         if progress:
             from tqdm import tqdm

@@ -4,6 +4,7 @@ A scenario is a YAML file in ``config/scenarios/`` (or any path). It is validate
 when loaded; every error names the file and the key. ``node_parameters()`` turns it into the
 ROS parameters of each node of the graph (written to a --params-file by the launcher).
 
+    base: defaults                # optional: merged under this file (config/defaults.yaml)
     name: hover_square            # defaults to the file name
     description: text
     duration: 20.0                # sim seconds
@@ -22,7 +23,8 @@ ROS parameters of each node of the graph (written to a --params-file by the laun
       type: gcnet | dfbc
       model: hover_nominal        # gcnet: a shipped model name or an .onnx path
       mode: timed | gates         # gcnet: switch targets every switch_period s, or on reaching a gate
-      targets: [[x, y, z], ...]   # gcnet waypoints (NED, m)
+      targets: [[x, y, z], ...]   # gcnet waypoints (NED, m), or 'track' for the track corners
+                                  # (dfbc_indi's dfbc.yaml); track_offset: [[dx, dy, dz], ...] shifts them
       switch_period: 4.0
       params: {...}               # extra parameters of the controller node
     record: {storage: mcap, segment_seconds: 1.0}
@@ -44,7 +46,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
 _TOP_KEYS = {"name", "description", "duration", "seed", "rotor_limits", "control_rate", "physics_rate",
              "lockstep", "start", "crash", "disturbances", "sensors", "mocap", "estimator", "controller",
-             "record", "cmd_timeout"}
+             "record", "cmd_timeout", "track_offset"}
 
 
 class ScenarioError(ValueError):
@@ -132,6 +134,17 @@ class Scenario:
         return params
 
 
+def track_corners(offset: list | None = None) -> list[list[float]]:
+    """The corners of the experiments' 4 x 3 m track: the one definition is the DFBC's dfbc.yaml,
+    so the G&CNet and the baseline fly the same track. ``offset`` (M, 3) shifts corners."""
+    from dfbc_indi.controller import DfbcSetup
+
+    corners = DfbcSetup.load().track.corners.tolist()
+    for i, d in enumerate(offset or []):
+        corners[i] = [a + b for a, b in zip(corners[i], d)]
+    return corners
+
+
 def _fail(source: str, key: str, problem: str) -> ScenarioError:
     return ScenarioError(f"{source}: {key}: {problem}")
 
@@ -168,7 +181,20 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Sc
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: top level must be a mapping")
     raw = {**raw, **(overrides or {})}
+    base = raw.pop("base", None)
+    if base is not None:
+        base_path = SCENARIO_DIR.parent / f"{base}.yaml"
+        if not base_path.is_file():
+            raise _fail(source, "base", f"no base file {base_path}")
+        raw = _deep_merge(yaml.safe_load(base_path.read_text()) or {}, raw)
     return scenario_from_mapping(raw, source, default_name=path.stem)
+
+
+def _deep_merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario") -> Scenario:
@@ -183,10 +209,6 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
     limits = raw.get("rotor_limits", "hover")
     if limits not in ("hover", "waypoint"):
         raise _fail(source, "rotor_limits", f"must be 'hover' or 'waypoint', got {limits!r}")
-    start = raw.get("start") or {}
-    pos = start.get("position", [0.0, 0.0, -1.5])
-    if not (isinstance(pos, list) and len(pos) == 3 and all(isinstance(v, (int, float)) for v in pos)):
-        raise _fail(source, "start.position", f"must be [x, y, z], got {pos!r}")
     c = raw.get("controller")
     if not isinstance(c, dict) or c.get("type") not in CONTROLLERS:
         raise _fail(source, "controller.type", f"must be one of {sorted(CONTROLLERS)}")
@@ -195,6 +217,8 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
         for key in ("model", "targets"):
             if key not in c:
                 raise _fail(source, f"controller.{key}", "is required for a gcnet controller")
+        if c["targets"] == "track":
+            c = {**c, "targets": track_corners(raw.get("track_offset"))}
         t = c["targets"]
         if not (isinstance(t, list) and t and all(isinstance(w, list) and len(w) == 3 for w in t)):
             raise _fail(source, "controller.targets", "must be a list of [x, y, z] waypoints")
@@ -202,6 +226,12 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
             raise _fail(source, "controller.mode", f"must be 'timed' or 'gates', got {c.get('mode')!r}")
         adaptive = "adaptive" in str(c["model"])
     adaptive = bool(c.get("adaptive", adaptive))
+    start = raw.get("start") or {}
+    pos = start.get("position")
+    if pos is None:  # start hovering at the first waypoint of the flight
+        pos = c["targets"][0] if c["type"] == "gcnet" else track_corners(raw.get("track_offset"))[0]
+    if not (isinstance(pos, list) and len(pos) == 3 and all(isinstance(v, (int, float)) for v in pos)):
+        raise _fail(source, "start.position", f"must be [x, y, z], got {pos!r}")
     mocap = raw.get("mocap") or {}
     control_rate = _number(raw, "control_rate", source, 500.0, positive=True)
     physics_rate = _number(raw, "physics_rate", source, 1000.0, positive=True)

@@ -1,0 +1,78 @@
+"""Flights of the real ROS 2 graph (separate rclpy processes over DDS), judged from their bags."""
+import numpy as np
+import pytest
+
+from flight_analysis.bag_reader import read_flight
+from flight_bringup.launcher import run_scenario
+from flight_bringup.scenario import load_scenario
+from gcnet_controller.models import model_path
+from gcnet_controller.policy import GcnetPolicy
+from quad_model import BatchSimulator, CrashRules, hover_command, hover_state, load_params
+
+from .conftest import require_model
+
+PERFECT = {"sensors": {}, "mocap": {"inline": True, "rate": 120.0, "latency": 0.0}}
+
+
+@pytest.fixture(scope="module")
+def hover_flight(tmp_path_factory):
+    """One 3 s hover flight at the default noise, shared by the checks that only read its bag."""
+    require_model("hover_nominal")
+    out = tmp_path_factory.mktemp("bags")
+    return run_scenario(load_scenario("hover_point", {"duration": 3.0}), out, "hover", progress=False)
+
+
+def test_topics_arrive_at_their_rates_with_frames(hover_flight):
+    f = read_flight(hover_flight.bag)
+    s = hover_flight.summary
+    assert s["end"] == "duration" and not s["crashed"]
+    assert s["cmd_timeouts"] == 0
+    ticks = f.event("end")["ticks"]
+    assert ticks == 1500
+    assert len(f.imu) >= ticks and len(f.rotors) >= ticks and len(f.truth) >= ticks
+    assert np.allclose(np.diff(f.imu.t), 0.002)                    # 500 Hz, no gap
+    rate = (len(f.state) - 1) / (f.state.t[-1] - f.state.t[0])
+    assert rate == pytest.approx(500.0, rel=0.01)                  # estimate at every tick
+    pose_rate = f.counts["/optitrack/pose"] / 3.0
+    assert 110 < pose_rate < 125
+    assert len(f.cmd) >= ticks - 60                                # commands from the first estimate on
+    assert np.all(np.isfinite(f.state.v))
+    e = s["estimator"]
+    assert e["position_rmse_m"] < 0.01 and e["attitude_rmse_deg"] < 1.0
+
+
+def test_lockstep_runs_are_reproducible(tmp_path):
+    require_model("hover_nominal")
+    s = load_scenario("hover_point", {"duration": 1.5})
+    a = read_flight(run_scenario(s, tmp_path, "a", progress=False).bag)
+    b = read_flight(run_scenario(s, tmp_path, "b", progress=False).bag)
+    assert len(a.truth) == len(b.truth)
+    np.testing.assert_array_equal(a.truth.v, b.truth.v)
+
+
+def test_graph_flight_equals_batch_simulation(tmp_path):
+    """Perfect sensing, no disturbance: the graph and the batch simulator fly the same path."""
+    require_model("hover_nominal")
+    start = [0.8, -0.6, -1.2]
+    s = load_scenario("hover_point", {**PERFECT, "duration": 3.0, "start": {"position": start}})
+    res = run_scenario(s, tmp_path, "g", progress=False)
+    f = read_flight(res.bag)
+    p = load_params()
+    lim = p.limits("hover")
+    pol = GcnetPolicy.load(model_path("hover_nominal"))
+    target = np.array([0.0, 0.0, -1.5])
+    u_trim = np.full((1, 4), hover_command(p, lim))
+
+    def policy(t, x):
+        if t < 0.1 - 1e-9:  # the plant's init_hold
+            return u_trim
+        xi = x.copy()
+        xi[:, 0:3] -= target
+        return pol(xi)
+
+    sim = BatchSimulator(p, lim, dt=1e-3, crash_rules=CrashRules())
+    batch = sim.run(hover_state(p, start)[None], policy, 3.0, control_period=2e-3, record_every=2)
+    n = min(len(f.truth), len(batch.t))
+    err = np.linalg.norm(f.truth.v[:n, 0:3] - batch.x[:n, 0, 0:3], axis=1)
+    assert err.max() < 0.01, f"graph and batch simulator differ by {err.max():.4f} m"
+    assert np.linalg.norm(f.truth.v[-1, 0:3] - target) < 0.1   # and both reach the target
