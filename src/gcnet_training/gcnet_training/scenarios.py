@@ -1,0 +1,222 @@
+"""Offline scenarios (SPEC section 2): sampling boxes, targets and rotor limits, from one YAML.
+
+``config/scenarios.yaml`` is the only place these numbers live. ``load_scenario(name)`` gives a
+frozen :class:`Scenario`; errors name the file and the key at fault.
+"""
+from __future__ import annotations
+
+import ast
+import math
+import operator
+import os
+import sys
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from quad_model import BebopParams, load_params
+from quad_model.params import RotorLimits
+from quad_model.state import M_EXT_NAMES, NX, NX_ADAPTIVE, STATE_NAMES
+
+SCENARIOS_FILE_NAME = "scenarios.yaml"
+TARGET_KINDS = ("hover", "waypoint")
+
+
+class ScenarioError(ValueError):
+    """A scenario name, file or box entry is bad (the message names the key)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One offline problem: its target, rotor limits and uniform sampling box of initial states.
+
+    ``box_low``/``box_high``: (nx,) bounds in the units of quad_model.state (rpm for rotors,
+    N m for M_ext); nx = 16 nominal, 19 adaptive (M_ext appended).
+    """
+
+    name: str
+    target: str
+    limits_name: str
+    limits: RotorLimits
+    adaptive: bool
+    box_low: np.ndarray
+    box_high: np.ndarray
+    target_psi: float
+    max_tilt: float
+
+    @property
+    def nx(self) -> int:
+        return NX_ADAPTIVE if self.adaptive else NX
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return STATE_NAMES + (M_EXT_NAMES if self.adaptive else ())
+
+    def box_dict(self) -> dict[str, list[float]]:
+        """The box as {state name: [low, high]} (JSON-ready, for the manifest)."""
+        return {n: [float(lo), float(hi)] for n, lo, hi in zip(self.state_names, self.box_low, self.box_high)}
+
+    def sample_uniform(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """(count, nx) initial states drawn uniformly from the box."""
+        return self.box_low + (self.box_high - self.box_low) * rng.random((count, self.nx))
+
+
+_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+        ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def parse_number(raw: Any, key: str, source: str = "<scenarios>") -> float:
+    """A YAML number or an arithmetic expression of numbers and ``pi`` ("2*pi/9") -> float."""
+    if isinstance(raw, bool):
+        raise ScenarioError(f"{source}: key {key!r} must be a number, got {raw!r}")
+    if isinstance(raw, (int, float)):
+        value = float(raw)
+    elif isinstance(raw, str):
+        try:
+            value = float(_eval(ast.parse(raw.strip(), mode="eval").body))
+        except (SyntaxError, ValueError, ZeroDivisionError) as exc:
+            raise ScenarioError(f"{source}: key {key!r}: cannot read {raw!r} as a number ({exc})") from None
+    else:
+        raise ScenarioError(f"{source}: key {key!r} must be a number, got {raw!r}")
+    if not math.isfinite(value):
+        raise ScenarioError(f"{source}: key {key!r} must be finite, got {raw!r}")
+    return value
+
+
+def _eval(node: ast.AST) -> float:
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+        return node.value
+    if isinstance(node, ast.Name) and node.id == "pi":
+        return math.pi
+    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_eval(node.left), _eval(node.right))
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_eval(node.operand))
+    raise ValueError("only numbers, pi and + - * / are allowed")
+
+
+def default_scenarios_path() -> Path:
+    """Where scenarios.yaml is: the source tree, else an installed share/gcnet_training/config."""
+    candidates = [Path(__file__).resolve().parent.parent / "config" / SCENARIOS_FILE_NAME,
+                  Path(sys.prefix) / "share" / "gcnet_training" / "config" / SCENARIOS_FILE_NAME]
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / "share" / "gcnet_training" / "config" / SCENARIOS_FILE_NAME)
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise ScenarioError(f"{SCENARIOS_FILE_NAME} not found; looked in {[str(c) for c in candidates]}")
+
+
+def read_scenarios_file(path: str | os.PathLike | None = None) -> tuple[dict, str]:
+    """Parsed YAML mapping and its source name."""
+    file = Path(path) if path is not None else default_scenarios_path()
+    try:
+        data = yaml.safe_load(file.read_text())
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {file}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{file}: malformed YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{file}: top level must be a mapping")
+    return data, str(file)
+
+
+def scenario_names(path: str | os.PathLike | None = None) -> list[str]:
+    data, source = read_scenarios_file(path)
+    scen = data.get("scenarios")
+    if not isinstance(scen, dict) or not scen:
+        raise ScenarioError(f"{source}: key 'scenarios' must map scenario names to definitions")
+    return sorted(scen)
+
+
+def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source: str = "<scenarios>") -> Scenario:
+    """Validate one scenario of a parsed scenarios file (``data`` is the whole file's mapping)."""
+    scenarios = data.get("scenarios")
+    if not isinstance(scenarios, dict) or not scenarios:
+        raise ScenarioError(f"{source}: key 'scenarios' must map scenario names to definitions")
+    if name not in scenarios:
+        raise ScenarioError(f"unknown scenario {name!r}; known: {sorted(scenarios)}")
+    entry = scenarios[name]
+    where = f"scenarios.{name}"
+    if not isinstance(entry, dict):
+        raise ScenarioError(f"{source}: key {where!r} must be a mapping")
+    allowed = {"target", "rotor_limits", "adaptive", "box"}
+    missing = sorted(allowed - set(entry))
+    extra = sorted(set(entry) - allowed)
+    if missing:
+        raise ScenarioError(f"{source}: key {where!r} is missing {', '.join(map(repr, missing))}")
+    if extra:
+        raise ScenarioError(f"{source}: key {where!r} has unknown key(s) {', '.join(map(repr, extra))}")
+    target = entry["target"]
+    if target not in TARGET_KINDS:
+        raise ScenarioError(f"{source}: key '{where}.target' must be one of {TARGET_KINDS}, got {target!r}")
+    if not isinstance(entry["adaptive"], bool):
+        raise ScenarioError(f"{source}: key '{where}.adaptive' must be true or false, got {entry['adaptive']!r}")
+    try:
+        limits = params.limits(str(entry["rotor_limits"]))
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: key '{where}.rotor_limits': {exc}") from None
+    adaptive = entry["adaptive"]
+    names = STATE_NAMES + (M_EXT_NAMES if adaptive else ())
+    box = entry["box"]
+    if not isinstance(box, dict):
+        raise ScenarioError(f"{source}: key '{where}.box' must map state names to [low, high]")
+    missing = [n for n in names if n not in box]
+    extra = sorted(set(box) - set(names))
+    if missing:
+        raise ScenarioError(f"{source}: key '{where}.box' is missing {', '.join(map(repr, missing))}")
+    if extra:
+        raise ScenarioError(f"{source}: key '{where}.box' has unknown state(s) {', '.join(map(repr, extra))}")
+    low, high = np.zeros(len(names)), np.zeros(len(names))
+    for i, n in enumerate(names):
+        key, pair = f"{where}.box.{n}", box[n]
+        if pair == "limits" and n.startswith("w"):
+            pair = [limits.w_min, limits.w_max]
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            raise ScenarioError(f"{source}: key {key!r} must be [low, high], got {pair!r}")
+        low[i], high[i] = (parse_number(v, key, source) for v in pair)
+        if not low[i] <= high[i]:
+            raise ScenarioError(f"{source}: key {key!r} needs low <= high, got {pair!r}")
+    max_tilt = parse_number(data.get("max_tilt", "80*pi/180"), "max_tilt", source)
+    if not 0.0 < max_tilt < math.pi / 2:
+        raise ScenarioError(f"{source}: key 'max_tilt' must lie in (0, pi/2), got {max_tilt}")
+    for i in (6, 7):
+        if max(abs(low[i]), abs(high[i])) >= max_tilt:
+            raise ScenarioError(f"{source}: key '{where}.box.{names[i]}' reaches the tilt limit {max_tilt:.4f} rad")
+    for i in range(12, 16):
+        if low[i] < limits.w_min or high[i] > limits.w_max:
+            raise ScenarioError(f"{source}: key '{where}.box.{names[i]}' leaves the rotor limits "
+                                f"{limits.w_min}..{limits.w_max} rpm")
+    targets = data.get("targets", {}) or {}
+    tgt = targets.get(target, {}) or {}
+    if not isinstance(tgt, dict):
+        raise ScenarioError(f"{source}: key 'targets.{target}' must be a mapping")
+    target_psi = parse_number(tgt.get("psi", 0.0), f"targets.{target}.psi", source)
+    if target == "hover" and target_psi != 0.0:
+        raise ScenarioError(f"{source}: key 'targets.hover.psi' must be 0 (the hover target is at zero yaw)")
+    low.flags.writeable = False
+    high.flags.writeable = False
+    return Scenario(name=name, target=target, limits_name=str(entry["rotor_limits"]), limits=limits,
+                    adaptive=adaptive, box_low=low, box_high=high, target_psi=target_psi, max_tilt=max_tilt)
+
+
+def load_scenario(name: str, params: BebopParams | None = None,
+                  path: str | os.PathLike | None = None) -> Scenario:
+    """The named scenario ('hover_nominal', 'hover_adaptive', 'waypoint_adaptive') from the YAML."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"scenario name must be a string, got {name!r}")
+    if path is None and params is None:
+        return _load_default(name)
+    data, source = read_scenarios_file(path)
+    return scenario_from_mapping(name, data, params if params is not None else load_params(), source)
+
+
+@lru_cache(maxsize=8)
+def _load_default(name: str) -> Scenario:
+    data, source = read_scenarios_file(None)
+    return scenario_from_mapping(name, data, load_params(), source)
