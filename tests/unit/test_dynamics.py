@@ -142,3 +142,26 @@ def test_adaptive_state_carries_constant_moment(params):
 def test_unit_conversions():
     assert rpm_to_rad_s(60.0) == pytest.approx(2 * np.pi)
     np.testing.assert_allclose(rad_s_to_rpm(rpm_to_rad_s(np.array([5000.0, 7497.0]))), [5000.0, 7497.0])
+
+
+def test_single_vehicle_path_matches_numpy(params):
+    from quad_model.frames import euler_to_quat_one, quat_to_euler_one
+    from quad_model.integrators import rk4_step
+    from quad_model.single import body_velocity_one, rk4_step_one, specific_force_one
+
+    lim = params.limits("hover")
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        x = hover_state(params)
+        x[3:12] += rng.uniform(-1, 1, 9)
+        x[12:16] += rng.uniform(-500, 500, 4)
+        u = rng.uniform(0, 1, 4)
+        m = rng.uniform(-0.02, 0.02, 3)
+        ref = rk4_step(lambda s: state_derivative(s[None], u[None], params, lim, m[None, :] * np.ones((2, 3))[:1],
+                                                  0.9 * np.ones(1))[0], x, 1e-3)
+        np.testing.assert_allclose(rk4_step_one(x.tolist(), u.tolist(), params, lim, m.tolist(), 0.9, 1e-3), ref,
+                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(body_velocity_one(x.tolist()), body_velocity(x[6:9], x[3:6]), atol=1e-12)
+        np.testing.assert_allclose(specific_force_one(x.tolist(), params), specific_force(x, params), atol=1e-12)
+        np.testing.assert_allclose(euler_to_quat_one(*x[6:9]), euler_to_quat(x[6:9]), atol=1e-12)
+        np.testing.assert_allclose(quat_to_euler_one(*euler_to_quat(x[6:9])), x[6:9], atol=1e-12)

@@ -46,3 +46,29 @@ def quat_to_euler(quat: np.ndarray) -> np.ndarray:
     q = np.asarray(quat, dtype=float)
     zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
     return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
+
+
+def euler_to_quat_one(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """One ZYX Euler triple [rad] -> quaternion (x, y, z, w), closed form on floats (no scipy):
+    the per-message path of the nodes, ~50x faster than a Rotation object."""
+    import math
+
+    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return (sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
+
+
+def quat_to_euler_one(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """One quaternion (x, y, z, w) -> ZYX Euler (phi, theta, psi) [rad], on floats."""
+    import math
+
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return phi, theta, psi

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from quad_model.frames import euler_to_quat
+from quad_model.frames import euler_to_quat_one
 
 from .disturbances import ConfigError, _check_keys, _num
 
@@ -90,7 +90,7 @@ class MocapCore:
             self._next_capture = max(self._next_capture, t)
             if not self._dropped(t):
                 p = position + c.position_noise * self.rng.standard_normal(3)
-                q = euler_to_quat(euler)
+                q = np.array(euler_to_quat_one(*euler))
                 if c.attitude_noise > 0:
                     noise = Rotation.from_rotvec(c.attitude_noise * self.rng.standard_normal(3))
                     q = (Rotation.from_quat(q) * noise).as_quat()

@@ -10,9 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_model.crash import CRASH_NONE, CrashMonitor, CrashRules
-from quad_model.dynamics import specific_force, state_derivative
-from quad_model.frames import body_velocity
-from quad_model.integrators import rk4_step
+from quad_model.single import body_velocity_one, rk4_step_one, specific_force_one
 from quad_model.params import BebopParams, RotorLimits
 from quad_model.state import NX
 
@@ -68,20 +66,17 @@ class PlantCore:
         """Hold command u (4,) in [0, 1] over one tick; returns the crash reason ('' if none)."""
         if self.crash_reason:
             return self.crash_reason
-        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0).tolist()
+        x = self.x.tolist()
         for _ in range(self.substeps):
-            vbx = float(body_velocity(self.x[6:9], self.x[3:6])[0])
-            self.m_ext = self.dist.moment(vbx, self.dt)
-            m = self.m_ext
-
-            def f(x):
-                return state_derivative(x, u, self.params, self.limits, m, self.force_scale)
-
-            x_new = rk4_step(f, self.x, self.dt)
-            reason = self.crash.check(x_new[None], self.dt)[0]
-            if reason:
-                self.crash_reason = reason
-                break
+            self.m_ext = self.dist.moment(body_velocity_one(x)[0], self.dt)
+            x = rk4_step_one(x, u, self.params, self.limits, self.m_ext.tolist(), self.force_scale, self.dt)
+        x_new = np.array(x)
+        # crashes are judged once a tick (2 ms at 500 Hz): fine for ground, arena and tilt
+        reason = self.crash.check(x_new[None], self.tick_period)[0]
+        if reason:
+            self.crash_reason = reason
+        else:
             self.x = x_new
         self.tick_index += 1
         self.t = self.tick_index * self.tick_period
@@ -89,6 +84,6 @@ class PlantCore:
 
     def readings(self) -> Readings:
         """Sensor readings and truth at the current tick."""
-        f_true = specific_force(self.x, self.params, self.force_scale)
+        f_true = np.array(specific_force_one(self.x.tolist(), self.params, self.force_scale))
         accel, gyro = self.sensors.imu(f_true, self.x[9:12])
         return Readings(self.t, accel, gyro, self.sensors.rotors(self.x[12:16]), self.x.copy(), self.m_ext.copy())

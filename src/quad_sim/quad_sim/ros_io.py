@@ -19,7 +19,9 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
 from quad_model import topics
-from quad_model.frames import euler_to_quat, quat_to_euler
+from quad_model.dynamics import MATH_OPS, rotation_entries
+from quad_model.frames import euler_to_quat_one, quat_to_euler_one
+from quad_model.single import body_velocity_one
 from quad_model.units import rad_s_to_rpm, rpm_to_rad_s
 
 # Lockstep streams: reliable, and deep enough that a Python stall never drops a message.
@@ -71,18 +73,16 @@ def rotors_from_msg(m: JointState) -> np.ndarray:
 
 def odom_msg(ns: int, x: np.ndarray, twist_body: bool, child: str = topics.BODY_FRAME) -> Odometry:
     """(>=12,) state -> Odometry in world_ned; twist in body frame if twist_body else world."""
-    from quad_model.frames import body_velocity
-
     m = Odometry()
     m.header.stamp = to_stamp(ns)
     m.header.frame_id = topics.WORLD_FRAME
     m.child_frame_id = child
     p = m.pose.pose.position
     p.x, p.y, p.z = map(float, x[0:3])
-    q = euler_to_quat(x[6:9])
+    xs = [float(v) for v in x[:12]]
     o = m.pose.pose.orientation
-    o.x, o.y, o.z, o.w = map(float, q)
-    v = body_velocity(x[6:9], x[3:6]) if twist_body else x[3:6]
+    o.x, o.y, o.z, o.w = euler_to_quat_one(*xs[6:9])
+    v = body_velocity_one(xs) if twist_body else xs[3:6]
     m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = map(float, v)
     m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z = map(float, x[9:12])
     return m
@@ -90,16 +90,14 @@ def odom_msg(ns: int, x: np.ndarray, twist_body: bool, child: str = topics.BODY_
 
 def state_from_odom(m: Odometry) -> np.ndarray:
     """Odometry with a BODY-frame twist (state/odom) -> (12,) p, v_world, euler, rates."""
-    from quad_model.frames import rotation_matrix
-
     p = m.pose.pose.position
     o = m.pose.pose.orientation
-    euler = quat_to_euler(np.array([o.x, o.y, o.z, o.w]))
+    euler = quat_to_euler_one(o.x, o.y, o.z, o.w)
     lin = m.twist.twist.linear
     ang = m.twist.twist.angular
-    vb = np.array([lin.x, lin.y, lin.z])
-    v = rotation_matrix(euler) @ vb
-    return np.concatenate([[p.x, p.y, p.z], v, euler, [ang.x, ang.y, ang.z]])
+    R = rotation_entries(*euler, MATH_OPS)
+    v = [R[i][0] * lin.x + R[i][1] * lin.y + R[i][2] * lin.z for i in range(3)]
+    return np.array([p.x, p.y, p.z, *v, *euler, ang.x, ang.y, ang.z])
 
 
 def pose_msg(ns: int, position: np.ndarray, quat: np.ndarray) -> PoseStamped:
