@@ -1,8 +1,10 @@
 """Offline closed-loop evaluation of a G&CNet in quad_model.BatchSimulator (issue 4).
 
-Held-out initial states (never seen in training) come from two places: the dataset's test split
-(its x0 with the optimal T and energy the OCP found) and fresh states drawn uniformly from the
-scenario's box with another seed and solved here with the same OCP (cached in an .npz). Each is
+Held-out initial states (never seen in training) come from: the test split of the shards the
+model was trained on, every trajectory of shards the (growing) dataset wrote after the training
+snapshot (the model's metadata lists its shards), both with the optimal T and energy the OCP
+found, and optionally fresh states drawn uniformly from the scenario's box with another seed and
+solved here with the same OCP (cached in an .npz). Each is
 flown by the ONNX policy through gcnet_controller.GcnetPolicy (the runtime code) in the problem
 frame, target at the origin.
 
@@ -76,25 +78,46 @@ def _shard_path(data_dir: Path, entry: dict) -> Path:
     raise FileNotFoundError(f"{data_dir}: shard {entry['file']!r} of the manifest is missing")
 
 
-def dataset_initial_states(data_dir: str | os.PathLike, split: str = "test") -> HeldOut:
-    """x0, T, energy of the successful trajectories of a dataset split ('test', 'train', 'all')."""
+def dataset_initial_states(data_dir: str | os.PathLike, split: str = "test",
+                           trained_shards: list[str] | None = None) -> HeldOut:
+    """x0, T, energy of the successful trajectories of a dataset split.
+
+    split: 'test', 'train' or 'all' by the dataset's split rule ('train' limited to
+    ``trained_shards`` when given); or 'held-out' with
+    ``trained_shards`` (the shard files a model was trained on, from its metadata): the test
+    split of those shards plus every trajectory of shards written after the training snapshot
+    (a growing dataset keeps producing states the model never saw).
+    """
     from .dataset import is_test  # the dataset engineer's split rule (contract)
 
+    if split not in ("test", "train", "all", "held-out"):
+        raise ValueError(f"split must be test, train, all or held-out, got {split!r}")
+    if split == "held-out" and trained_shards is None:
+        raise ValueError("split 'held-out' needs the trained shard list")
+    trained = set(trained_shards or [])
     data_dir = Path(data_dir)
     manifest = json.loads((data_dir / "manifest.json").read_text())
-    xs, Ts, Es = [], [], []
-    for entry in manifest.get("shards", []):
+    xs, Ts, Es, src = [], [], [], []
+    for entry in sorted(manifest.get("shards", []), key=lambda e: e["file"]):
         with np.load(_shard_path(data_dir, entry)) as z:
             ok = np.asarray(z["success"], dtype=bool)
-            if split != "all":
-                test = np.asarray(is_test(z["traj_id"], manifest), dtype=bool)
+            test = np.asarray(is_test(z["traj_id"], manifest), dtype=bool)
+            label = f"{split}-split"
+            if trained and split == "train" and entry["file"] not in trained:
+                continue
+            if split == "held-out":
+                if entry["file"] in trained:
+                    ok &= test
+                    label = "test-split"
+                else:
+                    label = "later-shards"
+            elif split != "all":
                 ok &= test if split == "test" else ~test
             xs.append(z["x0"][ok]), Ts.append(z["T"][ok]), Es.append(z["energy"][ok])
+            src.append(np.full(int(ok.sum()), label, dtype=object))
     if not xs:
         raise ValueError(f"{data_dir}: the manifest lists no shards")
-    x0 = np.concatenate(xs)
-    return HeldOut(x0, np.concatenate(Ts), np.concatenate(Es),
-                   np.full(len(x0), f"{split}-split", dtype=object))
+    return HeldOut(np.concatenate(xs), np.concatenate(Ts), np.concatenate(Es), np.concatenate(src))
 
 
 def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100,
@@ -145,9 +168,11 @@ def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100
     return HeldOut(x0, done["T"][ok], done["energy"][ok], np.full(len(x0), "fresh", dtype=object))
 
 
-def assert_unseen(held: HeldOut, data_dir: str | os.PathLike) -> int:
-    """Raise if any held-out x0 equals a training-split x0; return the number of train x0."""
-    train = dataset_initial_states(data_dir, "train").x0
+def assert_unseen(held: HeldOut, data_dir: str | os.PathLike,
+                  trained_shards: list[str] | None = None) -> int:
+    """Raise if any held-out x0 equals a training x0 (the train split of the trained shards, or
+    of all shards when they are unknown); return the number of training x0 compared."""
+    train = dataset_initial_states(data_dir, "train", trained_shards).x0
     if len(train) and len(held):
         seen = {row.tobytes() for row in np.ascontiguousarray(train, dtype=np.float64)}
         clash = [i for i, row in enumerate(np.ascontiguousarray(held.x0, dtype=np.float64))
@@ -246,10 +271,14 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
         final_err = np.linalg.norm(res.final_state[:, 0:3], axis=1)
     else:
         arrival = passed_at
+        # past the waypoint the net is outside its problem (a flight switches to the next
+        # target there): only a crash before the pass counts
+        crashed = crashed & (np.isnan(passed_at) | (res.crash_time <= passed_at))
         success = ~crashed & ~np.isnan(passed_at)
         final_err = closest
     idx = np.linspace(0, B - 1, min(n_plot, B)).astype(int)
-    return FlightMetrics(success, crashed, np.asarray(res.crash_reason, dtype=str), arrival,
+    reason = np.where(crashed, np.asarray(res.crash_reason, dtype=str), "")
+    return FlightMetrics(success, crashed, reason, arrival,
                          energy, np.asarray(T_opt, float), np.asarray(E_opt, float), final_err,
                          res.x[:, idx, 0:3])
 

@@ -3,9 +3,11 @@
   gcnet-eval --model runs/hover_nominal/hover_nominal.onnx --data data/hover_nominal \\
              --out runs/eval/hover_nominal --n-min 1000
 
-Held-out states: the dataset's test split, topped up to --n-min with fresh states from the
-scenario's box (seed --seed), solved with the OCP and cached in --fresh-cache (default
-<out>/fresh_<scenario>_seed<seed>.npz). ``--solve-only`` only fills that cache.
+Held-out states: the test split of the shards the model was trained on plus all trajectories of
+shards written later (the model's metadata names its shards), topped up to --n-min with fresh
+states from the scenario's box (seed --seed), solved with the OCP and cached in --fresh-cache
+(default <out>/fresh_<scenario>_seed<seed>.npz); --fresh 0 disables them. ``--solve-only`` only
+fills that cache.
 """
 from __future__ import annotations
 
@@ -17,6 +19,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from gcnet_controller.policy import GcnetPolicy
 
 from .evaluate import FRESH_SEED, HeldOut, assert_unseen, dataset_initial_states, evaluate, solve_fresh, write_report
 
@@ -51,11 +55,16 @@ def main(argv: list[str] | None = None) -> int:
             scenario = scenario or manifest["scenario"]
             if manifest.get("seed") == args.seed:
                 raise ValueError(f"--seed {args.seed} is the dataset's own seed; pick another")
-            test = dataset_initial_states(args.data, "test")
+            trained = None
+            if args.model:
+                meta = GcnetPolicy.load(args.model).metadata
+                if "dataset_shards" in meta:
+                    trained = json.loads(meta["dataset_shards"]) or None
+            test = dataset_initial_states(args.data, "held-out" if trained else "test", trained)
         if scenario is None:
             raise ValueError("give --data or --scenario")
         n_test = 0 if test is None else len(test)
-        n_fresh = args.fresh if args.fresh is not None else max(0, int(np.ceil((args.n_min - n_test) * 1.05)))
+        n_fresh = args.fresh if args.fresh is not None else max(0, int(np.ceil((args.n_min - n_test) * 1.02)))
         cache = args.fresh_cache
         if cache is None and n_fresh:
             if not args.out:
@@ -69,8 +78,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("give --model and --out (or --solve-only)")
         held = HeldOut.concat([h for h in (test, fresh) if h is not None])
         if args.data:
-            n_train = assert_unseen(held, args.data)
-            print(f"{len(held)} held-out states ({n_test} test split, {len(held) - n_test} fresh); "
+            n_train = assert_unseen(held, args.data, trained)
+            print(f"{len(held)} held-out states ({n_test} from the dataset, {len(held) - n_test} fresh); "
                   f"none among the {n_train} training x0", flush=True)
         if len(held) < args.n_min:
             print(f"warning: only {len(held)} held-out states (< {args.n_min})", flush=True)

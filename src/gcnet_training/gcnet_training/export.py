@@ -64,6 +64,7 @@ def build_metadata(rec: dict) -> dict[str, str]:
         "scenario": info.name,
         "rotor_limits": json.dumps({"name": info.limits_name, "w_min": lim.w_min, "w_max": lim.w_max}),
         "dataset_manifest_sha256": rec["manifest_sha256"],
+        "dataset_shards": json.dumps(rec.get("shard_files", [])),
         "dataset_trajectories_train": str(rec["n_traj_train"]),
         "dataset_trajectories_test": str(rec["n_traj_test"]),
         "dataset_samples_train": str(rec["n_samples_train"]),

@@ -86,6 +86,7 @@ class TrainingData:
     n_traj_test: int
     n_traj_manifest: int
     data_dir: str = ""
+    shard_files: tuple[str, ...] = ()   # the manifest's shards in this snapshot (later ones are unseen)
 
     def fingerprint(self) -> dict:
         """What a resumed training must find unchanged."""
@@ -169,8 +170,9 @@ def load_training_data(data_dir: str | os.PathLike, max_train_trajectories: int 
     if max_train_trajectories is not None:
         x_tr, u_tr, n_tr = _subsample_trajectories(x_tr, u_tr, t_tr, max_train_trajectories, seed)
     n_manifest = int(sum(int(s.get("count", 0)) for s in manifest.get("shards", [])))
+    shard_files = tuple(sorted(str(s["file"]) for s in manifest.get("shards", [])))
     return TrainingData(info, sha, x_tr, u_tr, x_te, u_te, n_tr, len(np.unique(t_te)),
-                        n_manifest, str(data_dir))
+                        n_manifest, str(data_dir), shard_files)
 
 
 def _atomic_torch_save(obj, path: Path) -> None:
@@ -376,6 +378,7 @@ def _save_best(out: Path, data: TrainingData, config: TrainConfig, state: dict) 
         "limits_name": s.limits_name,
         "manifest_sha256": data.manifest_sha256,
         "data_dir": data.data_dir,
+        "shard_files": list(data.shard_files),
         "n_traj_train": data.n_traj_train,
         "n_traj_test": data.n_traj_test,
         "n_samples_train": int(len(data.x_train)),
