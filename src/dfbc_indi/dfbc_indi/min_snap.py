@@ -210,8 +210,8 @@ class MinSnapTrajectory:
         seg = np.clip(np.searchsorted(self.breaks, tau_c, side="right") - 1, 0, self.n_segments - 1)
         h = np.diff(self.breaks)[seg]
         s = (tau_c - self.breaks[seg]) / h
-        pos_d = [_eval(self.coeffs_pos[:, seg, :], s, h, d) for d in range(5)]   # each (3, N)
-        yaw_d = [_eval(self.coeffs_yaw[None, seg, :], s, h, d)[0] for d in range(3)]
+        pos_d = _eval_all(self.coeffs_pos[:, seg, :], s, h, 5)                 # each (3, N)
+        yaw_d = [y[0] for y in _eval_all(self.coeffs_yaw[None, seg, :], s, h, 3)]
         scale = [alpha ** d * np.where(inside, 1.0, 0.0) if d else 1.0 for d in range(5)]
         pos_d = [pd * scale[d] for d, pd in enumerate(pos_d)]
         yaw_d = [yd * scale[d] for d, yd in enumerate(yaw_d)]
@@ -220,10 +220,20 @@ class MinSnapTrajectory:
 
 def _eval(coeffs: np.ndarray, s: np.ndarray, h: np.ndarray, d: int) -> np.ndarray:
     """(D, N, n+1) per-sample coefficients -> (D, N) d-th time derivative at normalized s."""
+    return _eval_all(coeffs, s, h, d + 1)[d]
+
+
+def _eval_all(coeffs: np.ndarray, s: np.ndarray, h: np.ndarray, n_der: int) -> list[np.ndarray]:
+    """(D, N, n+1) coefficients -> derivatives 0..n_der-1, each (D, N), sharing the powers of s."""
     n = coeffs.shape[-1] - 1
     k = np.arange(n + 1)
-    powers = np.where(k >= d, s[:, None] ** np.maximum(k - d, 0), 0.0)   # (N, n+1)
-    return np.sum(coeffs * (_falling(k, d) * powers)[None], axis=-1) / h ** d
+    powers = s[:, None] ** k                                          # (N, n+1)
+    out = []
+    for d in range(n_der):
+        basis = np.zeros_like(powers)
+        basis[:, d:] = _falling(k[d:], d) * powers[:, :n + 1 - d]
+        out.append(np.einsum("dnk,nk->dn", coeffs, basis) / h ** d)
+    return out
 
 
 def allocate_times(waypoints: np.ndarray, total_time: float, beta: float = 1.0) -> np.ndarray:

@@ -1,0 +1,106 @@
+"""The DFBC: a minimum-snap plan flown by the INDI tracker, and its batch-simulator adapter.
+
+Also the one place that turns dfbc.yaml into these objects, so the node, the sweep and the
+tests build the same controller from the same file.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quad_model.dynamics import specific_force
+from quad_model.params import BebopParams, RotorLimits
+from quad_model.state import ATT, POS, RATES, ROTORS, VEL
+
+from .indi import IndiGains, IndiTracker, Measurement, ReferencePoint, TrackerOutput
+from .min_snap import (MinSnapTrajectory, PlannerOptions, TrackSpec, load_config, plan_track,
+                       planner_from_config, track_from_config)
+
+ROTOR_LIMITS = "waypoint"     # the DFBC flies the waypoint problem's 3000..12000 rpm
+
+
+@dataclass
+class DfbcSetup:
+    """Everything dfbc.yaml describes: the track, planner options and tracker gains."""
+
+    track: TrackSpec
+    planner: PlannerOptions
+    gains: IndiGains
+    raw: dict
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "DfbcSetup":
+        cfg = load_config(path)
+        src = str(path) if path else "dfbc.yaml"
+        return cls(track_from_config(cfg, src), planner_from_config(cfg, src),
+                   IndiGains.from_mapping(cfg.get("tracker"), src), cfg)
+
+    def plan(self) -> MinSnapTrajectory:
+        return plan_track(self.track, self.planner)
+
+
+class DfbcController:
+    """Tracks ``trajectory`` time-scaled by ``alpha`` from the start time t0 (set by the first
+    ``step`` unless given): the reference at time t is the plan's p(alpha (t - t0))."""
+
+    def __init__(self, trajectory: MinSnapTrajectory, params: BebopParams, limits: RotorLimits,
+                 gains: IndiGains | None = None, alpha: float = 1.0, t0: float | None = None):
+        if not alpha > 0:
+            raise ValueError(f"alpha must be positive, got {alpha}")
+        self.trajectory = trajectory
+        self.alpha = float(alpha)
+        self.tracker = IndiTracker(params, limits, gains)
+        self.t0 = t0
+
+    def reference(self, t: float) -> ReferencePoint:
+        """Reference at time t [s] (t0 must be known)."""
+        return ReferencePoint.from_sample(self.trajectory.sample(t - self.t0, self.alpha))
+
+    @property
+    def duration(self) -> float:
+        """Time [s] the scaled plan lasts."""
+        return self.trajectory.duration / self.alpha
+
+    def step(self, t: float, m: Measurement) -> tuple[TrackerOutput, ReferencePoint]:
+        if self.t0 is None:
+            self.t0 = float(t)
+        ref = self.reference(t)
+        return self.tracker.step(t, m, ref), ref
+
+
+def measurement_from_state(x: np.ndarray, params: BebopParams, force_scale: float = 1.0) -> Measurement:
+    """Perfect sensing of one (16,) true state; the accelerometer reads the true specific force."""
+    f = specific_force(x, params, force_scale)
+    return Measurement(x[POS].copy(), x[VEL].copy(), x[ATT].copy(), x[RATES].copy(), f, x[ROTORS].copy())
+
+
+class BatchPolicy:
+    """BatchSimulator policy: one DfbcController per vehicle, perfect sensing.
+
+    ``force_scale`` must match the simulated disturbance's, so the accelerometer reads what the
+    plant's specific force really is (an added mass scales it). Records every reference sample.
+    """
+
+    def __init__(self, controllers: list[DfbcController], params: BebopParams, force_scale: float = 1.0):
+        self.controllers = controllers
+        self.params = params
+        self.force_scale = float(force_scale)
+        self.log_t: list[float] = []
+        self.log_ref: list[np.ndarray] = []     # (B, 3) reference positions
+        self.saturated_steps = 0
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        if x.shape[0] != len(self.controllers):
+            raise ValueError(f"policy holds {len(self.controllers)} controllers, got {x.shape[0]} states")
+        u = np.empty((x.shape[0], 4))
+        refs = np.empty((x.shape[0], 3))
+        for i, (c, xi) in enumerate(zip(self.controllers, x)):
+            out, ref = c.step(t, measurement_from_state(xi, self.params, self.force_scale))
+            u[i] = out.u
+            refs[i] = ref.pos
+            self.saturated_steps += int(out.saturated)
+        self.log_t.append(t)
+        self.log_ref.append(refs)
+        return u
