@@ -135,7 +135,10 @@ def spin_node(node: Node, run: Callable[[Any], None] | None = None) -> int:
         if run is not None:
             run(executor)
         else:
-            executor.spin()
+            # EventsExecutor.spin() (rclpy 7.1.6) busy-polls at ~20% CPU when idle and ignores
+            # SIGINT; spin_once with a timeout sleeps and lets the shutdown through
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
