@@ -21,5 +21,6 @@ setup(
     entry_points={"console_scripts": [
         "recorder = flight_bringup.recorder_node:main",
         "flight-run = flight_bringup.cli:main",
+        "flight-experiment = flight_bringup.experiments:main",
     ]},
 )

@@ -11,7 +11,9 @@ from quad_model import BatchSimulator, CrashRules, hover_command, hover_state, l
 
 from .conftest import require_model
 
-PERFECT = {"sensors": {}, "mocap": {"inline": True, "rate": 120.0, "latency": 0.0}}
+PERFECT = {"sensors": {"accel_noise": 0.0, "gyro_noise": 0.0, "rotor_noise": 0.0, "accel_bias": [0, 0, 0],
+                       "gyro_bias": [0, 0, 0]},
+           "mocap": {"latency": 0.0, "position_noise": 0.0, "attitude_noise_deg": 0.0}}
 
 
 @pytest.fixture(scope="module")

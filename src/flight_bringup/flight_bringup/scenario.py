@@ -171,7 +171,7 @@ def resolve(name_or_path: str | Path) -> Path:
 
 
 def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Scenario:
-    """Load and validate a scenario; ``overrides`` is merged over the top level first."""
+    """Load and validate a scenario; ``overrides`` is deep-merged over it first."""
     path = resolve(name_or_path)
     source = str(path)
     try:
@@ -180,7 +180,7 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Sc
         raise ScenarioError(f"{source}: malformed YAML: {exc}") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: top level must be a mapping")
-    raw = {**raw, **(overrides or {})}
+    raw = _deep_merge(raw, overrides or {})
     base = raw.pop("base", None)
     if base is not None:
         base_path = SCENARIO_DIR.parent / f"{base}.yaml"

@@ -1,0 +1,226 @@
+"""Reports of the paper's experiments from their bags: figures, tables, and the claims table.
+
+Reads bags/<experiment>/<flight> (flown by ``flight-experiment run``) and writes
+reports/<experiment>.md with PNGs, plus reports/README.md, the claims table.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import plots
+from .bag_reader import Flight, read_flight
+from .metrics import energy_curve, gate_passes, hover_legs, lap_times, saturation
+from .summary import normalized_commands
+
+
+def _flights(out: Path, experiment: str) -> dict[str, tuple[Flight, dict]]:
+    """Every recorded flight of an experiment that has a summary, by flight name (sorted)."""
+    found = {}
+    base = out / experiment
+    if not base.is_dir():
+        return found
+    for run in sorted(base.glob("*.run")):
+        summ = run / "summary.json"
+        bag = run.with_suffix("")
+        if summ.is_file() and bag.is_dir():
+            found[bag.name] = (read_flight(bag), json.loads(summ.read_text()))
+    return found
+
+
+def _corners(flight: Flight) -> np.ndarray | None:
+    """The waypoints of a flight, from its controller's target events (in order of first use)."""
+    seen = {}
+    for e in flight.events:
+        if e.get("event") == "target" and "index" in e:
+            seen.setdefault(e["index"], e["position"])
+    return np.array([seen[k] for k in sorted(seen)]) if seen else None
+
+
+def _switches(flight: Flight) -> list[tuple[float, np.ndarray]]:
+    return [(e["t"], np.array(e["position"])) for e in flight.events if e.get("event") == "target"]
+
+
+def hover_square_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
+    """Legs from waypoint 1 to 2 (the 4 m forward flight), box plots, views; returns lines, facts."""
+    lines, facts, arrival, energy = [], {}, {}, {}
+    rows = ["| flight | legs | forward-leg arrival [s] (median) | forward-leg E(T) (median) | overshoot [m] (max) "
+            "| dive [m] (max) | crash |", "|---|---|---|---|---|---|---|"]
+    for name, (f, s) in flights.items():
+        u = normalized_commands(f)
+        sw = _switches(f)
+        corners = _corners(f)
+        if u is None or f.truth is None or corners is None or len(corners) < 2:
+            continue
+        legs = hover_legs(f.truth.t, f.truth.v[:, 0:3], f.cmd.t, u, sw)
+        fwd = [g for g in legs if np.allclose(g.target, corners[1]) and np.allclose(g.origin, corners[0])]
+        arrival[name] = [g.arrival for g in fwd]
+        energy[name] = [g.energy for g in fwd]
+        over = max((g.overshoot for g in fwd), default=float("nan"))
+        dive = max((g.dive for g in fwd), default=float("nan"))
+        facts[name] = {"arrival_median": float(np.nanmedian(arrival[name])) if fwd else float("nan"),
+                       "energy_median": float(np.nanmedian(energy[name])) if fwd else float("nan"),
+                       "overshoot_max": over, "dive_max": dive, "crashed": s["crashed"], "n_fwd": len(fwd),
+                       "arrived_all": all(np.isfinite(g.arrival) for g in legs) and len(legs) > 0,
+                       "overshoot_all_max": max((g.overshoot for g in legs), default=float("nan"))}
+        rows.append(f"| {name} | {len(legs)} | {facts[name]['arrival_median']:.2f} | {facts[name]['energy_median']:.2f} "
+                    f"| {over:.3f} | {dive:.3f} | {s['crash_reason'] or 'no'} |")
+    names = list(flights)
+    fl = [flights[n][0] for n in names]
+    figs = [plots.box_plot(arrival, "arrival time [s]", figdir / "hover_arrival_box.png",
+                           "4 m forward flight (waypoint 1 -> 2): arrival time"),
+            plots.box_plot(energy, "E(T)", figdir / "hover_energy_box.png", "4 m forward flight: energy E(T)"),
+            plots.top_down(fl, names, figdir / "hover_top_down.png", _corners(fl[0]), "hover-to-hover, top-down"),
+            plots.side_view(fl, names, figdir / "hover_side.png", "hover-to-hover, side view")]
+    lines += rows + [""] + [f"![{p.stem}]({p.name})" for p in figs]
+    return lines, facts
+
+
+def track_section(flights: dict, figdir: Path, tag: str) -> tuple[list[str], dict]:
+    """G&CNet vs the DFBC sweep: energy over time with lap marks, views, rotor commands."""
+    rows = ["| flight | outcome | laps | lap times [s] | E at lap 4 | E per lap | max saturation |",
+            "|---|---|---|---|---|---|---|"]
+    facts: dict = {"dfbc": {}, "gcnet": None}
+    labels, fl, laps_all = [], [], []
+    for name, (f, s) in flights.items():
+        u = normalized_commands(f)
+        corners = _corners(f)
+        if corners is None:
+            corners = _track_corners()
+        if u is None or f.truth is None:
+            continue
+        t0 = f.cmd.t[0]
+        passes = gate_passes(f.truth.t, f.truth.v[:, 0:3], corners, radius=1.2)
+        laps = lap_times(passes, t0)[:4]
+        e = energy_curve(f.cmd.t, u)
+        e_laps = [float(np.interp(t0 + lt, f.cmd.t, e)) for lt in laps]
+        outcome = f"crash ({s['crash_reason']})" if s["crashed"] else ("finished" if len(laps) >= 4 else "incomplete")
+        sat = float(saturation(u).max())
+        rows.append(f"| {name} | {outcome} | {len(laps)} | {', '.join(f'{x:.2f}' for x in laps)} | "
+                    f"{e_laps[3] if len(e_laps) >= 4 else float('nan'):.2f} | "
+                    f"{e_laps[-1] / len(e_laps) if e_laps else float('nan'):.2f} | {100 * sat:.0f}% |")
+        rec = {"finished": outcome == "finished", "laps": laps, "energy_4": e_laps[3] if len(e_laps) >= 4 else None,
+               "time_4": laps[3] if len(laps) >= 4 else None, "crashed": s["crashed"], "saturation": sat}
+        if name.startswith("dfbc"):
+            facts["dfbc"][name] = rec
+        else:
+            facts["gcnet"] = rec
+        labels.append(name)
+        fl.append(f)
+        laps_all.append(laps)
+    lines = rows + [""]
+    if fl:
+        figs = [plots.energy_over_time(fl, labels, laps_all, figdir / f"{tag}_energy.png",
+                                       f"{tag}: energy over time (dots: lap ends, x: crash)"),
+                plots.top_down(fl, labels, figdir / f"{tag}_top_down.png", _track_corners(), f"{tag}: top-down")]
+        pick = [i for i, n in enumerate(labels) if not n.startswith("dfbc")]
+        dfbc_ok = [i for i, n in enumerate(labels) if n.startswith("dfbc") and facts["dfbc"][n]["finished"]]
+        dfbc_bad = [i for i, n in enumerate(labels) if n.startswith("dfbc") and not facts["dfbc"][n]["finished"]]
+        pick += dfbc_ok[-1:] + dfbc_bad[:1]
+        if pick:
+            figs.append(plots.rotor_commands([fl[i] for i in pick], [labels[i] for i in pick],
+                                             figdir / f"{tag}_rotor_commands.png",
+                                             title=f"{tag}: normalized rotor commands (G&CNet, fastest finishing and "
+                                                   f"first failing DFBC)"))
+        lines += [f"![{p.stem}]({p.name})" for p in figs]
+    return lines, facts
+
+
+def _track_corners() -> np.ndarray:
+    from flight_bringup.scenario import track_corners
+
+    return np.array(track_corners())
+
+
+def altitude_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
+    fl = [f for f, _ in flights.values()]
+    names = list(flights)
+    if not fl:
+        return [], {}
+    f, s = next(iter(flights.values()))
+    corners = _corners(f)
+    passes = gate_passes(f.truth.t, f.truth.v[:, 0:3], corners, radius=1.2) if corners is not None else []
+    miss = [d for k, _, d in passes]
+    high = [d for k, _, d in passes if corners is not None and k == 2]
+    facts = {"crashed": s["crashed"], "passes": len(passes), "max_miss": max(miss, default=float("nan")),
+             "high_gate_miss": max(high, default=float("nan"))}
+    figs = [plots.top_down(fl, names, figdir / "altitude_top_down.png", corners, "one waypoint 1 m higher: top-down"),
+            plots.altitude_over_time(fl, names, figdir / "altitude_height.png", "height over time")]
+    lines = [f"Gate passes: {len(passes)}, largest miss distance {facts['max_miss']:.3f} m "
+             f"(raised gate: {facts['high_gate_miss']:.3f} m); crash: {s['crash_reason'] or 'no'}.", ""]
+    lines += [f"![{p.stem}]({p.name})" for p in figs]
+    return lines, facts
+
+
+def claims(facts: dict) -> list[str]:
+    """The paper's claims next to what the flights show (text from the figures, never assumed)."""
+    out = ["| # | paper | our flights | agrees? |", "|---|---|---|---|"]
+    h = facts.get("hover_square", {})
+
+    def row(n, paper, ours, ok):
+        out.append(f"| {n} | {paper} | {ours} | {'yes' if ok else ('no' if ok is False else 'n/a')} |")
+
+    ni = h.get("nominal_ideal")
+    row(1, "nominal G&CNet, ideal plant: reaches every hover waypoint without overshoot",
+        f"all legs arrived: {ni['arrived_all']}, largest overshoot {ni['overshoot_all_max']:.3f} m" if ni else "not flown",
+        (ni["arrived_all"] and ni["overshoot_all_max"] < 0.1) if ni else None)
+    ng = h.get("nominal_gap")
+    row(2, "under the reality gap the nominal G&CNet dives and overshoots",
+        f"forward leg: dive {ng['dive_max']:.3f} m, overshoot {ng['overshoot_max']:.3f} m (ideal: "
+        f"{ni['dive_max']:.3f} / {ni['overshoot_max']:.3f} m)" if ng and ni else "not flown",
+        (ng["overshoot_max"] > ni["overshoot_max"] + 0.05 or ng["dive_max"] > ni["dive_max"] + 0.05) if ng and ni else None)
+    ag = h.get("adaptive_gap")
+    row(3, "the adaptive G&CNet reduces that overshoot and the energy of the 4 m forward flight",
+        f"adaptive under the gap: overshoot {ag['overshoot_max']:.3f} m, median E(T) {ag['energy_median']:.2f} "
+        f"(nominal: {ng['overshoot_max']:.3f} m, {ng['energy_median']:.2f})" if ag and ng else "not flown",
+        (ag["overshoot_max"] < ng["overshoot_max"] and ag["energy_median"] < ng["energy_median"]) if ag and ng else None)
+    w = facts.get("waypoint_track", {})
+    g = w.get("gcnet")
+    fin = {k: v for k, v in w.get("dfbc", {}).items() if v["finished"]}
+    if g and g["energy_4"] is not None and fin:
+        lower = all(g["energy_4"] < v["energy_4"] for v in fin.values() if v["energy_4"] is not None)
+        row(4, "on the track the adaptive G&CNet uses less energy than every DFBC alpha that finishes",
+            f"G&CNet E(4 laps) {g['energy_4']:.2f} in {g['time_4']:.1f} s; DFBC: "
+            + ", ".join(f"{k.split('_')[-1]}: {v['energy_4']:.2f}" for k, v in fin.items()), lower)
+    else:
+        row(4, "on the track the adaptive G&CNet uses less energy than every DFBC alpha that finishes",
+            "not flown or nothing finished", None)
+    r = facts.get("robustness", {})
+    rg = r.get("gcnet")
+    rfin = [k for k, v in r.get("dfbc", {}).items() if v["finished"]]
+    best = max((float(k.split("_")[-1]) for k in rfin), default=None)
+    row(5, "with the weight DFBC fails early (paper: alpha = 1.05), the G&CNet flies on",
+        f"largest finishing DFBC alpha: {best}; G&CNet finished 4 laps: {rg['finished'] if rg else 'not flown'}",
+        (rg["finished"] and best is not None) if rg else None)
+    a = facts.get("altitude", {})
+    row(6, "the track with one waypoint 1 m higher, flown by the waypoint network",
+        f"{a.get('passes', 0)} gate passes, no crash: {not a.get('crashed', True)}" if a else "not flown",
+        (not a["crashed"] and a["passes"] >= 8) if a else None)
+    return out
+
+
+def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -> Path:
+    """Write reports/<experiment>.md for each and the claims table in reports/README.md."""
+    reports.mkdir(parents=True, exist_ok=True)
+    facts_all: dict = {}
+    sections = {"hover_square": lambda fl: hover_square_section(fl, reports),
+                "waypoint_track": lambda fl: track_section(fl, reports, "waypoint_track"),
+                "robustness": lambda fl: track_section(fl, reports, "robustness"),
+                "altitude": lambda fl: altitude_section(fl, reports)}
+    for name in exps:
+        flights = _flights(out, name)
+        if not flights:
+            continue
+        lines, facts = sections[name](flights)
+        facts_all[name] = facts
+        (reports / f"{name}.md").write_text(f"# {name}\n\n{exps[name].get('description', '')}\n\n"
+                                            + "\n".join(lines) + "\n")
+    (reports / "facts.json").write_text(json.dumps(facts_all, indent=2, default=float))
+    text = ["# The paper's claims against our flights", "",
+            "Every figure below comes from the recorded bags (`flight-experiment report all` rebuilds it).", ""]
+    text += claims(facts_all) + [""] + [f"- [{n}]({n}.md)" for n in exps if n in facts_all]
+    path = reports / "README.md"
+    path.write_text("\n".join(text) + "\n")
+    return path
