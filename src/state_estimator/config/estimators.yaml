@@ -1,11 +1,13 @@
 # Estimator parameters: the one source of their defaults. This file is a ROS 2 params file
-# (usable as --params-file); the nodes declare every entry below with these values as defaults,
+# (usable as --params-file; sections are the node names the launcher gives: ekf, moment_estimator);
+# the nodes declare every entry below with these values as defaults,
 # and the pure cores load the same mapping (state_estimator.config).
-ekf_node:
+ekf:
   ros__parameters:
     # IMU noise as continuous densities; a discrete std sigma at rate f is sigma / sqrt(f)
-    accel_noise_density: 0.01      # m/s^2/sqrt(Hz)   (0.22 m/s^2 std per sample at 500 Hz)
-    gyro_noise_density: 0.0005     # rad/s/sqrt(Hz)   (0.011 rad/s std per sample at 500 Hz)
+    # defaults match flight_bringup's default sensors (0.05 m/s^2 and 0.003 rad/s per sample at 500 Hz)
+    accel_noise_density: 0.0025    # m/s^2/sqrt(Hz)   (0.056 m/s^2 std per sample at 500 Hz)
+    gyro_noise_density: 0.00015    # rad/s/sqrt(Hz)   (0.0034 rad/s std per sample at 500 Hz)
     accel_bias_random_walk: 0.001  # m/s^3/sqrt(Hz)
     gyro_bias_random_walk: 0.0001  # rad/s^2/sqrt(Hz)
     mocap_position_std: 0.001      # m, per axis

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import yaml
 
 CONFIG_FILE_NAME = "estimators.yaml"
-EKF_SECTION = "ekf_node"
+EKF_SECTION = "ekf"
 MOMENT_SECTION = "moment_estimator"
 
 

@@ -131,9 +131,12 @@ class ImuSamples:
 
 
 def synthesize_imu(flight: Flight, params: BebopParams, rng: np.random.Generator, rate: float = 500.0,
-                   accel_noise_std: float = 0.2, gyro_noise_std: float = 0.01, rpm_noise_std: float = 20.0,
+                   accel_noise_std: float = 0.05, gyro_noise_std: float = 0.003, rpm_noise_std: float = 10.0,
                    accel_bias=(0.15, -0.1, 0.2), gyro_bias=(0.01, -0.02, 0.015)) -> ImuSamples:
-    """IMU and rotor speed samples every 1/rate [s] on the flight's grid, with noise and constant bias."""
+    """IMU and rotor speed samples every 1/rate [s] on the flight's grid, with noise and constant bias.
+
+    Noise defaults are the graph's default sensors (flight_bringup defaults.yaml); the biases are
+    larger than its defaults, to make the filters find them."""
     step = int(round(1.0 / (rate * (flight.t[1] - flight.t[0]))))
     idx = np.arange(0, flight.t.size, step)
     x = flight.x[idx]

@@ -1,0 +1,112 @@
+"""EKF node: imu + optitrack/pose -> state/odom, one Odometry per imu sample once initialized.
+
+Thin shell over state_estimator.ekf.MocapImuEkf. Parameters: every entry of the ``ekf`` section
+of config/estimators.yaml, declared with those defaults (``--ros-args -p name:=value`` or
+``--params-file``). Output: nav_msgs/Odometry, frame world_ned, child base_link_frd, pose in
+world (covariance about the world axes), twist in the BODY frame (linear = body velocity,
+angular = bias-corrected gyro); stamp = the stamp of the imu message it was computed at.
+Nothing is published before the first mocap pose has been applied.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+
+from quad_model import load_params, topics
+
+from .config import EKF_SECTION, node_parameters
+from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
+from .ros_io import STREAM_QOS, WarnLimiter, all_finite, declare_from_defaults, run_node, stamp_seconds
+from .so3 import quat_to_rot
+
+NODE_NAME = "ekf"
+
+
+class EkfNode(Node):
+    """The ROS shell of MocapImuEkf."""
+
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        values = declare_from_defaults(self, node_parameters(EKF_SECTION))
+        self.config = EkfConfig.load(load_params().gravity, **values)
+        self.ekf = MocapImuEkf(self.config)
+        self._warn = WarnLimiter(self)
+        self._pub = self.create_publisher(Odometry, topics.STATE, STREAM_QOS)
+        self.create_subscription(Imu, topics.IMU, self._on_imu, STREAM_QOS)
+        self.create_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose, STREAM_QOS)
+        self._last_dt = 1.0 / 500.0
+        self._initialized_logged = False
+        self.get_logger().info(f"EKF up: apply delay {self.config.mocap_apply_delay} s, "
+                               f"latency compensation {self.config.compensate_latency}")
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        if msg.header.frame_id != topics.WORLD_FRAME:
+            self._warn("pose_frame", f"pose in frame {msg.header.frame_id!r}, expected {topics.WORLD_FRAME!r}: skipped")
+            return
+        p, o = msg.pose.position, msg.pose.orientation
+        late = self.ekf.stats.poses_late
+        try:
+            queued = self.ekf.add_pose(stamp_seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
+        except InputRejected as exc:
+            self._warn("pose_rejected", str(exc))
+            return
+        if not queued and self.ekf.stats.poses_late > late:
+            self._warn("pose_late", f"pose captured at {stamp_seconds(msg.header.stamp):.4f} s arrived after its "
+                                    f"apply tick (mocap_apply_delay {self.config.mocap_apply_delay} s too short?)")
+
+    def _on_imu(self, msg: Imu) -> None:
+        if msg.header.frame_id != topics.BODY_FRAME:
+            self._warn("imu_frame", f"imu in frame {msg.header.frame_id!r}, expected {topics.BODY_FRAME!r}: skipped")
+            return
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        t = stamp_seconds(msg.header.stamp)
+        last = self.ekf.last_stamp
+        try:
+            est = self.ekf.add_imu(t, (a.x, a.y, a.z), (w.x, w.y, w.z))
+        except InputRejected as exc:
+            self._warn("imu_rejected", str(exc))
+            return
+        if last is not None and t > last:
+            self._last_dt = t - last
+        if est is None:
+            return
+        if not self._initialized_logged:
+            self._initialized_logged = True
+            self.get_logger().info(f"EKF initialized; first state/odom at t = {t:.4f} s")
+        self._pub.publish(self._odometry(msg, est))
+
+    def _odometry(self, imu: Imu, est: EkfEstimate) -> Odometry:
+        m = Odometry()
+        m.header.stamp = imu.header.stamp   # exactly the imu stamp, not a float round trip
+        m.header.frame_id = topics.WORLD_FRAME
+        m.child_frame_id = topics.BODY_FRAME
+        pp, po = m.pose.pose.position, m.pose.pose.orientation
+        pp.x, pp.y, pp.z = est.position.tolist()
+        po.x, po.y, po.z, po.w = est.quaternion.tolist()
+        tl, ta = m.twist.twist.linear, m.twist.twist.angular
+        tl.x, tl.y, tl.z = est.velocity_body.tolist()
+        ta.x, ta.y, ta.z = est.body_rates.tolist()
+        R = quat_to_rot(est.quaternion)
+        T = np.eye(6)
+        T[3:, 3:] = R  # attitude error about the body axes -> about the world axes (REP-103 pose covariance)
+        m.pose.covariance = (T @ est.pose_covariance() @ T.T).ravel()
+        gyro_var = self.config.gyro_noise_density ** 2 / self._last_dt
+        m.twist.covariance = est.twist_covariance(gyro_var).ravel()
+        if not all_finite(*est.position.tolist(), *est.velocity_body.tolist()):
+            # cannot happen with finite inputs; say so loudly rather than feed NaN to a controller
+            self.get_logger().error(f"EKF produced a non-finite state at t = {est.stamp:.4f} s")
+        return m
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``ekf_node``."""
+    return run_node(EkfNode, args if args is not None else sys.argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
