@@ -108,7 +108,9 @@ class IndiGains:
 @dataclass
 class Measurement:
     """One step's inputs: pos (3,) NED [m]; vel (3,) world [m/s]; euler (3,) [rad];
-    rates (3,) body [rad/s]; specific_force (3,) body FRD [m/s^2]; rotor_rpm (4,) [rpm]."""
+    rates (3,) body [rad/s] (estimate, for the rate feedback); specific_force (3,) body FRD
+    [m/s^2]; rotor_rpm (4,) [rpm]; gyro (3,) [rad/s] the raw gyro for the angular-acceleration
+    increment (None: use ``rates``)."""
 
     pos: np.ndarray
     vel: np.ndarray
@@ -116,9 +118,11 @@ class Measurement:
     rates: np.ndarray
     specific_force: np.ndarray
     rotor_rpm: np.ndarray
+    gyro: np.ndarray | None = None
 
     def is_finite(self) -> bool:
-        return all(np.all(np.isfinite(np.asarray(getattr(self, f.name), float))) for f in fields(self))
+        return all(np.all(np.isfinite(np.asarray(getattr(self, f.name), float)))
+                   for f in fields(self) if getattr(self, f.name) is not None)
 
 
 @dataclass
@@ -197,7 +201,8 @@ class IndiTracker:
         """One control step at time t [s] -> rotor commands for the given reference."""
         p = self.p
         R = rotation(m.euler)
-        filt = self._filter.step(np.concatenate([m.rates, m.specific_force, m.rotor_rpm]))
+        gyro = m.rates if m.gyro is None else m.gyro
+        filt = self._filter.step(np.concatenate([gyro, m.specific_force, m.rotor_rpm]))
         rates_f, force_f, w_f = filt[0:3], filt[3:6], np.maximum(filt[6:10], 1.0)
         if self._prev is None or t <= self._prev[0]:
             ang_acc_f, w_dot_f = np.zeros(3), np.zeros(4)

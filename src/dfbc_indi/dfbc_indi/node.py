@@ -1,0 +1,199 @@
+"""``dfbc_indi``: the DFBC baseline in the graph. state/odom + imu + rotor_speeds -> rotor_cmd.
+
+For each tick t_k it waits until the state, the imu sample and the rotor speeds stamped t_k
+have all arrived, then publishes rotor_cmd stamped t_k (the plant's lockstep key) and the
+reference it tracked on ``dfbc/reference`` (nav_msgs/Odometry: pose = reference position and
+yaw, twist in the WORLD frame (child_frame_id world_ned): linear = reference velocity,
+angular.z = yaw rate). The plan starts at the first state's stamp.
+
+Parameters (defaults from config/dfbc.yaml; ``config_file`` picks another file): alpha, laps,
+total_time, corners (flat x, y, z list), the tracker gains (kp_pos, kd_vel, k_att, k_rate,
+filter_cutoff_hz, control_period, max_tilt_deg, rotor_lead) and stale_after (default two
+control periods).
+
+Failsafe (a ``failsafe`` event on flight/events): when the tick's state is non-finite, or the
+state is older than ``stale_after`` (or has not come at all that long after the first sensor
+tick) when the tick's imu and rotor speeds are in, the node commands the hover-trim speed on
+all four rotors, as the G&CNet node does: thrust that carries the weight with no attitude
+action, the least harmful open-loop command. The INDI filters are reset, and normal control
+resumes with the next good state (``failsafe_cleared``).
+"""
+from __future__ import annotations
+
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
+
+from quad_model import load_params, topics
+from quad_model.trim import hover_rpm
+from quad_sim import ros_io
+
+from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup
+from .indi import IndiGains, Measurement, TrackerConfigError
+from .min_snap import PlanningError, TrackSpec, plan_track
+
+GAIN_VECTORS = ("kp_pos", "kd_vel", "k_att", "k_rate")
+GAIN_SCALARS = ("filter_cutoff_hz", "control_period", "max_tilt_deg", "rotor_lead")
+
+
+class DfbcNode(Node):
+    def __init__(self):
+        super().__init__("dfbc_indi")
+        d = self.declare_parameter
+        setup = DfbcSetup.load(d("config_file", "").value or None)
+        tr = setup.track
+        corners = list(d("corners", [float(v) for v in tr.corners.ravel()]).value)
+        if len(corners) % 3 or len(corners) < 6:
+            raise ValueError("parameter corners must hold at least two x, y, z triples")
+        track = TrackSpec(np.reshape(corners, (-1, 3)), int(d("laps", tr.laps).value),
+                          float(d("total_time", tr.total_time).value), tr.start_yaw, tr.first_yaw, tr.yaw_step)
+        g = setup.gains
+        gains = {k: [float(v) for v in d(k, list(getattr(g, k))).value] for k in GAIN_VECTORS}
+        gains.update({k: float(d(k, float(getattr(g, k))).value) for k in GAIN_SCALARS})
+        gains = IndiGains(**{**g.__dict__, **gains})
+        self.alpha = float(d("alpha", 1.0).value)
+        self.stale_after = float(d("stale_after", 2.0 * gains.control_period).value)
+        self.p = load_params()
+        self.trajectory = plan_track(track, setup.planner)
+        self.ctrl = DfbcController(self.trajectory, self.p, self.p.limits(ROTOR_LIMITS), gains, self.alpha)
+        self.lap_times = self.trajectory.lap_times(self.alpha)
+        self.next_lap = 0
+        self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
+        self.nominal_period = gains.control_period
+        self.states: dict[int, np.ndarray] = {}
+        self.imus: dict[int, np.ndarray] = {}
+        self.rotors: dict[int, np.ndarray] = {}
+        self.first_input_ns: int | None = None
+        self.last_state_ns = -1
+        self.last_cmd_ns = -1
+        self.prev_tick_ns: int | None = None
+        self.period_warned = False
+        self.failsafe_active = False
+        self.ended = False
+        q = ros_io.STREAM_QOS
+        self.pub_cmd = self.create_publisher(JointState, topics.ROTOR_CMD, q)
+        self.pub_ref = self.create_publisher(Odometry, topics.REFERENCE, q)
+        self.pub_event = self.create_publisher(String, topics.EVENTS, ros_io.LATCHED_QOS)
+        self.create_subscription(Odometry, topics.STATE, self._on_state, q)
+        self.create_subscription(Imu, topics.IMU, self._on_imu, q)
+        self.create_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors, q)
+        self.get_logger().info(f"DFBC: {track.laps} laps of {track.corners.shape[0]} corners in "
+                               f"{track.total_time} s, alpha {self.alpha} (flown in {self.ctrl.duration:.2f} s)")
+
+    # -- inputs, keyed by stamp: a tick is computed once all three of its inputs are in hand
+    def _on_state(self, msg: Odometry) -> None:
+        ns = ros_io.stamp_ns(msg.header.stamp)
+        self.states[ns] = ros_io.state_from_odom(msg)
+        if np.all(np.isfinite(self.states[ns])):
+            self.last_state_ns = max(self.last_state_ns, ns)
+        self._try(ns)
+
+    def _on_imu(self, msg: Imu) -> None:
+        ns = ros_io.stamp_ns(msg.header.stamp)
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        self.imus[ns] = np.array([a.x, a.y, a.z, w.x, w.y, w.z])
+        self._sensor_tick(ns)
+
+    def _on_rotors(self, msg: JointState) -> None:
+        ns = ros_io.stamp_ns(msg.header.stamp)
+        try:
+            self.rotors[ns] = ros_io.rotors_from_msg(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f"rejected rotor_speeds: {exc}")
+            return
+        self._sensor_tick(ns)
+
+    def _sensor_tick(self, ns: int) -> None:
+        if self.first_input_ns is None:
+            self.first_input_ns = ns
+        if ns in self.imus and ns in self.rotors and ns not in self.states and ns > self.last_cmd_ns:
+            since = self.last_state_ns if self.last_state_ns >= 0 else self.first_input_ns
+            if (ns - since) * 1e-9 > self.stale_after:
+                what = "stale" if self.last_state_ns >= 0 else "missing"
+                self._failsafe(ns, f"state {what} for {(ns - since) * 1e-9:.3f} s")
+                return
+        self._try(ns)
+
+    def _try(self, ns: int) -> None:
+        if ns <= self.last_cmd_ns or ns not in self.states or ns not in self.imus or ns not in self.rotors:
+            return
+        s, imu, w = self.states[ns], self.imus[ns], self.rotors[ns]
+        if not (np.all(np.isfinite(s)) and np.all(np.isfinite(imu)) and np.all(np.isfinite(w))):
+            self._failsafe(ns, "non-finite state, imu or rotor speeds")
+            return
+        self._check_period(ns)
+        t = ns * 1e-9
+        m = Measurement(s[0:3], s[3:6], s[6:9], s[9:12], imu[0:3], w, gyro=imu[3:6])
+        first = self.ctrl.t0 is None
+        out, ref = self.ctrl.step(t, m)
+        if first:
+            self.pub_event.publish(ros_io.event_msg(
+                "dfbc_start", t, alpha=self.alpha, duration=self.ctrl.duration,
+                planned_lap_times=[round(t + v, 6) for v in self.lap_times.tolist()]))
+        self._lap_events(t)
+        if self.failsafe_active:
+            self.failsafe_active = False
+            self.pub_event.publish(ros_io.event_msg("failsafe_cleared", t))
+        self.pub_ref.publish(self._reference_msg(ns, ref))
+        self._publish(ns, out.w_cmd)
+
+    def _lap_events(self, t: float) -> None:
+        rel = t - self.ctrl.t0
+        while self.next_lap < len(self.lap_times) and rel >= self.lap_times[self.next_lap] - 1e-9:
+            self.next_lap += 1
+            self.pub_event.publish(ros_io.event_msg("reference_lap", t, lap=self.next_lap))
+        if not self.ended and rel >= self.ctrl.duration:
+            self.ended = True
+            self.pub_event.publish(ros_io.event_msg("reference_end", t))
+
+    def _check_period(self, ns: int) -> None:
+        # the filters are designed for the nominal period; a different graph rate shifts their cutoff
+        if self.prev_tick_ns is not None and not self.period_warned:
+            dt = (ns - self.prev_tick_ns) * 1e-9
+            if abs(dt - self.nominal_period) > 0.05 * self.nominal_period:
+                self.period_warned = True
+                self.get_logger().warning(f"tick period {dt:.4f} s differs from control_period "
+                                          f"{self.nominal_period} s the filters are designed for")
+                self.pub_event.publish(ros_io.event_msg("dfbc_period_mismatch", ns * 1e-9, period=dt))
+        self.prev_tick_ns = ns
+
+    def _reference_msg(self, ns: int, ref) -> Odometry:
+        x = np.zeros(12)
+        x[0:3], x[3:6], x[8], x[11] = ref.pos, ref.vel, ref.yaw, ref.yaw_rate
+        return ros_io.odom_msg(ns, x, twist_body=False, child=topics.WORLD_FRAME)
+
+    def _publish(self, ns: int, w_rpm: np.ndarray) -> None:
+        self.pub_cmd.publish(ros_io.rotor_msg(ns, w_rpm))
+        self.last_cmd_ns = ns
+        self.prev_tick_ns = ns
+        for store in (self.states, self.imus, self.rotors):
+            for key in [k for k in store if k <= ns]:
+                del store[key]
+
+    def _failsafe(self, ns: int, why: str) -> None:
+        if not self.failsafe_active:
+            self.failsafe_active = True
+            self.get_logger().error(f"failsafe at t = {ns * 1e-9:.3f} s: {why}; commanding hover-trim rotor speeds")
+            self.pub_event.publish(ros_io.event_msg("failsafe", ns * 1e-9, reason=why))
+        # the filters hold pre-failsafe signals; start them afresh on the next good state
+        self.ctrl.tracker.reset()
+        self._publish(ns, self.hover_cmd_rpm)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = DfbcNode()
+    except (PlanningError, TrackerConfigError, ValueError, FileNotFoundError) as exc:
+        print(f"dfbc_indi: {exc}")
+        rclpy.try_shutdown()
+        return 2
+    return ros_io.spin_node(node)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
