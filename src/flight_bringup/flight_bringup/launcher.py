@@ -198,14 +198,15 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         start_pub.publish(Empty())
         if progress:
             from tqdm import tqdm
+            # a terminal gets a live bar; a log file gets a line every ~10 s
             bar = tqdm(total=round(s.duration, 2), unit="sim s", desc=s.name, leave=False,
+                       mininterval=0.5 if sys.stderr.isatty() else 10.0,
                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
         limit = wall_timeout if wall_timeout is not None else 60.0 + 20.0 * s.duration
         while graph.procs["plant"].poll() is None:
             executor.spin_once(timeout_sec=0.1)
             if bar is not None:
-                bar.n = round(min(sim_t[0], s.duration), 2)
-                bar.refresh()
+                bar.update(round(min(sim_t[0], s.duration) - bar.n, 2))
             died = graph.dead(except_=("plant",))
             if died:
                 n, rc = died[0]

@@ -130,6 +130,8 @@ class Scenario:
             ctrl.update(model=str(c["model"]), mode=c.get("mode", "timed"),
                         targets=[float(v) for t in c["targets"] for v in t],
                         switch_period=float(c.get("switch_period", 4.0)))
+        elif r.get("track_offset"):  # the DFBC plans its own track: give it the shifted corners
+            ctrl["corners"] = [float(v) for corner in track_corners(r["track_offset"]) for v in corner]
         params[CONTROLLERS[c["type"]]] = ctrl
         return params
 
@@ -226,6 +228,13 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
             raise _fail(source, "controller.mode", f"must be 'timed' or 'gates', got {c.get('mode')!r}")
         adaptive = "adaptive" in str(c["model"])
     adaptive = bool(c.get("adaptive", adaptive))
+    if c["type"] == "dfbc" and "laps_flown" in c:
+        # fly exactly laps_flown laps of the time-scaled plan (+1 s to settle at the end)
+        from dfbc_indi.controller import DfbcSetup
+
+        track = DfbcSetup.load().track
+        alpha = float((c.get("params") or {}).get("alpha", 1.0))
+        raw = {**raw, "duration": float(c["laps_flown"]) * track.total_time / track.laps / alpha + 1.0}
     start = raw.get("start") or {}
     pos = start.get("position")
     if pos is None:  # start hovering at the first waypoint of the flight
