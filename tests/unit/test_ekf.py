@@ -196,3 +196,23 @@ def test_config_is_validated(params):
         EkfConfig.load(params.gravity, gyro_noise_density=0.0)
     with pytest.raises(ConfigError, match="true or false"):
         EkfConfig.load(params.gravity, compensate_latency=1.0)
+
+
+def test_pose_takes_effect_exactly_at_its_apply_tick(flight, nominal, params):
+    """Contract: a pose captured at s changes nothing before the first imu with stamp >= s + delay."""
+    _, imu, mocap, _ = flight
+    cfg = EkfConfig.load(params.gravity)
+    n, i = 600, 100
+    sub_imu = type(imu)(t=imu.t[:n], specific_force=imu.specific_force[:n], gyro=imu.gyro[:n],
+                        rpm=imu.rpm[:n], index=imu.index[:n])
+    moved = type(mocap)(stamp=mocap.stamp, arrival=mocap.arrival, position=mocap.position.copy(),
+                        quaternion=mocap.quaternion)
+    moved.position[i] += [0.01, 0.0, 0.0]
+    _, out = run_ekf(cfg, sub_imu, moved)
+    ref = nominal[1][:n]
+    apply = int(np.flatnonzero(sub_imu.t >= mocap.stamp[i] + cfg.mocap_apply_delay)[0])
+    for k in range(n):
+        if ref[k] is None:
+            continue
+        same = np.array_equal(out[k].position, ref[k].position)
+        assert same == (k < apply), f"imu sample {k} (apply tick {apply})"

@@ -23,6 +23,7 @@ import numpy as np
 from scipy import signal
 
 from quad_model import BebopParams, model_moments
+from quad_model.dynamics import body_moments
 
 from .config import MOMENT_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
 from .ekf import InputRejected
@@ -72,6 +73,9 @@ class ButterworthLowPass:
         self.sos = signal.butter(order, cutoff_hz, btype="low", fs=rate_hz, output="sos")
         self.n_channels = n_channels
         self._zi_unit = signal.sosfilt_zi(self.sos)          # (n_sections, 2)
+        # Python floats: iterating numpy rows would make numpy scalars at every sample
+        self._coefs = [(float(b0), float(b1), float(b2), float(a1), float(a2))
+                       for b0, b1, b2, _, a1, a2 in self.sos]
         self._z: np.ndarray | None = None                    # (n_sections, 2, n_channels)
 
     @property
@@ -89,7 +93,7 @@ class ButterworthLowPass:
         if self._z is None:
             self._z = self._zi_unit[:, :, None] * x[None, None, :]
         z = self._z
-        for i, (b0, b1, b2, _, a1, a2) in enumerate(self.sos):
+        for i, (b0, b1, b2, a1, a2) in enumerate(self._coefs):
             y = b0 * x + z[i, 0]
             z[i, 0] = b1 * x - a1 * y + z[i, 1]
             z[i, 1] = b2 * x - a2 * y
@@ -141,7 +145,7 @@ class MomentEstimator:
         problem = None
         if x.shape != (10,):
             problem = f"need gyro (3), rpm (4) and body velocity (3), got {x.shape[0]} values in all"
-        elif not (math.isfinite(stamp) and np.all(np.isfinite(x))):
+        elif not (math.isfinite(stamp) and math.isfinite(float(x @ x))):
             problem = f"non-finite input at stamp {stamp}: gyro {x[0:3]}, rpm {x[3:7]}, v_body {x[7:10]}"
         elif self._last_t is not None and stamp <= self._last_t:
             problem = f"stamp {stamp:.6f} s is not after the previous sample {self._last_t:.6f} s"
@@ -161,8 +165,15 @@ class MomentEstimator:
         else:
             dy = (y - self._last_y) / (stamp - self._last_t)
         self._last_t, self._last_y = stamp, y
-        m_ext, m_meas, m_model = _moments(y[None], dy[None], self._inertia, self.params)
-        return MomentSample(m_ext[0], m_meas[0], m_model[0])
+        # one sample on Python floats (the vectorized _moments costs ~4x more per call)
+        P, Q, R = y[0:3].tolist()
+        dP, dQ, dR = dy[0:3].tolist()
+        p = self.params
+        m_meas = np.array([p.Ix * dP + (p.Iz - p.Iy) * Q * R,
+                           p.Iy * dQ + (p.Ix - p.Iz) * P * R,
+                           p.Iz * dR + (p.Iy - p.Ix) * P * Q])
+        m_model = np.array(body_moments(y[3:7].tolist(), dy[3:7].tolist(), y[7:10].tolist(), R, p))
+        return MomentSample(m_meas - m_model, m_meas, m_model)
 
 
 def _moments(y: np.ndarray, dy: np.ndarray, inertia: np.ndarray, params: BebopParams):
