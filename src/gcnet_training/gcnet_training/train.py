@@ -310,8 +310,15 @@ def train(data: TrainingData, out_dir: str | os.PathLike, config: TrainConfig | 
         gen = torch.Generator().manual_seed(config.seed * 1_000_003 + epoch)
         perm = torch.randperm(n, generator=gen)
         running, batches = 0.0, 0
+        partial = False
+        budget_end = (None if config.max_minutes is None
+                      else t_session + 60.0 * config.max_minutes - elapsed0)
         model.train()
         for i in range(0, n, config.batch_size):
+            # on a crowded machine one epoch can take minutes: the budget is checked per batch
+            if budget_end is not None and batches % 64 == 0 and batches and time.monotonic() > budget_end:
+                partial = True
+                break
             idx = perm[i:i + config.batch_size]
             loss = loss_fn(model.forward_normalized(z_tr[idx]), u_tr[idx])
             opt.zero_grad(set_to_none=True)
@@ -327,7 +334,8 @@ def train(data: TrainingData, out_dir: str | os.PathLike, config: TrainConfig | 
         state["elapsed_s"] = elapsed0 + (time.monotonic() - t_session)
         state["history"].append({"epoch": epoch, "train_mse": train_mse, "test_mse": test_mse,
                                  "lr": lr, "epoch_s": time.monotonic() - t0,
-                                 "elapsed_s": state["elapsed_s"]})
+                                 "elapsed_s": state["elapsed_s"],
+                                 "fraction": batches * config.batch_size / n if partial else 1.0})
         improved = test_mse < state["best_test_mse"]
         if improved:
             state["best_test_mse"] = test_mse
@@ -344,6 +352,9 @@ def train(data: TrainingData, out_dir: str | os.PathLike, config: TrainConfig | 
                             "data": data.fingerprint()}, ckpt_path)
         if improved:
             _save_best(out, data, config, state)
+        if partial:
+            stop_reason = f"time budget of {config.max_minutes} min spent (last epoch partial)"
+            break
         if lr <= config.min_lr * 1.0001 and state["bad_epochs"] >= config.lr_patience:
             stop_reason = f"learning rate at its floor {config.min_lr:g} and no progress"
             break
