@@ -223,11 +223,18 @@ def read_manifest(path: str | os.PathLike) -> dict:
 
 
 def code_version() -> str:
-    """git describe of the source tree (with -dirty), or 'unknown' outside a git checkout."""
+    """Git commit of the source tree, '-dirty' when gcnet_training or quad_model has uncommitted
+    changes (other packages do not change the trajectories); 'unknown' outside a git checkout."""
+    here = Path(__file__).resolve().parent
     try:
-        r = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"], cwd=Path(__file__).parent,
-                           capture_output=True, text=True, timeout=10)
-        return r.stdout.strip() or "unknown"
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10)
+        if head.returncode != 0:
+            return "unknown"
+        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, capture_output=True, text=True,
+                             timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "src/gcnet_training", "src/quad_model"],
+                               cwd=top or here, capture_output=True, text=True, timeout=10).stdout.strip()
+        return head.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
