@@ -23,6 +23,7 @@ import json
 import multiprocessing as mp
 import os
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -367,7 +368,9 @@ def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, worke
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=count, initial=sum(s["count"] for s in manifest["shards"]), unit="traj",
-                   desc=scenario.name, smoothing=0.05, dynamic_ncols=True)
+                   desc=scenario.name, smoothing=0.05, dynamic_ncols=True,
+                   # into a log file: a line every 30 s rather than one per trajectory
+                   mininterval=0.1 if sys.stderr.isatty() else 30.0)
 
     def finished(result: dict) -> None:
         entry = write_shard(out, result["index"], result["arrays"])
