@@ -20,6 +20,7 @@ setup(
     license="Apache-2.0",
     entry_points={"console_scripts": [
         "recorder = flight_bringup.recorder_node:main",
+        "replay = flight_bringup.replay_node:main",
         "flight-run = flight_bringup.cli:main",
         "flight-experiment = flight_bringup.experiments:main",
     ]},

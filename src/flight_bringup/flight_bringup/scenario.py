@@ -228,7 +228,7 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
             raise _fail(source, "controller.mode", f"must be 'timed' or 'gates', got {c.get('mode')!r}")
         adaptive = "adaptive" in str(c["model"])
     adaptive = bool(c.get("adaptive", adaptive))
-    if c["type"] == "dfbc" and "laps_flown" in c:
+    if c["type"] == "dfbc" and "laps_flown" in c and "duration" not in raw:
         # fly exactly laps_flown laps of the time-scaled plan (+1 s to settle at the end)
         from dfbc_indi.controller import DfbcSetup
 

@@ -1,0 +1,91 @@
+"""``replay``: play a recorded bag back onto the graph, with /clock, so that a recorded flight
+drives the estimators or a controller again.
+
+    replay --ros-args -p bag:=bags/hover -p topics:="['imu', 'optitrack/pose']" -p rate:=1.0
+
+Messages go out raw (the recorded CDR bytes), in bag order, paced by their recorded sim time
+divided by ``rate`` (0 = as fast as the subscribers keep up: it waits until each topic's
+subscribers have matched, then publishes without pacing). /clock is published from the bag's
+timestamps when it is not among the replayed topics.
+"""
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rclpy.node import Node
+from rosbags.rosbag2 import Reader
+from rosgraph_msgs.msg import Clock
+
+from quad_model import topics
+from quad_sim import ros_io
+
+from .recorder_node import _msg_class
+
+
+class ReplayNode(Node):
+    def __init__(self):
+        super().__init__("replay")
+        d = self.declare_parameter
+        self.bag = d("bag", "").value
+        if not self.bag:
+            raise ValueError("parameter 'bag' (a rosbag2 directory) is required")
+        wanted = [t.strip("/") for t in d("topics", [""]).value if t]
+        self.rate = float(d("rate", 1.0).value)
+        self.wait_for = int(d("wait_for_subscribers", 1).value)
+        self.reader = Reader(self.bag)
+        self.reader.open()
+        available = {c.topic.strip("/"): c for c in self.reader.connections}
+        names = wanted or [t for t in available if t != topics.CLOCK.strip("/")]
+        missing = [t for t in names if t not in available]
+        if missing:
+            raise ValueError(f"bag {self.bag} has no topic(s) {missing}; it has {sorted(available)}")
+        self.conns = [available[t] for t in names]
+        self.pubs = {}
+        for c in self.conns:
+            qos = ros_io.LATCHED_QOS if c.topic.strip("/") == topics.EVENTS else ros_io.STREAM_QOS
+            self.pubs[c.topic] = self.create_publisher(_msg_class(c.msgtype), c.topic.strip("/"), qos)
+        self.clock_pub = None if topics.CLOCK.strip("/") in names else \
+            self.create_publisher(Clock, topics.CLOCK, ros_io.STREAM_QOS)
+        self.count = 0
+
+    def run(self, executor) -> None:
+        deadline = time.monotonic() + 30.0
+        while rclpy.ok() and time.monotonic() < deadline and \
+                any(p.get_subscription_count() < self.wait_for for p in self.pubs.values()):
+            executor.spin_once(timeout_sec=0.05)
+        wall0, t0 = time.monotonic(), None
+        last_clock = -1
+        for conn, t_ns, raw in self.reader.messages(connections=self.conns):
+            if not rclpy.ok():
+                break
+            t0 = t_ns if t0 is None else t0
+            if self.rate > 0:
+                delay = wall0 + (t_ns - t0) * 1e-9 / self.rate - time.monotonic()
+                if delay > 0:
+                    executor.spin_once(timeout_sec=delay)
+            if self.clock_pub is not None and t_ns > last_clock:
+                self.clock_pub.publish(Clock(clock=ros_io.to_stamp(t_ns)))
+                last_clock = t_ns
+            self.pubs[conn.topic].publish(raw)  # raw CDR bytes: rclpy publishes them as they are
+            self.count += 1
+        self.reader.close()
+        self.get_logger().info(f"replayed {self.count} messages from {self.bag}")
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = ReplayNode()
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"replay: {exc}")
+        rclpy.try_shutdown()
+        return 2
+    return ros_io.spin_node(node, node.run)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
