@@ -9,5 +9,6 @@ for spec in "hover_nominal 20000" "waypoint_adaptive 10000" "hover_adaptive 2000
   set -- $spec
   echo "=== $(date -u +%FT%TZ) start $1 $2"
   .venv/bin/gcnet-dataset generate --scenario "$1" --count "$2" --out "data/$1" --workers 2 --seed 0
-  echo "=== $(date -u +%FT%TZ) end $1 rc=$?"
+  rc=$?
+  echo "=== $(date -u +%FT%TZ) end $1 rc=$rc"
 done
