@@ -205,7 +205,8 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
     """Write reports/<experiment>.md for each and the claims table in reports/README.md."""
     reports.mkdir(parents=True, exist_ok=True)
     facts_all: dict = {}
-    sections = {"hover_square": lambda fl: hover_square_section(fl, reports),
+    sections = {"headline": lambda fl: track_section(fl, reports, "headline"),
+                "hover_square": lambda fl: hover_square_section(fl, reports),
                 "waypoint_track": lambda fl: track_section(fl, reports, "waypoint_track"),
                 "robustness": lambda fl: track_section(fl, reports, "robustness"),
                 "altitude": lambda fl: altitude_section(fl, reports)}
@@ -217,7 +218,10 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
         facts_all[name] = facts
         (reports / f"{name}.md").write_text(f"# {name}\n\n{exps[name].get('description', '')}\n\n"
                                             + "\n".join(lines) + "\n")
-    (reports / "facts.json").write_text(json.dumps(facts_all, indent=2, default=float))
+    facts_file = reports / "facts.json"
+    old = json.loads(facts_file.read_text()) if facts_file.is_file() else {}
+    facts_all = {**old, **facts_all}  # reporting one experiment keeps the others' figures
+    facts_file.write_text(json.dumps(facts_all, indent=2, default=float))
     text = ["# The paper's claims against our flights", "",
             "Every figure below comes from the recorded bags (`flight-experiment report all` rebuilds it).", ""]
     text += claims(facts_all) + [""] + [f"- [{n}]({n}.md)" for n in exps if n in facts_all]

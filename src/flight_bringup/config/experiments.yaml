@@ -11,6 +11,11 @@ side_weight: &side_weight
   disturbances: {side_weight: {moment: [-0.06, 0.0, 0.0], mass: 0.04}}
 
 experiments:
+  headline:
+    description: the main job - adaptive waypoint G&CNet vs DFBC at alpha = 1.0 on the track with the side weight, 4 laps each
+    flights:
+      gcnet:            {scenario: track_gcnet, set: *side_weight}
+      dfbc_alpha_1.00:  {scenario: track_dfbc, set: {<<: *side_weight, controller: {params: {alpha: 1.0}}}}
   hover_square:
     description: hover-to-hover 3 x 4 m rectangle, 10 laps, target switched every 4 s; nominal vs adaptive, ideal vs reality gap
     flights:

@@ -2,6 +2,7 @@
 
     flight-experiment list
     flight-experiment run hover_square [--out bags]     # or: waypoint_track, robustness, altitude, all
+    flight-experiment run headline                      # the main job: G&CNet vs DFBC with the weight
     flight-experiment report all
 
 Each flight is recorded to bags/<experiment>/<flight>; a flight whose summary exists is not
@@ -127,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("experiment", nargs="?", default="all")
     ap.add_argument("--out", default="bags", help="where the bags go (bags/<experiment>/<flight>)")
     ap.add_argument("--reports", default="reports", help="where reports go")
+    ap.add_argument("--fresh", action="store_true", help="fly again even the flights recorded earlier")
     args = ap.parse_args(argv)
     try:
         exps = load_experiments()
@@ -137,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         for n, e in exps.items():
             print(f"{n:16s} {e.get('description', '')}")
         return 0
-    names = list(exps) if args.experiment == "all" else [args.experiment]
+    # 'all' is the paper's experiments; the headline flights are a short subset of robustness
+    names = [n for n in exps if n != "headline"] if args.experiment == "all" else [args.experiment]
     unknown = [n for n in names if n not in exps]
     if unknown:
         print(f"flight-experiment: unknown experiment(s) {unknown}; known: {list(exps)}", file=sys.stderr)
@@ -148,6 +151,9 @@ def main(argv: list[str] | None = None) -> int:
     t_all = time.monotonic()
     try:
         if args.action == "run":
+            if args.fresh:
+                for n in names:
+                    shutil.rmtree(out / n, ignore_errors=True)
             for n in names:
                 t0 = time.monotonic()
                 run_experiment(n, exps, out)
@@ -156,7 +162,12 @@ def main(argv: list[str] | None = None) -> int:
     except (LaunchError, ScenarioError) as exc:
         print(f"flight-experiment: {exc}", file=sys.stderr)
         return 1
-    print(f"report: {path}  ({time.monotonic() - t_all:.0f} s wall in all)")
+    for n in names:
+        md = reports / f"{n}.md"
+        if md.is_file():  # the experiment's table, as the report shows it
+            print("\n" + "\n".join(line for line in md.read_text().splitlines() if line.startswith("|")))
+    print(f"\nreports: {path} and {reports}/<experiment>.md with the plots beside them "
+          f"({time.monotonic() - t_all:.0f} s wall in all)")
     return 0
 
 
