@@ -103,13 +103,13 @@ def test_terminal_and_path_constraints_hold_on_every_solution(ocps, params, name
         assert np.max(np.abs(ocp.terminal_residual(sol.x[-1], sol.u[-1]))) < 1e-6
         np.testing.assert_allclose(sol.x[0], x0, atol=1e-9)
         assert np.all(np.abs(sol.x[:, 6:8]) <= ocp.scenario.max_tilt + 1e-8)
-        assert np.all((sol.u >= -1e-8) & (sol.u <= 1 + 1e-8))
+        assert np.all((sol.u >= 0.0) & (sol.u <= 1.0))
         # the transcription holds with the numpy plant too (independent of the CasADi graph)
         assert max(_hs_defects(sol, params, ocp.lim)) < 1e-6
-        # energy is the Simpson integral of ||u||^2 on the stored samples
+        # energy is the Simpson integral of ||u||^2 on the stored samples (clipped into [0, 1] by ~1e-9)
         L = np.sum(sol.u ** 2, axis=1)
         h = sol.T / N_TEST
-        assert sol.energy == pytest.approx(np.sum(h / 6 * (L[0:-1:2] + 4 * L[1::2] + L[2::2])), rel=1e-10)
+        assert sol.energy == pytest.approx(np.sum(h / 6 * (L[0:-1:2] + 4 * L[1::2] + L[2::2])), rel=1e-8)
         if name == "waypoint_adaptive":
             v = sol.x[-1, 3:6]
             assert v[0] > 0 and v[1] == pytest.approx(v[0] * math.tan(math.pi / 4), abs=1e-6)

@@ -333,7 +333,8 @@ class EnergyOptimalOCP:
             x0 = np.concatenate([xs0, m_ext])
         else:
             x0 = xs0.copy()
-        u = zs[:, NX:IT].copy()
+        # IPOPT relaxes bounds by ~1e-8 (bound_relax_factor); commands are stored inside [0, 1]
+        u = np.clip(zs[:, NX:IT], 0.0, 1.0)
         t = np.linspace(0.0, T, 2 * N + 1)
         energy = float(self._energy_fn(z))
         return OCPSolution(x0=x0, t=t, x=x, u=u, T=T, energy=energy, success=ok, status=status,
