@@ -150,6 +150,9 @@ class PlantNode(Node):
                         remaining = deadline - time.monotonic()
                         if remaining <= 0:
                             self.timeouts += 1
+                            self.get_logger().warning(
+                                f"no rotor_cmd for t = {ns * 1e-9:.3f} s within {self.cmd_timeout} s "
+                                f"(last command stamped {self.cmd_ns * 1e-9:.3f} s); holding it")
                             break
                         executor.spin_once(timeout_sec=min(remaining, 0.1))
                 else:

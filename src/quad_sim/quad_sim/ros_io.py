@@ -24,8 +24,11 @@ from quad_model.frames import euler_to_quat_one, quat_to_euler_one
 from quad_model.single import body_velocity_one
 from quad_model.units import rad_s_to_rpm, rpm_to_rad_s
 
-# Lockstep streams: reliable, and deep enough that a Python stall never drops a message.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+# Streams: reliable, deep enough that a Python stall never drops a message, and transient-local
+# so that what was published before a pair of nodes matched (discovery takes 0.07 s or ~2.6 s
+# at random) still arrives: a lockstep start never loses its first ticks.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Latched: a late joiner still gets the start signal and the events.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

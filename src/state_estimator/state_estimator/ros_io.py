@@ -12,14 +12,12 @@ import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from quad_model import topics
 from quad_model.units import rad_s_to_rpm
 
-# the graph's stream QoS (contract): reliable, keep last 100, so a Python stall drops nothing
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+from quad_sim.ros_io import STREAM_QOS  # noqa: F401  (the graph's one stream QoS)
 
 
 def stamp_seconds(stamp: Time) -> float:
