@@ -138,8 +138,12 @@ def _lap_marks(t, x, e_t, start, planned, half_lap, crash_time):
     return lap_t, lap_e
 
 
-def run_sweep(setup: DfbcSetup, spec: SweepSpec, weights=(False, True), progress=print) -> dict:
-    """Sweep alpha for each weight setting until the first crash; returns a JSON-able dict."""
+def run_sweep(setup: DfbcSetup, spec: SweepSpec, weights=(False, True), progress=print,
+              stop_on: str = "failure") -> dict:
+    """Sweep alpha for each weight setting until the first flight that does not finish
+    (``stop_on='failure'``) or the first crash (``'crash'``); returns a JSON-able dict."""
+    if stop_on not in ("failure", "crash"):
+        raise ValueError(f"stop_on must be 'failure' or 'crash', got {stop_on!r}")
     params = load_params()
     trajectory = setup.plan()
     out = {"spec": asdict(spec), "track": setup.raw.get("track"), "planner": asdict(setup.planner),
@@ -151,13 +155,14 @@ def run_sweep(setup: DfbcSetup, spec: SweepSpec, weights=(False, True), progress
             r = fly(trajectory, params, setup.gains, alpha, spec, weight)
             runs.append(r)
             progress(_line(r))
-            if not r.finished:
+            if r.outcome == "crashed" or (stop_on == "failure" and not r.finished):
                 break
         finished = [r.alpha for r in runs if r.finished]
         failed = next((r for r in runs if not r.finished), None)
         out["runs"][key] = {"largest_finished_alpha": max(finished) if finished else None,
                             "first_failed_alpha": None if failed is None else failed.alpha,
                             "first_failure": None if failed is None else failed.outcome,
+                            "first_crash_alpha": next((r.alpha for r in runs if r.outcome == "crashed"), None),
                             "flights": [{k: v for k, v in asdict(r).items() if k != "series"} for r in runs]}
     return out
 
@@ -179,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--alpha-step", type=float)
     ap.add_argument("--alpha-max", type=float)
     ap.add_argument("--laps", type=int, help="laps flown per run (default: the config's laps_flown)")
+    ap.add_argument("--stop-on", choices=("failure", "crash"), default="failure",
+                    help="end a sweep at the first flight that does not finish (default) or at the first crash")
     ap.add_argument("--out", help="write the results as JSON to this file")
     args = ap.parse_args(argv)
     setup = DfbcSetup.load(args.config)
@@ -189,10 +196,11 @@ def main(argv: list[str] | None = None) -> int:
             raw[key] = val
     spec = SweepSpec.from_mapping(raw, "sweep")
     weights = {"both": (False, True), "nominal": (False,), "weight": (True,)}[args.which]
-    result = run_sweep(setup, spec, weights, progress=lambda s: print(s, flush=True))
+    result = run_sweep(setup, spec, weights, progress=lambda s: print(s, flush=True), stop_on=args.stop_on)
     for key, r in result["runs"].items():
         print(f"{key}: largest alpha that finishes {r['largest_finished_alpha']}, "
-              f"first failure {r['first_failure']} at alpha {r['first_failed_alpha']}")
+              f"first failure {r['first_failure']} at alpha {r['first_failed_alpha']}, "
+              f"first crash at alpha {r['first_crash_alpha']}")
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=1))
