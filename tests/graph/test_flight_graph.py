@@ -9,7 +9,12 @@ from gcnet_controller.models import model_path
 from gcnet_controller.policy import GcnetPolicy
 from quad_model import BatchSimulator, CrashRules, hover_command, hover_state, load_params
 
-from .conftest import require_model
+from gcnet_controller.models import MODEL_DIR
+
+def require_model(name: str) -> None:
+    if not (MODEL_DIR / f"{name}.onnx").is_file():
+        pytest.fail(f"shipped model {name}.onnx is missing from {MODEL_DIR}")
+
 
 PERFECT = {"sensors": {"accel_noise": 0.0, "gyro_noise": 0.0, "rotor_noise": 0.0, "accel_bias": [0, 0, 0],
                        "gyro_bias": [0, 0, 0]},
