@@ -289,8 +289,11 @@ def _existing_shards(out: Path, manifest: dict, old: dict | None, tasks: dict[in
     kept: dict[int, dict] = {}
     for entry in (old or {}).get("shards", []):
         path = out / entry["file"]
-        if entry["index"] in tasks and path.is_file() and _sha256(path) == entry["sha256"]:
-            kept[entry["index"]] = entry
+        if entry["index"] in tasks and path.is_file():
+            if _sha256(path) == entry["sha256"]:
+                kept[entry["index"]] = entry
+            else:  # changed after it was recorded: regenerate rather than trust it
+                path.unlink()
     for index, task in tasks.items():
         if index in kept:
             continue
@@ -401,28 +404,29 @@ def _run_local(workers: int, pending: list[ShardTask], finished, bar) -> None:
     # fork: no __main__ guard needed in callers; the parent holds no CasADi solver to copy
     ctx = mp.get_context("fork")
     queue = ctx.Queue()
-    with cf.ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
-                                initializer=_worker_init, initargs=(queue, os.getpid())) as pool:
+    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
+                                  initializer=_worker_init, initargs=(queue, os.getpid()))
+    try:
         futures = {pool.submit(solve_shard, t) for t in pending}
-        done_traj = 0
-        try:
-            while futures:
-                done, futures = cf.wait(futures, timeout=0.5, return_when=cf.FIRST_COMPLETED)
-                n = 0
-                while not queue.empty():
-                    try:
-                        n += queue.get_nowait()
-                    except Exception:
-                        break
-                if bar is not None and n:
-                    bar.update(n)
-                done_traj += n
-                for fut in done:
-                    finished(fut.result())
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
+        while futures:
+            done, futures = cf.wait(futures, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+            n = 0
+            while not queue.empty():
+                try:
+                    n += queue.get_nowait()
+                except Exception:
+                    break
+            if bar is not None and n:
+                bar.update(n)
+            for fut in done:
+                finished(fut.result())
+    except BaseException:
+        # stop the shards in flight now (they are redone on the next run) instead of waiting minutes
+        pool.shutdown(wait=False, cancel_futures=True)
+        for child in mp.active_children():
+            child.terminate()
+        raise
+    pool.shutdown(wait=True)
 
 
 def _run_dask(scheduler, pending: list[ShardTask], finished, bar) -> None:
