@@ -23,13 +23,12 @@ from geometry_msgs.msg import PoseStamped, Vector3Stamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from quad_model import hover_rpm, load_params, topics  # noqa: E402
 from quad_model.units import rpm_to_rad_s  # noqa: E402
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+from quad_sim.ros_io import STREAM_QOS as QOS  # noqa: E402  (the graph's stream QoS)
 BIN = Path(sys.executable).parent
 T0_NS = 1_000_000_000           # first tick at 1 s of sim time
 DT_NS = 2_000_000               # 500 Hz
