@@ -252,7 +252,7 @@ def _check_int(name: str, value, low: int) -> int:
     return int(value)
 
 
-def dataclasses_asdict_scalar(params) -> dict[str, float]:
+def model_parameters(params) -> dict[str, float]:
     """The scalar Bebop parameters (the model the trajectories were computed with)."""
     from dataclasses import fields
 
@@ -273,7 +273,7 @@ def plan_manifest(scenario: Scenario, count: int, seed: int, N: int, shard_size:
         "walk": {"kind": "reflected_gaussian", "step": float(walk_step), "start": "uniform",
                  "rng": "numpy default_rng([seed, shard_index])"},
         "solver": ocp_options,
-        "model": {k: v for k, v in dataclasses_asdict_scalar(load_params()).items()},
+        "model": model_parameters(load_params()),
         "split": {"rule": "test iff traj_id % 10 == splitmix64(traj_id // 10 ^ splitmix64(seed)) % 10",
                   "seed": int(seed), "test_fraction": 1.0 / TEST_FRACTION_DENOM},
         "arrays": {"t": "(n, 2N+1) s, node0, mid0, node1, ..., nodeN", "x": "(n, 2N+1, nx) state (rpm, N m)",

@@ -15,7 +15,7 @@ import sys
 
 from .dataset import DEFAULT_SHARD_SIZE, DEFAULT_WALK_STEP, DatasetError, generate
 from .ocp import DEFAULT_N
-from .scenarios import ScenarioError, load_scenario, scenario_names
+from .scenarios import ScenarioError, load_scenario
 
 
 def _parser() -> argparse.ArgumentParser:
