@@ -83,3 +83,39 @@ def test_graph_flight_equals_batch_simulation(tmp_path):
     err = np.linalg.norm(f.truth.v[:n, 0:3] - batch.x[:n, 0, 0:3], axis=1)
     assert err.max() < 0.01, f"graph and batch simulator differ by {err.max():.4f} m"
     assert np.linalg.norm(f.truth.v[-1, 0:3] - target) < 0.1   # and both reach the target
+
+
+@pytest.fixture(scope="module")
+def adaptive_square(tmp_path_factory):
+    """The adaptive hover network on the 3 x 4 m rectangle, 2 laps, under a 0.03 N m roll moment."""
+    require_model("hover_adaptive")
+    out = tmp_path_factory.mktemp("square")
+    return run_scenario(load_scenario("hover_square_adaptive_roll"), out, "square", progress=False)
+
+
+def test_adaptive_hover_flies_the_rectangle_under_a_roll_moment(adaptive_square):
+    from flight_analysis.metrics import hover_legs
+    from flight_analysis.summary import normalized_commands
+
+    f = read_flight(adaptive_square.bag)
+    assert not adaptive_square.summary["crashed"]
+    switches = [(e["t"], np.array(e["position"])) for e in f.events if e.get("event") == "target"]
+    assert len(switches) == 8   # 2 laps of 4 targets
+    legs = hover_legs(f.truth.t, f.truth.v[:, 0:3], f.cmd.t, normalized_commands(f), switches, radius=0.1)
+    assert len(legs) == 7 and all(np.isfinite(g.arrival) for g in legs), [g.arrival for g in legs]
+    assert all(g.final_error < 0.1 for g in legs)
+
+
+def test_ekf_accuracy_in_a_hover_square_flight(adaptive_square):
+    e = adaptive_square.summary["estimator"]
+    assert e["position_rmse_m"] <= 0.01
+    assert e["velocity_rmse_m_s"] <= 0.05
+    assert e["attitude_rmse_deg"] <= 1.0
+
+
+def test_moment_estimator_converges_to_the_injected_moment(adaptive_square):
+    f = read_flight(adaptive_square.bag)
+    t0 = f.moment_ext.t[0]
+    settled = (f.moment_ext.t > t0 + 1.0) & (f.moment_ext.t < t0 + 3.5)   # hovering at the first target
+    mx = f.moment_ext.v[settled, 0]
+    assert abs(np.median(mx) - 0.03) <= max(0.003, 0.002)
