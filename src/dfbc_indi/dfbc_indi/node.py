@@ -81,6 +81,7 @@ class DfbcNode(Node):
         self.create_subscription(Odometry, topics.STATE, self._on_state, q)
         self.create_subscription(Imu, topics.IMU, self._on_imu, q)
         self.create_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors, q)
+        ros_io.announce_ready_when_matched(self)
         self.get_logger().info(f"DFBC: {track.laps} laps of {track.corners.shape[0]} corners in "
                                f"{track.total_time} s, alpha {self.alpha} (flown in {self.ctrl.duration:.2f} s)")
 

@@ -59,6 +59,13 @@ def _consumers(s: Scenario) -> dict[str, tuple[str, list[str]]]:
     return table
 
 
+def _recorded_topics(s: Scenario) -> list[str]:
+    """Every topic this graph publishes (the recorder waits for each to have its publisher)."""
+    names = [topics.CLOCK, topics.EVENTS, topics.GROUND_TRUTH, *_consumers(s)]
+    names.append(topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE)
+    return list(dict.fromkeys(names))
+
+
 def _prune(d: dict) -> dict:
     """Drop empty mappings: a params file cannot hold a parameter without a value."""
     out = {}
@@ -159,7 +166,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         raise LaunchError(f"bag {bag} exists already; choose another run name or delete it")
     run_dir.mkdir(parents=True, exist_ok=True)
     params = s.node_parameters()
-    params["recorder"].update(bag_path=str(bag.resolve()), storage=(s.raw.get("record") or {}).get("storage", "mcap"),
+    params["recorder"].update(topics=_recorded_topics(s), bag_path=str(bag.resolve()), storage=(s.raw.get("record") or {}).get("storage", "mcap"),
                               segment_seconds=float((s.raw.get("record") or {}).get("segment_seconds", 1.0)))
     for node, extra in (param_overrides or {}).items():
         params.setdefault(node, {}).update(extra)
@@ -182,13 +189,17 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
 
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
+    from std_msgs.msg import String
+
+    ready: set[str] = set()
+    node.create_subscription(String, topics.READY, lambda m: ready.add(m.data), ros_io.LATCHED_QOS)
     t_wall0 = time.monotonic()
     bar = None
     try:
         graph.start("recorder", params_file)
         for n in s.nodes:
             graph.start(n, params_file)
-        _wait_matched(node, executor, graph, s, match_timeout)
+        _wait_matched(node, executor, graph, s, ready, match_timeout)
         sim_t = [0.0]
         node.create_subscription(Clock, topics.CLOCK, lambda m: sim_t.__setitem__(0, ros_io.stamp_ns(m.clock) * 1e-9),
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
@@ -238,8 +249,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     return RunResult(bag, run_dir, summary, wall)
 
 
-def _wait_matched(node, executor, graph: _Graph, s: Scenario, timeout: float) -> None:
-    """Block until every stream of the graph has its publisher and all its subscribers."""
+def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], timeout: float) -> None:
+    """Block until every node has announced its subscriptions matched (flight/ready) and, as seen
+    from here, every stream has its publisher and all its subscribers."""
     table = _consumers(s)
     deadline = time.monotonic() + timeout
     missing: list[str] = []
@@ -257,6 +269,9 @@ def _wait_matched(node, executor, graph: _Graph, s: Scenario, timeout: float) ->
                 missing.append(f"{name}: no publisher (expected {pub})")
             if n_sub < len(subs) + 1:  # + the recorder
                 missing.append(f"{name}: {n_sub} of {len(subs) + 1} subscribers ({', '.join(subs + ['recorder'])})")
+        waiting = sorted(set(graph.procs) - ready)
+        if waiting:
+            missing.append(f"not ready (inputs unmatched): {', '.join(waiting)}")
         if not missing:
             return
         executor.spin_once(timeout_sec=0.05)

@@ -2,7 +2,7 @@
 
 Messages are taken raw (serialized CDR, never deserialized) and stamped with the sim clock at
 reception. The bag is crash-safe (see bag_writer). The recorder stops by itself once the plant's
-``end`` event has arrived and the streams have drained, or on SIGINT/SIGTERM.
+``end`` event has arrived and no message has come for ``drain_seconds``, or on SIGINT/SIGTERM.
 """
 from __future__ import annotations
 
@@ -48,6 +48,7 @@ class RecorderNode(Node):
         self.stop_on_end = d("stop_on_end", True).value
         self.bag = SegmentedBagWriter(path, storage, d("segment_seconds", 1.0).value)
         self.end_seen_at: float | None = None
+        self.last_msg_at = time.monotonic()
         for name in names:
             if name not in topics.TYPES:
                 raise ValueError(f"recorder: no known type for topic {name!r}; known: {sorted(topics.TYPES)}")
@@ -58,10 +59,12 @@ class RecorderNode(Node):
             self.create_subscription(_msg_class(msgtype), name, self._writer_for(resolved), qos, raw=True)
         if self.stop_on_end:
             self.create_subscription(String, topics.EVENTS, self._on_event, ros_io.LATCHED_QOS)
+        ros_io.announce_ready_when_matched(self)
 
     def _writer_for(self, topic: str):
         def write(data: bytes) -> None:
             self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+            self.last_msg_at = time.monotonic()
         return write
 
     def _on_event(self, msg: String) -> None:
@@ -75,7 +78,8 @@ class RecorderNode(Node):
         try:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
-                if self.end_seen_at is not None and time.monotonic() - self.end_seen_at > self.drain:
+                # after the end event, stop once the streams have been quiet for drain seconds
+                if self.end_seen_at is not None and time.monotonic() - self.last_msg_at > self.drain:
                     break
         finally:
             self.bag.close()

@@ -61,6 +61,7 @@ class GcnetNode(Node):
         self.create_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors, q)
         if self.policy.adaptive:
             self.create_subscription(Vector3Stamped, topics.MOMENT_EXT, self._on_moment, q)
+        ros_io.announce_ready_when_matched(self)
         self.get_logger().info(f"model {self.policy.path} ({self.policy.variant} {self.policy.task}), "
                                f"{len(flat) // 3} targets, mode {mode}")
 

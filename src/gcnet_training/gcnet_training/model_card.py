@@ -99,8 +99,8 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
     if sweep:
         pts = []
         for s in sweep:
-            r = json.loads((s / RESULT).read_text())
-            pts.append((int(r["n_traj_train"]), float(r["best_test_mse"])))
+            _, r = load_best(s)   # best.pt exists from the first epoch, result.json only at the end
+            pts.append((int(r["n_traj_train"]), float(r["test_mse"])))
         pts.append((int(rec["n_traj_train"]), mse))
         plot_size_curve(pts, models_dir / f"{name}_size.png", f"{name}: test MSE vs dataset size")
         lines += ["Test MSE against dataset size (same test split; the smaller runs use a random "

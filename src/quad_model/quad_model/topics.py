@@ -11,6 +11,7 @@ GROUND_TRUTH = "ground_truth/odom"       # nav_msgs/Odometry, never read by the 
 STATE = "state/odom"                     # nav_msgs/Odometry from the EKF, twist in body frame
 MOMENT_EXT = "moment_ext"                # geometry_msgs/Vector3Stamped [N m]
 ROTOR_CMD = "rotor_cmd"                  # sensor_msgs/JointState, commanded rad/s
+READY = "flight/ready"                   # std_msgs/String: a node's name once its inputs are all matched
 EVENTS = "flight/events"                 # std_msgs/String, JSON: crashes, switches, failsafes, laps
 TARGET = "controller/target"             # geometry_msgs/PoseStamped: the controller's current target
 REFERENCE = "dfbc/reference"             # nav_msgs/Odometry: the DFBC reference sample

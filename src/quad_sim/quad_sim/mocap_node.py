@@ -22,6 +22,7 @@ class MockOptitrackNode(Node):
         self.core = MocapCore(declare_mocap_parameters(self), np.random.default_rng([seed, 2]))
         self.pub = self.create_publisher(ros_io.PoseStamped, topics.MOCAP_POSE, ros_io.STREAM_QOS)
         self.create_subscription(ros_io.Odometry, topics.GROUND_TRUTH, self._on_truth, ros_io.STREAM_QOS)
+        ros_io.announce_ready_when_matched(self)
 
     def _on_truth(self, msg) -> None:
         t = ros_io.stamp_ns(msg.header.stamp) * 1e-9

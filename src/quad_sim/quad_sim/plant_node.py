@@ -101,6 +101,7 @@ class PlantNode(Node):
         self.pub_event = self.create_publisher(String, topics.EVENTS, ros_io.LATCHED_QOS)
         self.create_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, q)
         self.create_subscription(Empty, ros_io.START_TOPIC, self._on_start, ros_io.LATCHED_QOS)
+        ros_io.announce_ready_when_matched(self)
 
     def _on_start(self, _msg: Empty) -> None:
         self.started = True

@@ -24,10 +24,11 @@ from quad_model.frames import euler_to_quat_one, quat_to_euler_one
 from quad_model.single import body_velocity_one
 from quad_model.units import rad_s_to_rpm, rpm_to_rad_s
 
-# Streams: reliable, deep enough that a Python stall never drops a message, and transient-local
+# Streams: reliable, deep enough (2 s at 500 Hz) that a stalled reader (the recorder under
+# load) never loses a message, and transient-local
 # so that what was published before a pair of nodes matched (discovery takes 0.07 s or ~2.6 s
 # at random) still arrives: a lockstep start never loses its first ticks.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Latched: a late joiner still gets the start signal and the events.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -124,6 +125,29 @@ def vector_msg(ns: int, v: np.ndarray, frame: str = topics.BODY_FRAME) -> Vector
 def event_msg(kind: str, t: float, **fields: Any) -> String:
     """A flight event as JSON: {"event": kind, "t": sim seconds, ...}."""
     return String(data=json.dumps({"event": kind, "t": round(float(t), 6), **fields}))
+
+
+def announce_ready_when_matched(node: Node, exclude: tuple[str, ...] = (topics.EVENTS, START_TOPIC)) -> None:
+    """Publish the node's name on flight/ready once every subscription of it has matched a publisher.
+
+    The launcher starts a flight only when every node has said so: with every subscription of
+    the graph matched, every publisher-subscriber pair is (the launcher's own view of the graph
+    can be seconds ahead of what two other processes have discovered of each other).
+    """
+    from rclpy.clock import Clock, ClockType
+
+    pub = node.create_publisher(String, topics.READY, LATCHED_QOS)
+    skip = {node.resolve_topic_name(t) for t in exclude}
+    state = {"timer": None}
+
+    def check() -> None:
+        subs = [s for s in node.subscriptions if s.topic_name not in skip and s.topic_name != "/parameter_events"]
+        if all(s.get_publisher_count() >= 1 for s in subs):
+            pub.publish(String(data=node.get_name()))
+            node.destroy_timer(state["timer"])
+
+    # a steady clock: sim time does not run before the flight starts
+    state["timer"] = node.create_timer(0.05, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def spin_node(node: Node, run: Callable[[Any], None] | None = None) -> int:

@@ -21,7 +21,7 @@ from quad_model import load_params, topics
 
 from .config import EKF_SECTION, node_parameters
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
-from .ros_io import STREAM_QOS, WarnLimiter, all_finite, declare_from_defaults, run_node, stamp_seconds
+from .ros_io import STREAM_QOS, announce_ready_when_matched, WarnLimiter, all_finite, declare_from_defaults, run_node, stamp_seconds
 from .so3 import quat_to_rot
 
 NODE_NAME = "ekf"
@@ -39,6 +39,7 @@ class EkfNode(Node):
         self._pub = self.create_publisher(Odometry, topics.STATE, STREAM_QOS)
         self.create_subscription(Imu, topics.IMU, self._on_imu, STREAM_QOS)
         self.create_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose, STREAM_QOS)
+        announce_ready_when_matched(self)
         self._last_dt = 1.0 / 500.0
         self._initialized_logged = False
         self.get_logger().info(f"EKF up: apply delay {self.config.mocap_apply_delay} s, "

@@ -21,7 +21,7 @@ from quad_model import load_params, topics
 from .config import MOMENT_SECTION, node_parameters
 from .ekf import InputRejected
 from .moment_estimator import MomentEstimator, MomentEstimatorConfig
-from .ros_io import STREAM_QOS, WarnLimiter, all_finite, declare_from_defaults, rotor_rpm, run_node, stamp_key
+from .ros_io import STREAM_QOS, announce_ready_when_matched, WarnLimiter, all_finite, declare_from_defaults, rotor_rpm, run_node, stamp_key
 
 NODE_NAME = "moment_estimator"
 # ticks waiting for their other messages; older ones can never be computed once a later tick was
@@ -44,6 +44,7 @@ class MomentEstimatorNode(Node):
         self.create_subscription(Imu, topics.IMU, self._on_imu, STREAM_QOS)
         self.create_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors, STREAM_QOS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, STREAM_QOS)
+        announce_ready_when_matched(self)
         self.get_logger().info(f"moment estimator up: order-{self.config.filter_order} Butterworth "
                                f"{self.config.cutoff_hz} Hz at {self.config.rate_hz} Hz")
 
