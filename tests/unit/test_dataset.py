@@ -206,3 +206,22 @@ def test_cli_errors_and_reports(reference, tmp_path, capsys):
     # at N = 20 the energy is within a fraction of a percent of N = 40 (0.2% is the N = 100 goal)
     assert report["finer_grid"]["energy_rel_diff_max_abs"] < 0.01
     assert rc in (0, 1) and report["passed"] == (rc == 0)
+
+
+def test_validation_catches_a_trajectory_that_misses_its_target(reference, tmp_path):
+    import shutil
+
+    from gcnet_training.dataset import write_manifest, write_shard
+    from gcnet_training.validation import terminal_check
+
+    out = tmp_path / "ds"
+    shutil.copytree(reference, out)
+    assert terminal_check(out)["n_failed"] == 0
+    m = read_manifest(out)
+    entry, arrays = next(iter(iter_shards(out)))
+    arrays["x"][0, -1, 0] += 1e-3  # ends 1 mm off the target
+    m["shards"] = [s for s in m["shards"] if s["index"] != entry["index"]] + [write_shard(out, entry["index"], arrays)]
+    write_manifest(out, m)
+    report = terminal_check(out)
+    assert report["n_failed"] == 1 and report["worst_traj_id"] == int(arrays["traj_id"][0])
+    assert report["max_residual"] == pytest.approx(1e-3, rel=1e-6)
