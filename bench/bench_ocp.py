@@ -21,22 +21,22 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from gcnet_training.dataset import walk_states  # noqa: E402
+from gcnet_training.dataset import DEFAULT_WALK_STEP, walk_states  # noqa: E402
 from gcnet_training.ocp import EnergyOptimalOCP  # noqa: E402
 from gcnet_training.scenarios import load_scenario  # noqa: E402
 
 FN_KEYS = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g", "t_wall_nlp_hess_l")
 
 
-def run_walk(args: tuple[str, int, int, int]) -> dict:
+def run_walk(args: tuple[str, int, int, int, float]) -> dict:
     """Solve one shard-like walk; return timings and the solutions needed for the accuracy check."""
-    scenario, N, shard, n = args
+    scenario, N, shard, n, step = args
     t0 = time.perf_counter()
     ocp = EnergyOptimalOCP(scenario, N)
     ocp.solver(False)
     ocp.solver(True)
     build = time.perf_counter() - t0
-    X0 = walk_states(ocp.scenario, 12345, shard, n)
+    X0 = walk_states(ocp.scenario, 12345, shard, n, step)
     prev, ok, iters, warm_ok, fn_time, solve_time = None, 0, 0, 0, 0.0, 0.0
     kept = []
     t1 = time.perf_counter()
@@ -81,22 +81,22 @@ def main() -> None:
     ap.add_argument("--N", type=int, default=100)
     ap.add_argument("--n", type=int, default=60, help="solves per worker")
     ap.add_argument("--sample", type=int, default=10, help="solutions re-solved at 2N")
+    ap.add_argument("--walk-step", type=float, default=DEFAULT_WALK_STEP, help="random-walk step [box widths]")
+    ap.add_argument("--one-worker-only", action="store_true", help="skip the 2-worker run")
     a = ap.parse_args()
     load_scenario(a.scenario)
-    print(f"OCP benchmark: {a.scenario}, N={a.N}, {a.n} warm-started solves per worker, "
+    print(f"OCP benchmark: {a.scenario}, N={a.N}, {a.n} warm-started solves per worker, walk step {a.walk_step}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
-    t = time.perf_counter()
-    one = run_walk((a.scenario, a.N, 0, a.n))
+    one = run_walk((a.scenario, a.N, 0, a.n, a.walk_step))
     report("1 worker ", [one], one["wall"])
-    ctx = mp.get_context("fork")
-    with ctx.Pool(2) as pool:
-        t = time.perf_counter()
-        two = pool.map(run_walk, [(a.scenario, a.N, 1, a.n), (a.scenario, a.N, 2, a.n)])
-        _ = time.perf_counter() - t
-    # wall of the parallel part: the slower worker's solve loop (both start after building)
-    report("2 workers", two, max(r["wall"] for r in two))
+    two: list[dict] = []
+    if not a.one_worker_only:
+        with mp.get_context("fork").Pool(2) as pool:
+            two = pool.map(run_walk, [(a.scenario, a.N, 1, a.n, a.walk_step), (a.scenario, a.N, 2, a.n, a.walk_step)])
+        # wall of the parallel part: the slower worker's solve loop (both start after building)
+        report("2 workers", two, max(r["wall"] for r in two))
 
-    kept = one["kept"] + two[0]["kept"] + two[1]["kept"]
+    kept = one["kept"] + [k for r in two for k in r["kept"]]
     rng = np.random.default_rng(0)
     pick = rng.choice(len(kept), size=min(a.sample, len(kept)), replace=False)
     fine = EnergyOptimalOCP(a.scenario, 2 * a.N)
