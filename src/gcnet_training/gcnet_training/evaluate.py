@@ -49,6 +49,7 @@ ANG_TOL = math.radians(5.0)
 HOLD_MARGIN = 2.0        # s after T_opt by which the hover target must be reached
 HOVER_TAIL = 4.0         # s flown after the largest T_opt (hold check window)
 WAYPOINT_TAIL = 1.0      # s flown after the largest T_opt
+WAYPOINT_CRASH_MARGIN = 0.25  # s after T_opt up to which a crash of a flight that never passed counts
 FRESH_SEED = 20_240_901  # fresh held-out states: a seed no dataset uses (checked)
 
 
@@ -199,13 +200,15 @@ class FlightMetrics:
     E_opt: np.ndarray
     final_pos_err: np.ndarray  # [m] at the end (hover) / closest approach (waypoint)
     sample_xy: np.ndarray      # (K, b, 3) positions of a few vehicles for plots
+    yaw_err: np.ndarray | None = None   # waypoint: |yaw - pi/4| at closest approach [rad]
+    vel_err: np.ndarray | None = None   # waypoint: velocity-direction error there [rad]
 
     def summary(self) -> dict:
         ok = self.success
         er = self.energy / self.E_opt
         ar = self.arrival / self.T_opt
         fine = ~self.crashed
-        return {
+        d = {
             "n": int(len(ok)),
             "success_fraction": float(np.mean(ok)),
             "crashes": int(self.crashed.sum()),
@@ -217,6 +220,14 @@ class FlightMetrics:
             "arrival_minus_Topt_median_s": float(np.nanmedian((self.arrival - self.T_opt)[ok])) if ok.any() else math.nan,
             "final_pos_err_median_m": float(np.median(self.final_pos_err[fine])) if fine.any() else math.nan,
         }
+        if self.yaw_err is not None:
+            near = self.final_pos_err < POS_TOL
+            d["within_sphere_fraction"] = float(np.mean(near))
+            d["yaw_ok_at_closest_fraction"] = float(np.mean(self.yaw_err < ANG_TOL))
+            d["vel_dir_ok_at_closest_fraction"] = float(np.mean(self.vel_err < ANG_TOL))
+            d["yaw_err_at_closest_median_deg"] = float(np.degrees(np.nanmedian(self.yaw_err)))
+            d["vel_err_at_closest_median_deg"] = float(np.degrees(np.nanmedian(self.vel_err)))
+        return d
 
 
 def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarray,
@@ -239,6 +250,10 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
     last_out = np.zeros(B)          # hover: last instant outside the tolerance
     passed_at = np.full(B, np.nan)  # waypoint: first pass instant
     closest = np.full(B, np.inf)
+    closest_seen = np.full(B, np.inf)   # waypoint: yaw / velocity-direction errors at closest approach
+    yaw_err_at = np.full(B, np.nan)
+    vel_err_at = np.full(B, np.nan)
+    closest_t = np.full(B, np.nan)
     heading = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0])
 
     def control(t: float, x: np.ndarray) -> np.ndarray:
@@ -258,6 +273,11 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
             ok = ((pos < POS_TOL) & (np.abs(_wrap(x[:, 8] - math.pi / 4)) < ANG_TOL)
                   & (cosang > math.cos(ANG_TOL)))
             passed_at[:] = np.where(np.isnan(passed_at) & ok, t, passed_at)
+            nearer = pos < closest_seen
+            closest_seen[nearer] = pos[nearer]
+            yaw_err_at[nearer] = np.abs(_wrap(x[nearer, 8] - math.pi / 4))
+            vel_err_at[nearer] = np.arccos(np.clip(cosang[nearer], -1.0, 1.0))
+            closest_t[nearer] = t
         return u
 
     duration = float(np.max(T_opt)) + (HOVER_TAIL if task == "hover" else WAYPOINT_TAIL)
@@ -273,14 +293,18 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
         arrival = passed_at
         # past the waypoint the net is outside its problem (a flight switches to the next
         # target there): only a crash before the pass counts
-        crashed = crashed & (np.isnan(passed_at) | (res.crash_time <= passed_at))
+        # a crash counts before the pass, or before T_opt + WAYPOINT_CRASH_MARGIN when it never
+        # passes (later the flight is past its waypoint, out of the problem, in either case)
+        horizon = np.where(np.isnan(passed_at), T_opt + WAYPOINT_CRASH_MARGIN, passed_at)
+        crashed = crashed & (res.crash_time <= horizon)
         success = ~crashed & ~np.isnan(passed_at)
         final_err = closest
     idx = np.linspace(0, B - 1, min(n_plot, B)).astype(int)
     reason = np.where(crashed, np.asarray(res.crash_reason, dtype=str), "")
     return FlightMetrics(success, crashed, reason, arrival,
                          energy, np.asarray(T_opt, float), np.asarray(E_opt, float), final_err,
-                         res.x[:, idx, 0:3])
+                         res.x[:, idx, 0:3], None if task == "hover" else yaw_err_at,
+                         None if task == "hover" else vel_err_at)
 
 
 def evaluate(model: str | os.PathLike, held: HeldOut, scenario_name: str,
@@ -342,6 +366,15 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
         lines.append(f"| {label} | {s['n']} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} | {s['arrival_minus_Topt_median_s']:+.3f} s |")
+    if info.task == "waypoint":
+        lines += ["", "Where the passes are lost (at each flight's closest approach to the waypoint):", "",
+                  "| condition | within 0.1 m | yaw within 5 deg | velocity direction within 5 deg | "
+                  "median yaw error | median velocity-direction error |", "|---|---|---|---|---|---|"]
+        for label, s in summaries.items():
+            lines.append(f"| {label} | {100 * s['within_sphere_fraction']:.1f} % | "
+                         f"{100 * s['yaw_ok_at_closest_fraction']:.1f} % | "
+                         f"{100 * s['vel_dir_ok_at_closest_fraction']:.1f} % | "
+                         f"{s['yaw_err_at_closest_median_deg']:.1f} deg | {s['vel_err_at_closest_median_deg']:.1f} deg |")
     lines += ["", "![evaluation](report.png)", ""]
     if command:
         lines += ["Command:", "", "```", command, "```", ""]
