@@ -53,10 +53,18 @@ class DfbcController:
         self.alpha = float(alpha)
         self.tracker = IndiTracker(params, limits, gains)
         self.t0 = t0
+        # the reference on the control grid, sampled once (vectorized): a per-tick sample of the
+        # piecewise polynomials costs ~0.4 ms, half of the whole step
+        self._grid_dt = self.tracker.g.control_period
+        self._table = trajectory.sample(np.arange(int(self.duration / self._grid_dt) + 2) * self._grid_dt, self.alpha)
 
     def reference(self, t: float) -> ReferencePoint:
         """Reference at time t [s] (t0 must be known)."""
-        return ReferencePoint.from_sample(self.trajectory.sample(t - self.t0, self.alpha))
+        rel = t - self.t0
+        k = int(round(rel / self._grid_dt))
+        if 0 <= k < len(self._table.t) and abs(rel - k * self._grid_dt) < 1e-9:
+            return ReferencePoint.from_sample(self._table, k)
+        return ReferencePoint.from_sample(self.trajectory.sample(rel, self.alpha))
 
     @property
     def duration(self) -> float:
