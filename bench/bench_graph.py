@@ -21,7 +21,8 @@ from flight_bringup.scenario import load_scenario
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--scenario", default="hover_square_adaptive_roll")
+    ap.add_argument("--scenario", default="hover_square_adaptive_roll",
+                    help="any scenario; the default runs every node (adaptive: with the moment estimator)")
     args = ap.parse_args()
     s = load_scenario(args.scenario, {"duration": args.duration})
     cpu: dict[str, float] = {}
@@ -60,7 +61,7 @@ def main() -> None:
             print(f"{n:20s} {cpu[n]:8.2f} {cpu[n] / flying:17.0%}")
         print(f"ticks {ticks}; recorded imu {len(f.imu)}, rotor_cmd {len(f.cmd)}, state {len(f.state)}, "
               f"ground truth {len(f.truth)}; command timeouts {sm['cmd_timeouts']}")
-        print(f"messages lost: imu {ticks + 1 - len(f.imu)}, ground truth {ticks + 1 - len(f.truth)} "
+        print(f"messages lost: imu {ticks - len(f.imu)}, ground truth {ticks - len(f.truth)} "
               f"(recorded vs published)")
 
 

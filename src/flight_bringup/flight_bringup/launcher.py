@@ -103,6 +103,9 @@ class _Graph:
         log = self.run_dir / f"{node}.log"
         cmd = [_bin(EXECUTABLES[node]), "--ros-args", "-r", f"__node:={node}", "--params-file", str(params_file),
                *extra]
+        if node in os.environ.get("FLIGHT_PROFILE", "").split(","):
+            # FLIGHT_PROFILE=plant,ekf writes run_dir/<node>.prof (cProfile) for bench/ to read
+            cmd = [sys.executable, "-m", "cProfile", "-o", str(self.run_dir / f"{node}.prof"), *cmd]
         self.logs[node] = log
         self.procs[node] = subprocess.Popen(cmd, env=self.env, stdout=log.open("w"), stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, start_new_session=True)
