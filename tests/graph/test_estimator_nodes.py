@@ -81,13 +81,16 @@ def test_estimator_nodes(tmp_path, monkeypatch):
     node = rclpy.create_node("estimator_nodes_test", context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    odom, moments = {}, {}
+    odom, moments, uninit = {}, {}, {}
     try:
         pub_imu = node.create_publisher(Imu, topics.IMU, QOS)
         pub_pose = node.create_publisher(PoseStamped, topics.MOCAP_POSE, QOS)
         pub_rot = node.create_publisher(JointState, topics.ROTOR_SPEEDS, QOS)
-        sub_odom = node.create_subscription(Odometry, topics.STATE,
-                                            lambda m: odom.__setitem__(m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec, m), QOS)
+        # uninitialised states (no estimate before the first pose: pose.covariance[0] = -1) apart
+        sub_odom = node.create_subscription(
+            Odometry, topics.STATE,
+            lambda m: (odom if m.pose.covariance[0] >= 0 else uninit).__setitem__(
+                m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec, m), QOS)
         sub_mom = node.create_subscription(Vector3Stamped, topics.MOMENT_EXT,
                                            lambda m: moments.__setitem__(m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec, m), QOS)
 
@@ -131,13 +134,15 @@ def test_estimator_nodes(tmp_path, monkeypatch):
             rot.velocity = [w_rad] * 4
             pub_rot.publish(rot)
             pub_imu.publish(imu)
-            if t >= expected_first and k != NAN_TICK:
-                _wait(executor, lambda: t in odom, 30.0, f"state/odom of tick {k}", procs)
+            if k != NAN_TICK:  # lockstep, as the plant runs it: each tick answered before the next
+                _wait(executor, lambda: t in odom or t in uninit, 30.0, f"state/odom of tick {k}", procs)
         last = ticks[-1]
         _wait(executor, lambda: last in moments, 30.0, "moment_ext of the last tick", procs)
 
-        # state/odom: from the first tick at or after first pose + apply delay, every tick but the NaN one
+        # state/odom: from the first tick at or after first pose + apply delay, every tick but the NaN
+        # one; every tick before it is answered with an uninitialised state
         assert min(odom) == expected_first
+        assert set(uninit) == {t for t in ticks if t < expected_first}
         expected = {t for t in ticks if t >= expected_first} - {ticks[NAN_TICK]}
         assert set(odom) == expected
         for t, m in odom.items():

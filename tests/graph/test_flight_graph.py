@@ -49,12 +49,14 @@ def test_topics_arrive_at_their_rates_with_frames(hover_flight):
 
 
 def test_lockstep_runs_are_reproducible(tmp_path):
-    require_model("hover_nominal")
-    s = load_scenario("hover_point", {"duration": 1.5})
-    a = read_flight(run_scenario(s, tmp_path, "a", progress=False).bag)
-    b = read_flight(run_scenario(s, tmp_path, "b", progress=False).bag)
-    assert len(a.truth) == len(b.truth)
+    """Same scenario and seed, default noise: two runs give identical ground truth, bit for bit."""
+    s = load_scenario("track_dfbc", {"duration": 2.0})
+    ra, rb = (run_scenario(s, tmp_path, n, progress=False) for n in ("a", "b"))
+    a, b = read_flight(ra.bag), read_flight(rb.bag)
+    assert ra.summary["cmd_timeouts"] == 0 and rb.summary["cmd_timeouts"] == 0
+    assert len(a.truth) == len(b.truth) == 1000
     np.testing.assert_array_equal(a.truth.v, b.truth.v)
+    assert not any(e.get("event") == "failsafe" for e in a.events + b.events)
 
 
 def test_graph_flight_equals_batch_simulation(tmp_path):

@@ -88,6 +88,12 @@ class DfbcNode(Node):
     # -- inputs, keyed by stamp: a tick is computed once all three of its inputs are in hand
     def _on_state(self, msg: Odometry) -> None:
         ns = ros_io.stamp_ns(msg.header.stamp)
+        if not ros_io.odom_initialised(msg):
+            # the estimator has no estimate yet: hold hover trim for this tick (not a failsafe)
+            self.last_state_ns = max(self.last_state_ns, ns)  # but it is alive
+            if ns > self.last_cmd_ns:
+                self._publish(ns, self.hover_cmd_rpm)
+            return
         self.states[ns] = ros_io.state_from_odom(msg)
         if np.all(np.isfinite(self.states[ns])):
             self.last_state_ns = max(self.last_state_ns, ns)

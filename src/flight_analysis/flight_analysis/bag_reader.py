@@ -120,6 +120,8 @@ def read_flight(path: str | Path) -> Flight:
             if key is None:
                 continue
             attr, decode = _DECODERS[key]
+            if key == topics.STATE and msg.pose.covariance[0] < 0:
+                continue  # "no estimate yet" (the EKF before its first pose)
             ts, vs = rows.setdefault(attr, ([], []))
             ts.append(_t(msg))
             vs.append(decode(msg))

@@ -4,7 +4,9 @@ adaptive model) -> rotor_cmd, with no inner loop.
 For each tick t_k it waits until every input stamped t_k has arrived, then publishes rotor_cmd
 stamped t_k (the plant's lockstep key), so a flight does not depend on message arrival order.
 
-Failsafe (published as a ``failsafe`` event): when the state is non-finite, or older than
+Until the estimator has its first estimate (state/odom marked uninitialised) the node answers
+each tick with hover trim. Failsafe (published as a ``failsafe`` event): when the state is
+non-finite, or older than
 ``stale_after`` seconds when the tick's rotor speeds arrive (the estimator went quiet), the node
 commands the hover-trim speed on all four rotors: thrust that carries the weight with no
 attitude action, the least harmful open-loop command. Normal control resumes with the next good
@@ -68,6 +70,12 @@ class GcnetNode(Node):
     # -- inputs: keyed by stamp so that a tick is computed once all of its inputs are in hand
     def _on_state(self, msg: Odometry) -> None:
         ns = ros_io.stamp_ns(msg.header.stamp)
+        if not ros_io.odom_initialised(msg):
+            # the estimator has no estimate yet: hold hover trim for this tick (not a failsafe)
+            self.last_state_ns = max(self.last_state_ns, ns)  # but it is alive
+            if ns > self.last_cmd_ns:
+                self._publish(ns, self.hover_cmd_rpm)
+            return
         self.states[ns] = ros_io.state_from_odom(msg)
         if np.all(np.isfinite(self.states[ns])):
             self.last_state_ns = max(self.last_state_ns, ns)

@@ -20,6 +20,12 @@ from pathlib import Path
 from .train import LOSS_CURVE, RESULT, load_best
 
 PAPER_MSE = 3e-4
+SOURCE_TEXT = {
+    "test-split": "test-split = the test trajectories of the shards the model was trained on",
+    "later-shards": "later-shards = every trajectory of the shards the growing dataset wrote after "
+                    "the training snapshot",
+    "fresh": "fresh = uniform in the scenario box with another seed, solved with the same OCP",
+}
 
 
 def default_models_dir() -> Path:
@@ -50,7 +56,7 @@ def plot_size_curve(points: list[tuple[int, float]], path: Path, title: str) -> 
 
 
 def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
-               sweep: list[Path], commands: list[str]) -> Path:
+               sweep: list[Path], commands: list[str], notes: str = "") -> Path:
     """Ship one model; returns the card path."""
     _, rec = load_best(run)
     onnx_src = run / f"{rec['scenario']}.onnx"
@@ -103,16 +109,16 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
             pts.append((int(r["n_traj_train"]), float(r["test_mse"])))
         pts.append((int(rec["n_traj_train"]), mse))
         plot_size_curve(pts, models_dir / f"{name}_size.png", f"{name}: test MSE vs dataset size")
-        lines += ["Test MSE against dataset size (same test split; the smaller runs use a random "
-                  "subset of the training trajectories and may have a shorter time budget):", "",
+        lines += ["Test MSE against dataset size (each run on its own snapshot of the growing "
+                  "dataset and its test split; the smaller runs may have a shorter time budget):", "",
                   "| training trajectories | best test MSE |", "|---|---|"]
         lines += [f"| {n} | {m:.3e} |" for n, m in sorted(set(pts))]
         lines += ["", f"![test MSE vs dataset size]({name}_size.png)", ""]
     lines += ["## Closed-loop evaluation (offline, quad_model.BatchSimulator)", "",
               f"{metrics['n_held_out']} held-out initial states never seen in training "
-              f"({', '.join(f'{v} {k}' for k, v in metrics['sources'].items())}; fresh states: "
-              f"uniform in the scenario box with another seed, solved with the same OCP for their "
-              f"optimal T and energy). RK4 at 1 ms, policy every step, problem frame (target at "
+              f"({', '.join(f'{v} {k}' for k, v in metrics['sources'].items())}: "
+              + "; ".join(SOURCE_TEXT[k] for k in metrics["sources"] if k in SOURCE_TEXT)
+              + f"). RK4 at 1 ms, policy every step, problem frame (target at "
               f"the origin), crash rules: floor {lim.get('crash_rules', {}).get('ground_z')} m below "
               f"the target, arena half-size {lim.get('crash_rules', {}).get('arena_half_size')} m, "
               f"tilt > 80 deg for 0.1 s.", "",
@@ -126,7 +132,20 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
         lines.append(f"| {label} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} |")
-    lines += ["", f"![evaluation]({name}_eval.png)", "", "## Commands that made it", "", "```"]
+    if rec["task"] == "waypoint":
+        lines += ["", "At each flight's closest approach to the waypoint:", "",
+                  "| condition | within 0.1 m | yaw within 5 deg | velocity direction within 5 deg "
+                  "| median yaw error | median velocity-direction error |", "|---|---|---|---|---|---|"]
+        for label, s in metrics["conditions"].items():
+            lines.append(f"| {label} | {100 * s['within_sphere_fraction']:.1f} % | "
+                         f"{100 * s['yaw_ok_at_closest_fraction']:.1f} % | "
+                         f"{100 * s['vel_dir_ok_at_closest_fraction']:.1f} % | "
+                         f"{s['yaw_err_at_closest_median_deg']:.1f} deg | "
+                         f"{s['vel_err_at_closest_median_deg']:.1f} deg |")
+    lines += ["", f"![evaluation]({name}_eval.png)", ""]
+    if notes:
+        lines += ["## Findings", "", notes.strip(), ""]
+    lines += ["## Commands that made it", "", "```"]
     lines += commands or [rec.get("command", ""), metrics.get("command", "")]
     lines += ["```", ""]
     card = models_dir / f"{name}.md"
@@ -142,12 +161,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sweep", nargs="*", default=[], help="training folders on data subsets")
     ap.add_argument("--commands", default=None, help="text file with the exact commands")
     ap.add_argument("--models-dir", default=None, help="default: gcnet_controller/models")
+    ap.add_argument("--notes", default=None, help="markdown file with findings for the card")
     args = ap.parse_args(argv)
     commands = Path(args.commands).read_text().strip().splitlines() if args.commands else []
     try:
         card = write_card(args.name, Path(args.run), Path(args.eval),
                           Path(args.models_dir) if args.models_dir else default_models_dir(),
-                          [Path(s) for s in args.sweep], commands)
+                          [Path(s) for s in args.sweep], commands,
+                          Path(args.notes).read_text() if args.notes else "")
     except (FileNotFoundError, KeyError, ValueError) as exc:
         print(f"gcnet-ship: error: {exc}", file=sys.stderr)
         return 2

@@ -4,8 +4,9 @@ ground_truth/odom (and, inline, optitrack/pose) each tick; takes rotor_cmd.
 Lockstep (default): publish tick k, wait for the rotor_cmd stamped t_k (``cmd_timeout`` wall
 seconds; a miss is counted and the last command held), then step. Reproducible, and as fast as
 the graph allows. Free-running (``lockstep:=false``): ticks paced to the wall clock, latest
-command applied. The first ``init_hold`` sim seconds hold hover trim without waiting, while the
-estimator initialises from its first mocap poses (the vehicle is held at its start pose).
+command applied. Every tick waits, from the first: until the estimator has its first pose, it
+publishes uninitialised states and the controllers answer with hover trim. ``init_hold`` [s]
+optionally holds trim without waiting for commands at the start.
 """
 from __future__ import annotations
 
@@ -58,7 +59,7 @@ class PlantNode(Node):
         self.lockstep = d("lockstep", True).value
         self.duration = d("duration", 10.0).value
         self.cmd_timeout = d("cmd_timeout", 1.0).value
-        self.init_hold = d("init_hold", 0.1).value
+        self.init_hold = d("init_hold", 0.0).value
         self.wait_for_start = d("wait_for_start", True).value
         seed = d("seed", 0).value
         pos = list(d("initial_position", [0.0, 0.0, -1.5]).value)

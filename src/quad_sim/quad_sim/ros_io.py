@@ -92,6 +92,22 @@ def odom_msg(ns: int, x: np.ndarray, twist_body: bool, child: str = topics.BODY_
     return m
 
 
+def uninitialised_odometry(stamp: Time) -> Odometry:
+    """A state/odom that says "no estimate yet" (pose.covariance[0] = -1, as Imu marks a missing
+    orientation): the estimator still answers the tick, and controllers hold hover trim."""
+    m = Odometry()
+    m.header.stamp = stamp
+    m.header.frame_id = topics.WORLD_FRAME
+    m.child_frame_id = topics.BODY_FRAME
+    m.pose.pose.orientation.w = 1.0
+    m.pose.covariance[0] = -1.0
+    return m
+
+
+def odom_initialised(m: Odometry) -> bool:
+    return m.pose.covariance[0] >= 0.0
+
+
 def state_from_odom(m: Odometry) -> np.ndarray:
     """Odometry with a BODY-frame twist (state/odom) -> (12,) p, v_world, euler, rates."""
     p = m.pose.pose.position

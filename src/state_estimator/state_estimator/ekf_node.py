@@ -21,7 +21,7 @@ from quad_model import load_params, topics
 
 from .config import EKF_SECTION, node_parameters
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
-from .ros_io import STREAM_QOS, announce_ready_when_matched, WarnLimiter, all_finite, declare_from_defaults, run_node, stamp_seconds
+from .ros_io import STREAM_QOS, announce_ready_when_matched, uninitialised_odometry, WarnLimiter, all_finite, declare_from_defaults, run_node, stamp_seconds
 from .so3 import quat_to_rot
 
 NODE_NAME = "ekf"
@@ -75,6 +75,9 @@ class EkfNode(Node):
         if last is not None and t > last:
             self._last_dt = t - last
         if est is None:
+            # every tick gets a state/odom, so that lockstep controllers can answer every tick;
+            # before the first pose it is marked uninitialised (pose.covariance[0] = -1)
+            self._pub.publish(uninitialised_odometry(msg.header.stamp))
             return
         if not self._initialized_logged:
             self._initialized_logged = True

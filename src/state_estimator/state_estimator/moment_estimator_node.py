@@ -68,6 +68,9 @@ class MomentEstimatorNode(Node):
         self._add(msg, "rpm", rpm)
 
     def _on_state(self, msg: Odometry) -> None:
+        if msg.pose.covariance[0] < 0:  # uninitialised estimator: no body velocity for this tick
+            self._pending.pop(stamp_key(msg.header.stamp), None)
+            return
         v = msg.twist.twist.linear
         if not all_finite(v.x, v.y, v.z):
             self._warn("state_nonfinite", "non-finite body velocity in state/odom: tick skipped")

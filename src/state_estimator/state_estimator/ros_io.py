@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from quad_model import topics
 from quad_model.units import rad_s_to_rpm
 
-from quad_sim.ros_io import STREAM_QOS, announce_ready_when_matched  # noqa: F401  (shared by the graph)
+from quad_sim.ros_io import STREAM_QOS, announce_ready_when_matched, uninitialised_odometry  # noqa: F401  (shared)
 
 
 def stamp_seconds(stamp: Time) -> float:
