@@ -73,7 +73,7 @@ def test_graph_flight_equals_batch_simulation(tmp_path):
     u_trim = np.full((1, 4), hover_command(p, lim))
 
     def policy(t, x):
-        if t < 0.1 - 1e-9:  # the plant's init_hold
+        if t < 0.02 - 1e-9:  # the EKF's first estimate comes with the first pose + mocap_apply_delay
             return u_trim
         xi = x.copy()
         xi[:, 0:3] -= target
