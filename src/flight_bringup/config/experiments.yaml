@@ -27,12 +27,12 @@ experiments:
     description: consecutive waypoints, 4 laps of the track; adaptive waypoint G&CNet vs DFBC over the alpha sweep
     flights:
       gcnet:            {scenario: track_gcnet}
-      dfbc:             {scenario: track_dfbc, sweep: {param: alpha, start: 0.7, step: 0.05, max: 1.6}}
+      dfbc:             {scenario: track_dfbc, sweep: {param: alpha, start: 0.7, step: 0.05, max: 2.5}}
   robustness:
     description: the track with a weight on the left side (about -0.06 N m roll); DFBC sweep until it crashes, G&CNet
     flights:
       gcnet:            {scenario: track_gcnet, set: *side_weight}
-      dfbc:             {scenario: track_dfbc, set: *side_weight, sweep: {param: alpha, start: 0.7, step: 0.05, max: 1.6}}
+      dfbc:             {scenario: track_dfbc, set: *side_weight, sweep: {param: alpha, start: 0.7, step: 0.05, max: 2.5}}
   altitude:
     description: the track with the third waypoint 1 m higher, flown by the waypoint network
     flights:
