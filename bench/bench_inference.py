@@ -31,7 +31,7 @@ def main(argv: list[str]) -> None:
     paths = argv or [str(model_path(n)) for n in SHIPPED]
     p = load_params()
     rng = np.random.default_rng(0)
-    print(f"{'model':28s} {'inputs':>6s} {'single [us]':>12s} {'batch 1024 [ms]':>16s} {'per state [us]':>15s}")
+    print(f"{'model':28s} {'inputs':>6s} {'single [us]':>12s} {'batch 1024 [ms]':>16s} {'per state [us]':>15s} {'bare ORT [us]':>14s}")
     for path in paths:
         pol = GcnetPolicy.load(path)
         x1 = hover_state(p, position=(1.0, -0.5, 0.2))
@@ -40,8 +40,12 @@ def main(argv: list[str]) -> None:
         xb = x1 + rng.normal(scale=0.1, size=(1024, pol.n_inputs))
         single = _time(lambda: pol(x1), 2000)
         batch = _time(lambda: pol(xb), 50)
+        # the bare session call, to separate the policy's input checks from the inference
+        feed1 = {pol._input: x1[None].astype(np.float32)}
+        raw = _time(lambda: pol.session.run([pol._output], feed1), 2000)
         name = path.rsplit("/", 1)[-1]
-        print(f"{name:28s} {pol.n_inputs:6d} {single * 1e6:12.1f} {batch * 1e3:16.3f} {batch / 1024 * 1e6:15.2f}")
+        print(f"{name:28s} {pol.n_inputs:6d} {single * 1e6:12.1f} {batch * 1e3:16.3f} "
+              f"{batch / 1024 * 1e6:15.2f} {raw * 1e6:14.1f}")
 
 
 if __name__ == "__main__":

@@ -219,6 +219,9 @@ class FlightMetrics:
             "arrival_ratio_median": float(np.nanmedian(ar[ok])) if ok.any() else math.nan,
             "arrival_minus_Topt_median_s": float(np.nanmedian((self.arrival - self.T_opt)[ok])) if ok.any() else math.nan,
             "final_pos_err_median_m": float(np.median(self.final_pos_err[fine])) if fine.any() else math.nan,
+            "final_pos_err_p90_m": float(np.percentile(self.final_pos_err[fine], 90)) if fine.any() else math.nan,
+            "final_within_0.25m_fraction": float(np.mean(fine & (self.final_pos_err < 0.25))),
+            "final_within_0.5m_fraction": float(np.mean(fine & (self.final_pos_err < 0.5))),
         }
         if self.yaw_err is not None:
             near = self.final_pos_err < POS_TOL
@@ -366,6 +369,11 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
         lines.append(f"| {label} | {s['n']} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} | {s['arrival_minus_Topt_median_s']:+.3f} s |")
+    lines += ["", "Position error at the end of the flight (hover) or closest approach (waypoint), "
+              "crash-free flights:", "", "| condition | median | p90 | < 0.25 m | < 0.5 m |", "|---|---|---|---|---|"]
+    for label, s in summaries.items():
+        lines.append(f"| {label} | {s['final_pos_err_median_m']:.3f} m | {s['final_pos_err_p90_m']:.3f} m | "
+                     f"{100 * s['final_within_0.25m_fraction']:.1f} % | {100 * s['final_within_0.5m_fraction']:.1f} % |")
     if info.task == "waypoint":
         lines += ["", "Where the passes are lost (at each flight's closest approach to the waypoint):", "",
                   "| condition | within 0.1 m | yaw within 5 deg | velocity direction within 5 deg | "

@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--ocp-n", type=int, default=100, help="collocation intervals of the fresh solves")
     ap.add_argument("--contrast", default=None,
                     help="nominal model flown under the same M_ext (adaptive hover)")
+    ap.add_argument("--n-max", type=int, default=None,
+                    help="evaluate at most this many held-out states (a seeded random subset)")
     ap.add_argument("--solve-only", action="store_true", help="only solve and cache fresh states")
     return ap
 
@@ -81,6 +83,10 @@ def main(argv: list[str] | None = None) -> int:
             n_train = assert_unseen(held, args.data, trained)
             print(f"{len(held)} held-out states ({n_test} from the dataset, {len(held) - n_test} fresh); "
                   f"none among the {n_train} training x0", flush=True)
+        if args.n_max is not None and len(held) > args.n_max:
+            pick = np.sort(np.random.default_rng(args.seed).choice(len(held), args.n_max, replace=False))
+            held = HeldOut(held.x0[pick], held.T_opt[pick], held.E_opt[pick], held.source[pick])
+            print(f"evaluating a random subset of {args.n_max}", flush=True)
         if len(held) < args.n_min:
             print(f"warning: only {len(held)} held-out states (< {args.n_min})", flush=True)
         results = evaluate(args.model, held, scenario, args.contrast)

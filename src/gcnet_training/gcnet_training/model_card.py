@@ -132,6 +132,14 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
         lines.append(f"| {label} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} |")
+    lines += ["", "Position error at the end of the flight (hover: after T_opt_max + 4 s) or at the "
+              "closest approach (waypoint), crash-free flights:", "",
+              "| condition | median | p90 | < 0.25 m | < 0.5 m |", "|---|---|---|---|---|"]
+    for label, s in metrics["conditions"].items():
+        if "final_pos_err_p90_m" in s:
+            lines.append(f"| {label} | {s['final_pos_err_median_m']:.3f} m | {s['final_pos_err_p90_m']:.3f} m | "
+                         f"{100 * s['final_within_0.25m_fraction']:.1f} % | "
+                         f"{100 * s['final_within_0.5m_fraction']:.1f} % |")
     if rec["task"] == "waypoint":
         lines += ["", "At each flight's closest approach to the waypoint:", "",
                   "| condition | within 0.1 m | yaw within 5 deg | velocity direction within 5 deg "
