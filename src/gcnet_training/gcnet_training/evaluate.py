@@ -370,7 +370,8 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} | {s['arrival_minus_Topt_median_s']:+.3f} s |")
     lines += ["", "Position error at the end of the flight (hover) or closest approach (waypoint), "
-              "crash-free flights:", "", "| condition | median | p90 | < 0.25 m | < 0.5 m |", "|---|---|---|---|---|"]
+              "median and p90 over the crash-free flights, fractions of all flights:", "",
+              "| condition | median | p90 | < 0.25 m | < 0.5 m |", "|---|---|---|---|---|"]
     for label, s in summaries.items():
         lines.append(f"| {label} | {s['final_pos_err_median_m']:.3f} m | {s['final_pos_err_p90_m']:.3f} m | "
                      f"{100 * s['final_within_0.25m_fraction']:.1f} % | {100 * s['final_within_0.5m_fraction']:.1f} % |")

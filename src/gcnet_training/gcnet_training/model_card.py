@@ -114,7 +114,15 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
                   "| training trajectories | best test MSE |", "|---|---|"]
         lines += [f"| {n} | {m:.3e} |" for n, m in sorted(set(pts))]
         lines += ["", f"![test MSE vs dataset size]({name}_size.png)", ""]
+    main = next(iter(metrics["conditions"].values()))
+    goals = [f"success {100 * main['success_fraction']:.1f} % (goal >= 99 %: "
+             f"{'met' if main['success_fraction'] >= 0.99 else 'NOT met'})",
+             f"median energy / optimal {main['energy_ratio_median']:.4f} (goal within 3 %: "
+             f"{'met' if abs(main['energy_ratio_median'] - 1) <= 0.03 else 'NOT met'})",
+             f"crashes {main['crashes']} of {main['n']} (goal none: "
+             f"{'met' if main['crashes'] == 0 else 'NOT met'})"]
     lines += ["## Closed-loop evaluation (offline, quad_model.BatchSimulator)", "",
+              f"**Issue goals, {next(iter(metrics['conditions']))}:** " + "; ".join(goals) + ".", "",
               f"{metrics['n_held_out']} held-out initial states never seen in training "
               f"({', '.join(f'{v} {k}' for k, v in metrics['sources'].items())}: "
               + "; ".join(SOURCE_TEXT[k] for k in metrics["sources"] if k in SOURCE_TEXT)
@@ -133,7 +141,8 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} |")
     lines += ["", "Position error at the end of the flight (hover: after T_opt_max + 4 s) or at the "
-              "closest approach (waypoint), crash-free flights:", "",
+              "closest approach (waypoint); median and p90 over the crash-free flights, fractions of all "
+              "flights:", "",
               "| condition | median | p90 | < 0.25 m | < 0.5 m |", "|---|---|---|---|---|"]
     for label, s in metrics["conditions"].items():
         if "final_pos_err_p90_m" in s:
