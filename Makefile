@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 PKGS   := $(sort $(dir $(wildcard src/*/setup.py)))
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: setup setup-train demo test bench colcon clean
+.PHONY: setup setup-train demo test bench experiments colcon clean
 
 setup: $(VENV)/.core
 setup-train: $(VENV)/.train
@@ -29,7 +29,10 @@ test: $(VENV)/.train
 	$(BIN)/python -m pytest tests
 
 bench: $(VENV)/.train
-	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
+	for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+experiments: $(VENV)/.core
+	$(BIN)/flight-experiment run all --out bags --reports reports
 
 colcon: $(VENV)/.core
 	cd ros2_ws && ../$(BIN)/colcon build --symlink-install
