@@ -22,7 +22,6 @@ from __future__ import annotations
 
 
 import numpy as np
-import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
@@ -192,14 +191,7 @@ class DfbcNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = DfbcNode()
-    except (PlanningError, TrackerConfigError, ValueError, FileNotFoundError) as exc:
-        print(f"dfbc_indi: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    return ros_io.spin_node(node)
+    return ros_io.node_main("dfbc_indi", DfbcNode, (PlanningError, TrackerConfigError, ValueError, FileNotFoundError), args)
 
 
 if __name__ == "__main__":

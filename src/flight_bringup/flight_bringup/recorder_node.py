@@ -87,9 +87,7 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = RecorderNode()
-    return ros_io.spin_node(node, node.run)
+    return ros_io.node_main("recorder", RecorderNode, (ValueError, FileExistsError), args)
 
 
 if __name__ == "__main__":

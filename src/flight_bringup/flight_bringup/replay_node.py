@@ -77,14 +77,7 @@ class ReplayNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = ReplayNode()
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"replay: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    return ros_io.spin_node(node, node.run)
+    return ros_io.node_main("replay", ReplayNode, (ValueError, FileNotFoundError), args)
 
 
 if __name__ == "__main__":

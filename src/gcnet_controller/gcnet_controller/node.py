@@ -15,7 +15,6 @@ state.
 from __future__ import annotations
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -147,14 +146,7 @@ class GcnetNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = GcnetNode()
-    except (ModelError, FileNotFoundError, ValueError) as exc:
-        print(f"gcnet_controller: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    return ros_io.spin_node(node)
+    return ros_io.node_main("gcnet_controller", GcnetNode, (ModelError, FileNotFoundError, ValueError), args)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,6 @@ noise and dropouts (the same core the plant can host inline, see plant_node)."""
 from __future__ import annotations
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 
 from quad_model import topics
@@ -34,14 +33,7 @@ class MockOptitrackNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = MockOptitrackNode()
-    except ConfigError as exc:
-        print(f"mock_optitrack: bad configuration: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    return ros_io.spin_node(node)
+    return ros_io.node_main("mock_optitrack", MockOptitrackNode, (ConfigError,), args)
 
 
 if __name__ == "__main__":

@@ -185,14 +185,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = PlantNode()
-    except ConfigError as exc:
-        print(f"plant: bad configuration: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    return ros_io.spin_node(node, node.run)
+    return ros_io.node_main("plant", PlantNode, (ConfigError,), args)
 
 
 if __name__ == "__main__":

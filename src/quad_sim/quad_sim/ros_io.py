@@ -166,6 +166,21 @@ def announce_ready_when_matched(node: Node, exclude: tuple[str, ...] = (topics.E
     state["timer"] = node.create_timer(0.05, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+def node_main(name: str, make_node: Callable[[], Node], errors: tuple[type[BaseException], ...] = (),
+              args: list[str] | None = None) -> int:
+    """A node executable's body: init rclpy (it parses --ros-args), build the node (an error of
+    ``errors`` -- bad parameters, a wrong model file -- prints "name: message" and exits 2, no
+    traceback), then spin it, through its ``run(executor)`` loop when it has one."""
+    rclpy.init(args=args)
+    try:
+        node = make_node()
+    except errors as exc:
+        print(f"{name}: {exc}")
+        rclpy.try_shutdown()
+        return 2
+    return spin_node(node, getattr(node, "run", None))
+
+
 def spin_node(node: Node, run: Callable[[Any], None] | None = None) -> int:
     """Spin a node with the EventsExecutor (or call ``run(executor)``) until SIGINT/SIGTERM."""
     from rclpy.experimental import EventsExecutor
