@@ -14,7 +14,7 @@ experiments:
   headline:
     description: the main job - adaptive waypoint G&CNet vs DFBC at alpha = 1.0 on the track with the side weight, 4 laps each
     flights:
-      gcnet:            {scenario: track_gcnet, set: *side_weight}
+      gcnet:            {scenario: track_gcnet, set: {<<: *side_weight, duration: 24.0}}
       dfbc_alpha_1.00:  {scenario: track_dfbc, set: {<<: *side_weight, controller: {params: {alpha: 1.0}}}}
   hover_square:
     description: hover-to-hover 3 x 4 m rectangle, 10 laps, target switched every 4 s; nominal vs adaptive, ideal vs reality gap
@@ -31,7 +31,7 @@ experiments:
   robustness:
     description: the track with a weight on the left side (about -0.06 N m roll); DFBC sweep until it crashes, G&CNet
     flights:
-      gcnet:            {scenario: track_gcnet, set: *side_weight}
+      gcnet:            {scenario: track_gcnet, set: {<<: *side_weight, duration: 24.0}}   # slower with the weight: 4 laps take ~21 s
       dfbc:             {scenario: track_dfbc, set: *side_weight, sweep: {param: alpha, start: 0.7, step: 0.05, max: 2.5}}
   altitude:
     description: the track with the third waypoint 1 m higher, flown by the waypoint network
