@@ -1,5 +1,4 @@
 """The parameter file loads, matches SPEC section 1, and bad files are refused by key."""
-import math
 
 import pytest
 import yaml

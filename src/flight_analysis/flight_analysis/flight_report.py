@@ -4,7 +4,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 from quad_model import load_params
 from quad_model.frames import body_velocity

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from .config import EKF_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
-from .so3 import quat_conj, quat_exp, quat_log, quat_mul, quat_to_rot, rot_to_euler, skew
+from .so3 import quat_conj, quat_exp, quat_log, quat_mul, quat_to_rot, rot_to_euler
 
 NX_NOMINAL = 16
 NX_ERROR = 15
