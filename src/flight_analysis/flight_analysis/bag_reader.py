@@ -99,8 +99,12 @@ _DECODERS = {
 }
 
 
-def read_flight(path: str | Path) -> Flight:
-    """Decode the graph's topics of a bag (in any namespace) into a Flight."""
+def read_flight(path: str | Path, only: set[str] | None = None) -> Flight:
+    """Decode the graph's topics of a bag (in any namespace) into a Flight.
+
+    ``only``: the Flight fields to decode (e.g. {"truth", "cmd"}); events are always read.
+    Decoding is the cost of reading (~20 us a message), so analyses ask for what they use.
+    """
     path = Path(path)
     if not (path / "metadata.yaml").is_file():
         raise FileNotFoundError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
@@ -108,16 +112,17 @@ def read_flight(path: str | Path) -> Flight:
     rows: dict[str, tuple[list, list]] = {}
     with Reader(path) as reader:
         for conn, _, raw in reader.messages():
-            msg = deserialize(raw, conn.msgtype)
             key = next((k for k in _DECODERS if conn.topic == "/" + k or conn.topic.endswith("/" + k)), None)
             flight.counts[conn.topic] = flight.counts.get(conn.topic, 0) + 1
-            if conn.topic.endswith(topics.EVENTS):
+            is_event = conn.topic.endswith(topics.EVENTS)
+            if not is_event and (key is None or (only is not None and _DECODERS[key][0] not in only)):
+                continue
+            msg = deserialize(raw, conn.msgtype)
+            if is_event:
                 try:
                     flight.events.append(json.loads(msg.data))
                 except json.JSONDecodeError:
                     flight.events.append({"event": "unparsed", "data": msg.data})
-                continue
-            if key is None:
                 continue
             attr, decode = _DECODERS[key]
             if key == topics.STATE and msg.pose.covariance[0] < 0:

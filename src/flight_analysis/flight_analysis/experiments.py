@@ -26,7 +26,7 @@ def _flights(out: Path, experiment: str) -> dict[str, tuple[Flight, dict]]:
         summ = run / "summary.json"
         bag = run.with_suffix("")
         if summ.is_file() and bag.is_dir():
-            found[bag.name] = (read_flight(bag), json.loads(summ.read_text()))
+            found[bag.name] = (read_flight(bag, only={"truth", "cmd"}), json.loads(summ.read_text()))
     return found
 
 
@@ -210,7 +210,7 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
                 "waypoint_track": lambda fl: track_section(fl, reports, "waypoint_track"),
                 "robustness": lambda fl: track_section(fl, reports, "robustness"),
                 "altitude": lambda fl: altitude_section(fl, reports)}
-    for name in exps:
+    for name in (n for n in exps if n in names):
         flights = _flights(out, name)
         if not flights:
             continue
@@ -224,7 +224,7 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
     facts_file.write_text(json.dumps(facts_all, indent=2, default=float))
     text = ["# The paper's claims against our flights", "",
             "Every figure below comes from the recorded bags (`flight-experiment report all` rebuilds it).", ""]
-    text += claims(facts_all) + [""] + [f"- [{n}]({n}.md)" for n in exps if n in facts_all]
+    text += claims(facts_all) + [""] + [f"- [{n}]({n}.md)" for n in exps if (reports / f"{n}.md").is_file()]
     path = reports / "README.md"
     path.write_text("\n".join(text) + "\n")
     return path
