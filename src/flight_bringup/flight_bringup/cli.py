@@ -49,6 +49,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, LaunchError) as exc:
         print(f"flight-run: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"flight-run: interrupted; the graph is stopped and the bag under {args.out} stays readable",
+              file=sys.stderr)
+        return 130
     print(json.dumps(result.summary, indent=2) if args.json else format_summary(result.summary))
     print(f"logs and parameters: {result.run_dir}")
     return 1 if result.summary["crashed"] else 0

@@ -72,7 +72,8 @@ def flight_dir(out: Path, f: FlightSpec) -> Path:
 
 
 def _done(out: Path, f: FlightSpec) -> dict | None:
-    p = flight_dir(out, f).with_suffix(".run") / "summary.json"
+    # not with_suffix: a sweep flight's name (dfbc_alpha_0.70) has a dot of its own
+    p = out / f.experiment / f"{f.name}.run" / "summary.json"
     return json.loads(p.read_text()) if p.is_file() else None
 
 
@@ -162,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     except (LaunchError, ScenarioError) as exc:
         print(f"flight-experiment: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("flight-experiment: interrupted; finished flights are kept, run the same command to go on",
+              file=sys.stderr)
+        return 130
     for n in names:
         md = reports / f"{n}.md"
         if md.is_file():  # the experiment's table, as the report shows it

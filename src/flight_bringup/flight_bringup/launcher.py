@@ -186,7 +186,11 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     graph = _Graph(run_dir, env)
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    from rclpy.signals import SignalHandlerOptions
+
+    # no rclpy signal handlers here: Ctrl-C must raise KeyboardInterrupt so that the finally
+    # below stops the graph (the nodes close their bags themselves on SIGINT)
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("flight_launcher", context=ctx)
     from rclpy.executors import SingleThreadedExecutor
 
