@@ -43,6 +43,12 @@ def _switches(flight: Flight) -> list[tuple[float, np.ndarray]]:
     return [(e["t"], np.array(e["position"])) for e in flight.events if e.get("event") == "target"]
 
 
+def _median(values) -> float:
+    """Median of the finite values; nan when there are none (a flight that never arrived)."""
+    v = [x for x in values if np.isfinite(x)]
+    return float(np.median(v)) if v else float("nan")
+
+
 def hover_square_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
     """Legs from waypoint 1 to 2 (the 4 m forward flight), box plots, views; returns lines, facts."""
     lines, facts, arrival, energy = [], {}, {}, {}
@@ -60,8 +66,7 @@ def hover_square_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
         energy[name] = [g.energy for g in fwd]
         over = max((g.overshoot for g in fwd), default=float("nan"))
         dive = max((g.dive for g in fwd), default=float("nan"))
-        facts[name] = {"arrival_median": float(np.nanmedian(arrival[name])) if fwd else float("nan"),
-                       "energy_median": float(np.nanmedian(energy[name])) if fwd else float("nan"),
+        facts[name] = {"arrival_median": _median(arrival[name]), "energy_median": _median(energy[name]),
                        "overshoot_max": over, "dive_max": dive, "crashed": s["crashed"], "n_fwd": len(fwd),
                        "arrived_all": all(np.isfinite(g.arrival) for g in legs) and len(legs) > 0,
                        "overshoot_all_max": max((g.overshoot for g in legs), default=float("nan"))}
@@ -193,7 +198,8 @@ def claims(facts: dict) -> list[str]:
     best = max((float(k.split("_")[-1]) for k in rfin), default=None)
     row(5, "with the weight DFBC fails early (paper: alpha = 1.05), the G&CNet flies on",
         f"largest finishing DFBC alpha: {best}; G&CNet finished 4 laps: {rg['finished'] if rg else 'not flown'}",
-        (rg["finished"] and best is not None) if rg else None)
+        # the claim has two halves: DFBC fails early (near the paper's 1.05) AND the G&CNet flies on
+        (rg["finished"] and best is not None and best <= 1.1) if rg else None)
     a = facts.get("altitude", {})
     row(6, "the track with one waypoint 1 m higher, flown by the waypoint network",
         f"{a.get('passes', 0)} gate passes, no crash: {not a.get('crashed', True)}" if a else "not flown",

@@ -83,8 +83,9 @@ def fly(f: FlightSpec, out: Path) -> dict:
     if done is not None:
         return done
     bag = flight_dir(out, f)
-    if bag.exists():  # an interrupted flight: fly it again from the start
-        shutil.rmtree(bag)
+    # an interrupted flight is flown again from the start: no bag, no logs of the old attempt
+    shutil.rmtree(bag, ignore_errors=True)
+    shutil.rmtree(bag.parent / f"{bag.name}.run", ignore_errors=True)
     overrides = f.overrides
     if f.sweep_param is not None:
         overrides = _deep_merge(overrides, {"controller": {"params": {f.sweep_param: f.sweep_value}}})
