@@ -30,6 +30,7 @@ from std_msgs.msg import String
 from quad_model import load_params, topics
 from quad_model.trim import hover_rpm
 from quad_sim import ros_io
+from quad_sim.controller_shell import LockstepControllerMixin
 
 from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup
 from .indi import IndiGains, Measurement, TrackerConfigError
@@ -39,7 +40,7 @@ GAIN_VECTORS = ("kp_pos", "kd_vel", "k_att", "k_rate")
 GAIN_SCALARS = ("filter_cutoff_hz", "control_period", "max_tilt_deg", "rotor_lead")
 
 
-class DfbcNode(Node):
+class DfbcNode(LockstepControllerMixin, Node):
     def __init__(self):
         super().__init__("dfbc_indi")
         d = self.declare_parameter
@@ -85,19 +86,6 @@ class DfbcNode(Node):
                                f"{track.total_time} s, alpha {self.alpha} (flown in {self.ctrl.duration:.2f} s)")
 
     # -- inputs, keyed by stamp: a tick is computed once all three of its inputs are in hand
-    def _on_state(self, msg: Odometry) -> None:
-        ns = ros_io.stamp_ns(msg.header.stamp)
-        if not ros_io.odom_initialised(msg):
-            # the estimator has no estimate yet: hold hover trim for this tick (not a failsafe)
-            self.last_state_ns = max(self.last_state_ns, ns)  # but it is alive
-            if ns > self.last_cmd_ns:
-                self._publish(ns, self.hover_cmd_rpm)
-            return
-        self.states[ns] = ros_io.state_from_odom(msg)
-        if np.all(np.isfinite(self.states[ns])):
-            self.last_state_ns = max(self.last_state_ns, ns)
-        self._try(ns)
-
     def _on_imu(self, msg: Imu) -> None:
         ns = ros_io.stamp_ns(msg.header.stamp)
         a, w = msg.linear_acceleration, msg.angular_velocity
@@ -181,10 +169,7 @@ class DfbcNode(Node):
                 del store[key]
 
     def _failsafe(self, ns: int, why: str) -> None:
-        if not self.failsafe_active:
-            self.failsafe_active = True
-            self.get_logger().error(f"failsafe at t = {ns * 1e-9:.3f} s: {why}; commanding hover-trim rotor speeds")
-            self.pub_event.publish(ros_io.event_msg("failsafe", ns * 1e-9, reason=why))
+        self._announce_failsafe(ns, why)
         # the filters hold pre-failsafe signals; start them afresh on the next good state
         self.ctrl.tracker.reset()
         self._publish(ns, self.hover_cmd_rpm)

@@ -25,13 +25,14 @@ from quad_model import load_params, topics
 from quad_model.frames import euler_to_quat
 from quad_model.trim import hover_rpm
 from quad_sim import ros_io
+from quad_sim.controller_shell import LockstepControllerMixin
 
 from .models import model_path
 from .policy import GcnetPolicy, ModelError
 from .targets import TargetTracker
 
 
-class GcnetNode(Node):
+class GcnetNode(LockstepControllerMixin, Node):
     def __init__(self):
         super().__init__("gcnet_controller")
         d = self.declare_parameter
@@ -67,19 +68,6 @@ class GcnetNode(Node):
                                f"{len(flat) // 3} targets, mode {mode}")
 
     # -- inputs: keyed by stamp so that a tick is computed once all of its inputs are in hand
-    def _on_state(self, msg: Odometry) -> None:
-        ns = ros_io.stamp_ns(msg.header.stamp)
-        if not ros_io.odom_initialised(msg):
-            # the estimator has no estimate yet: hold hover trim for this tick (not a failsafe)
-            self.last_state_ns = max(self.last_state_ns, ns)  # but it is alive
-            if ns > self.last_cmd_ns:
-                self._publish(ns, self.hover_cmd_rpm)
-            return
-        self.states[ns] = ros_io.state_from_odom(msg)
-        if np.all(np.isfinite(self.states[ns])):
-            self.last_state_ns = max(self.last_state_ns, ns)
-        self._try(ns)
-
     def _on_rotors(self, msg: JointState) -> None:
         ns = ros_io.stamp_ns(msg.header.stamp)
         try:
@@ -129,10 +117,7 @@ class GcnetNode(Node):
                 del store[key]
 
     def _failsafe(self, ns: int, why: str) -> None:
-        if not self.failsafe_active:
-            self.failsafe_active = True
-            self.get_logger().error(f"failsafe at t = {ns * 1e-9:.3f} s: {why}; commanding hover-trim rotor speeds")
-            self.pub_event.publish(ros_io.event_msg("failsafe", ns * 1e-9, reason=why))
+        self._announce_failsafe(ns, why)
         self._publish(ns, self.hover_cmd_rpm)
 
     def _announce_target(self, ns: int, lap: int | None = None) -> None:
