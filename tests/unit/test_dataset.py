@@ -225,3 +225,31 @@ def test_validation_catches_a_trajectory_that_misses_its_target(reference, tmp_p
     report = terminal_check(out)
     assert report["n_failed"] == 1 and report["worst_traj_id"] == int(arrays["traj_id"][0])
     assert report["max_residual"] == pytest.approx(1e-3, rel=1e-6)
+
+
+def test_near_region_dataset_joins_the_full_one_in_training(reference, tmp_path):
+    from gcnet_training.train import load_training_data
+
+    near = tmp_path / "near"
+    generate(load_scenario("hover_adaptive", region="near"), 20, near, workers=1, seed=8, N=N_TEST,
+             shard_size=10, progress=False)
+    m = read_manifest(near)
+    assert m["region"] == "near" and m["box"]["x"] == [-0.6, 0.6]
+    assert np.all(np.abs(np.concatenate([a["x0"][:, 0] for _, a in iter_shards(near)])) <= 0.6)
+    # the same dataset folder refuses to continue under another region's box
+    with pytest.raises(DatasetError, match="manifest key 'box'"):
+        generate("hover_adaptive", 20, near, workers=1, seed=8, N=N_TEST, shard_size=10, progress=False)
+    one = load_training_data(reference)
+    both = load_training_data([reference, near])
+    assert len(both.x_train) == len(one.x_train) + len(load_samples(near, "train")[0])
+    assert len(both.x_test) == len(one.x_test) + len(load_samples(near, "test")[0])
+    assert both.manifest_sha256 == one.manifest_sha256 and both.shard_files == one.shard_files
+    (e,) = both.extra
+    assert e["region"] == "near" and e["data_dir"] == str(near) and e["n_traj_train"] + e["n_traj_test"] == 20
+    assert both.fingerprint() != one.fingerprint()
+    other = tmp_path / "nominal"
+    generate("hover_nominal", 2, other, workers=1, seed=8, N=N_TEST, shard_size=2, progress=False)
+    with pytest.raises(ValueError, match="holds scenario 'hover_nominal'.*'hover_adaptive'"):
+        load_training_data([reference, other])
+    with pytest.raises(ValueError, match="given twice"):
+        load_training_data([reference, reference])

@@ -203,3 +203,32 @@ def test_scenarios_follow_spec_section_2():
     assert w.box_dict()["vx"] == [-0.5, 5.0] and w.box_dict()["psi"] == pytest.approx([-math.pi / 3, math.pi / 3])
     assert h.box_dict()["Mz_ext"] == [-0.01, 0.01] and w.target_psi == pytest.approx(math.pi / 4)
     np.testing.assert_array_equal(n.box_low, h.box_low[:16])
+
+
+def test_near_region_is_a_smaller_box_of_the_same_problem():
+    full = load_scenario("hover_adaptive")
+    near = load_scenario("hover_adaptive", region="near")
+    assert near.region == "near" and full.region == "full"
+    assert (near.name, near.target, near.limits, near.nx) == (full.name, full.target, full.limits, full.nx)
+    assert np.all(near.box_low >= full.box_low) and np.all(near.box_high <= full.box_high)
+    assert np.all(near.box_high[:3] <= 0.6)                          # around the target
+    np.testing.assert_array_equal(near.box_low[16:], full.box_low[16:])   # M_ext: the whole range
+    with pytest.raises(ScenarioError, match="unknown region 'far'.*known: \\['full', 'near'\\]"):
+        load_scenario("hover_nominal", region="far")
+    with pytest.raises(ScenarioError, match="unknown region 'near' of scenario 'waypoint_adaptive'"):
+        load_scenario("waypoint_adaptive", region="near")
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda d: d["scenarios"]["hover_nominal"]["regions"].update(near={"x": [1, -1]}),
+     r"regions.near.x.*low <= high"),
+    (lambda d: d["scenarios"]["hover_nominal"]["regions"].update(near={"Mx_ext": [0, 1]}),
+     r"regions.near' has unknown state.*Mx_ext"),
+    (lambda d: d["scenarios"]["hover_nominal"]["regions"].update(near={"w2": [4000, 6000]}),
+     r"regions.near.w2.*rotor limits"),
+    (lambda d: d["scenarios"]["hover_nominal"]["regions"].update(full={"x": [0, 1]}), r"reserved"),
+    (lambda d: d["scenarios"]["hover_nominal"].update(regions=[1, 2]), r"regions' must map"),
+])
+def test_bad_regions_name_the_key(params, mutate, message):
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_mapping("hover_nominal", _broken(mutate), params, "test.yaml", region="near")

@@ -170,11 +170,17 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path):
     uw = float(hover_command(params, wlim))
     wp = _constant_model(tmp_path / "w.onnx", uw, "adaptive", "waypoint", (wlim.w_min, wlim.w_max))
     x0 = np.stack([hover_state(params, position=(-0.2, -0.2, 0.0), yaw=np.pi / 4),
-                   hover_state(params, position=(-0.2, 0.1, 0.0), yaw=np.pi / 4)])
+                   hover_state(params, position=(-0.2, 0.1, 0.0), yaw=np.pi / 4),
+                   hover_state(params, position=(-0.2, -0.2, 0.1), yaw=np.pi / 4),
+                   hover_state(params, position=(-0.2, -0.2, 0.0), yaw=np.pi / 4)])
     x0[:, 3:5] = 1.0   # 1.41 m/s along the heading pi/4
-    x0 = np.hstack([x0, np.zeros((2, 3))])
-    m = fly(wp, x0, np.array([0.3, 0.3]), np.array([1.0, 1.0]), m_ext=np.zeros((2, 3)), n_plot=2)
-    assert m.success.tolist() == [True, False]
+    x0[2, 5] = -0.5    # climbing at 19.5 deg: the course is still along the heading
+    x0[3, 3:5] = [1.2, 0.8]   # 11 deg off the heading: course error
+    x0 = np.hstack([x0, np.zeros((4, 3))])
+    m = fly(wp, x0, np.full(4, 0.3), np.ones(4), m_ext=np.zeros((4, 3)), n_plot=4)
+    assert m.success.tolist() == [True, False, True, False]
     # 0.18 m to the sphere at 1.41 m/s; a constant command later tilts over, after the pass
     assert 0.1 < m.arrival[0] < 0.16 and np.isnan(m.arrival[1])
     assert m.final_pos_err[0] < 0.02 and m.final_pos_err[1] > 0.15
+    assert np.degrees(m.climb[[0, 2]]) == pytest.approx([0.0, 19.5], abs=3.0)
+    assert np.degrees(m.vel_err[3]) == pytest.approx(11.3, abs=1.5)

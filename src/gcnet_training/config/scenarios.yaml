@@ -2,6 +2,12 @@
 # Box entries are [low, high] per state; angles may be written as expressions of pi
 # ("2*pi/9"); "limits" for a rotor means the scenario's rotor limits [w_min, w_max].
 # Units: m, m/s, rad, rad/s, rpm, N m (as quad_model.state).
+# "regions" name smaller boxes of a scenario (same target, limits and inputs) whose entries
+# replace those of "box": "near" samples the neighbourhood of the hover target, where a
+# network must hold position. Uniform samples of the full box almost never start there
+# (a 1.2 x 1.2 x 0.6 m cube is 0.04% of it) and the optimal trajectories enter it along
+# a thin set of directions only, so a network trained on the full box alone does not
+# learn the feedback that holds hover (measured: it settles 0.2 m off the target).
 scenarios:
   hover_nominal:
     target: hover
@@ -24,6 +30,24 @@ scenarios:
       w2: limits
       w3: limits
       w4: limits
+    regions:
+      near: &hover_near
+        x: [-0.6, 0.6]
+        y: [-0.6, 0.6]
+        z: [-0.3, 0.3]
+        vx: [-0.4, 0.4]
+        vy: [-0.4, 0.4]
+        vz: [-0.3, 0.3]
+        phi: [-0.2, 0.2]
+        theta: [-0.2, 0.2]
+        psi: [-0.3, 0.3]
+        p: [-0.5, 0.5]
+        q: [-0.5, 0.5]
+        r: [-0.5, 0.5]
+        w1: [6500, 8500]
+        w2: [6500, 8500]
+        w3: [6500, 8500]
+        w4: [6500, 8500]
   hover_adaptive:
     target: hover
     rotor_limits: hover
@@ -33,6 +57,8 @@ scenarios:
       Mx_ext: [-0.04, 0.04]
       My_ext: [-0.04, 0.04]
       Mz_ext: [-0.01, 0.01]
+    regions:
+      near: *hover_near   # M_ext keeps the full box's range
   waypoint_adaptive:
     target: waypoint
     rotor_limits: waypoint

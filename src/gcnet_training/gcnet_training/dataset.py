@@ -264,8 +264,8 @@ def plan_manifest(scenario: Scenario, count: int, seed: int, N: int, shard_size:
     """The identity part of a dataset's manifest (what defines its content)."""
     ocp_options = EnergyOptimalOCP.describe_options(scenario, N)
     return {
-        "format_version": FORMAT_VERSION, "scenario": scenario.name, "nx": scenario.nx,
-        "state_names": list(scenario.state_names), "box": scenario.box_dict(),
+        "format_version": FORMAT_VERSION, "scenario": scenario.name, "region": scenario.region,
+        "nx": scenario.nx, "state_names": list(scenario.state_names), "box": scenario.box_dict(),
         "rotor_limits": {"name": scenario.limits_name, "w_min": scenario.limits.w_min,
                          "w_max": scenario.limits.w_max},
         "target": {"kind": scenario.target, "psi": scenario.target_psi}, "seed": int(seed), "N": int(N),

@@ -1,7 +1,7 @@
 """``gcnet-dataset``: generate, validate and summarize datasets of energy-optimal trajectories.
 
     gcnet-dataset generate --scenario hover_adaptive --count 100000 --out data/hover_adaptive \\
-        [--workers 2] [--seed 0] [--N 100] [--shard-size 500] [--scheduler tcp://host:8786]
+        [--region near] [--workers 2] [--seed 0] [--N 100] [--shard-size 500] [--scheduler tcp://host:8786]
     gcnet-dataset validate data/hover_adaptive [--sample 20] [--factor 2]
     gcnet-dataset summary data/hover_adaptive [--plots out/hover_adaptive]
 
@@ -15,7 +15,7 @@ import sys
 
 from .dataset import DEFAULT_SHARD_SIZE, DEFAULT_WALK_STEP, DatasetError, generate
 from .ocp import DEFAULT_N
-from .scenarios import ScenarioError, load_scenario
+from .scenarios import FULL_REGION, ScenarioError, load_scenario
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -24,6 +24,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="generate or continue a dataset")
     g.add_argument("--scenario", required=True, help="hover_nominal, hover_adaptive or waypoint_adaptive")
+    g.add_argument("--region", default=FULL_REGION,
+                   help="sampling region of the scenario (default: the full box; 'near': around the target)")
     g.add_argument("--count", required=True, type=int, help="number of trajectories")
     g.add_argument("--out", required=True, help="dataset directory (created; an existing one is continued)")
     g.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -52,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "generate":
             try:
-                scenario = load_scenario(args.scenario)
+                scenario = load_scenario(args.scenario, region=args.region)
             except ScenarioError as exc:
                 raise DatasetError(str(exc)) from None
             m = generate(scenario, args.count, args.out, workers=args.workers, seed=args.seed, N=args.N,

@@ -57,11 +57,12 @@ def main(argv: list[str] | None = None) -> int:
             scenario = scenario or manifest["scenario"]
             if manifest.get("seed") == args.seed:
                 raise ValueError(f"--seed {args.seed} is the dataset's own seed; pick another")
-            trained = None
+            trained, extra = None, []
             if args.model:
                 meta = GcnetPolicy.load(args.model).metadata
                 if "dataset_shards" in meta:
                     trained = json.loads(meta["dataset_shards"]) or None
+                extra = json.loads(meta.get("dataset_extra", "[]"))
             test = dataset_initial_states(args.data, "held-out" if trained else "test", trained)
         if scenario is None:
             raise ValueError("give --data or --scenario")
@@ -81,6 +82,10 @@ def main(argv: list[str] | None = None) -> int:
         held = HeldOut.concat([h for h in (test, fresh) if h is not None])
         if args.data:
             n_train = assert_unseen(held, args.data, trained)
+            # the further datasets the model was trained on (e.g. its near region), where present
+            for e in extra:
+                if Path(e["data_dir"]).is_dir() and Path(e["data_dir"]).resolve() != Path(args.data).resolve():
+                    n_train += assert_unseen(held, e["data_dir"], e["shard_files"])
             print(f"{len(held)} held-out states ({n_test} from the dataset, {len(held) - n_test} fresh); "
                   f"none among the {n_train} training x0", flush=True)
         if args.n_max is not None and len(held) > args.n_max:

@@ -65,6 +65,8 @@ def build_metadata(rec: dict) -> dict[str, str]:
         "rotor_limits": json.dumps({"name": info.limits_name, "w_min": lim.w_min, "w_max": lim.w_max}),
         "dataset_manifest_sha256": rec["manifest_sha256"],
         "dataset_shards": json.dumps(rec.get("shard_files", [])),
+        "dataset_extra": json.dumps([{k: e[k] for k in ("data_dir", "manifest_sha256", "region", "shard_files")}
+                                     for e in rec.get("extra_datasets", [])]),
         "dataset_trajectories_train": str(rec["n_traj_train"]),
         "dataset_trajectories_test": str(rec["n_traj_test"]),
         "dataset_samples_train": str(rec["n_samples_train"]),

@@ -85,12 +85,15 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
              f"expect_variant='{rec['variant']}', expect_task='{rec['task']}')`.", "",
              "## Data and training", "",
              f"- dataset manifest sha256 `{rec['manifest_sha256']}` ({rec['data_dir']})",
+             *[f"- plus dataset `{e['data_dir']}` (region `{e['region']}`, manifest sha256 "
+               f"`{e['manifest_sha256']}`): {e['n_traj_train']} training / {e['n_traj_test']} test "
+               f"trajectories" for e in rec.get("extra_datasets", [])],
              f"- {rec['n_traj_train']} training / {rec['n_traj_test']} test trajectories "
              f"(split by trajectory), {rec['n_samples_train']} / {rec['n_samples_test']} samples "
              f"(node and midpoint samples of the N = 100 Hermite-Simpson solutions)",
              f"- training: {rec['epochs_run']} epochs, best at epoch {rec['best_epoch']}, "
-             f"{rec['training_time_s'] / 60:.1f} min on 1 CPU thread (nice 19, a 2-core machine "
-             f"shared with other jobs); stop: {result.get('stop_reason', '?')}",
+             f"{rec['training_time_s'] / 60:.1f} min on {rec['config'].get('threads', 1)} CPU thread(s) "
+             f"(a 2-core machine shared with other jobs); stop: {result.get('stop_reason', '?')}",
              f"- Adam lr {rec['config']['lr']:g} with ReduceLROnPlateau (x{rec['config']['lr_factor']}, "
              f"patience {rec['config']['lr_patience']}), batch {rec['config']['batch_size']}, MSE loss, "
              f"seed {rec['config']['seed']}",
@@ -151,14 +154,16 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
                          f"{100 * s['final_within_0.5m_fraction']:.1f} % |")
     if rec["task"] == "waypoint":
         lines += ["", "At each flight's closest approach to the waypoint:", "",
-                  "| condition | within 0.1 m | yaw within 5 deg | velocity direction within 5 deg "
-                  "| median yaw error | median velocity-direction error |", "|---|---|---|---|---|---|"]
+                  "| condition | within 0.1 m | yaw within 5 deg | course within 5 deg "
+                  "| median yaw error | median course error | median climb angle |",
+                  "|---|---|---|---|---|---|---|"]
         for label, s in metrics["conditions"].items():
             lines.append(f"| {label} | {100 * s['within_sphere_fraction']:.1f} % | "
                          f"{100 * s['yaw_ok_at_closest_fraction']:.1f} % | "
                          f"{100 * s['vel_dir_ok_at_closest_fraction']:.1f} % | "
                          f"{s['yaw_err_at_closest_median_deg']:.1f} deg | "
-                         f"{s['vel_err_at_closest_median_deg']:.1f} deg |")
+                         f"{s['vel_err_at_closest_median_deg']:.1f} deg | "
+                         f"{s.get('climb_at_closest_median_deg', float('nan')):.1f} deg |")
     lines += ["", f"![evaluation]({name}_eval.png)", ""]
     if notes:
         lines += ["## Findings", "", notes.strip(), ""]

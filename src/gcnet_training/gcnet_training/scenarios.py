@@ -24,6 +24,7 @@ from quad_model.state import M_EXT_NAMES, NX, NX_ADAPTIVE, STATE_NAMES
 
 SCENARIOS_FILE_NAME = "scenarios.yaml"
 TARGET_KINDS = ("hover", "waypoint")
+FULL_REGION = "full"   # the sampling box of SPEC section 2; other regions are named in the YAML
 
 
 class ScenarioError(ValueError):
@@ -47,6 +48,7 @@ class Scenario:
     box_high: np.ndarray
     target_psi: float
     max_tilt: float
+    region: str = FULL_REGION
 
     @property
     def nx(self) -> int:
@@ -134,8 +136,39 @@ def scenario_names(path: str | os.PathLike | None = None) -> list[str]:
     return sorted(scen)
 
 
-def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source: str = "<scenarios>") -> Scenario:
-    """Validate one scenario of a parsed scenarios file (``data`` is the whole file's mapping)."""
+def _region_box(box: dict, regions, region: str, where: str, source: str,
+                names: tuple[str, ...]) -> tuple[dict, str]:
+    """The box of ``region``: the full box with the region's entries replacing its own.
+
+    Returns (box, YAML key of the region) so that errors name the entry at fault.
+    """
+    if regions is not None and not isinstance(regions, dict):
+        raise ScenarioError(f"{source}: key '{where}.regions' must map region names to partial boxes")
+    regions = regions or {}
+    if FULL_REGION in regions:
+        raise ScenarioError(f"{source}: key '{where}.regions.{FULL_REGION}' is reserved for the box itself")
+    if region == FULL_REGION:
+        return box, f"{where}.box"
+    if region not in regions:
+        raise ScenarioError(f"unknown region {region!r} of scenario {where.split('.', 1)[1]!r}; known: "
+                            f"{sorted([FULL_REGION, *regions])}")
+    key = f"{where}.regions.{region}"
+    part = regions[region]
+    if not isinstance(part, dict) or not part:
+        raise ScenarioError(f"{source}: key {key!r} must map state names to [low, high]")
+    extra = sorted(set(part) - set(names))
+    if extra:
+        raise ScenarioError(f"{source}: key {key!r} has unknown state(s) {', '.join(map(repr, extra))}")
+    return {**box, **part}, key
+
+
+def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source: str = "<scenarios>",
+                          region: str = FULL_REGION) -> Scenario:
+    """Validate one scenario of a parsed scenarios file (``data`` is the whole file's mapping).
+
+    ``region``: 'full' (the box) or a name under the scenario's ``regions`` (a smaller box,
+    e.g. near the target, whose entries replace those of the box).
+    """
     scenarios = data.get("scenarios")
     if not isinstance(scenarios, dict) or not scenarios:
         raise ScenarioError(f"{source}: key 'scenarios' must map scenario names to definitions")
@@ -145,9 +178,9 @@ def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source:
     where = f"scenarios.{name}"
     if not isinstance(entry, dict):
         raise ScenarioError(f"{source}: key {where!r} must be a mapping")
-    allowed = {"target", "rotor_limits", "adaptive", "box"}
-    missing = sorted(allowed - set(entry))
-    extra = sorted(set(entry) - allowed)
+    required = {"target", "rotor_limits", "adaptive", "box"}
+    missing = sorted(required - set(entry))
+    extra = sorted(set(entry) - required - {"regions"})
     if missing:
         raise ScenarioError(f"{source}: key {where!r} is missing {', '.join(map(repr, missing))}")
     if extra:
@@ -166,6 +199,7 @@ def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source:
     box = entry["box"]
     if not isinstance(box, dict):
         raise ScenarioError(f"{source}: key '{where}.box' must map state names to [low, high]")
+    box, box_key = _region_box(box, entry.get("regions"), region, where, source, names)
     missing = [n for n in names if n not in box]
     extra = sorted(set(box) - set(names))
     if missing:
@@ -174,7 +208,7 @@ def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source:
         raise ScenarioError(f"{source}: key '{where}.box' has unknown state(s) {', '.join(map(repr, extra))}")
     low, high = np.zeros(len(names)), np.zeros(len(names))
     for i, n in enumerate(names):
-        key, pair = f"{where}.box.{n}", box[n]
+        key, pair = f"{box_key}.{n}", box[n]
         if pair == "limits" and n.startswith("w"):
             pair = [limits.w_min, limits.w_max]
         if not isinstance(pair, (list, tuple)) or len(pair) != 2:
@@ -187,10 +221,10 @@ def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source:
         raise ScenarioError(f"{source}: key 'max_tilt' must lie in (0, pi/2), got {max_tilt}")
     for i in (6, 7):
         if max(abs(low[i]), abs(high[i])) >= max_tilt:
-            raise ScenarioError(f"{source}: key '{where}.box.{names[i]}' reaches the tilt limit {max_tilt:.4f} rad")
+            raise ScenarioError(f"{source}: key '{box_key}.{names[i]}' reaches the tilt limit {max_tilt:.4f} rad")
     for i in range(12, 16):
         if low[i] < limits.w_min or high[i] > limits.w_max:
-            raise ScenarioError(f"{source}: key '{where}.box.{names[i]}' leaves the rotor limits "
+            raise ScenarioError(f"{source}: key '{box_key}.{names[i]}' leaves the rotor limits "
                                 f"{limits.w_min}..{limits.w_max} rpm")
     targets = data.get("targets", {}) or {}
     tgt = targets.get(target, {}) or {}
@@ -202,21 +236,25 @@ def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source:
     low.flags.writeable = False
     high.flags.writeable = False
     return Scenario(name=name, target=target, limits_name=str(entry["rotor_limits"]), limits=limits,
-                    adaptive=adaptive, box_low=low, box_high=high, target_psi=target_psi, max_tilt=max_tilt)
+                    adaptive=adaptive, box_low=low, box_high=high, target_psi=target_psi, max_tilt=max_tilt,
+                    region=region)
 
 
 def load_scenario(name: str, params: BebopParams | None = None,
-                  path: str | os.PathLike | None = None) -> Scenario:
-    """The named scenario ('hover_nominal', 'hover_adaptive', 'waypoint_adaptive') from the YAML."""
+                  path: str | os.PathLike | None = None, region: str = FULL_REGION) -> Scenario:
+    """The named scenario ('hover_nominal', 'hover_adaptive', 'waypoint_adaptive') from the YAML,
+    with the sampling box of ``region`` ('full' or one of the scenario's ``regions``)."""
     if not isinstance(name, str):
         raise ScenarioError(f"scenario name must be a string, got {name!r}")
+    if not isinstance(region, str):
+        raise ScenarioError(f"region name must be a string, got {region!r}")
     if path is None and params is None:
-        return _load_default(name)
+        return _load_default(name, region)
     data, source = read_scenarios_file(path)
-    return scenario_from_mapping(name, data, params if params is not None else load_params(), source)
+    return scenario_from_mapping(name, data, params if params is not None else load_params(), source, region)
 
 
-@lru_cache(maxsize=8)
-def _load_default(name: str) -> Scenario:
+@lru_cache(maxsize=16)
+def _load_default(name: str, region: str) -> Scenario:
     data, source = read_scenarios_file(None)
-    return scenario_from_mapping(name, data, load_params(), source)
+    return scenario_from_mapping(name, data, load_params(), source, region)

@@ -25,7 +25,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -87,11 +87,17 @@ class TrainingData:
     n_traj_manifest: int
     data_dir: str = ""
     shard_files: tuple[str, ...] = ()   # the manifest's shards in this snapshot (later ones are unseen)
+    # further datasets of the same scenario appended to both splits (e.g. its 'near' region):
+    # dicts of data_dir, manifest_sha256, region, shard_files, n_traj_train, n_traj_test
+    extra: tuple[dict, ...] = ()
 
     def fingerprint(self) -> dict:
         """What a resumed training must find unchanged."""
-        return {"manifest_sha256": self.manifest_sha256, "n_train": int(len(self.x_train)),
-                "n_test": int(len(self.x_test)), "scenario": self.scenario.name}
+        fp = {"manifest_sha256": self.manifest_sha256, "n_train": int(len(self.x_train)),
+              "n_test": int(len(self.x_test)), "scenario": self.scenario.name}
+        if self.extra:
+            fp["extra_manifest_sha256"] = [e["manifest_sha256"] for e in self.extra]
+        return fp
 
 
 @dataclass
@@ -134,45 +140,77 @@ def _subsample_trajectories(x, u, traj, n_keep: int, seed: int):
     return x[mask], u[mask], n_keep
 
 
-def load_training_data(data_dir: str | os.PathLike, max_train_trajectories: int | None = None,
-                       seed: int = 0) -> TrainingData:
-    """Read the train and test splits of a dataset folder (manifest.json + shards).
-
-    The dataset may be growing while it is read (a generator appending shards): the manifest is
-    hashed before and after loading and the load is repeated until both agree, so the recorded
-    hash names exactly the data that was used.
-    """
+def _load_one(data_dir: Path) -> tuple[dict, str, tuple[np.ndarray, ...]]:
+    """(manifest, its sha256, (x_tr, u_tr, traj_tr, x_te, u_te, traj_te)) of one dataset folder."""
     from .dataset import load_samples  # the dataset engineer's reader (contract)
 
-    data_dir = Path(data_dir)
     for _attempt in range(5):
         manifest, sha = read_manifest(data_dir)
         x_tr, u_tr, t_tr = load_samples(data_dir, split="train", only_success=True)
         x_te, u_te, t_te = load_samples(data_dir, split="test", only_success=True)
         _, sha_after = read_manifest(data_dir)
         if sha_after == sha:
-            break
-    else:
-        raise RuntimeError(f"{data_dir}/manifest.json kept changing while it was read; retry later")
-    name = manifest.get("scenario")
-    if name is None:
-        raise ValueError(f"{data_dir}/manifest.json has no 'scenario' key")
-    info = scenario_info(name)
-    for label, x, u in (("train", x_tr, u_tr), ("test", x_te, u_te)):
-        if len(x) == 0:
-            raise ValueError(f"{data_dir}: the {label} split has no samples (too few trajectories?)")
-        if x.shape[1] != info.n_inputs or u.shape[1] != 4:
-            raise ValueError(f"{data_dir}: {label} samples have shapes {x.shape}, {u.shape}; scenario "
-                             f"{name!r} needs (M, {info.n_inputs}) and (M, 4)")
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
-            raise ValueError(f"{data_dir}: the {label} split holds non-finite samples")
-    n_tr = len(np.unique(t_tr))
-    if max_train_trajectories is not None:
-        x_tr, u_tr, n_tr = _subsample_trajectories(x_tr, u_tr, t_tr, max_train_trajectories, seed)
-    n_manifest = int(sum(int(s.get("count", 0)) for s in manifest.get("shards", [])))
-    shard_files = tuple(sorted(str(s["file"]) for s in manifest.get("shards", [])))
-    return TrainingData(info, sha, x_tr, u_tr, x_te, u_te, n_tr, len(np.unique(t_te)),
-                        n_manifest, str(data_dir), shard_files)
+            return manifest, sha, (x_tr, u_tr, t_tr, x_te, u_te, t_te)
+    raise RuntimeError(f"{data_dir}/manifest.json kept changing while it was read; retry later")
+
+
+def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike],
+                       max_train_trajectories: int | None = None, seed: int = 0) -> TrainingData:
+    """Read the train and test splits of one or more dataset folders (manifest.json + shards).
+
+    The first folder is the primary dataset (the scenario's full sampling box, what a model is
+    evaluated on); further folders of the same scenario (e.g. its 'near' region) are appended
+    to both splits. ``max_train_trajectories`` subsamples the primary's training split only.
+
+    A dataset may be growing while it is read (a generator appending shards): each manifest is
+    hashed before and after loading and the load is repeated until both agree, so the recorded
+    hashes name exactly the data that was used.
+    """
+    dirs = [Path(data_dirs)] if isinstance(data_dirs, (str, os.PathLike)) else [Path(d) for d in data_dirs]
+    if not dirs:
+        raise ValueError("no dataset folder given")
+    if len(set(map(str, dirs))) != len(dirs):
+        raise ValueError(f"a dataset folder is given twice: {[str(d) for d in dirs]}")
+    parts, extra, info = [], [], None
+    for k, data_dir in enumerate(dirs):
+        manifest, sha, arrays = _load_one(data_dir)
+        name = manifest.get("scenario")
+        if name is None:
+            raise ValueError(f"{data_dir}/manifest.json has no 'scenario' key")
+        if info is None:
+            info = scenario_info(name)
+        elif name != info.name:
+            raise ValueError(f"{data_dir} holds scenario {name!r}, the first dataset {info.name!r}: "
+                             f"a network is trained on one scenario")
+        x_tr, u_tr, t_tr, x_te, u_te, t_te = arrays
+        for label, x, u in (("train", x_tr, u_tr), ("test", x_te, u_te)):
+            if len(x) == 0:
+                raise ValueError(f"{data_dir}: the {label} split has no samples (too few trajectories?)")
+            if x.shape[1] != info.n_inputs or u.shape[1] != 4:
+                raise ValueError(f"{data_dir}: {label} samples have shapes {x.shape}, {u.shape}; scenario "
+                                 f"{name!r} needs (M, {info.n_inputs}) and (M, 4)")
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+                raise ValueError(f"{data_dir}: the {label} split holds non-finite samples")
+        n_tr = len(np.unique(t_tr))
+        if k == 0 and max_train_trajectories is not None:
+            x_tr, u_tr, n_tr = _subsample_trajectories(x_tr, u_tr, t_tr, max_train_trajectories, seed)
+        n_te = len(np.unique(t_te))
+        desc = {"data_dir": str(data_dir), "manifest_sha256": sha,
+                "region": manifest.get("region", "full"),
+                "shard_files": sorted(str(s["file"]) for s in manifest.get("shards", [])),
+                "n_traj_manifest": int(sum(int(s.get("count", 0)) for s in manifest.get("shards", []))),
+                "n_traj_train": n_tr, "n_traj_test": n_te}
+        parts.append((x_tr, u_tr, x_te, u_te))
+        if k:
+            extra.append(desc)
+        else:
+            primary = desc
+    cat = [np.concatenate([p[i] for p in parts]) for i in range(4)]
+    return TrainingData(info, primary["manifest_sha256"], *cat,
+                        primary["n_traj_train"] + sum(e["n_traj_train"] for e in extra),
+                        primary["n_traj_test"] + sum(e["n_traj_test"] for e in extra),
+                        primary["n_traj_manifest"], primary["data_dir"], tuple(primary["shard_files"]),
+                        tuple(extra))
 
 
 def _atomic_torch_save(obj, path: Path) -> None:
@@ -390,6 +428,7 @@ def _save_best(out: Path, data: TrainingData, config: TrainConfig, state: dict) 
         "manifest_sha256": data.manifest_sha256,
         "data_dir": data.data_dir,
         "shard_files": list(data.shard_files),
+        "extra_datasets": [dict(e) for e in data.extra],
         "n_traj_train": data.n_traj_train,
         "n_traj_test": data.n_traj_test,
         "n_samples_train": int(len(data.x_train)),

@@ -1,6 +1,7 @@
 """gcnet-train: train (or resume) a G&CNet on a dataset folder, then export it to ONNX.
 
   nice -n 19 gcnet-train --data data/hover_nominal --out runs/hover_nominal --max-minutes 20
+  nice -n 19 gcnet-train --data data/hover_nominal data/hover_nominal_near --out runs/hover_nominal
 
 Re-running the same command after an interruption resumes from runs/<name>/checkpoint.pt.
 At the end the best weights are exported to <out>/<scenario>.onnx (normalization and metadata
@@ -19,7 +20,9 @@ from .train import TrainConfig, load_training_data, train
 def build_parser() -> argparse.ArgumentParser:
     d = TrainConfig()
     ap = argparse.ArgumentParser(prog="gcnet-train", description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True, help="dataset folder with manifest.json and shards/")
+    ap.add_argument("--data", required=True, nargs="+",
+                    help="dataset folder(s) with manifest.json and shards/; the first is the primary "
+                         "(full box), further ones of the same scenario are added (e.g. its near region)")
     ap.add_argument("--out", required=True, help="output folder (checkpoints, curve, ONNX)")
     ap.add_argument("--epochs", type=int, default=d.epochs)
     ap.add_argument("--max-minutes", type=float, default=None,
@@ -32,7 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--threads", type=int, default=d.threads, help="torch threads (<= 2 here)")
     ap.add_argument("--train-trajectories", type=int, default=None,
-                    help="use only this many training trajectories (MSE against dataset size)")
+                    help="use only this many training trajectories of the first dataset "
+                         "(MSE against dataset size)")
     ap.add_argument("--fresh", action="store_true", help="discard an existing checkpoint")
     ap.add_argument("--no-export", action="store_true", help="skip the ONNX export")
     return ap
