@@ -118,37 +118,7 @@ def test_network_shape_and_range():
         net.set_normalization(np.full(19, np.nan), np.ones(19))
 
 
-def _constant_model(path, u_const: float, variant="nominal", task="hover", lim=(5000.0, 10000.0)):
-    """An ONNX model with the full metadata that always commands u_const on every rotor."""
-    from onnx import TensorProto, helper, numpy_helper
-
-    from gcnet_controller.policy import expected_inputs
-
-    names, units = expected_inputs(variant)
-    n = len(names)
-    logit = float(np.log(u_const / (1.0 - u_const)))
-    graph = helper.make_graph(
-        [helper.make_node("MatMul", ["x", "W"], ["h"]), helper.make_node("Add", ["h", "b"], ["z"]),
-         helper.make_node("Sigmoid", ["z"], ["u"])], "const",
-        [helper.make_tensor_value_info("x", TensorProto.FLOAT, ["batch", n])],
-        [helper.make_tensor_value_info("u", TensorProto.FLOAT, ["batch", 4])],
-        initializer=[numpy_helper.from_array(np.zeros((n, 4), np.float32), "W"),
-                     numpy_helper.from_array(np.full(4, logit, np.float32), "b")])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    meta = {"gcnet_format": "1", "input_names": json.dumps(list(names)),
-            "input_units": json.dumps(list(units)), "output_names": json.dumps(["u1", "u2", "u3", "u4"]),
-            "variant": variant, "task": task, "scenario": f"{task}_{variant}",
-            "rotor_limits": json.dumps({"name": task, "w_min": lim[0], "w_max": lim[1]}),
-            "dataset_manifest_sha256": "0" * 64, "test_mse": "0"}
-    for k, v in meta.items():
-        e = model.metadata_props.add()
-        e.key, e.value = k, v
-    onnx.save_model(model, str(path))
-    return GcnetPolicy.load(path)
-
-
-def test_evaluation_criteria_on_known_flights(params, tmp_path):
+def test_evaluation_criteria_on_known_flights(params, tmp_path, constant_model):
     """A hover-command policy holds a vehicle resting at the target (success, exact energy) and
     never brings one 1 m away there (failure); a waypoint flight through the origin along the
     heading passes, one beside it does not."""
@@ -157,7 +127,7 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path):
 
     lim = params.limits("hover")
     uh = float(hover_command(params, lim))
-    pol = _constant_model(tmp_path / "h.onnx", uh)
+    pol = constant_model(tmp_path / "h.onnx", uh)
     x0 = np.stack([hover_state(params), hover_state(params, position=(1.0, 0.0, 0.0))])
     T = np.array([0.5, 0.5])
     m = fly(pol, x0, T, E_opt=np.array([1.0, 1.0]), n_plot=2)
@@ -168,7 +138,7 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path):
 
     wlim = params.limits("waypoint")
     uw = float(hover_command(params, wlim))
-    wp = _constant_model(tmp_path / "w.onnx", uw, "adaptive", "waypoint", (wlim.w_min, wlim.w_max))
+    wp = constant_model(tmp_path / "w.onnx", uw, "adaptive", "waypoint", (wlim.w_min, wlim.w_max))
     x0 = np.stack([hover_state(params, position=(-0.2, -0.2, 0.0), yaw=np.pi / 4),
                    hover_state(params, position=(-0.2, 0.1, 0.0), yaw=np.pi / 4),
                    hover_state(params, position=(-0.2, -0.2, 0.1), yaw=np.pi / 4),

@@ -40,6 +40,7 @@ from .scenarios import Scenario, ScenarioError, load_scenario
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
 SHARD_DIR = "shards"
+INITIAL_STATES_NAME = "initial_states.npy"   # given initial states (on-policy datasets)
 DEFAULT_SHARD_SIZE = 500
 DEFAULT_WALK_STEP = 0.03
 TEST_FRACTION_DENOM = 10  # one trajectory in each block of 10 ids is a test trajectory
@@ -106,6 +107,7 @@ class ShardTask:
     first_id: int
     count: int
     walk_step: float
+    x0: np.ndarray | None = None   # (count, nx) given initial states; None: the shard's random walk
 
 
 _local = threading.local()  # one OCP per (scenario, N) per worker thread (CasADi solvers are not shared)
@@ -132,7 +134,8 @@ def _ocp_for(scenario: Scenario, N: int) -> EnergyOptimalOCP:
 def solve_shard(task: ShardTask) -> dict[str, Any]:
     """Solve every trajectory of one shard serially with warm starts; return its arrays and stats."""
     ocp = _ocp_for(task.scenario, task.N)
-    X0 = walk_states(task.scenario, task.seed, task.shard_index, task.count, task.walk_step)
+    X0 = task.x0 if task.x0 is not None else walk_states(task.scenario, task.seed, task.shard_index,
+                                                           task.count, task.walk_step)
     K = 2 * task.N + 1
     nx = task.scenario.nx
     out = {"traj_id": np.arange(task.first_id, task.first_id + task.count, dtype=np.int64),
@@ -260,9 +263,14 @@ def model_parameters(params) -> dict[str, float]:
 
 
 def plan_manifest(scenario: Scenario, count: int, seed: int, N: int, shard_size: int,
-                  walk_step: float) -> dict[str, Any]:
-    """The identity part of a dataset's manifest (what defines its content)."""
+                  walk_step: float, given: dict | None = None) -> dict[str, Any]:
+    """The identity part of a dataset's manifest (what defines its content).
+
+    ``given``: description of explicit initial states (replaces the random walk).
+    """
     ocp_options = EnergyOptimalOCP.describe_options(scenario, N)
+    walk = ({"kind": "reflected_gaussian", "step": float(walk_step), "start": "uniform",
+             "rng": "numpy default_rng([seed, shard_index])"} if given is None else given)
     return {
         "format_version": FORMAT_VERSION, "scenario": scenario.name, "region": scenario.region,
         "nx": scenario.nx, "state_names": list(scenario.state_names), "box": scenario.box_dict(),
@@ -270,8 +278,7 @@ def plan_manifest(scenario: Scenario, count: int, seed: int, N: int, shard_size:
                          "w_max": scenario.limits.w_max},
         "target": {"kind": scenario.target, "psi": scenario.target_psi}, "seed": int(seed), "N": int(N),
         "count": int(count), "shard_size": int(shard_size),
-        "walk": {"kind": "reflected_gaussian", "step": float(walk_step), "start": "uniform",
-                 "rng": "numpy default_rng([seed, shard_index])"},
+        "walk": walk,
         "solver": ocp_options,
         "model": model_parameters(load_params()),
         "split": {"rule": "test iff traj_id % 10 == splitmix64(traj_id // 10 ^ splitmix64(seed)) % 10",
@@ -316,14 +323,30 @@ def _existing_shards(out: Path, manifest: dict, old: dict | None, tasks: dict[in
 
 def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, workers: int = 2, seed: int = 0,
              N: int = DEFAULT_N, shard_size: int = DEFAULT_SHARD_SIZE, walk_step: float = DEFAULT_WALK_STEP,
-             scheduler: str | None = None, progress: bool = True) -> dict:
+             scheduler: str | None = None, progress: bool = True,
+             initial_states: np.ndarray | None = None, source: dict | None = None) -> dict:
     """Generate (or continue) a dataset of ``count`` trajectories in ``out``; return the manifest.
 
     ``workers`` local processes by default; with ``scheduler`` ("tcp://host:port" or a
     distributed.Client) the shards are computed on that Dask cluster and written here.
+    ``initial_states`` (count, nx): solve from these states (in order, so neighbours warm-start
+    each other) instead of random walks; they are stored in ``<out>/initial_states.npy`` and
+    identified in the manifest by their sha256 and ``source`` (how they were made).
     """
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
+    given = None
+    if initial_states is not None:
+        initial_states = np.ascontiguousarray(initial_states, dtype=np.float64)
+        if initial_states.ndim != 2 or initial_states.shape[1] != scenario.nx:
+            raise DatasetError(f"initial_states must have shape (count, {scenario.nx}) for {scenario.name}, "
+                               f"got {initial_states.shape}")
+        if not np.all(np.isfinite(initial_states)):
+            raise DatasetError("initial_states hold non-finite values")
+        if count != len(initial_states):
+            raise DatasetError(f"count {count} differs from the {len(initial_states)} given initial states")
+        given = {"kind": "given", "file": INITIAL_STATES_NAME,
+                 "sha256": hashlib.sha256(initial_states.tobytes()).hexdigest(), "source": source or {}}
     count = _check_int("count", count, 1)
     workers = _check_int("workers", workers, 1)
     shard_size = _check_int("shard_size", shard_size, 1)
@@ -340,7 +363,7 @@ def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, worke
     for tmp in out.glob(".*.tmp*"):
         tmp.unlink()
 
-    manifest = plan_manifest(scenario, count, seed, N, shard_size, walk_step)
+    manifest = plan_manifest(scenario, count, seed, N, shard_size, walk_step, given)
     old = None
     if (out / MANIFEST_NAME).is_file():
         old = read_manifest(out)
@@ -356,8 +379,12 @@ def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, worke
         manifest["code_versions_resumed_from"] = sorted(set(old.get("code_versions_resumed_from", []))
                                                         | {old["code_version"]})
 
+    if initial_states is not None:
+        _atomic_write_bytes(out / INITIAL_STATES_NAME, lambda f: np.save(f, initial_states))
     n_shards = -(-count // shard_size)
-    tasks = {i: ShardTask(scenario, N, seed, i, i * shard_size, min(shard_size, count - i * shard_size), walk_step)
+    tasks = {i: ShardTask(scenario, N, seed, i, i * shard_size, min(shard_size, count - i * shard_size), walk_step,
+                          None if initial_states is None else
+                          initial_states[i * shard_size:i * shard_size + min(shard_size, count - i * shard_size)])
              for i in range(n_shards)}
     manifest["shards"] = _existing_shards(out, manifest, old, tasks)
     manifest["timing"] = (old or {}).get("timing", {"solve_s": 0.0, "shard_wall_s": 0.0, "iterations": 0,

@@ -2,6 +2,8 @@
 
     gcnet-dataset generate --scenario hover_adaptive --count 100000 --out data/hover_adaptive \\
         [--region near] [--workers 2] [--seed 0] [--N 100] [--shard-size 500] [--scheduler tcp://host:8786]
+    gcnet-dataset onpolicy --model runs/waypoint_adaptive/waypoint_adaptive.onnx \\
+        --from data/waypoint_adaptive --flights 2000 --per-flight 2 --out data/waypoint_adaptive_onpolicy
     gcnet-dataset validate data/hover_adaptive [--sample 20] [--factor 2]
     gcnet-dataset summary data/hover_adaptive [--plots out/hover_adaptive]
 
@@ -36,6 +38,18 @@ def _parser() -> argparse.ArgumentParser:
                    help="random-walk step in box widths (default %(default)s)")
     g.add_argument("--scheduler", default=None, help="Dask scheduler address; default: local processes")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    o = sub.add_parser("onpolicy", help="solve the OCP from states a network's closed-loop flights visit")
+    o.add_argument("--model", required=True, help="ONNX G&CNet whose flights give the initial states")
+    o.add_argument("--from", dest="source", required=True,
+                   help="dataset whose training-split initial states the flights start from")
+    o.add_argument("--flights", required=True, type=int, help="flights (a seeded subset of those states)")
+    o.add_argument("--per-flight", type=int, default=2, help="states drawn from each flight (default 2)")
+    o.add_argument("--out", required=True, help="dataset directory (created; an existing one is continued)")
+    o.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    o.add_argument("--seed", type=int, default=0, help="seed of the flight subset, the draws and the split")
+    o.add_argument("--N", type=int, default=DEFAULT_N, help=f"collocation intervals (default {DEFAULT_N})")
+    o.add_argument("--shard-size", type=int, default=DEFAULT_SHARD_SIZE, help="trajectories per shard")
+    o.add_argument("--no-progress", action="store_true", help="no progress bar")
     v = sub.add_parser("validate", help="re-solve a sample at a finer N; check terminal conditions")
     v.add_argument("path")
     v.add_argument("--sample", type=int, default=20, help="trajectories to re-solve (default 20)")
@@ -60,6 +74,15 @@ def main(argv: list[str] | None = None) -> int:
             m = generate(scenario, args.count, args.out, workers=args.workers, seed=args.seed, N=args.N,
                          shard_size=args.shard_size, walk_step=args.walk_step, scheduler=args.scheduler,
                          progress=not args.no_progress)
+            print(f"{args.out}: {m['n_done']}/{m['count']} trajectories, {m['n_success']} converged"
+                  f" ({100.0 * m['n_success'] / max(m['n_done'], 1):.2f}%)")
+            return 0
+        if args.command == "onpolicy":
+            from .onpolicy_dataset import generate_onpolicy
+
+            m = generate_onpolicy(args.model, args.source, args.flights, args.per_flight, args.out,
+                                  workers=args.workers, seed=args.seed, N=args.N, shard_size=args.shard_size,
+                                  progress=not args.no_progress, log=lambda s: print(s, flush=True))
             print(f"{args.out}: {m['n_done']}/{m['count']} trajectories, {m['n_success']} converged"
                   f" ({100.0 * m['n_success'] / max(m['n_done'], 1):.2f}%)")
             return 0

@@ -29,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gcnet-eval", description=__doc__.split("\n")[0])
     ap.add_argument("--model", help="ONNX model to evaluate")
     ap.add_argument("--data", help="the model's dataset folder (its test split is held out)")
+    ap.add_argument("--held-out-data", nargs="*", default=[],
+                    help="further datasets of the scenario the model never saw: all their trajectories "
+                         "are held out (checked against every training set the model names)")
     ap.add_argument("--scenario", help="scenario name (default: the dataset manifest's)")
     ap.add_argument("--out", help="report folder")
     ap.add_argument("--n-min", type=int, default=1000, help="held-out states at least")
@@ -66,6 +69,15 @@ def main(argv: list[str] | None = None) -> int:
             test = dataset_initial_states(args.data, "held-out" if trained else "test", trained)
         if scenario is None:
             raise ValueError("give --data or --scenario")
+        others = []
+        for d in args.held_out_data:
+            m = json.loads((Path(d) / "manifest.json").read_text())
+            if m.get("scenario") != scenario:
+                raise ValueError(f"{d} holds scenario {m.get('scenario')!r}, not {scenario!r}")
+            h = dataset_initial_states(d, "all")
+            others.append(HeldOut(h.x0, h.T_opt, h.E_opt, np.full(len(h.x0), "other-dataset", dtype=object)))
+        if others:
+            test = HeldOut.concat([h for h in (test, *others) if h is not None])
         n_test = 0 if test is None else len(test)
         n_fresh = args.fresh if args.fresh is not None else max(0, int(np.ceil((args.n_min - n_test) * 1.02)))
         cache = args.fresh_cache

@@ -25,6 +25,8 @@ SOURCE_TEXT = {
     "later-shards": "later-shards = every trajectory of the shards the growing dataset wrote after "
                     "the training snapshot",
     "fresh": "fresh = uniform in the scenario box with another seed, solved with the same OCP",
+    "other-dataset": "other-dataset = every trajectory of a dataset of the full box (its own seed) "
+                     "that the model never trained on",
 }
 
 

@@ -21,7 +21,7 @@ ENERGY_TOLERANCE = 0.002  # relative energy difference to the 2N solution (issue
 
 def _scenario_of(manifest: dict):
     """The scenario as recorded in the manifest (box from the manifest, the rest from the YAML)."""
-    sc = load_scenario(manifest["scenario"], region=manifest.get("region", "full"))
+    sc = load_scenario(manifest["scenario"])  # the region only changes where x0 were drawn
     box = manifest.get("box")
     if box is not None and sc.box_dict() != box:
         raise DatasetError(f"the sampling box of scenario {sc.name!r} changed since the dataset was made")

@@ -1,0 +1,68 @@
+"""An on-policy dataset: fly a network, then solve the OCP from the states its flights visit.
+
+Resumable like every dataset: the initial states are computed once and stored in the dataset
+folder; a rerun with the same request reuses them and continues the unfinished shards.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from gcnet_controller.policy import GcnetPolicy
+
+from .dataset import INITIAL_STATES_NAME, MANIFEST_NAME, DatasetError, generate
+from .evaluate import dataset_initial_states
+from .onpolicy import visited_states
+from .scenarios import load_scenario
+
+ONPOLICY_REGION = "on-policy"
+
+
+def _sha256(path: str | os.PathLike) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, flights: int, per_flight: int,
+                      out: str | os.PathLike, workers: int = 2, seed: int = 0, N: int = 100,
+                      shard_size: int = 500, progress: bool = True,
+                      log: Callable[[str], None] = print) -> dict:
+    """Fly ``model`` from ``flights`` training initial states of the dataset ``source`` (a
+    seeded subset), draw ``per_flight`` visited states from each and solve the OCP from them
+    into the dataset ``out`` (region 'on-policy'); return its manifest."""
+    if flights < 1:
+        raise DatasetError(f"flights must be >= 1, got {flights}")
+    policy = GcnetPolicy.load(model)
+    name = policy.metadata.get("scenario")
+    src_manifest = json.loads((Path(source) / MANIFEST_NAME).read_text())
+    if src_manifest.get("scenario") != name:
+        raise DatasetError(f"{source} holds scenario {src_manifest.get('scenario')!r}, the model {name!r}")
+    request = {"model": str(model), "model_sha256": _sha256(model), "from": str(source),
+               "from_manifest_sha256": _sha256(Path(source) / MANIFEST_NAME), "flights": int(flights),
+               "per_flight": int(per_flight), "seed": int(seed)}
+    out = Path(out)
+    states_file = out / INITIAL_STATES_NAME
+    if (out / MANIFEST_NAME).is_file() and states_file.is_file():
+        old = json.loads((out / MANIFEST_NAME).read_text()).get("walk", {})
+        if old.get("source") != request:
+            raise DatasetError(f"{out} holds on-policy states of another request ({old.get('source')}); "
+                               f"use another --out or the same arguments")
+        states = np.load(states_file)
+        log(f"{out}: continuing with its {len(states)} stored on-policy initial states")
+    else:
+        held = dataset_initial_states(source, "train")
+        rng = np.random.default_rng(seed)
+        pick = np.sort(rng.choice(len(held), size=min(flights, len(held)), replace=False))
+        states, stats = visited_states(policy, held.x0[pick], held.T_opt[pick], per_flight, seed + 1)
+        log(f"flew {stats['flights']} flights ({stats['crashed']} crashed): {stats['states']} "
+            f"on-policy initial states from {stats['flights_used']} of them")
+        if len(states) == 0:
+            raise DatasetError("the flights gave no usable states")
+    scenario = dataclasses.replace(load_scenario(name), region=ONPOLICY_REGION)
+    return generate(scenario, len(states), out, workers=workers, seed=seed, N=N, shard_size=shard_size,
+                    progress=progress, initial_states=states, source=request)
