@@ -88,6 +88,20 @@ def test_resume_refuses_other_data(small_data, tmp_path):
     train(other, tmp_path, TrainConfig(epochs=1), fresh=True, log=_quiet)
 
 
+def test_training_can_start_from_a_trained_model(small_data, tmp_path):
+    base = train(small_data, tmp_path / "base", TrainConfig(epochs=30, seed=1, early_stop_patience=30), log=_quiet)
+    msgs = []
+    refined = train(small_data, tmp_path / "refined", TrainConfig(epochs=1, seed=2, init_from=str(tmp_path / "base")),
+                    log=msgs.append)
+    scratch = train(small_data, tmp_path / "scratch", TrainConfig(epochs=1, seed=2), log=_quiet)
+    assert any("initialized from" in m for m in msgs)
+    assert refined.history[0]["test_mse"] < 0.5 * scratch.history[0]["test_mse"]
+    assert refined.history[0]["test_mse"] < 2.0 * base.best_test_mse
+    a, _ = load_best(tmp_path / "base")
+    b, _ = load_best(tmp_path / "refined")
+    torch.testing.assert_close(a.in_mean, b.in_mean)   # the normalization travels with the weights
+
+
 def test_export_parity_and_metadata(small_data, tmp_path):
     train(small_data, tmp_path, TrainConfig(epochs=3), log=_quiet)
     path = tmp_path / "hover_nominal.onnx"

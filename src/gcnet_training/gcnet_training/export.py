@@ -64,6 +64,7 @@ def build_metadata(rec: dict) -> dict[str, str]:
         "scenario": info.name,
         "rotor_limits": json.dumps({"name": info.limits_name, "w_min": lim.w_min, "w_max": lim.w_max}),
         "dataset_manifest_sha256": rec["manifest_sha256"],
+        "dataset_dir": str(rec.get("data_dir", "")),
         "dataset_shards": json.dumps(rec.get("shard_files", [])),
         "dataset_extra": json.dumps([{k: e[k] for k in ("data_dir", "manifest_sha256", "region", "shard_files")}
                                      for e in rec.get("extra_datasets", [])]),

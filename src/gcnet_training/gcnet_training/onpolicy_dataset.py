@@ -33,7 +33,7 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
                       shard_size: int = 500, progress: bool = True,
                       log: Callable[[str], None] = print) -> dict:
     """Fly ``model`` from ``flights`` training initial states of the dataset ``source`` (a
-    seeded subset), draw ``per_flight`` visited states from each and solve the OCP from them
+    seeded subset of the train split of the shards the model was trained on), draw ``per_flight`` visited states from each and solve the OCP from them
     into the dataset ``out`` (region 'on-policy'); return its manifest."""
     if flights < 1:
         raise DatasetError(f"flights must be >= 1, got {flights}")
@@ -55,7 +55,13 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
         states = np.load(states_file)
         log(f"{out}: continuing with its {len(states)} stored on-policy initial states")
     else:
-        held = dataset_initial_states(source, "train")
+        # only states the model trained on: flights from held-out states would leak the
+        # neighbourhood of the evaluation into the training data
+        trained = json.loads(policy.metadata.get("dataset_shards", "[]")) or None
+        if trained is None or Path(policy.metadata.get("dataset_dir", source)).resolve() != Path(source).resolve():
+            log(f"{source}: using the train split of every shard (the model does not name its own)")
+            trained = None
+        held = dataset_initial_states(source, "train", trained)
         rng = np.random.default_rng(seed)
         pick = np.sort(rng.choice(len(held), size=min(flights, len(held)), replace=False))
         states, stats = visited_states(policy, held.x0[pick], held.T_opt[pick], per_flight, seed + 1)

@@ -58,6 +58,9 @@ class TrainConfig:
     threads: int = 1
     max_train_trajectories: int | None = None   # subsample the training split (MSE vs size curve)
     eval_batch: int = 65536
+    # start from a trained model (its best.pt, weights and input normalization) instead of
+    # random weights: a network refined on an enlarged dataset (e.g. with on-policy states)
+    init_from: str | None = None
 
     def validate(self) -> None:
         if self.epochs < 1:
@@ -288,9 +291,16 @@ def train(data: TrainingData, out_dir: str | os.PathLike, config: TrainConfig | 
     torch.manual_seed(config.seed)
 
     model = GcNet(data.scenario.n_inputs)
-    mean = data.x_train.mean(axis=0)
-    std = data.x_train.std(axis=0)
-    model.set_normalization(mean, std)
+    if config.init_from is not None:
+        init, rec = load_best(config.init_from)
+        if rec["scenario"] != data.scenario.name:
+            raise ValueError(f"--init-from {config.init_from} is a {rec['scenario']} model, the data "
+                             f"are {data.scenario.name}")
+        # its normalization came from its own training split, a subset of this one's sources
+        model.load_state_dict(init.state_dict())
+        log(f"initialized from {config.init_from} (test MSE {rec['test_mse']:.3e} on its data)")
+    else:
+        model.set_normalization(data.x_train.mean(axis=0), data.x_train.std(axis=0))
     # fused: one kernel for all parameters, ~10 % faster per batch on this CPU
     opt = torch.optim.Adam(model.parameters(), lr=config.lr, fused=True)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, mode="min", factor=config.lr_factor,

@@ -37,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--train-trajectories", type=int, default=None,
                     help="use only this many training trajectories of the first dataset "
                          "(MSE against dataset size)")
+    ap.add_argument("--init-from", default=None,
+                    help="training folder or best.pt to start from (its weights and normalization)")
     ap.add_argument("--fresh", action="store_true", help="discard an existing checkpoint")
     ap.add_argument("--no-export", action="store_true", help="skip the ONNX export")
     return ap
@@ -48,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     config = TrainConfig(epochs=args.epochs, max_minutes=args.max_minutes,
                          batch_size=args.batch_size, lr=args.lr, lr_patience=args.lr_patience,
                          early_stop_patience=args.early_stop, seed=args.seed,
-                         threads=args.threads, max_train_trajectories=args.train_trajectories)
+                         threads=args.threads, max_train_trajectories=args.train_trajectories,
+                         init_from=args.init_from)
     try:
         config.validate()
         data = load_training_data(args.data, args.train_trajectories, args.seed)
