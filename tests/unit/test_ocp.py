@@ -213,7 +213,7 @@ def test_near_region_is_a_smaller_box_of_the_same_problem():
     assert np.all(near.box_low >= full.box_low) and np.all(near.box_high <= full.box_high)
     assert np.all(near.box_high[:3] <= 0.6)                          # around the target
     np.testing.assert_array_equal(near.box_low[16:], full.box_low[16:])   # M_ext: the whole range
-    with pytest.raises(ScenarioError, match="unknown region 'far'.*known: \\['full', 'near'\\]"):
+    with pytest.raises(ScenarioError, match="unknown region 'far'.*known: \\['full', 'near', 'rest'\\]"):
         load_scenario("hover_nominal", region="far")
     with pytest.raises(ScenarioError, match="unknown region 'near' of scenario 'waypoint_adaptive'"):
         load_scenario("waypoint_adaptive", region="near")

@@ -8,6 +8,9 @@
 # (a 1.2 x 1.2 x 0.6 m cube is 0.04% of it) and the optimal trajectories enter it along
 # a thin set of directions only, so a network trained on the full box alone does not
 # learn the feedback that holds hover (measured: it settles 0.2 m off the target).
+# "rest" samples hover-to-hover starts: at rest, level, rotors near trim, anywhere in the
+# box; the uniform box starts almost every trajectory tumbling with random rotor speeds,
+# and networks trained on it alone overshoot a 4 m leg from rest by 1.8 m (measured).
 scenarios:
   hover_nominal:
     target: hover
@@ -48,6 +51,19 @@ scenarios:
         w2: [6500, 8500]
         w3: [6500, 8500]
         w4: [6500, 8500]
+      rest: &hover_rest
+        vx: [-0.1, 0.1]
+        vy: [-0.1, 0.1]
+        vz: [-0.1, 0.1]
+        phi: [-0.05, 0.05]
+        theta: [-0.05, 0.05]
+        p: [-0.1, 0.1]
+        q: [-0.1, 0.1]
+        r: [-0.1, 0.1]
+        w1: [7200, 7800]
+        w2: [7200, 7800]
+        w3: [7200, 7800]
+        w4: [7200, 7800]
   hover_adaptive:
     target: hover
     rotor_limits: hover
@@ -59,6 +75,7 @@ scenarios:
       Mz_ext: [-0.01, 0.01]
     regions:
       near: *hover_near   # M_ext keeps the full box's range
+      rest: *hover_rest
   waypoint_adaptive:
     target: waypoint
     rotor_limits: waypoint
