@@ -92,7 +92,9 @@ def test_scenario_loads_and_makes_node_parameters(tmp_path):
     assert p["plant"]["disturbances"]["side_weight_moment"] == [-0.06, 0.0, 0.0]
     assert p["plant"]["mocap"]["dropouts"] == [1.0, 1.5]
     assert p["gcnet_controller"]["targets"] == [0.0, 0.0, -1.5]
-    assert p["gcnet_controller"]["use_sim_time"] is True
+    # only the recorder reads the ROS clock; the others take time from their input stamps
+    assert p["recorder"]["use_sim_time"] is True
+    assert not any("use_sim_time" in p[n] for n in s.nodes)
     yaml.safe_dump(p)  # a params file can hold it
     adaptive = load_scenario(_scenario(tmp_path, GOOD.replace("hover_nominal", "hover_adaptive")))
     assert "moment_estimator" in adaptive.nodes

@@ -208,8 +208,10 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
             graph.start(n, params_file)
         _wait_matched(node, executor, graph, s, ready, match_timeout)
         sim_t = [0.0]
-        node.create_subscription(Clock, topics.CLOCK, lambda m: sim_t.__setitem__(0, ros_io.stamp_ns(m.clock) * 1e-9),
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        if progress:  # a Python take per tick: only for the progress bar
+            node.create_subscription(Clock, topics.CLOCK,
+                                     lambda m: sim_t.__setitem__(0, ros_io.stamp_ns(m.clock) * 1e-9),
+                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         start_pub = node.create_publisher(Empty, ros_io.START_TOPIC, ros_io.LATCHED_QOS)
         if on_started is not None:
             on_started(dict(graph.procs))

@@ -88,6 +88,9 @@ class Scenario:
     def node_parameters(self) -> dict[str, dict[str, Any]]:
         """ROS parameters per node name (nested mappings become dotted names in a params file)."""
         r = self.raw
+        # only the recorder reads the ROS clock (bag receive times in sim time): every other node
+        # takes its time from the stamps of its inputs, and each /clock subscriber costs a
+        # Python take at the control rate (measured: bench/bench_graph.py)
         sim = {"use_sim_time": True}
         dist = r.get("disturbances") or {}
         dist_params: dict[str, Any] = {}
@@ -118,14 +121,14 @@ class Scenario:
         }
         est = r.get("estimator") or {}
         params = {"plant": plant,
-                  "ekf": {**sim, **(est.get("ekf") or {})},
+                  "ekf": dict(est.get("ekf") or {}),
                   "recorder": sim}
         if not self.mocap_inline:
-            params["mock_optitrack"] = {**sim, "seed": self.seed, "mocap": mocap}
+            params["mock_optitrack"] = {"seed": self.seed, "mocap": mocap}
         if self.adaptive:
-            params["moment_estimator"] = {**sim, **(est.get("moment") or {})}
+            params["moment_estimator"] = dict(est.get("moment") or {})
         c = self.controller
-        ctrl = {**sim, **(c.get("params") or {})}
+        ctrl = dict(c.get("params") or {})
         if c["type"] == "gcnet":
             ctrl.update(model=str(c["model"]), mode=c.get("mode", "timed"),
                         targets=[float(v) for t in c["targets"] for v in t],

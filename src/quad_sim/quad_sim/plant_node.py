@@ -129,9 +129,11 @@ class PlantNode(Node):
             # released before the tick's imu so the estimator has it in hand (see the EKF's apply rule)
             for pose in self.mocap.tick(r.t, r.truth[0:3], r.truth[6:9]):
                 self.pub_pose.publish(ros_io.pose_msg(int(round(pose.stamp * 1e9)), pose.position, pose.quaternion))
-        self.pub_truth.publish(ros_io.odom_msg(ns, r.truth, twist_body=False))
-        self.pub_rotors.publish(ros_io.rotor_msg(ns, r.rotors))
+        # what the estimators and controllers wait for first; the ground truth (recorder only)
+        # goes out while they compute (each publish costs ~0.2-0.3 ms here)
         self.pub_imu.publish(ros_io.imu_msg(ns, r.accel, r.gyro))
+        self.pub_rotors.publish(ros_io.rotor_msg(ns, r.rotors))
+        self.pub_truth.publish(ros_io.odom_msg(ns, r.truth, twist_body=False))
 
     def run(self, executor) -> None:
         while rclpy.ok() and not self.started:
