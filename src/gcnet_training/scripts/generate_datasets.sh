@@ -1,14 +1,29 @@
 #!/bin/bash
-# The real datasets of issue 3, one after another; resumable: run it again to continue.
-# Run from the repository root, in the background at low priority on a shared machine:
+# Every dataset behind the shipped networks (issue 3), in the order they were made; resumable:
+# run it again and each command continues its dataset (finished ones return at once).
+# From the repository root, in the background:
 #   nohup nice -n 19 src/gcnet_training/scripts/generate_datasets.sh > data/gen.log 2>&1 &
-# (the session of issue 3 ran this very script as data/generate_all.sh)
+# Counts are what the shipped models used; the full-box datasets are declared at 20,000 so
+# that they can keep growing (a later shard is held out from a model trained before it).
+# The on-policy datasets need the first-round model (see the model cards for the trainings).
 cd "$(dirname "$0")/../../.." || exit 1
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
-for spec in "hover_nominal 20000" "waypoint_adaptive 10000" "hover_adaptive 20000"; do
-  set -- $spec
-  echo "=== $(date -u +%FT%TZ) start $1 $2"
-  .venv/bin/gcnet-dataset generate --scenario "$1" --count "$2" --out "data/$1" --workers 2 --seed 0
-  rc=$?
-  echo "=== $(date -u +%FT%TZ) end $1 rc=$rc"
-done
+G=".venv/bin/gcnet-dataset"
+run() { echo "=== $(date -u +%FT%TZ) $*"; "$G" "$@"; echo "=== $(date -u +%FT%TZ) rc=$?"; }
+
+# nominal hover: full box (seeds 0 and 1), near the target, hover-to-hover starts
+run generate --scenario hover_nominal --count 20000 --out runs/data/hover_nominal --workers 2 --seed 1
+run generate --scenario hover_nominal --count 20000 --out data/hover_nominal --workers 2 --seed 0
+run generate --scenario hover_nominal --region near --count 3000 --shard-size 250 --out data/hover_nominal_near --workers 2 --seed 0
+run generate --scenario hover_nominal --region rest --count 2000 --shard-size 250 --out data/hover_nominal_rest --workers 2 --seed 0
+# adaptive hover: full box (seed 0 was made with walk settings of an earlier code version;
+# seed 2 with the current ones), near, rest
+run generate --scenario hover_adaptive --count 20000 --out data/hover_adaptive --workers 2 --seed 2
+run generate --scenario hover_adaptive --region near --count 4000 --shard-size 250 --out data/hover_adaptive_near --workers 2 --seed 0
+run generate --scenario hover_adaptive --region rest --count 3000 --shard-size 250 --out data/hover_adaptive_rest --workers 2 --seed 0
+# adaptive waypoint pass: full box (the paper's 10,000 with the earlier 2,000 of runs/data)
+run generate --scenario waypoint_adaptive --count 8000 --out data/waypoint_adaptive --workers 2 --seed 1
+# on-policy rounds (states visited by the first-round networks: runs/v2/*); the adaptive one
+# was stopped after 2,250 of its 4,000 trajectories (its solves take 23 IPOPT iterations)
+run onpolicy --model runs/v2/hover_nominal/hover_nominal.onnx --from runs/data/hover_nominal --flights 3000 --per-flight 2 --out data/hover_nominal_onpolicy1 --workers 2 --seed 11 --shard-size 250
+run onpolicy --model runs/v2/hover_adaptive/hover_adaptive.onnx --from runs/data/hover_adaptive --flights 2000 --per-flight 2 --out data/hover_adaptive_onpolicy1 --workers 2 --seed 11 --shard-size 250
