@@ -96,9 +96,6 @@ def adaptive_square(tmp_path_factory):
     return run_scenario(load_scenario("hover_square_adaptive_roll"), out, "square", progress=False)
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped hover_adaptive (1,350 training trajectories, issue 4) reaches "
-                   "but does not hold its targets within 0.1 m: see its model card; strict, so a better model "
-                   "makes this test fail until the mark is removed")
 def test_adaptive_hover_flies_the_rectangle_under_a_roll_moment(adaptive_square):
     from flight_analysis.metrics import hover_legs
     from flight_analysis.summary import normalized_commands

@@ -64,6 +64,7 @@ def test_small_training_reduces_loss(small_data, tmp_path):
     std = small_data.x_train.std(0)
     np.testing.assert_allclose(net.in_std.numpy()[std > 1e-8], std[std > 1e-8], rtol=1e-5)
     assert rec["test_mse"] == res.best_test_mse
+    assert rec["test_mse_by_dataset"] == {"<in-memory>": pytest.approx(res.best_test_mse, rel=1e-5)}
 
 
 def test_interrupted_training_resumes_identically(small_data, tmp_path):

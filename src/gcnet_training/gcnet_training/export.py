@@ -73,6 +73,7 @@ def build_metadata(rec: dict) -> dict[str, str]:
         "dataset_samples_train": str(rec["n_samples_train"]),
         "dataset_samples_test": str(rec["n_samples_test"]),
         "test_mse": repr(float(rec["test_mse"])),
+        "test_mse_by_dataset": json.dumps(rec.get("test_mse_by_dataset", {})),
         "best_epoch": str(rec["best_epoch"]),
         "epochs_run": str(rec["epochs_run"]),
         "training_time_s": f"{rec['training_time_s']:.1f}",

@@ -73,7 +73,9 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
     shutil.copyfile(run / LOSS_CURVE, models_dir / f"{name}_loss.png")
     shutil.copyfile(eval_dir / "report.png", models_dir / f"{name}_eval.png")
 
-    mse = float(rec["test_mse"])
+    by_ds = rec.get("test_mse_by_dataset") or {}
+    # the paper's test set is the full box's: judge on the primary dataset's test split
+    mse = float(by_ds.get(rec["data_dir"], rec["test_mse"]))
     reached = mse <= PAPER_MSE
     lim = metrics.get("criteria", {})
     lines = [f"# G&CNet model card: {name}", "",
@@ -100,7 +102,10 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
              f"patience {rec['config']['lr_patience']}), batch {rec['config']['batch_size']}, MSE loss, "
              f"seed {rec['config']['seed']}",
              f"- framework versions: {', '.join(f'{k} {v}' for k, v in rec['versions'].items())}", "",
-             f"**Test MSE {mse:.3e}** (paper: 3e-4): "
+             *([f"Test MSE by dataset (best weights): "
+                + ", ".join(f"`{k}` {v:.3e}" for k, v in by_ds.items())
+                + f"; over all test splits together {float(rec['test_mse']):.3e}.", ""] if len(by_ds) > 1 else []),
+             f"**Test MSE {mse:.3e}**{' on the full-box test split' if len(by_ds) > 1 else ''} (paper: 3e-4): "
              + ("goal reached." if reached else
                 f"goal NOT reached, {mse / PAPER_MSE:.1f}x the paper's figure; the paper used "
                 f"{'100,000' if rec['task'] == 'hover' else '10,000'} trajectories, this model "

@@ -93,6 +93,7 @@ class TrainingData:
     # further datasets of the same scenario appended to both splits (e.g. its 'near' region):
     # dicts of data_dir, manifest_sha256, region, shard_files, n_traj_train, n_traj_test
     extra: tuple[dict, ...] = ()
+    n_samples_test_primary: int | None = None   # the primary's share of x_test (None: all)
 
     def fingerprint(self) -> dict:
         """What a resumed training must find unchanged."""
@@ -202,18 +203,19 @@ def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike
                 "region": manifest.get("region", "full"),
                 "shard_files": sorted(str(s["file"]) for s in manifest.get("shards", [])),
                 "n_traj_manifest": int(sum(int(s.get("count", 0)) for s in manifest.get("shards", []))),
-                "n_traj_train": n_tr, "n_traj_test": n_te}
+                "n_traj_train": n_tr, "n_traj_test": n_te, "n_samples_test": int(len(x_te))}
         parts.append((x_tr, u_tr, x_te, u_te))
         if k:
             extra.append(desc)
         else:
             primary = desc
     cat = [np.concatenate([p[i] for p in parts]) for i in range(4)]
+    primary["n_samples_test"] = int(len(parts[0][2]))
     return TrainingData(info, primary["manifest_sha256"], *cat,
                         primary["n_traj_train"] + sum(e["n_traj_train"] for e in extra),
                         primary["n_traj_test"] + sum(e["n_traj_test"] for e in extra),
                         primary["n_traj_manifest"], primary["data_dir"], tuple(primary["shard_files"]),
-                        tuple(extra))
+                        tuple(extra), primary["n_samples_test"])
 
 
 def _atomic_torch_save(obj, path: Path) -> None:
@@ -408,6 +410,8 @@ def train(data: TrainingData, out_dir: str | os.PathLike, config: TrainConfig | 
             break
     if state["best_model"] is None:
         raise RuntimeError("training ran no epoch")
+    state["test_mse_by_dataset"] = _test_mse_by_dataset(model, state["best_model"], data, z_te, u_te,
+                                                        config.eval_batch)
     _save_best(out, data, config, state)
     history = state["history"]
     _atomic_write_text(json.dumps(history, indent=1), out / HISTORY)
@@ -416,11 +420,30 @@ def train(data: TrainingData, out_dir: str | os.PathLike, config: TrainConfig | 
     result = TrainResult(state["best_test_mse"], state["best_epoch"], state["epoch"], stop_reason,
                          state["elapsed_s"], str(out), history)
     summary = {k: v for k, v in asdict(result).items() if k != "history"}
+    summary.update(test_mse_by_dataset=state["test_mse_by_dataset"])
     summary.update(data=data.fingerprint(), n_traj_train=data.n_traj_train,
                    n_traj_test=data.n_traj_test, config=asdict(config))
     _atomic_write_text(json.dumps(summary, indent=1), out / RESULT)
     log(f"done ({stop_reason}): best test MSE {result.best_test_mse:.3e} at epoch "
         f"{result.best_epoch}, {result.training_time_s / 60:.1f} min")
+    return result
+
+
+def _test_mse_by_dataset(model: GcNet, best: dict, data: TrainingData, z_te: torch.Tensor,
+                         u_te: torch.Tensor, chunk: int) -> dict[str, float]:
+    """Test MSE of the best weights on each dataset's test split ({data_dir: mse}), the primary
+    (full box: the paper's test set) first; the recorded test MSE is that of their union."""
+    current = {k: v.clone() for k, v in model.state_dict().items()}
+    model.load_state_dict(best)
+    n0 = data.n_samples_test_primary if data.n_samples_test_primary is not None else len(data.x_test)
+    sizes = [n0] + [int(e["n_samples_test"]) for e in data.extra]
+    names = [data.data_dir] + [e["data_dir"] for e in data.extra]
+    result, start = {}, 0
+    for name, n in zip(names, sizes):
+        if n:
+            result[name] = _mse(model, z_te[start:start + n], u_te[start:start + n], chunk)
+        start += n
+    model.load_state_dict(current)
     return result
 
 
@@ -444,6 +467,7 @@ def _save_best(out: Path, data: TrainingData, config: TrainConfig, state: dict) 
         "n_samples_train": int(len(data.x_train)),
         "n_samples_test": int(len(data.x_test)),
         "test_mse": state["best_test_mse"],
+        "test_mse_by_dataset": state.get("test_mse_by_dataset", {}),
         "best_epoch": state["best_epoch"],
         "epochs_run": state["epoch"],
         "training_time_s": state["elapsed_s"],
