@@ -1,5 +1,4 @@
 """Crash-safe bag writing, bag summaries, and scenario validation."""
-import time
 
 import numpy as np
 import pytest
@@ -23,11 +22,12 @@ def _write_cmds(writer, n, u_rpm, t0=0):
 
 def test_unclosed_bag_is_readable_up_to_its_last_segment(tmp_path):
     bag = tmp_path / "bag"
-    w = SegmentedBagWriter(bag, segment_seconds=0.02)
+    # segments rotate by wall time: a long period and one explicit rotation keep the test
+    # independent of how fast a loaded machine writes
+    w = SegmentedBagWriter(bag, segment_seconds=3600.0)
     w.add_topic("/rotor_cmd", topics.TYPES[topics.ROTOR_CMD])
-    _write_cmds(w, 50, 7000.0)
-    time.sleep(0.03)
-    _write_cmds(w, 1, 7000.0, t0=100_000_000)   # closes the first segment
+    _write_cmds(w, 51, 7000.0)
+    w.flush()                                    # closes the first segment, as the period would
     _write_cmds(w, 30, 7000.0, t0=200_000_000)   # still open: lost if the process dies now
     with Reader(bag) as r:                       # no close(): as after a SIGKILL
         assert r.message_count == 51
