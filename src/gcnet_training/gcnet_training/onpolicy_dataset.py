@@ -6,7 +6,6 @@ folder; a rerun with the same request reuses them and continues the unfinished s
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -16,7 +15,7 @@ import numpy as np
 
 from gcnet_controller.policy import GcnetPolicy
 
-from .dataset import INITIAL_STATES_NAME, MANIFEST_NAME, DatasetError, generate
+from .dataset import INITIAL_STATES_NAME, MANIFEST_NAME, DatasetError, _sha256, generate
 from .evaluate import dataset_initial_states
 from .onpolicy import visited_states
 from .scenarios import load_scenario
@@ -24,17 +23,14 @@ from .scenarios import load_scenario
 ONPOLICY_REGION = "on-policy"
 
 
-def _sha256(path: str | os.PathLike) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, flights: int, per_flight: int,
                       out: str | os.PathLike, workers: int = 2, seed: int = 0, N: int = 100,
                       shard_size: int = 500, progress: bool = True,
                       log: Callable[[str], None] = print) -> dict:
     """Fly ``model`` from ``flights`` training initial states of the dataset ``source`` (a
-    seeded subset of the train split of the shards the model was trained on), draw ``per_flight`` visited states from each and solve the OCP from them
-    into the dataset ``out`` (region 'on-policy'); return its manifest."""
+    seeded subset of the train split of the shards the model was trained on), draw
+    ``per_flight`` visited states from each and solve the OCP from them into the dataset
+    ``out`` (region 'on-policy'); return its manifest."""
     if flights < 1:
         raise DatasetError(f"flights must be >= 1, got {flights}")
     policy = GcnetPolicy.load(model)
@@ -42,7 +38,7 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
     src_manifest = json.loads((Path(source) / MANIFEST_NAME).read_text())
     if src_manifest.get("scenario") != name:
         raise DatasetError(f"{source} holds scenario {src_manifest.get('scenario')!r}, the model {name!r}")
-    request = {"model": str(model), "model_sha256": _sha256(model), "from": str(source),
+    request = {"model": str(model), "model_sha256": _sha256(Path(model)), "from": str(source),
                "from_manifest_sha256": _sha256(Path(source) / MANIFEST_NAME), "flights": int(flights),
                "per_flight": int(per_flight), "seed": int(seed)}
     out = Path(out)
