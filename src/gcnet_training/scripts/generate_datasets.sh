@@ -27,3 +27,5 @@ run generate --scenario waypoint_adaptive --count 8000 --out data/waypoint_adapt
 # was stopped after 2,250 of its 4,000 trajectories (its solves take 23 IPOPT iterations)
 run onpolicy --model runs/v2/hover_nominal/hover_nominal.onnx --from runs/data/hover_nominal --flights 3000 --per-flight 2 --out data/hover_nominal_onpolicy1 --workers 2 --seed 11 --shard-size 250
 run onpolicy --model runs/v2/hover_adaptive/hover_adaptive.onnx --from runs/data/hover_adaptive --flights 2000 --per-flight 2 --out data/hover_adaptive_onpolicy1 --workers 2 --seed 11 --shard-size 250
+# second adaptive round (states visited by runs/v3/hover_adaptive)
+run onpolicy --model runs/v3/hover_adaptive/hover_adaptive.onnx --from runs/data/hover_adaptive --flights 750 --per-flight 2 --out data/hover_adaptive_onpolicy2 --workers 2 --seed 12 --shard-size 250
