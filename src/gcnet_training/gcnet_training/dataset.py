@@ -381,11 +381,11 @@ def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, worke
 
     if initial_states is not None:
         _atomic_write_bytes(out / INITIAL_STATES_NAME, lambda f: np.save(f, initial_states))
-    n_shards = -(-count // shard_size)
-    tasks = {i: ShardTask(scenario, N, seed, i, i * shard_size, min(shard_size, count - i * shard_size), walk_step,
-                          None if initial_states is None else
-                          initial_states[i * shard_size:i * shard_size + min(shard_size, count - i * shard_size)])
-             for i in range(n_shards)}
+    tasks = {}
+    for i, first in enumerate(range(0, count, shard_size)):
+        n = min(shard_size, count - first)
+        tasks[i] = ShardTask(scenario, N, seed, i, first, n, walk_step,
+                             None if initial_states is None else initial_states[first:first + n])
     manifest["shards"] = _existing_shards(out, manifest, old, tasks)
     manifest["timing"] = (old or {}).get("timing", {"solve_s": 0.0, "shard_wall_s": 0.0, "iterations": 0,
                                                     "warm_success": 0})

@@ -54,8 +54,10 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
         # only states the model trained on: flights from held-out states would leak the
         # neighbourhood of the evaluation into the training data
         trained = json.loads(policy.metadata.get("dataset_shards", "[]")) or None
-        if trained is None or Path(policy.metadata.get("dataset_dir", source)).resolve() != Path(source).resolve():
-            log(f"{source}: using the train split of every shard (the model does not name its own)")
+        own = policy.metadata.get("dataset_dir", str(source))
+        if trained is None or Path(own).resolve() != Path(source).resolve():
+            log(f"{source}: using the train split of every shard (the model names no shards of it; "
+                f"its own dataset is {own})")
             trained = None
         held = dataset_initial_states(source, "train", trained)
         rng = np.random.default_rng(seed)

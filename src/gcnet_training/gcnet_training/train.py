@@ -210,7 +210,6 @@ def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike
         else:
             primary = desc
     cat = [np.concatenate([p[i] for p in parts]) for i in range(4)]
-    primary["n_samples_test"] = int(len(parts[0][2]))
     return TrainingData(info, primary["manifest_sha256"], *cat,
                         primary["n_traj_train"] + sum(e["n_traj_train"] for e in extra),
                         primary["n_traj_test"] + sum(e["n_traj_test"] for e in extra),
@@ -432,8 +431,8 @@ def train(data: TrainingData, out_dir: str | os.PathLike, config: TrainConfig | 
 def _test_mse_by_dataset(model: GcNet, best: dict, data: TrainingData, z_te: torch.Tensor,
                          u_te: torch.Tensor, chunk: int) -> dict[str, float]:
     """Test MSE of the best weights on each dataset's test split ({data_dir: mse}), the primary
-    (full box: the paper's test set) first; the recorded test MSE is that of their union."""
-    current = {k: v.clone() for k, v in model.state_dict().items()}
+    (full box: the paper's test set) first; the recorded test MSE is that of their union.
+    Leaves the best weights in ``model`` (training is over)."""
     model.load_state_dict(best)
     n0 = data.n_samples_test_primary if data.n_samples_test_primary is not None else len(data.x_test)
     sizes = [n0] + [int(e["n_samples_test"]) for e in data.extra]
@@ -443,7 +442,6 @@ def _test_mse_by_dataset(model: GcNet, best: dict, data: TrainingData, z_te: tor
         if n:
             result[name] = _mse(model, z_te[start:start + n], u_te[start:start + n], chunk)
         start += n
-    model.load_state_dict(current)
     return result
 
 
