@@ -67,3 +67,25 @@ def test_onpolicy_dataset_is_made_once_and_resumed(params, tmp_path, constant_mo
         generate_onpolicy(model, src, flights=4, per_flight=3, out=out, workers=1, N=N_TEST, progress=False)
     assert json.loads((out / "manifest.json").read_text())["count"] == m["count"]
     assert read_manifest(out)["n_success"] >= 1
+
+
+def test_box_starts_solve_the_fresh_draws_and_their_flights(params, tmp_path, constant_model):
+    """start='box': flights from independent uniform draws of the box, each draw solved too."""
+    src = tmp_path / "src"
+    generate("hover_nominal", 10, src, workers=1, seed=3, N=N_TEST, shard_size=10, progress=False)
+    model = tmp_path / "m.onnx"
+    constant_model(model, float(hover_command(params, params.limits("hover"))))
+    out = tmp_path / "box"
+    m = generate_onpolicy(model, src, flights=3, per_flight=1, out=out, workers=1, seed=5, N=N_TEST,
+                          shard_size=6, progress=False, start="box", log=lambda s: None)
+    states = np.load(out / INITIAL_STATES_NAME)
+    sc = load_scenario("hover_nominal")
+    draws = sc.sample_uniform(np.random.default_rng(5), 3)
+    starts = [i for i in range(len(states)) if any(np.array_equal(states[i], d) for d in draws)]
+    assert len(starts) == 3 and starts[0] == 0 and 3 <= m["count"] <= 6
+    assert m["walk"]["source"]["start"] == "box"
+    with pytest.raises(DatasetError, match="another request"):
+        generate_onpolicy(model, src, flights=3, per_flight=1, out=out, workers=1, seed=5, N=N_TEST,
+                          progress=False, log=lambda s: None)
+    with pytest.raises(DatasetError, match="start must be one of"):
+        generate_onpolicy(model, src, flights=3, per_flight=1, out=tmp_path / "x", start="walk")

@@ -25,14 +25,16 @@ MAX_TILT = math.radians(70.0)   # visited states tilted further are left out (OC
 
 def visited_states(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, per_flight: int, seed: int,
                    min_dist: float = 0.3, t_frac: tuple[float, float] = (0.05, 1.0),
-                   dt: float = 1e-3) -> tuple[np.ndarray, dict]:
+                   dt: float = 1e-3, include_start: bool = False) -> tuple[np.ndarray, dict]:
     """States that closed-loop flights of ``policy`` visit, as new OCP initial states.
 
     x0: (B, nx) initial states (nx = 16, or 19 with M_ext for an adaptive policy: the M_ext of
     a flight is its real, constant disturbance and its input, and is kept in its states);
-    T_opt: (B,) optimal times [s]. From each flight up to ``per_flight`` states are drawn at
-    random instants in [t_frac[0], t_frac[1]] * T_opt, before any crash, at least ``min_dist``
-    [m] from the target, tilted less than 70 deg, and (waypoint) before the closest approach.
+    T_opt: (B,) flight windows [s], the optimal times of the x0 (or, for states without a
+    solution, a time by which every flight should have arrived). From each flight up to
+    ``per_flight`` states are drawn at random instants in [t_frac[0], t_frac[1]] * T_opt, before
+    any crash, at least ``min_dist`` [m] from the target, tilted less than 70 deg, and
+    (waypoint) before the closest approach; ``include_start`` puts x0 itself before them.
     Returns ((M, nx) states in flight and time order, so that neighbours warm-start each
     other, and statistics).
     """
@@ -65,11 +67,13 @@ def visited_states(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, per_f
     rows = []
     for b in range(B):
         idx = np.flatnonzero(ok[:, b])
-        if len(idx) == 0:
-            continue
         pick = np.sort(rng.choice(idx, size=min(per_flight, len(idx)), replace=False))
         s = xs[pick, b, :]
-        rows.append(s if m_ext is None else np.hstack([s, np.repeat(m_ext[b][None], len(pick), axis=0)]))
+        s = s if m_ext is None else np.hstack([s, np.repeat(m_ext[b][None], len(pick), axis=0)])
+        if include_start:
+            s = np.vstack([x0[b][None], s])
+        if len(s):
+            rows.append(s)
     states = np.concatenate(rows) if rows else np.zeros((0, x0.shape[1]))
     stats = {"flights": B, "crashed": int(res.crashed.sum()), "flights_used": len(rows), "states": len(states)}
     return states, stats

@@ -23,16 +23,28 @@ from .scenarios import load_scenario
 ONPOLICY_REGION = "on-policy"
 
 
+START_KINDS = ("train", "box")
+
+
 def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, flights: int, per_flight: int,
                       out: str | os.PathLike, workers: int = 2, seed: int = 0, N: int = 100,
-                      shard_size: int = 500, progress: bool = True,
+                      shard_size: int = 500, progress: bool = True, start: str = "train",
                       log: Callable[[str], None] = print) -> dict:
-    """Fly ``model`` from ``flights`` training initial states of the dataset ``source`` (a
-    seeded subset of the train split of the shards the model was trained on), draw
-    ``per_flight`` visited states from each and solve the OCP from them into the dataset
-    ``out`` (region 'on-policy'); return its manifest."""
+    """Fly ``model`` from ``flights`` initial states, draw ``per_flight`` visited states from
+    each and solve the OCP from them into the dataset ``out`` (region 'on-policy'); return its
+    manifest.
+
+    start 'train': the flights start from a seeded subset of the train split of the shards of
+    ``source`` the model was trained on, each flown for its optimal time. start 'box': from
+    ``flights`` fresh states drawn independently and uniformly from the scenario's box (seeded),
+    each flown for the longest optimal time of ``source``'s train split, and the start itself
+    is solved too: independent draws reach the corners of the box that the random walks of the
+    full-box datasets visit rarely (where a network trained on them fails most).
+    """
     if flights < 1:
         raise DatasetError(f"flights must be >= 1, got {flights}")
+    if start not in START_KINDS:
+        raise DatasetError(f"start must be one of {START_KINDS}, got {start!r}")
     policy = GcnetPolicy.load(model)
     name = policy.metadata.get("scenario")
     src_manifest = json.loads((Path(source) / MANIFEST_NAME).read_text())
@@ -41,6 +53,8 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
     request = {"model": str(model), "model_sha256": _sha256(Path(model)), "from": str(source),
                "from_manifest_sha256": _sha256(Path(source) / MANIFEST_NAME), "flights": int(flights),
                "per_flight": int(per_flight), "seed": int(seed)}
+    if start != "train":   # (datasets made before box starts existed carry no key)
+        request["start"] = start
     out = Path(out)
     states_file = out / INITIAL_STATES_NAME
     if (out / MANIFEST_NAME).is_file() and states_file.is_file():
@@ -61,8 +75,14 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
             trained = None
         held = dataset_initial_states(source, "train", trained)
         rng = np.random.default_rng(seed)
-        pick = np.sort(rng.choice(len(held), size=min(flights, len(held)), replace=False))
-        states, stats = visited_states(policy, held.x0[pick], held.T_opt[pick], per_flight, seed + 1)
+        if start == "box":
+            x0 = load_scenario(name).sample_uniform(rng, flights)
+            window = np.full(flights, float(np.max(held.T_opt)))
+        else:
+            pick = np.sort(rng.choice(len(held), size=min(flights, len(held)), replace=False))
+            x0, window = held.x0[pick], held.T_opt[pick]
+        states, stats = visited_states(policy, x0, window, per_flight, seed + 1,
+                                       include_start=start == "box")
         log(f"flew {stats['flights']} flights ({stats['crashed']} crashed): {stats['states']} "
             f"on-policy initial states from {stats['flights_used']} of them")
         if len(states) == 0:
