@@ -169,3 +169,20 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path, constant_model):
     assert m.final_pos_err[0] < 0.02 and m.final_pos_err[1] > 0.15
     assert np.degrees(m.climb[[0, 2]]) == pytest.approx([0.0, 19.5], abs=3.0)
     assert np.degrees(m.vel_err[3]) == pytest.approx(11.3, abs=1.5)
+
+
+def test_evaluation_report_breaks_success_down_by_held_out_source(params, tmp_path, constant_model):
+    """Correlated walk states and independent fresh draws are reported apart, each with its count."""
+    from gcnet_training.evaluate import HeldOut, fly, write_report
+    from quad_model import hover_command, hover_state
+
+    pol = constant_model(tmp_path / "h.onnx", float(hover_command(params, params.limits("hover"))))
+    x0 = np.stack([hover_state(params), hover_state(params, position=(1.0, 0.0, 0.0)), hover_state(params)])
+    held = HeldOut(x0, np.full(3, 0.5), np.ones(3), np.array(["fresh", "fresh", "test-split"], dtype=object))
+    results = {"nominal model, no M_ext": fly(pol, held.x0, held.T_opt, held.E_opt, n_plot=3)}
+    metrics = write_report(tmp_path / "eval", tmp_path / "h.onnx", "hover_nominal", held, results)
+    per = metrics["by_source"]["nominal model, no M_ext"]
+    assert per["fresh"] == {"n": 2, "success_fraction": 0.5, "crashes": 0}
+    assert per["test-split"]["success_fraction"] == 1.0
+    assert "| nominal model, no M_ext | 50.0 % of 2, 0 crashes | 100.0 % of 1, 0 crashes |" in \
+        (tmp_path / "eval" / "report.md").read_text()

@@ -350,8 +350,14 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
     pol = GcnetPolicy.load(model)
     summaries = {label: m.summary() for label, m in results.items()}
     sources = {s: int(np.sum(held.source == s)) for s in sorted(set(held.source))}
+    # walks give correlated states (a shard's failures cluster in one corner of the box), so
+    # each kind of held-out state is reported on its own too
+    by_source = {label: {src: {"n": int(np.sum(held.source == src)),
+                               "success_fraction": float(np.mean(m.success[held.source == src])),
+                               "crashes": int(np.sum(m.crashed[held.source == src]))}
+                         for src in sources} for label, m in results.items()}
     metrics = {"model": str(model), "scenario": scenario_name, "n_held_out": len(held),
-               "sources": sources, "test_mse": pol.test_mse,
+               "sources": sources, "by_source": by_source, "test_mse": pol.test_mse,
                "criteria": {"pos_tol_m": POS_TOL, "vel_tol_m_s": VEL_TOL,
                             "ang_tol_deg": math.degrees(ANG_TOL), "hold_margin_s": HOLD_MARGIN,
                             "crash_rules": asdict(CRASH_RULES)},
@@ -375,6 +381,11 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
         lines.append(f"| {label} | {s['n']} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} | {s['arrival_minus_Topt_median_s']:+.3f} s |")
+    lines += ["", "By kind of held-out state:", "", "| condition | " + " | ".join(sources) + " |",
+              "|---|" + "---|" * len(sources)]
+    for label, per in by_source.items():
+        lines.append(f"| {label} | " + " | ".join(
+            f"{100 * v['success_fraction']:.1f} % of {v['n']}, {v['crashes']} crashes" for v in per.values()) + " |")
     lines += ["", "Position error at the end of the flight (hover) or closest approach (waypoint), "
               "median and p90 over the crash-free flights, fractions of all flights:", "",
               "| condition | median | p90 | < 0.25 m | < 0.5 m |", "|---|---|---|---|---|"]

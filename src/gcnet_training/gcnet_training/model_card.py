@@ -150,6 +150,14 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
         lines.append(f"| {label} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} |")
+    if metrics.get("by_source"):
+        srcs = list(metrics["sources"])
+        lines += ["", "Success by kind of held-out state (success, crashes):", "",
+                  "| condition | " + " | ".join(f"{k} ({metrics['sources'][k]})" for k in srcs) + " |",
+                  "|---|" + "---|" * len(srcs)]
+        for label, per in metrics["by_source"].items():
+            lines.append(f"| {label} | " + " | ".join(
+                f"{100 * per[k]['success_fraction']:.1f} %, {per[k]['crashes']}" for k in srcs) + " |")
     lines += ["", "Position error at the end of the flight (hover: after T_opt_max + 4 s) or at the "
               "closest approach (waypoint); median and p90 over the crash-free flights, fractions of all "
               "flights:", "",
