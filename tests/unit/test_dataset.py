@@ -253,3 +253,13 @@ def test_near_region_dataset_joins_the_full_one_in_training(reference, tmp_path)
         load_training_data([reference, other])
     with pytest.raises(ValueError, match="given twice"):
         load_training_data([reference, reference])
+    # a dataset of the same scenario solved for another target (an edited target spec) is another problem
+    import shutil
+
+    moved = tmp_path / "moved"
+    shutil.copytree(near, moved)
+    man = json.loads((moved / "manifest.json").read_text())
+    man["target"]["psi"] = 0.5
+    (moved / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(ValueError, match="solved for the target .*one problem"):
+        load_training_data([reference, moved])

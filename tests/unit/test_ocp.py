@@ -112,7 +112,9 @@ def test_terminal_and_path_constraints_hold_on_every_solution(ocps, params, name
         assert sol.energy == pytest.approx(np.sum(h / 6 * (L[0:-1:2] + 4 * L[1::2] + L[2::2])), rel=1e-8)
         if name == "waypoint_adaptive":
             v = sol.x[-1, 3:6]
-            assert v[0] > 0 and v[1] == pytest.approx(v[0] * math.tan(math.pi / 4), abs=1e-6)
+            # SPEC's vx > 0 as the scenario's floor (a pass, not a stop)
+            assert ocp.scenario.target_min_vx == 1.0
+            assert v[0] >= 1.0 - 1e-8 and v[1] == pytest.approx(v[0] * math.tan(math.pi / 4), abs=1e-6)
             assert sol.x[-1, 8] == pytest.approx(math.pi / 4, abs=1e-9)
         elif name == "hover_nominal":
             # zero moments and rotor rates at rest: the four rotors at the hover speed
@@ -186,10 +188,20 @@ def _broken(mutate):
     (lambda d: d["scenarios"]["hover_nominal"]["box"].update(Mx_ext=[0, 1]), r"unknown state.*Mx_ext"),
     (lambda d: d["scenarios"]["hover_nominal"].update(target="land"), r"hover_nominal.target"),
     (lambda d: d["scenarios"]["hover_nominal"].update(rotor_limits="race"), r"rotor_limits.*race"),
+    (lambda d: d["targets"]["hover"].update(min_vx=1.0), r"targets.hover.min_vx' does not apply"),
 ])
 def test_bad_scenario_boxes_name_the_key(params, mutate, message):
     with pytest.raises(ScenarioError, match=message):
         scenario_from_mapping("hover_nominal", _broken(mutate), params, "test.yaml")
+
+
+def test_waypoint_speed_floor_is_checked_and_recorded(params):
+    data = _broken(lambda d: d["targets"]["waypoint"].update(min_vx=-1))
+    with pytest.raises(ScenarioError, match=r"targets.waypoint.min_vx' must be in \[0, 10\]"):
+        scenario_from_mapping("waypoint_adaptive", data, params, "test.yaml")
+    w = load_scenario("waypoint_adaptive")
+    assert w.target_dict() == {"kind": "waypoint", "psi": pytest.approx(math.pi / 4), "min_vx": 1.0}
+    assert "min_vx" not in load_scenario("hover_nominal").target_dict()
 
 
 def test_scenarios_follow_spec_section_2():

@@ -101,10 +101,14 @@ scenarios:
       My_ext: [-0.04, 0.04]
       Mz_ext: [-0.01, 0.01]
 # Targets (SPEC section 2). Hover: rest at the origin with zero derivatives at T.
-# Waypoint: pass the origin with heading psi and velocity along it, speed free.
+# Waypoint: pass the origin with heading psi and velocity along it, speed free above a floor.
+# min_vx makes SPEC's strict vx > 0 a bound: with vx >= 0 a fifth of the energy-optimal passes
+# are (nearly) stops (pass speed < 0.5 m/s), where the velocity direction the pass is judged
+# on is undefined; vx >= 1 m/s means a pass at 1.41 m/s at least (vy = vx).
 targets:
   hover: {}
   waypoint:
     psi: "pi/4"
+    min_vx: 1.0
 # Path constraint on roll and pitch at every node and midpoint.
 max_tilt: "80*pi/180"

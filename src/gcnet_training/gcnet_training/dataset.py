@@ -124,7 +124,7 @@ def _ocp_for(scenario: Scenario, N: int) -> EnergyOptimalOCP:
     cache = getattr(_local, "ocps", None)
     if cache is None:
         cache = _local.ocps = {}
-    key = (scenario.name, scenario.target, scenario.target_psi, scenario.limits, scenario.adaptive,
+    key = (scenario.name, scenario.target, scenario.target_psi, scenario.target_min_vx, scenario.limits, scenario.adaptive,
            scenario.max_tilt, scenario.box_low.tobytes(), scenario.box_high.tobytes(), N)
     if key not in cache:
         cache[key] = EnergyOptimalOCP(scenario, N)
@@ -276,7 +276,7 @@ def plan_manifest(scenario: Scenario, count: int, seed: int, N: int, shard_size:
         "nx": scenario.nx, "state_names": list(scenario.state_names), "box": scenario.box_dict(),
         "rotor_limits": {"name": scenario.limits_name, "w_min": scenario.limits.w_min,
                          "w_max": scenario.limits.w_max},
-        "target": {"kind": scenario.target, "psi": scenario.target_psi}, "seed": int(seed), "N": int(N),
+        "target": scenario.target_dict(), "seed": int(seed), "N": int(N),
         "count": int(count), "shard_size": int(shard_size),
         "walk": walk,
         "solver": ocp_options,

@@ -74,6 +74,10 @@ def main(argv: list[str] | None = None) -> int:
             m = json.loads((Path(d) / "manifest.json").read_text())
             if m.get("scenario") != scenario:
                 raise ValueError(f"{d} holds scenario {m.get('scenario')!r}, not {scenario!r}")
+            if args.data and m.get("target") != manifest.get("target"):
+                # its optimal T and energy would belong to another problem
+                raise ValueError(f"{d} was solved for the target {m.get('target')}, {args.data} for "
+                                 f"{manifest.get('target')}")
             h = dataset_initial_states(d, "all")
             others.append(HeldOut(h.x0, h.T_opt, h.E_opt, np.full(len(h.x0), "other-dataset", dtype=object)))
         if others:

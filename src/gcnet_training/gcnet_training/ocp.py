@@ -164,7 +164,7 @@ class EnergyOptimalOCP:
         else:
             psi_t = self.scenario.target_psi
             g.append(fT[9:12])
-            # velocity along the heading: vx sin(psi) - vy cos(psi) = 0 (with vx >= 0 by bounds)
+            # velocity along the heading: vx sin(psi) - vy cos(psi) = 0 (with vx >= min_vx by bounds)
             g.append(xk[3] * math.sin(psi_t) - xk[4] * math.cos(psi_t))
         g = ca.vertcat(*g)
         self.n_g = g.shape[0]
@@ -193,7 +193,7 @@ class EnergyOptimalOCP:
             for i in (0, 1, 2, 5, 9, 10, 11):
                 last_lo[i] = last_hi[i] = 0.0
             last_lo[8] = last_hi[8] = self.scenario.target_psi
-            last_lo[3] = 0.0
+            last_lo[3] = self.scenario.target_min_vx   # velocities are not scaled
         self._lbx, self._ubx = lbx, ubx
         self._lbg = np.zeros(self.n_g)
         self._ubg = np.zeros(self.n_g)
@@ -347,7 +347,7 @@ class EnergyOptimalOCP:
 
         x_final (nx,), u_final (4,). Hover: p, v, angles, Omega, dv/dt, dOmega/dt, dw/dt (in rpm/s
         scaled by 1e-4). Waypoint: x, y, z, vz, Omega, psi - psi_t, dOmega/dt, heading condition,
-        and min(vx, 0).
+        and min(vx - min_vx, 0).
         """
         xs, m_ext = self._split(x_final)
         d = np.asarray(self.f(xs, np.asarray(u_final, float), m_ext)).reshape(-1)
@@ -355,4 +355,5 @@ class EnergyOptimalOCP:
             return np.concatenate([xs[0:12], d[3:6], d[9:12], d[12:16] * ROTOR_SCALE])
         psi_t = self.scenario.target_psi
         return np.concatenate([xs[[0, 1, 2, 5, 9, 10, 11]], [xs[8] - psi_t], d[9:12],
-                               [xs[3] * math.sin(psi_t) - xs[4] * math.cos(psi_t), min(xs[3], 0.0)]])
+                               [xs[3] * math.sin(psi_t) - xs[4] * math.cos(psi_t),
+                                min(xs[3] - self.scenario.target_min_vx, 0.0)]])

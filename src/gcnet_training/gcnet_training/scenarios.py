@@ -49,6 +49,14 @@ class Scenario:
     target_psi: float
     max_tilt: float
     region: str = FULL_REGION
+    target_min_vx: float = 0.0   # waypoint: lower bound of vx at T [m/s] (SPEC: vx > 0)
+
+    def target_dict(self) -> dict[str, float | str]:
+        """The target as recorded in dataset manifests (JSON-ready)."""
+        d: dict[str, float | str] = {"kind": self.target, "psi": self.target_psi}
+        if self.target == "waypoint":
+            d["min_vx"] = self.target_min_vx
+        return d
 
     @property
     def nx(self) -> int:
@@ -233,11 +241,16 @@ def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source:
     target_psi = parse_number(tgt.get("psi", 0.0), f"targets.{target}.psi", source)
     if target == "hover" and target_psi != 0.0:
         raise ScenarioError(f"{source}: key 'targets.hover.psi' must be 0 (the hover target is at zero yaw)")
+    min_vx = parse_number(tgt.get("min_vx", 0.0), f"targets.{target}.min_vx", source)
+    if target == "hover" and "min_vx" in tgt:
+        raise ScenarioError(f"{source}: key 'targets.hover.min_vx' does not apply (the hover target is at rest)")
+    if not 0.0 <= min_vx <= 10.0:
+        raise ScenarioError(f"{source}: key 'targets.{target}.min_vx' must be in [0, 10] m/s, got {min_vx}")
     low.flags.writeable = False
     high.flags.writeable = False
     return Scenario(name=name, target=target, limits_name=str(entry["rotor_limits"]), limits=limits,
                     adaptive=adaptive, box_low=low, box_high=high, target_psi=target_psi, max_tilt=max_tilt,
-                    region=region)
+                    region=region, target_min_vx=min_vx)
 
 
 def load_scenario(name: str, params: BebopParams | None = None,

@@ -175,17 +175,20 @@ def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike
         raise ValueError("no dataset folder given")
     if len(set(map(str, dirs))) != len(dirs):
         raise ValueError(f"a dataset folder is given twice: {[str(d) for d in dirs]}")
-    parts, extra, info = [], [], None
+    parts, extra, info, target = [], [], None, None
     for k, data_dir in enumerate(dirs):
         manifest, sha, arrays = _load_one(data_dir)
         name = manifest.get("scenario")
         if name is None:
             raise ValueError(f"{data_dir}/manifest.json has no 'scenario' key")
         if info is None:
-            info = scenario_info(name)
+            info, target = scenario_info(name), manifest.get("target")
         elif name != info.name:
             raise ValueError(f"{data_dir} holds scenario {name!r}, the first dataset {info.name!r}: "
                              f"a network is trained on one scenario")
+        elif manifest.get("target") != target:
+            raise ValueError(f"{data_dir} was solved for the target {manifest.get('target')}, the first "
+                             f"dataset for {target}: a network is trained on one problem")
         x_tr, u_tr, t_tr, x_te, u_te, t_te = arrays
         for label, x, u in (("train", x_tr, u_tr), ("test", x_te, u_te)):
             if len(x) == 0:
