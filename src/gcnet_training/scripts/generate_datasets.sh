@@ -21,11 +21,18 @@ run generate --scenario hover_nominal --region rest --count 2000 --shard-size 25
 run generate --scenario hover_adaptive --count 20000 --out data/hover_adaptive --workers 2 --seed 2
 run generate --scenario hover_adaptive --region near --count 4000 --shard-size 250 --out data/hover_adaptive_near --workers 2 --seed 0
 run generate --scenario hover_adaptive --region rest --count 3000 --shard-size 250 --out data/hover_adaptive_rest --workers 2 --seed 0
-# adaptive waypoint pass: full box (the paper's 10,000 with the earlier 2,000 of runs/data)
-run generate --scenario waypoint_adaptive --count 8000 --out data/waypoint_adaptive --workers 2 --seed 1
+# adaptive waypoint pass, target vx >= min_vx (scenarios.yaml): full box (the paper's 10,000),
+# held out (seed 9), and a full box of short walks (20 per shard: 20 times the independent starts)
+run generate --scenario waypoint_adaptive --count 10000 --out data/waypoint_adaptive_vx1 --workers 2 --seed 1
+run generate --scenario waypoint_adaptive --count 500 --out data/waypoint_adaptive_vx1_heldout --workers 2 --seed 9
+run generate --scenario waypoint_adaptive --count 20000 --shard-size 20 --out data/waypoint_adaptive_vx1_s20 --workers 2 --seed 3
 # on-policy rounds (states visited by the first-round networks: runs/v2/*); the adaptive one
 # was stopped after 2,250 of its 4,000 trajectories (its solves take 23 IPOPT iterations)
 run onpolicy --model runs/v2/hover_nominal/hover_nominal.onnx --from runs/data/hover_nominal --flights 3000 --per-flight 2 --out data/hover_nominal_onpolicy1 --workers 2 --seed 11 --shard-size 250
 run onpolicy --model runs/v2/hover_adaptive/hover_adaptive.onnx --from runs/data/hover_adaptive --flights 2000 --per-flight 2 --out data/hover_adaptive_onpolicy1 --workers 2 --seed 11 --shard-size 250
 # second adaptive round (states visited by runs/v3/hover_adaptive)
 run onpolicy --model runs/v3/hover_adaptive/hover_adaptive.onnx --from runs/data/hover_adaptive --flights 750 --per-flight 2 --out data/hover_adaptive_onpolicy2 --workers 2 --seed 12 --shard-size 250
+# third adaptive round: flights of runs/v4/hover_adaptive from independent uniform draws of the box
+run onpolicy --model runs/v4/hover_adaptive/hover_adaptive.onnx --from runs/data/hover_adaptive --start box --flights 1500 --per-flight 1 --out data/hover_adaptive_onpolicy3 --workers 2 --seed 13 --shard-size 250
+# waypoint: flights of runs/v5/waypoint_adaptive (trained on data/waypoint_adaptive_vx1) from box draws
+run onpolicy --model runs/v5/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start box --flights 1500 --per-flight 1 --out data/waypoint_adaptive_vx1_onpolicy1 --workers 2 --seed 23 --shard-size 250
