@@ -122,3 +122,17 @@ def test_moment_estimator_converges_to_the_injected_moment(adaptive_square):
     settled = (f.moment_ext.t > t0 + 1.0) & (f.moment_ext.t < t0 + 3.5)   # hovering at the first target
     mx = f.moment_ext.v[settled, 0]
     assert abs(np.median(mx) - 0.03) <= max(0.003, 0.002)
+
+
+def test_waypoint_network_flies_the_track_through_the_graph(tmp_path):
+    """The adaptive waypoint network through the 4 x 3 m track (gates switched within 1.2 m),
+    EKF and moment estimator in the loop, default noise: no crash and a lap in about 4 s, as in
+    the experiments (4 laps in ~16 s)."""
+    require_model("waypoint_adaptive")
+    res = run_scenario(load_scenario("track_gcnet", {"duration": 6.0}), tmp_path, "track", progress=False)
+    assert not res.summary["crashed"]
+    f = read_flight(res.bag)
+    switches = [e["t"] for e in f.events if e.get("event") == "target"]
+    # the first target is announced at the start; every later one is a gate reached
+    assert len(switches) >= 6, switches
+    assert switches[5] - switches[1] < 5.0, f"one lap took {switches[5] - switches[1]:.2f} s"
