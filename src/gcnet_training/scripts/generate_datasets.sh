@@ -36,3 +36,4 @@ run onpolicy --model runs/v3/hover_adaptive/hover_adaptive.onnx --from runs/data
 run onpolicy --model runs/v4/hover_adaptive/hover_adaptive.onnx --from runs/data/hover_adaptive --start box --flights 1500 --per-flight 1 --out data/hover_adaptive_onpolicy3 --workers 2 --seed 13 --shard-size 250
 # waypoint: flights of runs/v5/waypoint_adaptive (trained on data/waypoint_adaptive_vx1) from box draws
 run onpolicy --model runs/v5/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start box --flights 1500 --per-flight 1 --out data/waypoint_adaptive_vx1_onpolicy1 --workers 2 --seed 23 --shard-size 250
+run onpolicy --model runs/v5/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start box --flights 1500 --per-flight 1 --out data/waypoint_adaptive_vx1_onpolicy2 --workers 2 --seed 24 --shard-size 100
