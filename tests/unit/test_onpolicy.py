@@ -13,6 +13,18 @@ from quad_model import hover_command, hover_state
 N_TEST = 20
 
 
+@pytest.fixture(scope="module")
+def hovering(params, tmp_path_factory, constant_model):
+    """(a small hover_nominal dataset, a model that always commands hover): what the on-policy
+    datasets are made from (the tests write only their own output folders)."""
+    d = tmp_path_factory.mktemp("onpolicy_src")
+    src = d / "src"
+    generate("hover_nominal", 10, src, workers=1, seed=3, N=N_TEST, shard_size=10, progress=False)
+    model = d / "m.onnx"
+    constant_model(model, float(hover_command(params, params.limits("hover"))))
+    return src, model
+
+
 def test_visited_states_follow_the_flights(params, tmp_path, constant_model):
     """A hover-command policy keeps vehicles at rest: every visited state is its start, kept
     only when it lies min_dist away from the target; M_ext travels with the states."""
@@ -48,11 +60,8 @@ def test_given_initial_states_make_a_dataset(tmp_path):
         generate(sc, 3, tmp_path / "x", N=N_TEST, progress=False, initial_states=x0[:, :12])
 
 
-def test_onpolicy_dataset_is_made_once_and_resumed(params, tmp_path, constant_model):
-    src = tmp_path / "src"
-    generate("hover_nominal", 10, src, workers=1, seed=3, N=N_TEST, shard_size=10, progress=False)
-    model = tmp_path / "m.onnx"
-    constant_model(model, float(hover_command(params, params.limits("hover"))))
+def test_onpolicy_dataset_is_made_once_and_resumed(tmp_path, hovering):
+    src, model = hovering
     out = tmp_path / "onpolicy"
     logs = []
     m = generate_onpolicy(model, src, flights=4, per_flight=2, out=out, workers=1, N=N_TEST, shard_size=4,
@@ -69,12 +78,9 @@ def test_onpolicy_dataset_is_made_once_and_resumed(params, tmp_path, constant_mo
     assert read_manifest(out)["n_success"] >= 1
 
 
-def test_box_starts_solve_the_fresh_draws_and_their_flights(params, tmp_path, constant_model):
+def test_box_starts_solve_the_fresh_draws_and_their_flights(tmp_path, hovering):
     """start='box': flights from independent uniform draws of the box, each draw solved too."""
-    src = tmp_path / "src"
-    generate("hover_nominal", 10, src, workers=1, seed=3, N=N_TEST, shard_size=10, progress=False)
-    model = tmp_path / "m.onnx"
-    constant_model(model, float(hover_command(params, params.limits("hover"))))
+    src, model = hovering
     out = tmp_path / "box"
     m = generate_onpolicy(model, src, flights=3, per_flight=1, out=out, workers=1, seed=5, N=N_TEST,
                           shard_size=6, progress=False, start="box", log=lambda s: None)

@@ -124,8 +124,8 @@ def _ocp_for(scenario: Scenario, N: int) -> EnergyOptimalOCP:
     cache = getattr(_local, "ocps", None)
     if cache is None:
         cache = _local.ocps = {}
-    key = (scenario.name, scenario.target, scenario.target_psi, scenario.target_min_vx, scenario.limits, scenario.adaptive,
-           scenario.max_tilt, scenario.box_low.tobytes(), scenario.box_high.tobytes(), N)
+    key = (scenario.name, scenario.target, scenario.target_psi, scenario.target_min_vx, scenario.limits,
+           scenario.adaptive, scenario.max_tilt, scenario.box_low.tobytes(), scenario.box_high.tobytes(), N)
     if key not in cache:
         cache[key] = EnergyOptimalOCP(scenario, N)
     return cache[key]

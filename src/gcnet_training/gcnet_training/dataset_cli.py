@@ -3,7 +3,7 @@
     gcnet-dataset generate --scenario hover_adaptive --count 100000 --out data/hover_adaptive \\
         [--region near] [--workers 2] [--seed 0] [--N 100] [--shard-size 500] [--scheduler tcp://host:8786]
     gcnet-dataset onpolicy --model runs/waypoint_adaptive/waypoint_adaptive.onnx \\
-        --from data/waypoint_adaptive --flights 2000 --per-flight 2 --out data/waypoint_adaptive_onpolicy \
+        --from data/waypoint_adaptive --flights 2000 --per-flight 2 --out data/waypoint_adaptive_onpolicy \\
         [--start box]
     gcnet-dataset validate data/hover_adaptive [--sample 20] [--factor 2]
     gcnet-dataset summary data/hover_adaptive [--plots out/hover_adaptive]

@@ -352,10 +352,10 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
     sources = {s: int(np.sum(held.source == s)) for s in sorted(set(held.source))}
     # walks give correlated states (a shard's failures cluster in one corner of the box), so
     # each kind of held-out state is reported on its own too
-    by_source = {label: {src: {"n": int(np.sum(held.source == src)),
-                               "success_fraction": float(np.mean(m.success[held.source == src])),
-                               "crashes": int(np.sum(m.crashed[held.source == src]))}
-                         for src in sources} for label, m in results.items()}
+    masks = {src: held.source == src for src in sources}
+    by_source = {label: {src: {"n": sources[src], "success_fraction": float(np.mean(m.success[k])),
+                               "crashes": int(np.sum(m.crashed[k]))}
+                         for src, k in masks.items()} for label, m in results.items()}
     metrics = {"model": str(model), "scenario": scenario_name, "n_held_out": len(held),
                "sources": sources, "by_source": by_source, "test_mse": pol.test_mse,
                "criteria": {"pos_tol_m": POS_TOL, "vel_tol_m_s": VEL_TOL,
