@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gcnet_training.dataset import INITIAL_STATES_NAME, DatasetError, generate, iter_shards, read_manifest
-from gcnet_training.onpolicy import visited_states
+from gcnet_training.onpolicy import failing_starts, visited_states
 from gcnet_training.onpolicy_dataset import generate_onpolicy
 from gcnet_training.scenarios import load_scenario
 from quad_model import hover_command, hover_state
@@ -95,3 +95,33 @@ def test_box_starts_solve_the_fresh_draws_and_their_flights(tmp_path, hovering):
                           progress=False, log=lambda s: None)
     with pytest.raises(DatasetError, match="start must be one of"):
         generate_onpolicy(model, src, flights=3, per_flight=1, out=tmp_path / "x", start="walk")
+
+
+def test_failing_starts_are_the_flights_that_miss_the_target(params, tmp_path, constant_model):
+    """A hover-command policy holds a vehicle that starts in hover at the target and never
+    reaches a target 1 m away: only the second flight fails."""
+    pol = constant_model(tmp_path / "h.onnx", float(hover_command(params, params.limits("hover"))))
+    x0 = np.stack([hover_state(params), hover_state(params, position=(1.0, 0.0, 0.0))])
+    np.testing.assert_array_equal(failing_starts(pol, x0, np.array([1.0, 1.0])), [False, True])
+    with pytest.raises(ValueError, match=r"x0 must be \(B, 16\)"):
+        failing_starts(pol, x0[:, :12], np.ones(2))
+
+
+def test_failure_starts_keep_only_draws_whose_flights_fail(tmp_path, hovering):
+    """start='failures': candidates are flown and only failing ones (every box draw, for a
+    policy that only hovers) are solved, at most ``flights`` of them, in draw order."""
+    src, model = hovering
+    out = tmp_path / "fail"
+    logs = []
+    m = generate_onpolicy(model, src, flights=2, per_flight=1, out=out, workers=1, seed=6, N=N_TEST,
+                          shard_size=4, progress=False, start="failures", candidates=5, log=logs.append)
+    states = np.load(out / INITIAL_STATES_NAME)
+    draws = load_scenario("hover_nominal").sample_uniform(np.random.default_rng(6), 5)
+    starts = [d for d in draws if any(np.array_equal(s, d) for s in states)]
+    assert len(starts) == 2 and np.array_equal(starts[0], draws[0]) and np.array_equal(starts[1], draws[1])
+    assert m["walk"]["source"]["candidates"] == 5 and 2 <= m["count"] <= 4
+    assert any("5 box draws: 5 failed" in s for s in logs)
+    with pytest.raises(DatasetError, match="candidates .* must be >= flights"):
+        generate_onpolicy(model, src, flights=3, per_flight=1, out=tmp_path / "y", start="failures", candidates=2)
+    with pytest.raises(DatasetError, match="candidates applies to start='failures' only"):
+        generate_onpolicy(model, src, flights=3, per_flight=1, out=tmp_path / "y", start="box", candidates=9)

@@ -4,7 +4,7 @@
         [--region near] [--workers 2] [--seed 0] [--N 100] [--shard-size 500] [--scheduler tcp://host:8786]
     gcnet-dataset onpolicy --model runs/waypoint_adaptive/waypoint_adaptive.onnx \\
         --from data/waypoint_adaptive --flights 2000 --per-flight 2 --out data/waypoint_adaptive_onpolicy \\
-        [--start box]
+        [--start box | --start failures --candidates 20000]
     gcnet-dataset validate data/hover_adaptive [--sample 20] [--factor 2]
     gcnet-dataset summary data/hover_adaptive [--plots out/hover_adaptive]
 
@@ -44,9 +44,12 @@ def _parser() -> argparse.ArgumentParser:
     o.add_argument("--from", dest="source", required=True,
                    help="dataset whose training-split initial states the flights start from")
     o.add_argument("--flights", required=True, type=int, help="flights (a seeded subset of those states)")
-    o.add_argument("--start", choices=("train", "box"), default="train",
-                   help="where the flights start: training states of --from (default), or fresh uniform "
-                        "draws from the scenario's box (solved too; flown for --from's longest optimal time)")
+    o.add_argument("--start", choices=("train", "box", "failures"), default="train",
+                   help="where the flights start: training states of --from (default), fresh uniform "
+                        "draws from the scenario's box (solved too; flown for --from's longest optimal "
+                        "time), or those of --candidates box draws whose flights fail")
+    o.add_argument("--candidates", type=int, default=None,
+                   help="--start failures: box draws flown to find the failing ones (default 20 x --flights)")
     o.add_argument("--per-flight", type=int, default=2, help="states drawn from each flight (default 2)")
     o.add_argument("--out", required=True, help="dataset directory (created; an existing one is continued)")
     o.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -87,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             m = generate_onpolicy(args.model, args.source, args.flights, args.per_flight, args.out,
                                   workers=args.workers, seed=args.seed, N=args.N, shard_size=args.shard_size,
                                   progress=not args.no_progress, start=args.start,
+                                  candidates=args.candidates,
                                   log=lambda s: print(s, flush=True))
             print(f"{args.out}: {m['n_done']}/{m['count']} trajectories, {m['n_success']} converged"
                   f" ({100.0 * m['n_success'] / max(m['n_done'], 1):.2f}%)")

@@ -17,19 +17,19 @@ from gcnet_controller.policy import GcnetPolicy
 
 from .dataset import INITIAL_STATES_NAME, MANIFEST_NAME, DatasetError, _sha256, generate
 from .evaluate import dataset_initial_states
-from .onpolicy import visited_states
+from .onpolicy import failing_starts, visited_states
 from .scenarios import load_scenario
 
 ONPOLICY_REGION = "on-policy"
 
 
-START_KINDS = ("train", "box")
+START_KINDS = ("train", "box", "failures")
 
 
 def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, flights: int, per_flight: int,
                       out: str | os.PathLike, workers: int = 2, seed: int = 0, N: int = 100,
                       shard_size: int = 500, progress: bool = True, start: str = "train",
-                      log: Callable[[str], None] = print) -> dict:
+                      candidates: int | None = None, log: Callable[[str], None] = print) -> dict:
     """Fly ``model`` from ``flights`` initial states, draw ``per_flight`` visited states from
     each and solve the OCP from them into the dataset ``out`` (region 'on-policy'); return its
     manifest.
@@ -39,7 +39,11 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
     ``flights`` fresh states drawn independently and uniformly from the scenario's box (seeded),
     each flown for the longest optimal time of ``source``'s train split, and the start itself
     is solved too: independent draws reach the corners of the box that the random walks of the
-    full-box datasets visit rarely (where a network trained on them fails most).
+    full-box datasets visit rarely (where a network trained on them fails most). start
+    'failures': ``candidates`` (default 20 * flights) box draws are flown, and the first
+    ``flights`` of those whose flight fails the task (onpolicy.failing_starts) are used as with
+    'box': the solver's time goes where the network is wrong, the few percent of the box that
+    uniform draws rarely hit once a network passes most of it.
     """
     if flights < 1:
         raise DatasetError(f"flights must be >= 1, got {flights}")
@@ -55,6 +59,13 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
                "per_flight": int(per_flight), "seed": int(seed)}
     if start != "train":   # (datasets made before box starts existed carry no key)
         request["start"] = start
+    if start == "failures":
+        candidates = int(candidates) if candidates is not None else 20 * int(flights)
+        if candidates < flights:
+            raise DatasetError(f"candidates ({candidates}) must be >= flights ({flights})")
+        request["candidates"] = candidates
+    elif candidates is not None:
+        raise DatasetError("candidates applies to start='failures' only")
     out = Path(out)
     states_file = out / INITIAL_STATES_NAME
     if (out / MANIFEST_NAME).is_file() and states_file.is_file():
@@ -78,11 +89,20 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
         if start == "box":
             x0 = load_scenario(name).sample_uniform(rng, flights)
             window = np.full(flights, float(np.max(held.T_opt)))
+        elif start == "failures":
+            x0 = load_scenario(name).sample_uniform(rng, candidates)
+            fails = failing_starts(policy, x0, np.full(candidates, float(np.max(held.T_opt))))
+            log(f"flew {candidates} box draws: {int(fails.sum())} failed "
+                f"({100.0 * fails.mean():.2f} %), using {min(flights, int(fails.sum()))}")
+            x0 = x0[np.flatnonzero(fails)[:flights]]
+            if len(x0) == 0:
+                raise DatasetError(f"none of the {candidates} flights failed: nothing to add")
+            window = np.full(len(x0), float(np.max(held.T_opt)))
         else:
             pick = np.sort(rng.choice(len(held), size=min(flights, len(held)), replace=False))
             x0, window = held.x0[pick], held.T_opt[pick]
         states, stats = visited_states(policy, x0, window, per_flight, seed + 1,
-                                       include_start=start == "box")
+                                       include_start=start != "train")
         log(f"flew {stats['flights']} flights ({stats['crashed']} crashed): {stats['states']} "
             f"on-policy initial states from {stats['flights_used']} of them")
         if len(states) == 0:
