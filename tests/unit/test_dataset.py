@@ -263,3 +263,21 @@ def test_near_region_dataset_joins_the_full_one_in_training(reference, tmp_path)
     (moved / "manifest.json").write_text(json.dumps(man))
     with pytest.raises(ValueError, match="solved for the target .*one problem"):
         load_training_data([reference, moved])
+
+
+def test_repeat_weighs_a_dataset_in_training_but_not_in_the_test_split(reference, tmp_path):
+    from gcnet_training.train import load_training_data
+
+    near = tmp_path / "near_r"
+    generate(load_scenario("hover_adaptive", region="near"), 10, near, workers=1, seed=9, N=N_TEST,
+             shard_size=10, progress=False)
+    plain = load_training_data([reference, near])
+    heavy = load_training_data([reference, near], repeat=[1, 3])
+    n_near = len(load_samples(near, "train")[0])
+    assert len(heavy.x_train) == len(plain.x_train) + 2 * n_near
+    assert len(heavy.x_test) == len(plain.x_test) and heavy.extra[0]["repeat"] == 3
+    np.testing.assert_array_equal(heavy.x_train[-n_near:], plain.x_train[-n_near:])
+    assert heavy.fingerprint() != plain.fingerprint()
+    for bad in ([1], [1, 0]):
+        with pytest.raises(ValueError, match="repeat needs one integer >= 1 per dataset folder"):
+            load_training_data([reference, near], repeat=bad)

@@ -91,7 +91,9 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
              f"- dataset manifest sha256 `{rec['manifest_sha256']}` ({rec['data_dir']})",
              *[f"- plus dataset `{e['data_dir']}` (region `{e['region']}`, manifest sha256 "
                f"`{e['manifest_sha256']}`): {e['n_traj_train']} training / {e['n_traj_test']} test "
-               f"trajectories" for e in rec.get("extra_datasets", [])],
+               f"trajectories" + (f", its training samples {e['repeat']} times in every epoch"
+                                  if e.get("repeat", 1) > 1 else "")
+               for e in rec.get("extra_datasets", [])],
              f"- {rec['n_traj_train']} training / {rec['n_traj_test']} test trajectories "
              f"(split by trajectory), {rec['n_samples_train']} / {rec['n_samples_test']} samples "
              f"(node and midpoint samples of the N = 100 Hermite-Simpson solutions)",

@@ -159,12 +159,17 @@ def _load_one(data_dir: Path) -> tuple[dict, str, tuple[np.ndarray, ...]]:
 
 
 def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike],
-                       max_train_trajectories: int | None = None, seed: int = 0) -> TrainingData:
+                       max_train_trajectories: int | None = None, seed: int = 0,
+                       repeat: Sequence[int] | None = None) -> TrainingData:
     """Read the train and test splits of one or more dataset folders (manifest.json + shards).
 
     The first folder is the primary dataset (the scenario's full sampling box, what a model is
     evaluated on); further folders of the same scenario (e.g. its 'near' region) are appended
     to both splits. ``max_train_trajectories`` subsamples the primary's training split only.
+    ``repeat`` (one integer >= 1 per folder, default all 1) repeats a folder's training samples
+    in every epoch: small sets of hard states (on-policy failures) otherwise weigh as little in
+    the loss as their share of the samples, while the closed-loop result hinges on them. The
+    test splits are never repeated.
 
     A dataset may be growing while it is read (a generator appending shards): each manifest is
     hashed before and after loading and the load is repeated until both agree, so the recorded
@@ -175,6 +180,9 @@ def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike
         raise ValueError("no dataset folder given")
     if len(set(map(str, dirs))) != len(dirs):
         raise ValueError(f"a dataset folder is given twice: {[str(d) for d in dirs]}")
+    repeat = [1] * len(dirs) if repeat is None else [int(r) for r in repeat]
+    if len(repeat) != len(dirs) or min(repeat) < 1:
+        raise ValueError(f"repeat needs one integer >= 1 per dataset folder ({len(dirs)}), got {repeat}")
     parts, extra, info, target = [], [], None, None
     for k, data_dir in enumerate(dirs):
         manifest, sha, arrays = _load_one(data_dir)
@@ -207,6 +215,9 @@ def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike
                 "shard_files": sorted(str(s["file"]) for s in manifest.get("shards", [])),
                 "n_traj_manifest": int(sum(int(s.get("count", 0)) for s in manifest.get("shards", []))),
                 "n_traj_train": n_tr, "n_traj_test": n_te, "n_samples_test": int(len(x_te))}
+        if repeat[k] > 1:
+            desc["repeat"] = repeat[k]
+            x_tr, u_tr = np.tile(x_tr, (repeat[k], 1)), np.tile(u_tr, (repeat[k], 1))
         parts.append((x_tr, u_tr, x_te, u_te))
         if k:
             extra.append(desc)

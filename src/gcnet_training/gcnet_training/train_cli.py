@@ -23,6 +23,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--data", required=True, nargs="+",
                     help="dataset folder(s) with manifest.json and shards/; the first is the primary "
                          "(full box), further ones of the same scenario are added (e.g. its near region)")
+    ap.add_argument("--repeat", type=int, nargs="+", default=None,
+                    help="one integer per --data folder: its training samples enter every epoch this "
+                         "many times (default 1 each; e.g. to weigh a small set of on-policy failures)")
     ap.add_argument("--out", required=True, help="output folder (checkpoints, curve, ONNX)")
     ap.add_argument("--epochs", type=int, default=d.epochs)
     ap.add_argument("--max-minutes", type=float, default=None,
@@ -54,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                          init_from=args.init_from)
     try:
         config.validate()
-        data = load_training_data(args.data, args.train_trajectories, args.seed)
+        data = load_training_data(args.data, args.train_trajectories, args.seed, args.repeat)
         result = train(data, args.out, config, fresh=args.fresh,
                        log=lambda s: print(s, flush=True))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
