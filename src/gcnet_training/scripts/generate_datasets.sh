@@ -37,3 +37,10 @@ run onpolicy --model runs/v4/hover_adaptive/hover_adaptive.onnx --from runs/data
 # waypoint: flights of runs/v5/waypoint_adaptive (trained on data/waypoint_adaptive_vx1) from box draws
 run onpolicy --model runs/v5/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start box --flights 1500 --per-flight 1 --out data/waypoint_adaptive_vx1_onpolicy1 --workers 2 --seed 23 --shard-size 250
 run onpolicy --model runs/v5/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start box --flights 1500 --per-flight 1 --out data/waypoint_adaptive_vx1_onpolicy2 --workers 2 --seed 24 --shard-size 100
+# a third box-start set from runs/v7's flights (stopped after 1,700: 1,695 converged)
+run onpolicy --model runs/v7/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start box --flights 1500 --per-flight 1 --out data/waypoint_adaptive_vx1_onpolicy3 --workers 2 --seed 25 --shard-size 100
+# failures: box draws whose flights fail, and 2 states each of those flights visit; of runs/v7
+# (the second stopped after 1,600 of 4,500) and of runs/v9/snap (round 4; see the model card)
+run onpolicy --model runs/v7/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start failures --candidates 24000 --flights 1200 --per-flight 2 --out data/waypoint_adaptive_vx1_failures1 --workers 2 --seed 26 --shard-size 100
+run onpolicy --model runs/v7/waypoint_adaptive/waypoint_adaptive.onnx --from data/waypoint_adaptive_vx1 --start failures --candidates 24000 --flights 1500 --per-flight 2 --out data/waypoint_adaptive_vx1_failures2 --workers 2 --seed 27 --shard-size 100
+run onpolicy --model runs/v9/snap/wp.onnx --from data/waypoint_adaptive_vx1 --start failures --candidates 48000 --flights 1500 --per-flight 2 --out data/waypoint_adaptive_vx1_failures3 --workers 2 --seed 28 --shard-size 100
