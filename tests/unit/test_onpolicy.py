@@ -102,9 +102,9 @@ def test_failing_starts_are_the_flights_that_miss_the_target(params, tmp_path, c
     reaches a target 1 m away: only the second flight fails."""
     pol = constant_model(tmp_path / "h.onnx", float(hover_command(params, params.limits("hover"))))
     x0 = np.stack([hover_state(params), hover_state(params, position=(1.0, 0.0, 0.0))])
-    np.testing.assert_array_equal(failing_starts(pol, x0, np.array([1.0, 1.0])), [False, True])
+    np.testing.assert_array_equal(failing_starts(pol, x0, 1.0), [False, True])
     with pytest.raises(ValueError, match=r"x0 must be \(B, 16\)"):
-        failing_starts(pol, x0[:, :12], np.ones(2))
+        failing_starts(pol, x0[:, :12], 1.0)
 
 
 def test_failure_starts_keep_only_draws_whose_flights_fail(tmp_path, hovering):

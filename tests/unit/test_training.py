@@ -186,3 +186,20 @@ def test_evaluation_report_breaks_success_down_by_held_out_source(params, tmp_pa
     assert per["test-split"]["success_fraction"] == 1.0
     assert "| nominal model, no M_ext | 50.0 % of 2, 0 crashes | 100.0 % of 1, 0 crashes |" in \
         (tmp_path / "eval" / "report.md").read_text()
+
+
+def test_unsolved_box_draws_give_a_large_sample_success_rate(params, tmp_path, constant_model):
+    """Flown, not solved: a policy that only hovers fails every uniform draw of the box, and the
+    report and the model card's metrics say so."""
+    from gcnet_training.evaluate import HeldOut, fly, unsolved_draw_check, write_report
+    from quad_model import hover_command, hover_state
+
+    model = tmp_path / "h.onnx"
+    pol = constant_model(model, float(hover_command(params, params.limits("hover"))))
+    u = unsolved_draw_check(model, "hover_nominal", 6, window=1.0, seed=3)
+    assert u["n"] == 6 and u["failures"] == 6 and u["success_fraction"] == 0.0 and u["window_s"] == 1.0
+    held = HeldOut(hover_state(params)[None], np.full(1, 0.5), np.ones(1), np.array(["fresh"], dtype=object))
+    results = {"nominal model, no M_ext": fly(pol, held.x0, held.T_opt, held.E_opt, n_plot=1)}
+    metrics = write_report(tmp_path / "eval", model, "hover_nominal", held, results, unsolved=u)
+    assert metrics["unsolved_draws"] == u
+    assert "On 6 further uniform draws of the box (seed 3)" in (tmp_path / "eval" / "report.md").read_text()

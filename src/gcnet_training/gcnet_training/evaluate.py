@@ -315,6 +315,40 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
                          None if task == "hover" else vel_err_at, None if task == "hover" else climb_at)
 
 
+def fly_unsolved(policy: GcnetPolicy, x0: np.ndarray, window: float) -> FlightMetrics:
+    """Fly (B, nx) states that have no optimal solution yet, judged as by ``fly``.
+
+    window [s] stands in for the optimal times (hover: the hold must start by window + 2 s;
+    waypoint: a crash counts up to window + 0.25 s unless the pass came first): with the
+    longest optimal time of a dataset only flights that fail however long they take are
+    failures. Energies are not comparable (no optimum). An adaptive policy flies under its
+    states' M_ext, as disturbance and input.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    if x0.ndim != 2 or x0.shape[1] != policy.n_inputs:
+        raise ValueError(f"x0 must be (B, {policy.n_inputs}), got {x0.shape}")
+    B = len(x0)
+    return fly(policy, x0, np.full(B, float(window)), np.ones(B),
+               x0[:, NX:NX + 3] if policy.adaptive else None)
+
+
+def unsolved_draw_check(model: str | os.PathLike, scenario_name: str, n: int, window: float,
+                        seed: int) -> dict:
+    """Success and crashes of ``model`` on n uniform box draws (seed), solved by no OCP.
+
+    Flying is cheap and solving is not: 48,000 draws fly in minutes where 1,000 solves take
+    many, so this measures the failure rate with a sample large enough to tell 99 % from 98 %.
+    """
+    info = scenario_info(scenario_name)
+    pol = GcnetPolicy.load(model, expect_variant=info.variant, expect_task=info.task,
+                           expect_limits=info.limits())
+    x0 = load_scenario(scenario_name).sample_uniform(np.random.default_rng(seed), n)
+    m = fly_unsolved(pol, x0, window)
+    return {"n": int(n), "seed": int(seed), "window_s": float(window),
+            "success_fraction": float(np.mean(m.success)), "failures": int(np.sum(~m.success)),
+            "crashes": int(np.sum(m.crashed))}
+
+
 def evaluate(model: str | os.PathLike, held: HeldOut, scenario_name: str,
              contrast_model: str | os.PathLike | None = None) -> dict[str, FlightMetrics]:
     """Closed-loop conditions of a model on held-out states -> {condition label: metrics}."""
@@ -336,9 +370,21 @@ def evaluate(model: str | os.PathLike, held: HeldOut, scenario_name: str,
     return out
 
 
+def unsolved_text(u: dict, label: str) -> str:
+    """One Markdown sentence of an ``unsolved_draw_check`` result."""
+    return (f"On {u['n']:,} further uniform draws of the box (seed {u['seed']}), flown but not solved "
+            f"(no optimal time: judged with a {u['window_s']:.2f} s window, the longest optimal time "
+            f"of the held-out states), {label}: **{100 * u['success_fraction']:.2f} %** succeed, "
+            f"{u['failures']} fail, {u['crashes']} crash.")
+
+
 def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_name: str,
-                 held: HeldOut, results: dict[str, FlightMetrics], command: str = "") -> dict:
-    """report.md, report.png and metrics.json into out_dir; returns the metrics dict."""
+                 held: HeldOut, results: dict[str, FlightMetrics], command: str = "",
+                 unsolved: dict | None = None) -> dict:
+    """report.md, report.png and metrics.json into out_dir; returns the metrics dict.
+
+    unsolved: an ``unsolved_draw_check`` result of the model (its first condition), reported beside.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -362,6 +408,8 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
                             "ang_tol_deg": math.degrees(ANG_TOL), "hold_margin_s": HOLD_MARGIN,
                             "crash_rules": asdict(CRASH_RULES)},
                "conditions": summaries, "command": command}
+    if unsolved is not None:
+        metrics["unsolved_draws"] = unsolved
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1, default=str))
 
     what = ("reach and hold (0.1 m, 0.1 m/s, 5 deg by T_opt + 2 s, until the end)"
@@ -381,6 +429,8 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
         lines.append(f"| {label} | {s['n']} | {100 * s['success_fraction']:.1f} % | {s['crashes']} | "
                      f"{s['energy_ratio_median']:.4f} ({s['energy_ratio_p05']:.3f}-{s['energy_ratio_p95']:.3f}) | "
                      f"{s['arrival_ratio_median']:.3f} | {s['arrival_minus_Topt_median_s']:+.3f} s |")
+    if unsolved is not None:
+        lines += ["", unsolved_text(unsolved, next(iter(summaries)))]
     lines += ["", "By kind of held-out state:", "", "| condition | " + " | ".join(sources) + " |",
               "|---|" + "---|" * len(sources)]
     for label, per in by_source.items():

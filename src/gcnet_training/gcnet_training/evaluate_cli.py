@@ -22,7 +22,8 @@ import numpy as np
 
 from gcnet_controller.policy import GcnetPolicy
 
-from .evaluate import FRESH_SEED, HeldOut, assert_unseen, dataset_initial_states, evaluate, solve_fresh, write_report
+from .evaluate import (FRESH_SEED, HeldOut, assert_unseen, dataset_initial_states, evaluate, solve_fresh,
+                       unsolved_draw_check, write_report)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,6 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="nominal model flown under the same M_ext (adaptive hover)")
     ap.add_argument("--n-max", type=int, default=None,
                     help="evaluate at most this many held-out states (a seeded random subset)")
+    ap.add_argument("--unsolved-draws", type=int, default=0,
+                    help="also fly this many further uniform box draws (seed --seed + 1) without solving "
+                         "them: a large-sample success rate (judged with the longest held-out optimal time)")
     ap.add_argument("--solve-only", action="store_true", help="only solve and cache fresh states")
     return ap
 
@@ -110,14 +114,24 @@ def main(argv: list[str] | None = None) -> int:
             print(f"evaluating a random subset of {args.n_max}", flush=True)
         if len(held) < args.n_min:
             print(f"warning: only {len(held)} held-out states (< {args.n_min})", flush=True)
+        if args.unsolved_draws < 0:
+            raise ValueError(f"--unsolved-draws must be >= 0, got {args.unsolved_draws}")
         results = evaluate(args.model, held, scenario, args.contrast)
-        metrics = write_report(args.out, args.model, scenario, held, results, command)
+        unsolved = None
+        if args.unsolved_draws:
+            unsolved = unsolved_draw_check(args.model, scenario, args.unsolved_draws,
+                                           float(np.max(held.T_opt)), args.seed + 1)
+        metrics = write_report(args.out, args.model, scenario, held, results, command, unsolved)
     except (ValueError, FileNotFoundError) as exc:
         print(f"gcnet-eval: error: {exc}", file=sys.stderr)
         return 2
     for label, s in metrics["conditions"].items():
         print(f"{label:45s} success {100 * s['success_fraction']:6.2f} %  crashes {s['crashes']:4d}  "
               f"energy/opt median {s['energy_ratio_median']:.4f}  arrival/T_opt {s['arrival_ratio_median']:.3f}")
+    if "unsolved_draws" in metrics:
+        u = metrics["unsolved_draws"]
+        print(f"{'unsolved box draws':45s} success {100 * u['success_fraction']:6.2f} %  crashes {u['crashes']:4d}  "
+              f"({u['n']} flown)")
     print(f"report: {Path(args.out) / 'report.md'}")
     return 0
 

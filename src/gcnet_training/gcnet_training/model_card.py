@@ -17,6 +17,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from .evaluate import unsolved_text
 from .train import LOSS_CURVE, RESULT, load_best
 
 PAPER_MSE = 3e-4
@@ -160,6 +161,8 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
         for label, per in metrics["by_source"].items():
             lines.append(f"| {label} | " + " | ".join(
                 f"{100 * per[k]['success_fraction']:.1f} %, {per[k]['crashes']}" for k in srcs) + " |")
+    if metrics.get("unsolved_draws"):
+        lines += ["", unsolved_text(metrics["unsolved_draws"], next(iter(metrics["conditions"])))]
     lines += ["", "Position error at the end of the flight (hover: after T_opt_max + 4 s) or at the "
               "closest approach (waypoint); median and p90 over the crash-free flights, fractions of all "
               "flights:", "",

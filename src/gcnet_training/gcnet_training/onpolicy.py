@@ -18,7 +18,7 @@ from gcnet_controller.policy import GcnetPolicy
 from quad_model import BatchSimulator, Disturbance, load_params
 from quad_model.state import NX
 
-from .evaluate import CRASH_RULES, fly
+from .evaluate import CRASH_RULES, fly_unsolved
 
 MAX_TILT = math.radians(70.0)   # visited states tilted further are left out (OCP bound: 80 deg)
 
@@ -79,18 +79,9 @@ def visited_states(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, per_f
     return states, stats
 
 
-def failing_starts(policy: GcnetPolicy, x0: np.ndarray, window: np.ndarray) -> np.ndarray:
-    """(B,) bool: which flights of ``policy`` from the (B, nx) states x0 fail their task.
 
-    The judge is gcnet_training.evaluate's (hover: reach and hold by window + 2 s; waypoint:
-    the pass with yaw and course within 5 deg), with window (B,) [s] standing in for the optimal
-    times the unsolved x0 do not have yet: a generous window (the longest optimal time of a
-    dataset) flags only flights that fail however long they may take. An adaptive policy flies
-    under its states' M_ext, as disturbance and input.
-    """
-    x0 = np.asarray(x0, dtype=float)
-    if x0.ndim != 2 or x0.shape[1] != policy.n_inputs:
-        raise ValueError(f"x0 must be (B, {policy.n_inputs}), got {x0.shape}")
-    m_ext = x0[:, NX:NX + 3] if policy.adaptive else None
-    metrics = fly(policy, x0, np.asarray(window, dtype=float), np.ones(len(x0)), m_ext)
-    return ~metrics.success
+def failing_starts(policy: GcnetPolicy, x0: np.ndarray, window: float) -> np.ndarray:
+    """(B,) bool: which flights of ``policy`` from the unsolved (B, nx) states x0 fail their
+    task, judged by gcnet_training.evaluate.fly_unsolved with a window [s] (the longest optimal
+    time of a dataset: only flights that fail however long they may take)."""
+    return ~fly_unsolved(policy, x0, window).success

@@ -91,7 +91,7 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
             window = np.full(flights, float(np.max(held.T_opt)))
         elif start == "failures":
             x0 = load_scenario(name).sample_uniform(rng, candidates)
-            fails = failing_starts(policy, x0, np.full(candidates, float(np.max(held.T_opt))))
+            fails = failing_starts(policy, x0, float(np.max(held.T_opt)))
             log(f"flew {candidates} box draws: {int(fails.sum())} failed "
                 f"({100.0 * fails.mean():.2f} %), using {min(flights, int(fails.sum()))}")
             x0 = x0[np.flatnonzero(fails)[:flights]]
