@@ -79,7 +79,6 @@ def visited_states(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, per_f
     return states, stats
 
 
-
 def failing_starts(policy: GcnetPolicy, x0: np.ndarray, window: float) -> np.ndarray:
     """(B,) bool: which flights of ``policy`` from the unsolved (B, nx) states x0 fail their
     task, judged by gcnet_training.evaluate.fly_unsolved with a window [s] (the longest optimal

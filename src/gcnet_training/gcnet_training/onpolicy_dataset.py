@@ -86,18 +86,19 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
             trained = None
         held = dataset_initial_states(source, "train", trained)
         rng = np.random.default_rng(seed)
+        longest = float(np.max(held.T_opt))
         if start == "box":
             x0 = load_scenario(name).sample_uniform(rng, flights)
-            window = np.full(flights, float(np.max(held.T_opt)))
+            window = np.full(flights, longest)
         elif start == "failures":
             x0 = load_scenario(name).sample_uniform(rng, candidates)
-            fails = failing_starts(policy, x0, float(np.max(held.T_opt)))
+            fails = failing_starts(policy, x0, longest)
             log(f"flew {candidates} box draws: {int(fails.sum())} failed "
                 f"({100.0 * fails.mean():.2f} %), using {min(flights, int(fails.sum()))}")
             x0 = x0[np.flatnonzero(fails)[:flights]]
             if len(x0) == 0:
                 raise DatasetError(f"none of the {candidates} flights failed: nothing to add")
-            window = np.full(len(x0), float(np.max(held.T_opt)))
+            window = np.full(len(x0), longest)
         else:
             pick = np.sort(rng.choice(len(held), size=min(flights, len(held)), replace=False))
             x0, window = held.x0[pick], held.T_opt[pick]
