@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     command = "gcnet-eval " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     try:
+        if args.unsolved_draws < 0:   # before any fresh solve, not after minutes of them
+            raise ValueError(f"--unsolved-draws must be >= 0, got {args.unsolved_draws}")
         scenario = args.scenario
         test = None
         if args.data:
@@ -114,8 +116,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"evaluating a random subset of {args.n_max}", flush=True)
         if len(held) < args.n_min:
             print(f"warning: only {len(held)} held-out states (< {args.n_min})", flush=True)
-        if args.unsolved_draws < 0:
-            raise ValueError(f"--unsolved-draws must be >= 0, got {args.unsolved_draws}")
         results = evaluate(args.model, held, scenario, args.contrast)
         unsolved = None
         if args.unsolved_draws:
