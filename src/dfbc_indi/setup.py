@@ -17,8 +17,13 @@ setup(
     zip_safe=True,
     description="DFBC baseline: minimum-snap planner and INDI tracker (pure) with a thin node",
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "dfbc_indi = dfbc_indi.node:main",
-        "dfbc-sweep = dfbc_indi.sweep:main",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "dfbc_indi = dfbc_indi.node:main",
+            "dfbc-sweep = dfbc_indi.sweep:main",
+        ],
+        "flight_ros.nodes": [
+            "dfbc_indi = dfbc_indi.node:DfbcNode",
+        ],
+    },
 )

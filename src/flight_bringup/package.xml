@@ -14,6 +14,7 @@
   <exec_depend>state_estimator</exec_depend>
   <exec_depend>gcnet_controller</exec_depend>
   <exec_depend>dfbc_indi</exec_depend>
+  <exec_depend>flight_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>

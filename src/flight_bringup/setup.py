@@ -18,10 +18,16 @@ setup(
     zip_safe=False,
     description="Scenarios, launcher and bag recorder of the flight graph",
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "recorder = flight_bringup.recorder_node:main",
-        "replay = flight_bringup.replay_node:main",
-        "flight-run = flight_bringup.cli:main",
-        "flight-experiment = flight_bringup.experiments:main",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "recorder = flight_bringup.recorder_node:main",
+            "replay = flight_bringup.replay_node:main",
+            "flight-run = flight_bringup.cli:main",
+            "flight-experiment = flight_bringup.experiments:main",
+        ],
+        "flight_ros.nodes": [
+            "recorder = flight_bringup.recorder_node:RecorderNode",
+            "replay = flight_bringup.replay_node:ReplayNode",
+        ],
+    },
 )

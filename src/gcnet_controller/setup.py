@@ -18,7 +18,12 @@ setup(
     zip_safe=False,
     description="G&amp;CNet runtime policy (ONNX), waypoint logic and the controller node.",
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "gcnet_controller = gcnet_controller.node:main",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "gcnet_controller = gcnet_controller.node:main",
+        ],
+        "flight_ros.nodes": [
+            "gcnet_controller = gcnet_controller.node:GcnetNode",
+        ],
+    },
 )

@@ -17,8 +17,14 @@ setup(
     zip_safe=False,
     description="Simulated Bebop plant and mock OptiTrack",
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "plant = quad_sim.plant_node:main",
-        "mock_optitrack = quad_sim.mocap_node:main",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "plant = quad_sim.plant_node:main",
+            "mock_optitrack = quad_sim.mocap_node:main",
+        ],
+        "flight_ros.nodes": [
+            "plant = quad_sim.plant_node:PlantNode",
+            "mock_optitrack = quad_sim.mocap_node:MockOptitrackNode",
+        ],
+    },
 )

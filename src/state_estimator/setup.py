@@ -17,8 +17,14 @@ setup(
     zip_safe=True,
     description="Mocap/IMU EKF and moment-mismatch estimator with thin rclpy nodes",
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "ekf_node = state_estimator.ekf_node:main",
-        "moment_estimator = state_estimator.moment_estimator_node:main",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "ekf_node = state_estimator.ekf_node:main",
+            "moment_estimator = state_estimator.moment_estimator_node:main",
+        ],
+        "flight_ros.nodes": [
+            "ekf = state_estimator.ekf_node:EkfNode",
+            "moment_estimator = state_estimator.moment_estimator_node:MomentEstimatorNode",
+        ],
+    },
 )

@@ -28,7 +28,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from quad_model import hover_rpm, load_params, topics  # noqa: E402
 from quad_model.units import rpm_to_rad_s  # noqa: E402
 
-from quad_sim.ros_io import STREAM_QOS as QOS  # noqa: E402  (the graph's stream QoS)
+from flight_ros.qos import STREAM_QOS as QOS  # noqa: E402  (the graph's stream QoS)
 BIN = Path(sys.executable).parent
 T0_NS = 1_000_000_000           # first tick at 1 s of sim time
 DT_NS = 2_000_000               # 500 Hz

@@ -17,7 +17,8 @@ from gcnet_controller.models import MODEL_DIR
 from quad_model import load_params, topics
 from quad_model.trim import hover_rpm, hover_state
 from quad_model.units import rpm_to_rad_s
-from quad_sim import ros_io
+from flight_ros import messages as ros_io
+from flight_ros.qos import LATCHED_QOS, STREAM_QOS
 
 BIN = Path(sys.executable).parent
 
@@ -41,11 +42,11 @@ def test_nan_state_triggers_the_failsafe(domain):
     cmds, events = [], []
     node.create_subscription(ros_io.JointState, topics.ROTOR_CMD,
                              lambda m: cmds.append((ros_io.stamp_ns(m.header.stamp), np.array(m.velocity))),
-                             ros_io.STREAM_QOS)
+                             STREAM_QOS)
     node.create_subscription(ros_io.String, topics.EVENTS, lambda m: events.append(json.loads(m.data)),
-                             ros_io.LATCHED_QOS)
-    pub_state = node.create_publisher(ros_io.Odometry, topics.STATE, ros_io.STREAM_QOS)
-    pub_rot = node.create_publisher(ros_io.JointState, topics.ROTOR_SPEEDS, ros_io.STREAM_QOS)
+                             LATCHED_QOS)
+    pub_state = node.create_publisher(ros_io.Odometry, topics.STATE, STREAM_QOS)
+    pub_rot = node.create_publisher(ros_io.JointState, topics.ROTOR_SPEEDS, STREAM_QOS)
     try:
         deadline = time.monotonic() + 30
         while (pub_state.get_subscription_count() < 1 or pub_rot.get_subscription_count() < 1

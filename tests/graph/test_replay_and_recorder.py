@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rosbags.rosbag2 import Reader
 
 from flight_analysis.bag_reader import read_flight
@@ -67,12 +68,14 @@ def test_replay_reproduces_the_recorded_estimator_output(tmp_path):
     np.testing.assert_allclose(replayed.state.v[i_rep], recorded.state.v[i_rec], atol=1e-9)
 
 
-def test_killed_recorder_leaves_a_readable_bag(tmp_path):
-    """SIGKILL the recorder in the middle of a flight: the bag opens with what it had written."""
+@pytest.mark.parametrize("compose, victim", [("chain", "recorder"), ("all", "container")])
+def test_killed_recorder_leaves_a_readable_bag(tmp_path, compose, victim):
+    """SIGKILL the recorder's process (alone, or the container of every node) in the middle of a
+    flight: the bag opens with what it had written."""
     res_holder = {}
 
     def kill_recorder(procs):
-        res_holder["rec"] = procs["recorder"]
+        res_holder["rec"] = procs[victim]
 
     s = load_scenario("track_dfbc", {"duration": 6.0, "record": {"segment_seconds": 0.5}})
     import threading
@@ -80,14 +83,14 @@ def test_killed_recorder_leaves_a_readable_bag(tmp_path):
     def killer():
         while "rec" not in res_holder:
             time.sleep(0.05)
-        time.sleep(4.0)
+        time.sleep(2.0)
         res_holder["rec"].kill()
 
     threading.Thread(target=killer, daemon=True).start()
     try:
-        run_scenario(s, tmp_path, "killed", progress=False, on_started=kill_recorder)
-    except Exception as exc:  # the launcher reports the dead recorder by name
-        assert "recorder" in str(exc)
+        run_scenario(s, tmp_path, "killed", progress=False, on_started=kill_recorder, compose=compose)
+    except Exception as exc:  # the launcher reports the dead process by name
+        assert victim in str(exc)
     with Reader(tmp_path / "killed") as r:
         n = r.message_count
         assert n > 1000

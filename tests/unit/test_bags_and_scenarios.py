@@ -11,7 +11,8 @@ from flight_analysis.summary import energy, summarize_bag
 from flight_bringup.bag_writer import SegmentedBagWriter
 from flight_bringup.scenario import ScenarioError, load_scenario
 from quad_model import topics
-from quad_sim import ros_io
+from flight_ros import messages as ros_io
+from flight_ros.qos import LATCHED_QOS, STREAM_QOS
 
 
 def _write_cmds(writer, n, u_rpm, t0=0):
@@ -92,9 +93,8 @@ def test_scenario_loads_and_makes_node_parameters(tmp_path):
     assert p["plant"]["disturbances"]["side_weight_moment"] == [-0.06, 0.0, 0.0]
     assert p["plant"]["mocap"]["dropouts"] == [1.0, 1.5]
     assert p["gcnet_controller"]["targets"] == [0.0, 0.0, -1.5]
-    # only the recorder reads the ROS clock; the others take time from their input stamps
-    assert p["recorder"]["use_sim_time"] is True
-    assert not any("use_sim_time" in p[n] for n in s.nodes)
+    # no node reads the ROS clock: each takes time from its input stamps (the recorder from /clock)
+    assert not any("use_sim_time" in p[n] for n in [*s.nodes, "recorder"])
     yaml.safe_dump(p)  # a params file can hold it
     adaptive = load_scenario(_scenario(tmp_path, GOOD.replace("hover_nominal", "hover_adaptive")))
     assert "moment_estimator" in adaptive.nodes

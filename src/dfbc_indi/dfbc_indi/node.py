@@ -20,29 +20,27 @@ resumes with the next good state (``failsafe_cleared``).
 """
 from __future__ import annotations
 
-
 import numpy as np
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import String
 
+from flight_ros.container import node_main
+from flight_ros.controller import LockstepController
+from flight_ros.messages import odom_msg, rotors_from_msg, stamp_ns
 from quad_model import load_params, topics
 from quad_model.trim import hover_rpm
-from quad_sim import ros_io
-from quad_sim.controller_shell import LockstepControllerMixin
 
 from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup
-from .indi import IndiGains, Measurement, TrackerConfigError
-from .min_snap import PlanningError, TrackSpec, plan_track
+from .indi import IndiGains, Measurement
+from .min_snap import TrackSpec, plan_track
 
 GAIN_VECTORS = ("kp_pos", "kd_vel", "k_att", "k_rate")
 GAIN_SCALARS = ("filter_cutoff_hz", "control_period", "max_tilt_deg", "rotor_lead")
 
 
-class DfbcNode(LockstepControllerMixin, Node):
+class DfbcNode(LockstepController):
     def __init__(self):
-        super().__init__("dfbc_indi")
+        super().__init__("dfbc_indi", ("imu", "rotors"))
         d = self.declare_parameter
         setup = DfbcSetup.load(d("config_file", "").value or None)
         tr = setup.track
@@ -64,47 +62,39 @@ class DfbcNode(LockstepControllerMixin, Node):
         self.next_lap = 0
         self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.nominal_period = gains.control_period
-        self.states: dict[int, np.ndarray] = {}
-        self.imus: dict[int, np.ndarray] = {}
-        self.rotors: dict[int, np.ndarray] = {}
         self.first_input_ns: int | None = None
-        self.last_state_ns = -1
-        self.last_cmd_ns = -1
         self.prev_tick_ns: int | None = None
         self.period_warned = False
-        self.failsafe_active = False
         self.ended = False
-        q = ros_io.STREAM_QOS
-        self.pub_cmd = self.create_publisher(JointState, topics.ROTOR_CMD, q)
-        self.pub_ref = self.create_publisher(Odometry, topics.REFERENCE, q)
-        self.pub_event = self.create_publisher(String, topics.EVENTS, ros_io.LATCHED_QOS)
-        self.create_subscription(Odometry, topics.STATE, self._on_state, q)
-        self.create_subscription(Imu, topics.IMU, self._on_imu, q)
-        self.create_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors, q)
-        ros_io.announce_ready_when_matched(self)
+        self.pub_ref = self.stream_publisher(Odometry, topics.REFERENCE)
+        self.stream_subscription(Imu, topics.IMU, self._on_imu)
+        self.stream_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors)
+        self.announce_ready()
         self.get_logger().info(f"DFBC: {track.laps} laps of {track.corners.shape[0]} corners in "
-                               f"{track.total_time} s, alpha {self.alpha} (flown in {self.ctrl.duration:.2f} s)")
+                               f"{track.total_time} s, alpha {self.alpha} (flown in {self.ctrl.duration:.2f} s); "
+                               f"waiting for {topics.STATE}, {topics.IMU} and {topics.ROTOR_SPEEDS} of each tick")
 
     # -- inputs, keyed by stamp: a tick is computed once all three of its inputs are in hand
     def _on_imu(self, msg: Imu) -> None:
-        ns = ros_io.stamp_ns(msg.header.stamp)
+        ns = stamp_ns(msg.header.stamp)
         a, w = msg.linear_acceleration, msg.angular_velocity
-        self.imus[ns] = np.array([a.x, a.y, a.z, w.x, w.y, w.z])
-        self._sensor_tick(ns)
+        if self.join.add(ns, "imu", np.array([a.x, a.y, a.z, w.x, w.y, w.z])):
+            self._sensor_tick(ns)
 
     def _on_rotors(self, msg: JointState) -> None:
-        ns = ros_io.stamp_ns(msg.header.stamp)
+        ns = stamp_ns(msg.header.stamp)
         try:
-            self.rotors[ns] = ros_io.rotors_from_msg(msg)
+            w = rotors_from_msg(msg)
         except ValueError as exc:
-            self.get_logger().warning(f"rejected rotor_speeds: {exc}")
+            self.warn("rotors_malformed", f"rejected rotor_speeds: {exc}")
             return
-        self._sensor_tick(ns)
+        if self.join.add(ns, "rotors", w):
+            self._sensor_tick(ns)
 
     def _sensor_tick(self, ns: int) -> None:
         if self.first_input_ns is None:
             self.first_input_ns = ns
-        if ns in self.imus and ns in self.rotors and ns not in self.states and ns > self.last_cmd_ns:
+        if self.join.has(ns, "imu") and self.join.has(ns, "rotors") and not self.join.has(ns, "state"):
             since = self.last_state_ns if self.last_state_ns >= 0 else self.first_input_ns
             if (ns - since) * 1e-9 > self.stale_after:
                 what = "stale" if self.last_state_ns >= 0 else "missing"
@@ -113,9 +103,10 @@ class DfbcNode(LockstepControllerMixin, Node):
         self._try(ns)
 
     def _try(self, ns: int) -> None:
-        if ns <= self.last_cmd_ns or ns not in self.states or ns not in self.imus or ns not in self.rotors:
+        if not self.join.complete(ns):
             return
-        s, imu, w = self.states[ns], self.imus[ns], self.rotors[ns]
+        entry = self.join.get(ns)
+        s, imu, w = entry["state"], entry["imu"], entry["rotors"]
         if not (np.all(np.isfinite(s)) and np.all(np.isfinite(imu)) and np.all(np.isfinite(w))):
             self._failsafe(ns, "non-finite state, imu or rotor speeds")
             return
@@ -125,13 +116,10 @@ class DfbcNode(LockstepControllerMixin, Node):
         first = self.ctrl.t0 is None
         out, ref = self.ctrl.step(t, m)
         if first:
-            self.pub_event.publish(ros_io.event_msg(
-                "dfbc_start", t, alpha=self.alpha, duration=self.ctrl.duration,
-                planned_lap_times=[round(t + v, 6) for v in self.lap_times.tolist()]))
+            self.event("dfbc_start", t, alpha=self.alpha, duration=self.ctrl.duration,
+                       planned_lap_times=[round(t + v, 6) for v in self.lap_times.tolist()])
         self._lap_events(t)
-        if self.failsafe_active:
-            self.failsafe_active = False
-            self.pub_event.publish(ros_io.event_msg("failsafe_cleared", t))
+        self._clear_failsafe(ns)
         self.pub_ref.publish(self._reference_msg(ns, ref))
         self._publish(ns, out.w_cmd)
 
@@ -139,10 +127,10 @@ class DfbcNode(LockstepControllerMixin, Node):
         rel = t - self.ctrl.t0
         while self.next_lap < len(self.lap_times) and rel >= self.lap_times[self.next_lap] - 1e-9:
             self.next_lap += 1
-            self.pub_event.publish(ros_io.event_msg("reference_lap", t, lap=self.next_lap))
+            self.event("reference_lap", t, lap=self.next_lap)
         if not self.ended and rel >= self.ctrl.duration:
             self.ended = True
-            self.pub_event.publish(ros_io.event_msg("reference_end", t))
+            self.event("reference_end", t)
 
     def _check_period(self, ns: int) -> None:
         # the filters are designed for the nominal period; a different graph rate shifts their cutoff
@@ -152,31 +140,26 @@ class DfbcNode(LockstepControllerMixin, Node):
                 self.period_warned = True
                 self.get_logger().warning(f"tick period {dt:.4f} s differs from control_period "
                                           f"{self.nominal_period} s the filters are designed for")
-                self.pub_event.publish(ros_io.event_msg("dfbc_period_mismatch", ns * 1e-9, period=dt))
+                self.event("dfbc_period_mismatch", ns * 1e-9, period=dt)
         self.prev_tick_ns = ns
 
     def _reference_msg(self, ns: int, ref) -> Odometry:
         x = np.zeros(12)
         x[0:3], x[3:6], x[8], x[11] = ref.pos, ref.vel, ref.yaw, ref.yaw_rate
-        return ros_io.odom_msg(ns, x, twist_body=False, child=topics.WORLD_FRAME)
+        return odom_msg(ns, x, twist_body=False, child=topics.WORLD_FRAME)
 
     def _publish(self, ns: int, w_rpm: np.ndarray) -> None:
-        self.pub_cmd.publish(ros_io.rotor_msg(ns, w_rpm))
-        self.last_cmd_ns = ns
+        super()._publish(ns, w_rpm)
         self.prev_tick_ns = ns
-        for store in (self.states, self.imus, self.rotors):
-            for key in [k for k in store if k <= ns]:
-                del store[key]
 
     def _failsafe(self, ns: int, why: str) -> None:
-        self._announce_failsafe(ns, why)
         # the filters hold pre-failsafe signals; start them afresh on the next good state
         self.ctrl.tracker.reset()
-        self._publish(ns, self.hover_cmd_rpm)
+        super()._failsafe(ns, why)
 
 
 def main(args=None) -> int:
-    return ros_io.node_main("dfbc_indi", DfbcNode, (PlanningError, TrackerConfigError, ValueError, FileNotFoundError), args)
+    return node_main(DfbcNode, args, "dfbc_indi")
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
-_STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
+STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -52,11 +52,13 @@ class SegmentedBagWriter:
     storage: str = "mcap"
     segment_seconds: float = 1.0
     topics: dict[str, _Topic] = field(default_factory=dict)
+    #: string -> string entries for metadata.yaml's custom_data (e.g. the recorder's queue figures)
+    custom_data: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.path = Path(self.path)
-        if self.storage not in _STORAGES:
-            raise ValueError(f"unknown bag storage {self.storage!r}; use one of {sorted(_STORAGES)}")
+        if self.storage not in STORAGES:
+            raise ValueError(f"unknown bag storage {self.storage!r}; use one of {sorted(STORAGES)}")
         if self.path.exists():
             raise FileExistsError(f"bag {self.path} exists already; not overwriting")
         self.path.mkdir(parents=True)
@@ -99,7 +101,7 @@ class SegmentedBagWriter:
         writer, self._writer = self._writer, None
         writer.close()
         index = len(self._segments)
-        plugin_suffix = _STORAGES[self.storage][1]
+        plugin_suffix = STORAGES[self.storage][1]
         name = f"{self.path.name}_{index}{plugin_suffix}"
         tmp_dir = self._tmp_dir(index)
         (tmp_dir / f"{tmp_dir.name}{plugin_suffix}").replace(self.path / name)
@@ -118,7 +120,7 @@ class SegmentedBagWriter:
         return self.path / f".open_{index}"
 
     def _open_segment(self) -> None:
-        plugin = _STORAGES[self.storage][0]
+        plugin = STORAGES[self.storage][0]
         self._writer = Writer(self._tmp_dir(len(self._segments)), version=9, storage_plugin=plugin)
         self._writer.open()
         self._conns = {}
@@ -156,7 +158,7 @@ class SegmentedBagWriter:
             "files": [{"path": s.path, "starting_time": {"nanoseconds_since_epoch": s.start_ns},
                        "duration": {"nanoseconds": max(0, s.end_ns - s.start_ns)}, "message_count": s.count}
                       for s in segs],
-            "custom_data": None,
+            "custom_data": dict(self.custom_data) or None,
             "ros_distro": "jazzy",
         }
         yaml = YAML(typ="safe")

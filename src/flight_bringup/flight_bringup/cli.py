@@ -15,7 +15,7 @@ import yaml
 from flight_analysis.summary import format_summary
 
 from .launcher import LaunchError, run_scenario
-from .scenario import SCENARIO_DIR, ScenarioError, load_scenario
+from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, load_scenario
 
 
 def _overrides(pairs: list[str]) -> dict:
@@ -35,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--name", default=None, help="run name (default: scenario name + time)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a top-level scenario key (YAML value)")
+    ap.add_argument("--compose", choices=ARRANGEMENTS, default=None,
+                    help="process arrangement: all nodes in one container (default), the tick chain in one "
+                         "container and the recorder apart, or one process per node")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     ap.add_argument("--list", action="store_true", help="list the scenarios and exit")
     args = ap.parse_args(argv)
@@ -45,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if args.list else 2
     try:
         scenario = load_scenario(args.scenario, _overrides(args.set))
-        result = run_scenario(scenario, args.out, args.name)
+        result = run_scenario(scenario, args.out, args.name, compose=args.compose)
     except (ScenarioError, LaunchError) as exc:
         print(f"flight-run: {exc}", file=sys.stderr)
         return 1

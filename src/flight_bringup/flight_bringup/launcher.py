@@ -1,11 +1,20 @@
-"""Python launcher: start a scenario's graph (one process per node), wait until it is matched,
-fly it to its end, stop everything, and return the bag and a summary.
+"""Python launcher: start a scenario's graph, wait until it is matched, fly it to its end, stop
+everything, and return the bag and a summary.
 
-Each run gets its own ROS domain id and localhost-only discovery, so runs never see each other.
-A node that dies ends the run with an error naming it.
+The arrangement of processes (``compose``, a scenario key and ``flight-run --compose``):
+
+- ``all`` (default): every node, the recorder too, in one container process (intra-process
+  delivery on one EventsExecutor; the bag is written by the recorder's own thread);
+- ``chain``: plant, estimators and controller in one container, the recorder in its own process;
+- ``separate``: one process per node, as ``ros2 run`` users start them.
+
+Lockstep flights give the same streams in every arrangement. Each run gets its own ROS domain id
+(held by a lock file while it flies, so parallel runs never share one) and localhost-only
+discovery. A node that dies ends the run with an error naming it.
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import random
@@ -20,11 +29,12 @@ import yaml
 
 from quad_model import topics
 
-from .scenario import CONTROLLERS, Scenario, load_scenario
+from .scenario import ARRANGEMENTS, CONTROLLERS, Scenario, load_scenario
 
 EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf_node",
                "moment_estimator": "moment_estimator", "gcnet_controller": "gcnet_controller",
                "dfbc_indi": "dfbc_indi", "recorder": "recorder"}
+CONTAINER = "flight_container"
 
 
 class LaunchError(RuntimeError):
@@ -78,9 +88,40 @@ def _prune(d: dict) -> dict:
     return out
 
 
-def _free_domain_id() -> int:
-    # Fast DDS ports stay below 65535 for ids up to 232; keep clear of the default 0
-    return random.SystemRandom().randint(20, 220)
+def processes(s: Scenario, compose: str) -> dict[str, list[str]]:
+    """Process name -> the nodes it runs, for an arrangement of ARRANGEMENTS."""
+    nodes = [*s.nodes, "recorder"]
+    if compose == "all":
+        return {"container": nodes}
+    if compose == "chain":
+        return {"container": s.nodes, "recorder": ["recorder"]}
+    if compose == "separate":
+        return {n: [n] for n in nodes}
+    raise LaunchError(f"unknown process arrangement {compose!r}; use one of {list(ARRANGEMENTS)}")
+
+
+class DomainLease:
+    """A ROS domain id held by an exclusive lock file for as long as a run flies."""
+
+    def __init__(self) -> None:
+        lock_dir = Path(os.environ.get("XDG_RUNTIME_DIR") or "/tmp") / "gcnet-flight-domains"
+        lock_dir.mkdir(parents=True, exist_ok=True)
+        # Fast DDS ports stay below 65535 for ids up to 232; keep clear of the default 0
+        ids = list(range(20, 221))
+        random.SystemRandom().shuffle(ids)
+        for domain in ids:
+            f = (lock_dir / f"{domain}.lock").open("w")
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                continue
+            self.domain, self._file = domain, f
+            return
+        raise LaunchError(f"no free ROS domain id: every lock in {lock_dir} is held")
+
+    def release(self) -> None:
+        self._file.close()
 
 
 def _bin(name: str) -> str:
@@ -99,15 +140,19 @@ class _Graph:
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
 
-    def start(self, node: str, params_file: Path, extra: list[str] = ()) -> None:
-        log = self.run_dir / f"{node}.log"
-        cmd = [_bin(EXECUTABLES[node]), "--ros-args", "-r", f"__node:={node}", "--params-file", str(params_file),
-               *extra]
-        if node in os.environ.get("FLIGHT_PROFILE", "").split(","):
-            # FLIGHT_PROFILE=plant,ekf writes run_dir/<node>.prof (cProfile) for bench/ to read
-            cmd = [sys.executable, "-m", "cProfile", "-o", str(self.run_dir / f"{node}.prof"), *cmd]
-        self.logs[node] = log
-        self.procs[node] = subprocess.Popen(cmd, env=self.env, stdout=log.open("w"), stderr=subprocess.STDOUT,
+    def start(self, proc: str, nodes: list[str], params_file: Path, composed: bool) -> None:
+        """Start process ``proc`` running ``nodes``: a container, or the one node's executable."""
+        log = self.run_dir / f"{proc}.log"
+        if composed:
+            cmd = [_bin(CONTAINER), "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(params_file)]
+        else:
+            cmd = [_bin(EXECUTABLES[nodes[0]]), "--ros-args", "-r", f"__node:={nodes[0]}",
+                   "--params-file", str(params_file)]
+        if proc in os.environ.get("FLIGHT_PROFILE", "").split(","):
+            # FLIGHT_PROFILE=container,plant writes run_dir/<process>.prof (cProfile) for bench/ to read
+            cmd = [sys.executable, "-m", "cProfile", "-o", str(self.run_dir / f"{proc}.prof"), *cmd]
+        self.logs[proc] = log
+        self.procs[proc] = subprocess.Popen(cmd, env=self.env, stdout=log.open("w"), stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, start_new_session=True)
 
     def dead(self, except_: tuple[str, ...] = ()) -> list[tuple[str, int]]:
@@ -145,11 +190,13 @@ class _Graph:
 def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", run_name: str | None = None,
                  overrides: dict | None = None, match_timeout: float = 60.0, wall_timeout: float | None = None,
                  progress: bool = True, param_overrides: dict | None = None,
-                 on_started=None) -> RunResult:
+                 on_started=None, compose: str | None = None) -> RunResult:
     """Fly one scenario through the ROS 2 graph; returns the bag path and the flight's summary.
 
-    ``param_overrides``: {node: {param: value}} merged over the scenario's node parameters.
-    ``on_started``: called with {node: subprocess.Popen} once the graph is matched (for monitors).
+    ``compose``: the process arrangement (ARRANGEMENTS; default the scenario's ``compose`` key,
+    default ``all``). ``param_overrides``: {node: {param: value}} merged over the
+    scenario's node parameters. ``on_started``: called with {process: subprocess.Popen} once
+    the graph is matched (for monitors).
     Raises LaunchError naming the node when a node dies or the graph does not come up.
     """
     import rclpy
@@ -158,7 +205,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Empty
 
-    from quad_sim import ros_io
+    from flight_ros.qos import LATCHED_QOS
 
     s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
     name = run_name or f"{s.name}_{time.strftime('%Y%m%d_%H%M%S')}"
@@ -178,13 +225,17 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                                           sort_keys=False))
     (run_dir / "scenario.yaml").write_text(yaml.safe_dump(s.raw, sort_keys=False))
 
-    domain = _free_domain_id()
+    compose = compose or s.compose
+    procs = processes(s, compose)
+    lease = DomainLease()
+    domain = lease.domain
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1",
            "RCUTILS_COLORIZED_OUTPUT": "0"}
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [sys.prefix, os.environ.get("AMENT_PREFIX_PATH", "")]))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     graph = _Graph(run_dir, env)
+    proc_of = {n: p for p, ns in procs.items() for n in ns}
     ctx = Context()
     from rclpy.signals import SignalHandlerOptions
 
@@ -199,20 +250,20 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     from std_msgs.msg import String
 
     ready: set[str] = set()
-    node.create_subscription(String, topics.READY, lambda m: ready.add(m.data), ros_io.LATCHED_QOS)
+    node.create_subscription(String, topics.READY, lambda m: ready.add(m.data), LATCHED_QOS)
     t_wall0 = time.monotonic()
     bar = None
     try:
-        graph.start("recorder", params_file)
-        for n in s.nodes:
-            graph.start(n, params_file)
-        _wait_matched(node, executor, graph, s, ready, match_timeout)
+        # the recorder first, so that it is up before the first message
+        for proc in sorted(procs, key=lambda p: "recorder" not in procs[p]):
+            graph.start(proc, procs[proc], params_file, composed=compose != "separate")
+        _wait_matched(node, executor, graph, s, ready, match_timeout, proc_of)
         sim_t = [0.0]
-        if progress:  # a Python take per tick: only for the progress bar
-            node.create_subscription(Clock, topics.CLOCK,
-                                     lambda m: sim_t.__setitem__(0, ros_io.stamp_ns(m.clock) * 1e-9),
+        if progress:  # 10 Hz of sim time, not /clock: a subscriber per tick would cost the graph
+            node.create_subscription(Clock, topics.PROGRESS,
+                                     lambda m: sim_t.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec),
                                      QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-        start_pub = node.create_publisher(Empty, ros_io.START_TOPIC, ros_io.LATCHED_QOS)
+        start_pub = node.create_publisher(Empty, topics.START, LATCHED_QOS)
         if on_started is not None:
             on_started(dict(graph.procs))
         start_pub.publish(Empty())
@@ -223,25 +274,27 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                        mininterval=0.5 if sys.stderr.isatty() else 10.0,
                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
         limit = wall_timeout if wall_timeout is not None else 60.0 + 20.0 * s.duration
-        while graph.procs["plant"].poll() is None:
+        plant_proc, rec_proc = proc_of["plant"], proc_of["recorder"]
+        while graph.procs[plant_proc].poll() is None:
             executor.spin_once(timeout_sec=0.1)
             if bar is not None:
                 bar.update(round(min(sim_t[0], s.duration) - bar.n, 2))
-            died = graph.dead(except_=("plant",))
+            died = graph.dead(except_=(plant_proc,))
             if died:
                 n, rc = died[0]
                 raise LaunchError(f"node {n!r} died (exit code {rc}) during the flight; log {graph.logs[n]}:\n"
                                   f"{graph.tail(n)}")
             if time.monotonic() - t_wall0 > limit:
                 raise LaunchError(f"flight did not end within {limit:.0f} s of wall time; logs in {run_dir}")
-        rc = graph.procs["plant"].returncode
+        rc = graph.procs[plant_proc].returncode
         if rc != 0:
-            raise LaunchError(f"node 'plant' exited with code {rc}; log {graph.logs['plant']}:\n{graph.tail('plant')}")
+            raise LaunchError(f"process {plant_proc!r} (the plant) exited with code {rc}; log "
+                              f"{graph.logs[plant_proc]}:\n{graph.tail(plant_proc)}")
         # the recorder stops itself once the end event has arrived and the streams drained
         try:
-            graph.procs["recorder"].wait(timeout=20.0)
+            graph.procs[rec_proc].wait(timeout=20.0)
         except subprocess.TimeoutExpired:
-            graph.stop("recorder")
+            graph.stop(rec_proc)
     finally:
         if bar is not None:
             bar.close()
@@ -249,18 +302,23 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        lease.release()
     wall = time.monotonic() - t_wall0
     from flight_analysis.summary import summarize_bag
 
     summary = summarize_bag(bag)
     summary["wall_s"] = round(wall, 2)
+    summary["processes"] = {p: ns for p, ns in procs.items()}
+    summary["compose"] = compose
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return RunResult(bag, run_dir, summary, wall)
 
 
-def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], timeout: float) -> None:
+def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], timeout: float,
+                  proc_of: dict[str, str]) -> None:
     """Block until every node has announced its subscriptions matched (flight/ready) and, as seen
-    from here, every stream has its publisher and all its subscribers."""
+    from here, every stream has its publisher and each subscriber in another process than its
+    publisher (subscribers in the publisher's own container are served intra-process)."""
     table = _consumers(s)
     deadline = time.monotonic() + timeout
     missing: list[str] = []
@@ -268,17 +326,18 @@ def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], t
         died = graph.dead()
         if died:
             n, rc = died[0]
-            raise LaunchError(f"node {n!r} died (exit code {rc}) while the graph started; log {graph.logs[n]}:\n"
+            raise LaunchError(f"process {n!r} died (exit code {rc}) while the graph started; log {graph.logs[n]}:\n"
                               f"{graph.tail(n)}")
         missing = []
         for topic, (pub, subs) in table.items():
             name = "/" + topic
+            remote = [n for n in [*subs, "recorder"] if proc_of[n] != proc_of[pub]]
             n_pub, n_sub = node.count_publishers(name), node.count_subscribers(name)
             if n_pub < 1:
                 missing.append(f"{name}: no publisher (expected {pub})")
-            if n_sub < len(subs) + 1:  # + the recorder
-                missing.append(f"{name}: {n_sub} of {len(subs) + 1} subscribers ({', '.join(subs + ['recorder'])})")
-        waiting = sorted(set(graph.procs) - ready)
+            if n_sub < len(remote):
+                missing.append(f"{name}: {n_sub} of {len(remote)} subscribers ({', '.join(remote)})")
+        waiting = sorted(set(proc_of) - ready)
         if waiting:
             missing.append(f"not ready (inputs unmatched): {', '.join(waiting)}")
         if not missing:

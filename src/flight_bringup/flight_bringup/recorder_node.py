@@ -1,8 +1,13 @@
 """``recorder``: writes every topic of the run to a rosbag2 bag (MCAP by default).
 
-Messages are taken raw (serialized CDR, never deserialized) and stamped with the sim clock at
-reception. The bag is crash-safe (see bag_writer). The recorder stops by itself once the plant's
-``end`` event has arrived and no message has come for ``drain_seconds``, or on SIGINT/SIGTERM.
+Messages are taken raw (serialized CDR, never deserialized), stamped with the sim time of the
+latest /clock, and sent in batches to a writer process (``bag_sink``), so that writing runs on
+another core and never on the tick's path. Nothing is dropped: when the writer falls behind, the
+pipe fills and the recorder waits. The figures (messages, batches, the largest batch) go to the
+log and to the bag's metadata (custom_data). The bag is crash-safe (see bag_writer): even a
+SIGKILLed recorder leaves a bag with everything it had sent. The recorder finishes by itself once
+the plant's ``end`` event has arrived and no message has come for ``drain_seconds``, or on
+SIGINT/SIGTERM.
 """
 from __future__ import annotations
 
@@ -10,34 +15,32 @@ import importlib
 import json
 import time
 
-import rclpy
-from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
+from flight_ros.container import node_main
+from flight_ros.messages import stamp_ns
+from flight_ros.node import FlightNode
+from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos
 from quad_model import topics
-from quad_sim import ros_io
 
-from .bag_writer import SegmentedBagWriter
+from .bag_sink import BagSink
+from .bag_writer import STORAGES
+
+# a batch goes to the writer when it holds this many messages or is this old [s]
+BATCH_MESSAGES = 512
+BATCH_SECONDS = 0.05
 
 
-def _msg_class(msgtype: str):
+def msg_class(msgtype: str):
+    """'pkg/msg/Name' -> the rclpy message class."""
     pkg, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-def _bag_qos(profile) -> "object":
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+class RecorderNode(FlightNode):
+    finishes = True
 
-    zero = QosTime(0, 0)
-    return Qos(QosHistory.KEEP_LAST, profile.depth,
-               QosReliability.RELIABLE if profile.reliability == ros_io.ReliabilityPolicy.RELIABLE
-               else QosReliability.BEST_EFFORT,
-               QosDurability.TRANSIENT_LOCAL if profile.durability == ros_io.DurabilityPolicy.TRANSIENT_LOCAL
-               else QosDurability.VOLATILE,
-               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
-
-
-class RecorderNode(Node):
     def __init__(self):
         super().__init__("recorder")
         d = self.declare_parameter
@@ -46,48 +49,84 @@ class RecorderNode(Node):
         names = list(d("topics", [t for t in topics.TYPES]).value)
         self.drain = d("drain_seconds", 0.5).value
         self.stop_on_end = d("stop_on_end", True).value
-        self.bag = SegmentedBagWriter(path, storage, d("segment_seconds", 1.0).value)
+        unknown = [n for n in names if n not in topics.TYPES]
+        if unknown:
+            raise ValueError(f"recorder: no known type for topic(s) {unknown}; known: {sorted(topics.TYPES)}")
+        self.now_ns = 0   # sim time of the latest /clock: the bag's receive time
         self.end_seen_at: float | None = None
         self.last_msg_at = time.monotonic()
-        for name in names:
-            if name not in topics.TYPES:
-                raise ValueError(f"recorder: no known type for topic {name!r}; known: {sorted(topics.TYPES)}")
-            msgtype = topics.TYPES[name]
-            qos = ros_io.LATCHED_QOS if name == topics.EVENTS else ros_io.STREAM_QOS
-            resolved = self.resolve_topic_name(name)
-            self.bag.add_topic(resolved, msgtype, [_bag_qos(qos)])
-            self.create_subscription(_msg_class(msgtype), name, self._writer_for(resolved), qos, raw=True)
+        self._batch: list[tuple[str, int, bytes]] = []
+        self._batch_at = time.monotonic()
+        self.batches = 0
+        self.max_batch = 0
+        if storage not in STORAGES:
+            raise ValueError(f"unknown bag storage {storage!r}; use one of {sorted(STORAGES)}")
+        entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(_qos_for(n))]) for n in names]
+        self.sink = BagSink(path, storage, float(d("segment_seconds", 1.0).value), entries)
+        for (resolved, msgtype, _), name in zip(entries, names):
+            self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), _qos_for(name), raw=True)
+        # the bag's receive times: sim time, from /clock whether or not /clock is recorded
+        self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS, timed=False)
         if self.stop_on_end:
-            self.create_subscription(String, topics.EVENTS, self._on_event, ros_io.LATCHED_QOS)
-        ros_io.announce_ready_when_matched(self)
+            self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False)
+        self.announce_ready()
+        self.get_logger().info(f"recording {len(names)} topics to {path} ({storage}); waiting for their publishers")
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.now_ns = stamp_ns(msg.clock)
 
     def _writer_for(self, topic: str):
+        batch = self._batch
+
         def write(data: bytes) -> None:
-            self.bag.write(topic, self.get_clock().now().nanoseconds, data)
-            self.last_msg_at = time.monotonic()
+            batch.append((topic, self.now_ns, data))
+            now = time.monotonic()
+            self.last_msg_at = now
+            if len(batch) >= BATCH_MESSAGES or now - self._batch_at >= BATCH_SECONDS:
+                self._flush()
         return write
 
-    def _on_event(self, msg: String) -> None:
-        try:
-            if json.loads(msg.data).get("event") == "end" and self.end_seen_at is None:
-                self.end_seen_at = time.monotonic()
-        except json.JSONDecodeError:
-            pass
+    def _flush(self) -> None:
+        if self._batch:
+            self.max_batch = max(self.max_batch, len(self._batch))
+            self.batches += 1
+            self.sink.send(self._batch)
+            self._batch.clear()
+            if self.sink.failed:
+                self.warn("sink", self.sink.failed)
+        self._batch_at = time.monotonic()
 
-    def run(self, executor) -> None:
-        try:
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-                # after the end event, stop once the streams have been quiet for drain seconds
-                if self.end_seen_at is not None and time.monotonic() - self.last_msg_at > self.drain:
-                    break
-        finally:
-            self.bag.close()
-            self.get_logger().info(f"bag {self.bag.path}: {self.bag.message_count} messages")
+    def _on_event(self, msg: String) -> None:
+        if self.end_seen_at is None and '"end"' in msg.data:
+            try:
+                if json.loads(msg.data).get("event") == "end":
+                    self.end_seen_at = time.monotonic()
+            except json.JSONDecodeError:
+                pass
+
+    def done(self) -> bool:
+        self._flush()
+        # after the end event, finish once the streams have been quiet for drain seconds
+        return self.end_seen_at is not None and time.monotonic() - self.last_msg_at > self.drain
+
+    def close(self) -> None:
+        self._flush()
+        rc = self.sink.close({"recorder_messages": str(self.sink.sent), "recorder_dropped": "0",
+                              "recorder_batches": str(self.batches), "recorder_max_batch": str(self.max_batch)})
+        if rc != 0 or self.sink.failed:
+            self.get_logger().error(f"bag {self.sink.path}: writer failed ({self.sink.failed or f'exit code {rc}'}); "
+                                    "the closed segments are kept")
+        else:
+            self.get_logger().info(f"bag {self.sink.path}: {self.sink.sent} messages in {self.batches} batches, "
+                                   "none dropped")
+
+
+def _qos_for(name: str):
+    return LATCHED_QOS if name == topics.EVENTS else STREAM_QOS
 
 
 def main(args=None) -> int:
-    return ros_io.node_main("recorder", RecorderNode, (ValueError, FileExistsError), args)
+    return node_main(RecorderNode, args, "recorder")
 
 
 if __name__ == "__main__":

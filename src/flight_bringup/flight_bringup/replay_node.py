@@ -13,17 +13,21 @@ from __future__ import annotations
 import time
 
 import rclpy
-from rclpy.node import Node
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 
+from flight_ros.container import node_main
+from flight_ros.messages import to_stamp
+from flight_ros.node import FlightNode
+from flight_ros.qos import LATCHED_QOS, STREAM_QOS
 from quad_model import topics
-from quad_sim import ros_io
 
-from .recorder_node import _msg_class
+from .recorder_node import msg_class
 
 
-class ReplayNode(Node):
+class ReplayNode(FlightNode):
+    """Publishes with plain DDS publishers (raw bytes), also when composed."""
+
     def __init__(self):
         super().__init__("replay")
         d = self.declare_parameter
@@ -43,17 +47,17 @@ class ReplayNode(Node):
         self.conns = [available[t] for t in names]
         self.pubs = {}
         for c in self.conns:
-            qos = ros_io.LATCHED_QOS if c.topic.strip("/") == topics.EVENTS else ros_io.STREAM_QOS
-            self.pubs[c.topic] = self.create_publisher(_msg_class(c.msgtype), c.topic.strip("/"), qos)
+            qos = LATCHED_QOS if c.topic.strip("/") == topics.EVENTS else STREAM_QOS
+            self.pubs[c.topic] = self.create_publisher(msg_class(c.msgtype), c.topic.strip("/"), qos)
         self.clock_pub = None if topics.CLOCK.strip("/") in names else \
-            self.create_publisher(Clock, topics.CLOCK, ros_io.STREAM_QOS)
+            self.create_publisher(Clock, topics.CLOCK, STREAM_QOS)
         self.count = 0
 
-    def run(self, executor) -> None:
+    def run(self, spinner) -> None:
         deadline = time.monotonic() + 30.0
         while rclpy.ok() and time.monotonic() < deadline and \
                 any(p.get_subscription_count() < self.wait_for for p in self.pubs.values()):
-            executor.spin_once(timeout_sec=0.05)
+            spinner.spin_once(0.05)
         wall0, t0 = time.monotonic(), None
         last_clock = -1
         for conn, t_ns, raw in self.reader.messages(connections=self.conns):
@@ -63,9 +67,9 @@ class ReplayNode(Node):
             if self.rate > 0:
                 delay = wall0 + (t_ns - t0) * 1e-9 / self.rate - time.monotonic()
                 if delay > 0:
-                    executor.spin_once(timeout_sec=delay)
+                    spinner.spin_once(delay)
             if self.clock_pub is not None and t_ns > last_clock:
-                self.clock_pub.publish(Clock(clock=ros_io.to_stamp(t_ns)))
+                self.clock_pub.publish(Clock(clock=to_stamp(t_ns)))
                 last_clock = t_ns
             self.pubs[conn.topic].publish(raw)  # raw CDR bytes: rclpy publishes them as they are
             self.count += 1
@@ -73,11 +77,11 @@ class ReplayNode(Node):
         self.get_logger().info(f"replayed {self.count} messages from {self.bag}")
         end = time.monotonic() + 0.5
         while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+            spinner.spin_once(0.05)
 
 
 def main(args=None) -> int:
-    return ros_io.node_main("replay", ReplayNode, (ValueError, FileNotFoundError), args)
+    return node_main(ReplayNode, args, "replay")
 
 
 if __name__ == "__main__":

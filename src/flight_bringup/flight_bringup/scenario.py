@@ -28,6 +28,7 @@ ROS parameters of each node of the graph (written to a --params-file by the laun
       switch_period: 4.0
       params: {...}               # extra parameters of the controller node
     record: {storage: mcap, segment_seconds: 1.0}
+    compose: all                  # process arrangement: all | chain | separate (flight_bringup.launcher)
 """
 from __future__ import annotations
 
@@ -46,7 +47,8 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
 _TOP_KEYS = {"name", "description", "duration", "seed", "rotor_limits", "control_rate", "physics_rate",
              "lockstep", "start", "crash", "disturbances", "sensors", "mocap", "estimator", "controller",
-             "record", "cmd_timeout", "track_offset"}
+             "record", "cmd_timeout", "track_offset", "compose"}
+ARRANGEMENTS = ("all", "chain", "separate")
 
 
 class ScenarioError(ValueError):
@@ -71,6 +73,7 @@ class Scenario:
     controller: dict
     mocap_inline: bool
     adaptive: bool = False
+    compose: str = "all"
     extra: dict = field(default_factory=dict)
 
     @property
@@ -88,10 +91,8 @@ class Scenario:
     def node_parameters(self) -> dict[str, dict[str, Any]]:
         """ROS parameters per node name (nested mappings become dotted names in a params file)."""
         r = self.raw
-        # only the recorder reads the ROS clock (bag receive times in sim time): every other node
-        # takes its time from the stamps of its inputs, and each /clock subscriber costs a
-        # Python take at the control rate (measured: bench/bench_graph.py)
-        sim = {"use_sim_time": True}
+        # no node reads the ROS clock: each takes its time from the stamps of its inputs (the
+        # recorder from the /clock messages it records), so no node subscribes /clock for it
         dist = r.get("disturbances") or {}
         dist_params: dict[str, Any] = {}
         if "constant_moment" in dist:
@@ -122,7 +123,7 @@ class Scenario:
         est = r.get("estimator") or {}
         params = {"plant": plant,
                   "ekf": dict(est.get("ekf") or {}),
-                  "recorder": sim}
+                  "recorder": {}}
         if not self.mocap_inline:
             params["mock_optitrack"] = {"seed": self.seed, "mocap": mocap}
         if self.adaptive:
@@ -250,6 +251,9 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
     ratio = physics_rate / control_rate
     if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
         raise _fail(source, "physics_rate", "must be an integer multiple of control_rate")
+    compose = raw.get("compose", "all")
+    if compose not in ARRANGEMENTS:
+        raise _fail(source, "compose", f"must be one of {list(ARRANGEMENTS)}, got {compose!r}")
     seed = raw.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise _fail(source, "seed", f"must be a non-negative integer, got {seed!r}")
@@ -259,4 +263,4 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
         rotor_limits=limits, control_rate=control_rate, physics_rate=physics_rate,
         lockstep=bool(raw.get("lockstep", True)), start_position=[float(v) for v in pos],
         start_yaw=_number(start, "yaw", source, 0.0), controller=c,
-        mocap_inline=bool(mocap.get("inline", True)), adaptive=adaptive)
+        mocap_inline=bool(mocap.get("inline", True)), adaptive=adaptive, compose=compose)

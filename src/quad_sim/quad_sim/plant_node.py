@@ -3,27 +3,39 @@ ground_truth/odom (and, inline, optitrack/pose) each tick; takes rotor_cmd.
 
 Lockstep (default): publish tick k, wait for the rotor_cmd stamped t_k (``cmd_timeout`` wall
 seconds; a miss is counted and the last command held), then step. Reproducible, and as fast as
-the graph allows. Free-running (``lockstep:=false``): ticks paced to the wall clock, latest
-command applied. Every tick waits, from the first: until the estimator has its first pose, it
-publishes uninitialised states and the controllers answer with hover trim. ``init_hold`` [s]
-optionally holds trim without waiting for commands at the start.
+the graph allows. Free-running (``lockstep:=false``): tick k is published when the wall clock
+reaches wall0 + k T (T the control period); its command must arrive before tick k+1 is due
+(the deadline), else the last command is held over the tick and a missed deadline counted.
+Every tick waits, from the first: until the estimator has its first pose, it publishes
+uninitialised states and the controllers answer with hover trim. ``init_hold`` [s] optionally
+holds trim without waiting for commands at the start.
+
+Timing, in both modes (the ``end`` event and the run's summary carry it): the latency from a
+tick's publish to the arrival of its rotor_cmd (p50, p99, max), missed deadlines (commands that
+came more than one period after their tick, or never), how late ticks were published against
+the wall clock (free-running), and the plant's own compute time per tick.
 """
 from __future__ import annotations
 
 import time
+from array import array
 
 import numpy as np
 import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty, String
+from std_msgs.msg import Empty
 
+from flight_ros import messages as msgs
+from flight_ros.container import node_main
+from flight_ros.node import FlightNode
+from flight_ros.qos import LATCHED_QOS
+from flight_ros.timing import TickTimer, stats_ms
 from quad_model import load_params, topics
 from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
 
-from . import ros_io
 from .disturbances import ConfigError, DisturbanceConfig
 from .mocap import MocapConfig, MocapCore
 from .plant import PlantCore
@@ -44,7 +56,7 @@ def declare_mocap_parameters(node: Node) -> MocapConfig:
     return MocapConfig.from_mapping(raw)
 
 
-class PlantNode(Node):
+class PlantNode(FlightNode):
     def __init__(self):
         super().__init__("plant")
         d = self.declare_parameter
@@ -88,106 +100,146 @@ class PlantNode(Node):
         self.mocap = MocapCore(declare_mocap_parameters(self), np.random.default_rng([seed, 2])) \
             if d("mocap_inline", True).value else None
         self.tick_ns = int(round(1e9 / control_rate))
-        self.u = np.full(4, hover_command(self.p, self.lim))
+        self.trim = np.full(4, hover_command(self.p, self.lim))
+        self.u = self.trim.copy()
         self.cmd_ns = -1
         self.timeouts = 0
         self.bad_cmds = 0
         self.started = not self.wait_for_start
-        q = ros_io.STREAM_QOS
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, q)
-        self.pub_imu = self.create_publisher(ros_io.Imu, topics.IMU, q)
-        self.pub_rotors = self.create_publisher(JointState, topics.ROTOR_SPEEDS, q)
-        self.pub_truth = self.create_publisher(ros_io.Odometry, topics.GROUND_TRUTH, q)
-        self.pub_pose = self.create_publisher(ros_io.PoseStamped, topics.MOCAP_POSE, q) if self.mocap else None
-        self.pub_event = self.create_publisher(String, topics.EVENTS, ros_io.LATCHED_QOS)
-        self.create_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, q)
-        self.create_subscription(Empty, ros_io.START_TOPIC, self._on_start, ros_io.LATCHED_QOS)
-        ros_io.announce_ready_when_matched(self)
+        # timing of the tick in flight: its stamp and when it went out (perf_counter s)
+        self._tick_ns = -1
+        self._tick_sent = 0.0
+        self.latency = array("d")      # s, tick publish -> its rotor_cmd
+        self.lateness = array("d")     # s, tick publish - its wall-clock due time (free-running)
+        self.deadline_misses = 0
+        self.compute = TickTimer()
+        pub = self.stream_publisher
+        self.pub_clock = pub(Clock, topics.CLOCK)
+        self.pub_progress = pub(Clock, topics.PROGRESS, LATCHED_QOS)
+        self.pub_imu = pub(msgs.Imu, topics.IMU)
+        self.pub_rotors = pub(JointState, topics.ROTOR_SPEEDS)
+        self.pub_truth = pub(msgs.Odometry, topics.GROUND_TRUTH)
+        self.pub_pose = pub(msgs.PoseStamped, topics.MOCAP_POSE) if self.mocap else None
+        self.declare_event_publisher()
+        self.stream_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, timed=False)
+        self.stream_subscription(Empty, topics.START, self._on_start, LATCHED_QOS, timed=False)
+        self.announce_ready()
+        mode = "lockstep" if self.lockstep else "free-running (wall clock)"
+        self.get_logger().info(f"plant up: {mode} at {control_rate:g} Hz for {self.duration:g} s; waiting for "
+                               f"{'the flight/start signal' if self.wait_for_start else 'rotor_cmd'}")
 
     def _on_start(self, _msg: Empty) -> None:
         self.started = True
 
     def _on_cmd(self, msg: JointState) -> None:
         try:
-            w = ros_io.rotors_from_msg(msg)
+            w = msgs.rotors_from_msg(msg)
         except ValueError as exc:
             self.bad_cmds += 1
-            self.get_logger().warning(f"rejected rotor_cmd: {exc}")
+            self.warn("cmd_malformed", f"rejected rotor_cmd: {exc}")
             return
         if not np.all(np.isfinite(w)):
             self.bad_cmds += 1
-            self.get_logger().warning("rejected non-finite rotor_cmd; holding the last command")
+            self.warn("cmd_nonfinite", "rejected non-finite rotor_cmd; holding the last command")
             return
+        ns = msgs.stamp_ns(msg.header.stamp)
+        if ns == self._tick_ns:
+            self.latency.append(time.perf_counter() - self._tick_sent)
         self.u = self.lim.to_u(w)
-        self.cmd_ns = ros_io.stamp_ns(msg.header.stamp)
+        self.cmd_ns = ns
 
     def _publish_tick(self) -> None:
         ns = self.core.tick_index * self.tick_ns
         r = self.core.readings()
-        self.pub_clock.publish(Clock(clock=ros_io.to_stamp(ns)))
+        self.pub_clock.publish(Clock(clock=msgs.to_stamp(ns)))
+        if self.core.tick_index % 50 == 0:
+            self.pub_progress.publish(Clock(clock=msgs.to_stamp(ns)))
         if self.mocap is not None:
             # released before the tick's imu so the estimator has it in hand (see the EKF's apply rule)
             for pose in self.mocap.tick(r.t, r.truth[0:3], r.truth[6:9]):
-                self.pub_pose.publish(ros_io.pose_msg(int(round(pose.stamp * 1e9)), pose.position, pose.quaternion))
+                self.pub_pose.publish(msgs.pose_msg(int(round(pose.stamp * 1e9)), pose.position, pose.quaternion))
+        self._tick_ns = ns
+        self._tick_sent = time.perf_counter()
         # what the estimators and controllers wait for first; the ground truth (recorder only)
-        # goes out while they compute (each publish costs ~0.2-0.3 ms here)
-        self.pub_imu.publish(ros_io.imu_msg(ns, r.accel, r.gyro))
-        self.pub_rotors.publish(ros_io.rotor_msg(ns, r.rotors))
-        self.pub_truth.publish(ros_io.odom_msg(ns, r.truth, twist_body=False))
+        # goes out while they compute (each DDS publish costs ~0.2-0.3 ms between processes)
+        self.pub_imu.publish(msgs.imu_msg(ns, r.accel, r.gyro))
+        self.pub_rotors.publish(msgs.rotor_msg(ns, r.rotors))
+        self.pub_truth.publish(msgs.odom_msg(ns, r.truth, twist_body=False))
 
-    def run(self, executor) -> None:
+    def _await_command(self, spinner, ns: int, deadline: float, timeout_is_error: bool) -> None:
+        """Spin until tick ns's rotor_cmd is in or the wall-clock deadline (perf_counter s) passes."""
+        while self.cmd_ns < ns and rclpy.ok():
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                if timeout_is_error:
+                    self.timeouts += 1
+                    self.warn("cmd_timeout", f"no rotor_cmd for t = {ns * 1e-9:.3f} s within {self.cmd_timeout} s "
+                                             f"(last command stamped {self.cmd_ns * 1e-9:.3f} s); holding it")
+                return
+            spinner.spin_once(min(remaining, 0.1))
+
+    def run(self, spinner) -> None:
+        """Fly: the process's driving loop (``spinner.spin_once`` lets every callback run)."""
         while rclpy.ok() and not self.started:
-            executor.spin_once(timeout_sec=0.05)
-        self.pub_event.publish(ros_io.event_msg("start", 0.0, lockstep=self.lockstep, w_min=self.lim.w_min,
-                                                w_max=self.lim.w_max, control_rate=1e9 / self.tick_ns))
+            spinner.spin_once(0.05)
+        self.event("start", 0.0, lockstep=self.lockstep, w_min=self.lim.w_min, w_max=self.lim.w_max,
+                   control_rate=1e9 / self.tick_ns)
         n_ticks = int(round(self.duration * 1e9 / self.tick_ns))
-        wall0 = time.monotonic()
+        period = self.tick_ns * 1e-9
+        wall0 = time.perf_counter()
         end_reason = "duration"
         while rclpy.ok() and self.core.tick_index < n_ticks:
             k = self.core.tick_index
             ns = k * self.tick_ns
+            if not self.lockstep:
+                due = wall0 + k * period
+                while rclpy.ok() and (remaining := due - time.perf_counter()) > 0:
+                    spinner.spin_once(remaining)
+            t0 = time.perf_counter()
             self._publish_tick()
-            if self.lockstep:
-                if ns * 1e-9 >= self.init_hold:
-                    deadline = time.monotonic() + self.cmd_timeout
-                    while self.cmd_ns < ns and rclpy.ok():
-                        remaining = deadline - time.monotonic()
-                        if remaining <= 0:
-                            self.timeouts += 1
-                            self.get_logger().warning(
-                                f"no rotor_cmd for t = {ns * 1e-9:.3f} s within {self.cmd_timeout} s "
-                                f"(last command stamped {self.cmd_ns * 1e-9:.3f} s); holding it")
-                            break
-                        executor.spin_once(timeout_sec=min(remaining, 0.1))
-                else:
-                    executor.spin_once(timeout_sec=0.0)
+            if not self.lockstep:
+                self.lateness.append(self._tick_sent - (wall0 + k * period))
+            self.compute.add(ns, time.perf_counter() - t0)
+            holding = self.lockstep and ns * 1e-9 < self.init_hold
+            if holding:
+                spinner.spin_once(0.0)
+            elif self.lockstep:
+                self._await_command(spinner, ns, time.perf_counter() + self.cmd_timeout, True)
             else:
-                executor.spin_once(timeout_sec=max(0.0, wall0 + ns * 1e-9 - time.monotonic()))
-            u = self.u if (not self.lockstep or ns * 1e-9 >= self.init_hold) else \
-                np.full(4, hover_command(self.p, self.lim))
-            if self.core.step(u):
+                self._await_command(spinner, ns, wall0 + (k + 1) * period, False)
+            if not holding and (self.cmd_ns < ns or self.latency and self.cmd_ns == ns
+                                and self.latency[-1] > period):
+                self.deadline_misses += 1
+            t0 = time.perf_counter()
+            crashed = self.core.step(self.trim if holding else self.u)
+            self.compute.add(ns, time.perf_counter() - t0)
+            if crashed:
                 end_reason = "crash"
                 self._publish_tick()
-                self.pub_event.publish(ros_io.event_msg(
-                    "crash", self.core.t, reason=self.core.crash_reason,
-                    position=[round(float(v), 4) for v in self.core.x[0:3]]))
+                self.event("crash", self.core.t, reason=self.core.crash_reason,
+                           position=[round(float(v), 4) for v in self.core.x[0:3]])
                 self.get_logger().error(f"crash ({self.core.crash_reason}) at t = {self.core.t:.3f} s")
                 break
-        wall = time.monotonic() - wall0
-        self.pub_event.publish(ros_io.event_msg(
-            "end", self.core.t, reason=end_reason, ticks=self.core.tick_index, cmd_timeouts=self.timeouts,
-            rejected_cmds=self.bad_cmds, wall_s=round(wall, 3),
-            real_time_factor=round(self.core.t / wall, 3) if wall > 0 else None))
-        self.get_logger().info(f"end ({end_reason}) at t = {self.core.t:.3f} s, {self.timeouts} command timeouts, "
-                               f"{self.core.t / max(wall, 1e-9):.2f}x real time")
+        wall = time.perf_counter() - wall0
+        rtf = self.core.t / wall if wall > 0 else None
+        self.event("end", self.core.t, reason=end_reason, ticks=self.core.tick_index, cmd_timeouts=self.timeouts,
+                   rejected_cmds=self.bad_cmds, wall_s=round(wall, 3),
+                   real_time_factor=round(rtf, 3) if rtf else None, lockstep=self.lockstep,
+                   cmd_latency=stats_ms(self.latency), deadline_misses=self.deadline_misses,
+                   tick_lateness=stats_ms(self.lateness), compute=self.compute.summary())
+        lat = stats_ms(self.latency)
+        self.get_logger().info(
+            f"end ({end_reason}) at t = {self.core.t:.3f} s, {rtf or 0:.2f}x real time; command latency p50 "
+            f"{lat['p50_ms']} ms, p99 {lat['p99_ms']} ms, max {lat['max_ms']} ms; {self.deadline_misses} missed "
+            f"deadlines, {self.timeouts} command timeouts")
         # let the latched events reach late subscribers (the recorder) before the process ends
         t_end = time.monotonic() + 0.3
         while time.monotonic() < t_end:
-            executor.spin_once(timeout_sec=0.05)
+            spinner.spin_once(0.05)
 
 
 def main(args=None) -> int:
-    return ros_io.node_main("plant", PlantNode, (ConfigError,), args)
+    return node_main(PlantNode, args, "plant")
 
 
 if __name__ == "__main__":

@@ -14,20 +14,22 @@ import sys
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
+from flight_ros.container import node_main
+from flight_ros.messages import all_finite, stamp_seconds, uninitialised_odometry
+from flight_ros.node import FlightNode
+from flight_ros.params import declare_from_defaults
 from quad_model import load_params, topics
 
 from .config import EKF_SECTION, node_parameters
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
-from .ros_io import STREAM_QOS, announce_ready_when_matched, uninitialised_odometry, WarnLimiter, all_finite, declare_from_defaults, run_node, stamp_seconds
 from .so3 import quat_to_rot
 
 NODE_NAME = "ekf"
 
 
-class EkfNode(Node):
+class EkfNode(FlightNode):
     """The ROS shell of MocapImuEkf."""
 
     def __init__(self):
@@ -35,34 +37,34 @@ class EkfNode(Node):
         values = declare_from_defaults(self, node_parameters(EKF_SECTION))
         self.config = EkfConfig.load(load_params().gravity, **values)
         self.ekf = MocapImuEkf(self.config)
-        self._warn = WarnLimiter(self)
-        self._pub = self.create_publisher(Odometry, topics.STATE, STREAM_QOS)
-        self.create_subscription(Imu, topics.IMU, self._on_imu, STREAM_QOS)
-        self.create_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose, STREAM_QOS)
-        announce_ready_when_matched(self)
+        self._pub = self.stream_publisher(Odometry, topics.STATE)
+        self.stream_subscription(Imu, topics.IMU, self._on_imu)
+        self.stream_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose)
+        self.report_timing_on_end()
+        self.announce_ready()
         self._last_dt = 1.0 / 500.0
         self._initialized_logged = False
-        self.get_logger().info(f"EKF up: apply delay {self.config.mocap_apply_delay} s, "
-                               f"latency compensation {self.config.compensate_latency}")
+        self.get_logger().info(f"EKF up: apply delay {self.config.mocap_apply_delay} s, latency compensation "
+                               f"{self.config.compensate_latency}; waiting for {topics.IMU} and {topics.MOCAP_POSE}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
         if msg.header.frame_id != topics.WORLD_FRAME:
-            self._warn("pose_frame", f"pose in frame {msg.header.frame_id!r}, expected {topics.WORLD_FRAME!r}: skipped")
+            self.warn("pose_frame", f"pose in frame {msg.header.frame_id!r}, expected {topics.WORLD_FRAME!r}: skipped")
             return
         p, o = msg.pose.position, msg.pose.orientation
         late = self.ekf.stats.poses_late
         try:
             queued = self.ekf.add_pose(stamp_seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
         except InputRejected as exc:
-            self._warn("pose_rejected", str(exc))
+            self.warn("pose_rejected", str(exc))
             return
         if not queued and self.ekf.stats.poses_late > late:
-            self._warn("pose_late", f"pose captured at {stamp_seconds(msg.header.stamp):.4f} s arrived after its "
+            self.warn("pose_late", f"pose captured at {stamp_seconds(msg.header.stamp):.4f} s arrived after its "
                                     f"apply tick (mocap_apply_delay {self.config.mocap_apply_delay} s too short?)")
 
     def _on_imu(self, msg: Imu) -> None:
         if msg.header.frame_id != topics.BODY_FRAME:
-            self._warn("imu_frame", f"imu in frame {msg.header.frame_id!r}, expected {topics.BODY_FRAME!r}: skipped")
+            self.warn("imu_frame", f"imu in frame {msg.header.frame_id!r}, expected {topics.BODY_FRAME!r}: skipped")
             return
         a, w = msg.linear_acceleration, msg.angular_velocity
         t = stamp_seconds(msg.header.stamp)
@@ -70,7 +72,7 @@ class EkfNode(Node):
         try:
             est = self.ekf.add_imu(t, (a.x, a.y, a.z), (w.x, w.y, w.z))
         except InputRejected as exc:
-            self._warn("imu_rejected", str(exc))
+            self.warn("imu_rejected", str(exc))
             return
         if last is not None and t > last:
             self._last_dt = t - last
@@ -109,7 +111,7 @@ class EkfNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``ekf_node``."""
-    return run_node(EkfNode, args if args is not None else sys.argv)
+    return node_main(EkfNode, args, NODE_NAME)
 
 
 if __name__ == "__main__":

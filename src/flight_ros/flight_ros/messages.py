@@ -1,20 +1,18 @@
-"""ROS boundary helpers shared by the nodes: stamps, QoS, message <-> array conversions, spinning.
+"""Message <-> array conversions at the ROS boundary: one function per direction and type.
 
-Nodes import this; pure code never does. Units follow REP-103 on the wire (rad/s for rotors).
+Units follow REP-103 on the wire (rad/s for rotors, SI everywhere); inside the pure code rotor
+speeds are rpm (quad_model.units). Frames: world NED, body FRD (quad_model.topics).
 """
 from __future__ import annotations
 
 import json
-import signal
-from typing import Any, Callable
+import math
+from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
@@ -24,24 +22,21 @@ from quad_model.frames import euler_to_quat_one, quat_to_euler_one
 from quad_model.single import body_velocity_one
 from quad_model.units import rad_s_to_rpm, rpm_to_rad_s
 
-# Streams: reliable, deep enough (2 s at 500 Hz) that a stalled reader (the recorder under
-# load) never loses a message, and transient-local
-# so that what was published before a pair of nodes matched (discovery takes 0.07 s or ~2.6 s
-# at random) still arrives: a lockstep start never loses its first ticks.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Latched: a late joiner still gets the start signal and the events.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-START_TOPIC = "flight/start"
+__all__ = ["Imu", "JointState", "Odometry", "PoseStamped", "String", "Time", "Vector3Stamped"]
 
 
 def stamp_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds: the exact key of a tick."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+def stamp_seconds(stamp: Time) -> float:
+    """builtin_interfaces/Time -> seconds (sim time)."""
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
 def to_stamp(ns: int) -> Time:
+    """Integer nanoseconds -> builtin_interfaces/Time."""
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
@@ -67,7 +62,8 @@ def rotor_msg(ns: int, w_rpm: np.ndarray) -> JointState:
 def rotors_from_msg(m: JointState) -> np.ndarray:
     """JointState rotor_1..4 (rad/s) -> (4,) rpm, in rotor order whatever the message order."""
     if len(m.velocity) != 4 or len(m.name) != 4:
-        raise ValueError(f"rotor message must carry 4 named velocities, got names={list(m.name)}")
+        raise ValueError(f"rotor message must carry 4 named velocities, got names {list(m.name)} and "
+                         f"{len(m.velocity)} velocities")
     try:
         idx = [list(m.name).index(j) for j in topics.ROTOR_JOINTS]
     except ValueError:
@@ -143,63 +139,6 @@ def event_msg(kind: str, t: float, **fields: Any) -> String:
     return String(data=json.dumps({"event": kind, "t": round(float(t), 6), **fields}))
 
 
-def announce_ready_when_matched(node: Node, exclude: tuple[str, ...] = (topics.EVENTS, START_TOPIC)) -> None:
-    """Publish the node's name on flight/ready once every subscription of it has matched a publisher.
-
-    The launcher starts a flight only when every node has said so: with every subscription of
-    the graph matched, every publisher-subscriber pair is (the launcher's own view of the graph
-    can be seconds ahead of what two other processes have discovered of each other).
-    """
-    from rclpy.clock import Clock, ClockType
-
-    pub = node.create_publisher(String, topics.READY, LATCHED_QOS)
-    skip = {node.resolve_topic_name(t) for t in exclude}
-    state = {"timer": None}
-
-    def check() -> None:
-        subs = [s for s in node.subscriptions if s.topic_name not in skip and s.topic_name != "/parameter_events"]
-        if all(s.get_publisher_count() >= 1 for s in subs):
-            pub.publish(String(data=node.get_name()))
-            node.destroy_timer(state["timer"])
-
-    # a steady clock: sim time does not run before the flight starts
-    state["timer"] = node.create_timer(0.05, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-
-def node_main(name: str, make_node: Callable[[], Node], errors: tuple[type[BaseException], ...] = (),
-              args: list[str] | None = None) -> int:
-    """A node executable's body: init rclpy (it parses --ros-args), build the node (an error of
-    ``errors`` -- bad parameters, a wrong model file -- prints "name: message" and exits 2, no
-    traceback), then spin it, through its ``run(executor)`` loop when it has one."""
-    rclpy.init(args=args)
-    try:
-        node = make_node()
-    except errors as exc:
-        print(f"{name}: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    return spin_node(node, getattr(node, "run", None))
-
-
-def spin_node(node: Node, run: Callable[[Any], None] | None = None) -> int:
-    """Spin a node with the EventsExecutor (or call ``run(executor)``) until SIGINT/SIGTERM."""
-    from rclpy.experimental import EventsExecutor
-
-    executor = EventsExecutor()
-    executor.add_node(node)
-    # SIGTERM ends a node like Ctrl-C does, so launchers can stop it cleanly
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
-    try:
-        if run is not None:
-            run(executor)
-        else:
-            # EventsExecutor.spin() (rclpy 7.1.6) busy-polls at ~20% CPU when idle and ignores
-            # SIGINT; spin_once with a timeout sleeps and lets the shutdown through
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+def all_finite(*values: float) -> bool:
+    """True when every scalar is finite."""
+    return all(math.isfinite(v) for v in values)

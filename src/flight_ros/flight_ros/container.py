@@ -1,0 +1,151 @@
+"""Run nodes: one per process (``node_main``) or several composed in one container process.
+
+    flight_container --nodes plant,ekf,gcnet_controller,recorder --ros-args --params-file p.yaml
+
+A container builds every named node (the ``flight_ros.nodes`` entry points of the installed
+packages map node names to classes, as the ament index maps rclcpp components), routes their
+topics intra-process (``flight_ros.intra``), and spins them all on one EventsExecutor. Each
+node keeps its own name, parameters (its section of the params file) and topics: a composed
+graph is the same graph as one of separate processes, only without the process boundaries.
+
+One node may drive the process (a ``run(spinner)`` method: the plant, replay); the process ends
+when the driver returns and every node that can finish (``done()``: the recorder) has, or on
+SIGINT/SIGTERM. Either way each node is closed (a recorder closes its bag) before shutdown.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from importlib.metadata import entry_points
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from . import intra
+
+ENTRY_POINT_GROUP = "flight_ros.nodes"
+# serve DDS (timers, services, topics from other processes) at least this often [s] while the
+# intra-process queue keeps the thread busy; one EventsExecutor.spin_once costs ~0.1 ms
+DDS_SERVICE_PERIOD = 0.02
+
+
+class Spinner:
+    """What a driving node calls to let the process's callbacks run: ``spin_once(timeout)``
+    runs queued intra-process deliveries, or else waits up to ``timeout`` s for DDS work."""
+
+    def __init__(self, executor, bus: intra.IntraProcessBus | None):
+        self.executor = executor
+        self.bus = bus
+        self._last_dds = time.monotonic()
+
+    def spin_once(self, timeout_sec: float = 0.0) -> None:
+        if self.bus is not None and self.bus.queue:
+            self.bus.drain()
+            now = time.monotonic()
+            if now - self._last_dds < DDS_SERVICE_PERIOD:
+                return
+            timeout_sec = 0.0
+        self.executor.spin_once(timeout_sec=max(0.0, timeout_sec))
+        self._last_dds = time.monotonic()
+        if self.bus is not None:
+            self.bus.drain()
+
+
+def registered_nodes() -> dict[str, object]:
+    """Node name -> entry point of every installed flight node."""
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, name: str = "flight_container",
+              compose: bool | None = None) -> int:
+    """rclpy.init (parses --ros-args), build the nodes, spin them until done or SIGINT/SIGTERM.
+
+    A node whose construction raises ValueError or OSError (bad parameters, a wrong model
+    file, an existing bag) prints "name: message" and the process exits 2, no traceback.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    compose = len(factories) > 1 if compose is None else compose
+    bus = intra.IntraProcessBus() if compose else None
+    nodes: list[Node] = []
+    try:
+        if bus is not None:
+            with intra.building(bus):
+                for make in factories:
+                    nodes.append(make())
+            bus.finalize()
+        else:
+            nodes = [make() for make in factories]
+    except (ValueError, OSError) as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        for n in nodes:
+            _close(n)
+        rclpy.try_shutdown()
+        return 2
+    executor = EventsExecutor()
+    for n in nodes:
+        executor.add_node(n)
+    # SIGTERM ends the process as Ctrl-C does, so that launchers can stop it cleanly
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    spinner = Spinner(executor, bus)
+    drivers = [n for n in nodes if hasattr(n, "run")]
+    if len(drivers) > 1:
+        print(f"{name}: nodes {[n.get_name() for n in drivers]} each drive their process; compose at most one",
+              file=sys.stderr)
+        return 2
+    finishers = [n for n in nodes if getattr(n, "finishes", False)]
+    try:
+        if drivers:
+            drivers[0].run(spinner)
+        # after the driver: until every node that can finish has (a recorder drains its streams)
+        while rclpy.ok() and (finishers or not drivers) and not (finishers and all(n.done() for n in finishers)):
+            spinner.spin_once(0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for n in nodes:
+            _close(n)
+        rclpy.try_shutdown()
+    return 0
+
+
+def _close(node: Node) -> None:
+    close = getattr(node, "close", None)
+    try:
+        if close is not None:
+            close()
+    finally:
+        node.destroy_node()
+
+
+def node_main(make_node: Callable[[], Node], args: list[str] | None = None, name: str | None = None) -> int:
+    """A node executable's body: the node alone in its process (DDS for every topic)."""
+    return run_nodes([make_node], args if args is not None else sys.argv, name or getattr(make_node, "__name__", "node"),
+                     compose=False)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``flight_container``."""
+    argv = list(sys.argv if argv is None else argv)
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    own = argv[1:len(argv) - len(ros_args)]
+    known = registered_nodes()
+    ap = argparse.ArgumentParser(prog="flight_container", description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", required=True, help=f"comma-separated node names, of: {', '.join(sorted(known))}")
+    a = ap.parse_args(own)
+    names = [n.strip() for n in a.nodes.split(",") if n.strip()]
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        print(f"flight_container: unknown node(s) {unknown}; known: {sorted(known)}", file=sys.stderr)
+        return 2
+    factories = [known[n].load() for n in names]
+    return run_nodes(factories, [argv[0], *ros_args], "flight_container", compose=True)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

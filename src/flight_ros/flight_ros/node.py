@@ -1,0 +1,169 @@
+"""``FlightNode``: the one way to be a node of the flight graph.
+
+A FlightNode is an rclpy Node with stream publishers and subscriptions that use intra-process
+delivery when the node is composed in a container with their peers (``flight_ros.intra``) and
+DDS otherwise; wall time spent in its callbacks summed per tick (``timing_summary()``, and a
+``timing`` event on flight/events when the plant ends the flight); a warning limiter; the
+``flight/ready`` announcement the launcher waits for; and events on flight/events.
+"""
+from __future__ import annotations
+
+import json
+import time
+from typing import Any, Callable
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from std_msgs.msg import String
+
+from quad_model import topics
+
+from . import intra
+from .messages import event_msg, stamp_ns
+from .qos import LATCHED_QOS, STREAM_QOS
+from .timing import TickTimer
+
+
+class StreamPublisher:
+    """Publish to local subscribers (intra-process) and, when any is matched, to DDS ones."""
+
+    def __init__(self, node: Node, msg_type, topic: str, qos: QoSProfile, bus: "intra.IntraProcessBus | None"):
+        self._pub = node.create_publisher(msg_type, topic, qos)
+        self.topic = self._pub.topic_name
+        self._bus = bus
+        if bus is not None:
+            bus.add_publisher(self.topic)
+
+    def publish(self, msg) -> None:
+        if self._bus is not None:
+            self._bus.deliver(self.topic, msg)
+            # ~1 us; a DDS publish costs 10-40 us even with nobody listening
+            if self._pub.get_subscription_count() == 0:
+                return
+        self._pub.publish(msg)
+
+    def get_subscription_count(self) -> int:
+        local = len(self._bus.subscribers.get(self.topic, ())) if self._bus is not None else 0
+        return local + self._pub.get_subscription_count()
+
+
+def _header_key(msg) -> int:
+    return stamp_ns(msg.header.stamp)
+
+
+class FlightNode(Node):
+    """Base of every node of the graph (see the module docstring)."""
+
+    def __init__(self, name: str, **kwargs: Any):
+        super().__init__(name, **kwargs)
+        self.bus = intra.current_bus()
+        self.tick_timer = TickTimer()
+        self._warn_counts: dict[str, int] = {}
+        self._pub_event: StreamPublisher | None = None
+        self._local_inputs: list[str] = []
+        self._timing_reported = False
+
+    # -- streams
+    def stream_publisher(self, msg_type, topic: str, qos: QoSProfile = STREAM_QOS) -> StreamPublisher:
+        return StreamPublisher(self, msg_type, topic, qos, self.bus)
+
+    def stream_subscription(self, msg_type, topic: str, callback: Callable[[Any], None],
+                            qos: QoSProfile = STREAM_QOS, raw: bool = False, timed: bool = True) -> None:
+        """Subscribe ``callback``; its wall time counts to the tick of the message's stamp."""
+        if timed:
+            has_header = not raw and "header" in msg_type.get_fields_and_field_types()
+            key = _header_key if has_header else (lambda _m: None)
+            timer = self.tick_timer
+            inner = callback
+
+            def callback(msg, _inner=inner, _key=key, _add=timer.add, _now=time.perf_counter):
+                t0 = _now()
+                _inner(msg)
+                _add(_key(msg), _now() - t0)
+
+        resolved = self.resolve_topic_name(topic)
+
+        def make_dds() -> None:
+            self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+
+        if self.bus is None:
+            make_dds()
+        else:
+            self._local_inputs.append(resolved)
+            self.bus.request_subscription(resolved, callback, raw, make_dds)
+
+    # -- events, warnings, readiness
+    def event(self, kind: str, t: float, **fields: Any) -> None:
+        """Publish a flight event {"event": kind, "t": sim s, ...} on flight/events."""
+        if self._pub_event is None:
+            self._pub_event = self.stream_publisher(String, topics.EVENTS, LATCHED_QOS)
+        self._pub_event.publish(event_msg(kind, t, **fields))
+
+    def declare_event_publisher(self) -> None:
+        """Create the events publisher now (before composition is finalized)."""
+        if self._pub_event is None:
+            self._pub_event = self.stream_publisher(String, topics.EVENTS, LATCHED_QOS)
+
+    def warn(self, kind: str, text: str, first: int = 5, every: int = 100) -> None:
+        """Log the first few warnings of each kind, then every 100th, with the running count
+        (not the logger's throttle: that runs on the node clock, which is sim time here)."""
+        n = self._warn_counts.get(kind, 0) + 1
+        self._warn_counts[kind] = n
+        if n <= first or n % every == 0:
+            self.get_logger().warning(f"{text} [{kind} #{n}]")
+
+    @property
+    def warning_counts(self) -> dict[str, int]:
+        return dict(self._warn_counts)
+
+    def report_timing_on_end(self) -> None:
+        """Publish this node's compute-time figures as a ``timing`` event when the flight ends."""
+        self.declare_event_publisher()
+        self.stream_subscription(String, topics.EVENTS, self._on_event_for_timing, LATCHED_QOS, timed=False)
+
+    def _on_event_for_timing(self, msg: String) -> None:
+        if self._timing_reported or '"end"' not in msg.data:
+            return
+        try:
+            ev = json.loads(msg.data)
+        except json.JSONDecodeError:
+            return
+        if ev.get("event") == "end":
+            self._timing_reported = True
+            c = self.tick_timer.summary()
+            self.event("timing", ev.get("t", 0.0), node=self.get_name(), compute=c)
+            self.get_logger().info(f"compute per tick: p50 {c['p50_ms']} ms, p99 {c['p99_ms']} ms, "
+                                   f"max {c['max_ms']} ms, mean {c['mean_ms']} ms over {c['n']} ticks")
+
+    def announce_ready(self, exclude: tuple[str, ...] = (topics.EVENTS, topics.START)) -> None:
+        """Publish the node's name on flight/ready once each of its DDS subscriptions has matched a
+        publisher (local ones are matched by construction). The launcher starts a flight only
+        when every node has said so: with every subscription matched, every publisher-subscriber
+        pair is (the launcher's own view of the graph can be seconds ahead of what two other
+        processes have discovered of each other)."""
+        pub = self.create_publisher(String, topics.READY, LATCHED_QOS)
+        skip = {self.resolve_topic_name(t) for t in exclude} | {"/parameter_events"}
+        state: dict[str, Any] = {}
+
+        def check() -> None:
+            if self.bus is not None and not self.bus.finalized:
+                return
+            subs = [s for s in self.subscriptions if s.topic_name not in skip]
+            if all(s.get_publisher_count() >= 1 for s in subs):
+                pub.publish(String(data=self.get_name()))
+                self.destroy_timer(state["timer"])
+
+        # a steady clock: sim time does not run before the flight starts
+        state["timer"] = self.create_timer(0.05, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    # -- lifecycle hooks of the runner
+    #: a node that can finish on its own (the recorder) sets this and answers ``done()``
+    finishes = False
+
+    def done(self) -> bool:
+        """True once the node has finished its work and its process may end."""
+        return False
+
+    def close(self) -> None:
+        """Release what the node holds (files, threads) before it is destroyed."""
