@@ -1,8 +1,18 @@
-"""Real-time factor of the whole flight graph in lockstep at 500 Hz, CPU per node, messages lost.
+"""Speed of the flight graph: process arrangements side by side, and free-running deadlines.
 
-Flies the adaptive hover scenario (plant + inline mocap, EKF, moment estimator, G&CNet,
-recorder: every node) for --duration sim seconds. Prints figures only; never pass/fail.
-Run: .venv/bin/python bench/bench_graph.py [--duration 10]
+Part 1 (lockstep, 500 Hz): flies one scenario (default: adaptive hover with every node, the
+moment estimator and the recorder, default noise) once per process arrangement -- ``separate``
+(one process per node), ``chain`` (tick chain composed, recorder apart), ``all`` (one container)
+-- in this one run, and prints each real-time factor (the plant's own clock while flying), the
+ratios to ``separate``, CPU per process, command latency, messages lost (recorded vs published)
+and command timeouts.
+
+Part 2 (free-running, composed): flies the G&CNet and the DFBC for --free-duration sim seconds
+against the wall clock and prints the command latency (p50 / p99 / max), missed deadlines,
+failsafes and whether it crashed.
+
+Figures only; never pass/fail (the machines are noisy: compare within one run).
+Run: .venv/bin/python bench/bench_graph.py [--duration 10] [--free-duration 20] [--arrangements all,separate]
 """
 from __future__ import annotations
 
@@ -18,51 +28,90 @@ from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--scenario", default="hover_square_adaptive_roll",
-                    help="any scenario; the default runs every node (adaptive: with the moment estimator)")
-    args = ap.parse_args()
-    s = load_scenario(args.scenario, {"duration": args.duration})
-    cpu: dict[str, float] = {}
-    stop = threading.Event()
-
+def _cpu_monitor(cpu: dict[str, float], stop: threading.Event):
     def monitor(procs):
         handles = {n: psutil.Process(p.pid) for n, p in procs.items()}
-        for h in handles.values():
-            h.cpu_percent(None)
 
         def sample():
             while not stop.is_set():
                 for n, h in handles.items():
                     try:
                         t = h.cpu_times()
-                        cpu[n] = t.user + t.system
+                        kids = sum(c.cpu_times().user + c.cpu_times().system for c in h.children(recursive=True))
+                        cpu[n] = t.user + t.system + kids
                     except psutil.Error:
                         pass
                 time.sleep(0.2)
         threading.Thread(target=sample, daemon=True).start()
+    return monitor
 
+
+def lockstep(scenario: str, duration: float, arrangement: str, out: str) -> dict:
+    s = load_scenario(scenario, {"duration": duration})
+    cpu: dict[str, float] = {}
+    stop = threading.Event()
+    res = run_scenario(s, out, f"lockstep_{arrangement}", on_started=_cpu_monitor(cpu, stop), progress=False,
+                       compose=arrangement)
+    stop.set()
+    f = read_flight(res.bag)
+    end = f.event("end")
+    ticks = end["ticks"]
+    sm = res.summary
+    lost = {"imu": ticks - len(f.imu), "ground_truth": ticks - len(f.truth), "rotor_cmd": ticks - len(f.cmd)}
+    flying = sm["sim_time_s"] / sm["real_time_factor"]
+    return {"arrangement": arrangement, "rtf": sm["real_time_factor"], "wall": res.wall_s, "flying": flying,
+            "cpu": {n: c / flying for n, c in cpu.items()}, "lost": lost, "timeouts": sm["cmd_timeouts"],
+            "latency": sm["timing"]["cmd_latency_ms"], "misses": sm["timing"]["deadline_misses"],
+            "compute": sm["timing"]["compute_per_tick_ms"]}
+
+
+def free_running(scenario: str, duration: float, out: str, name: str) -> dict:
+    s = load_scenario(scenario, {"duration": duration, "lockstep": False})
+    res = run_scenario(s, out, name, progress=False)
+    sm = res.summary
+    return {"scenario": scenario, "rtf": sm["real_time_factor"], "latency": sm["timing"]["cmd_latency_ms"],
+            "misses": sm["timing"]["deadline_misses"], "lateness": sm["timing"]["tick_lateness_ms"],
+            "failsafes": sm["failsafes"], "crashed": sm["crashed"], "crash": sm["crash_reason"],
+            "ticks": (read_flight(res.bag).event("end") or {}).get("ticks")}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10.0, help="sim seconds of each lockstep flight")
+    ap.add_argument("--scenario", default="hover_square_adaptive_roll",
+                    help="lockstep scenario; the default runs every node (adaptive: with the moment estimator)")
+    ap.add_argument("--arrangements", default="separate,chain,all")
+    ap.add_argument("--free-duration", type=float, default=20.0, help="sim seconds of each free-running flight")
+    ap.add_argument("--free", default="track_gcnet,track_dfbc", help="free-running scenarios ('' to skip)")
+    args = ap.parse_args()
     with tempfile.TemporaryDirectory() as out:
-        t0 = time.monotonic()
-        res = run_scenario(s, out, "bench", on_started=monitor, progress=False)
-        stop.set()
-        wall = time.monotonic() - t0
-        f = read_flight(res.bag)
-        ticks = f.event("end")["ticks"]
-        sm = res.summary
-        print(f"scenario {s.name}: {args.duration:.1f} sim s in {wall:.1f} s wall including start-up "
-              f"({sm['real_time_factor']}x real time while flying, plant's own clock)")
-        print(f"nodes: {', '.join(sorted(cpu))}")
-        flying = sm["sim_time_s"] / sm["real_time_factor"] if sm.get("real_time_factor") else float("nan")
-        print(f"{'node':20s} {'CPU [s]':>8s} {'CPU / flight wall':>18s}")
-        for n in sorted(cpu, key=lambda k: -cpu[k]):
-            print(f"{n:20s} {cpu[n]:8.2f} {cpu[n] / flying:17.0%}")
-        print(f"ticks {ticks}; recorded imu {len(f.imu)}, rotor_cmd {len(f.cmd)}, state {len(f.state)}, "
-              f"ground truth {len(f.truth)}; command timeouts {sm['cmd_timeouts']}")
-        print(f"messages lost: imu {ticks - len(f.imu)}, ground truth {ticks - len(f.truth)} "
-              f"(recorded vs published)")
+        runs = [lockstep(args.scenario, args.duration, a, out) for a in args.arrangements.split(",") if a]
+        print(f"== lockstep, {args.scenario}, {args.duration:g} sim s at 500 Hz (real-time factor: plant's clock "
+              f"while flying)")
+        base = next((r["rtf"] for r in runs if r["arrangement"] == "separate"), None)
+        print(f"{'arrangement':12s} {'x real time':>11s} {'vs separate':>11s} {'wall [s]':>9s} {'lat p50/p99/max [ms]':>22s}"
+              f" {'>T':>5s} {'timeouts':>8s}  lost (imu, truth, cmd)")
+        for r in runs:
+            lat = r["latency"]
+            ratio = f"{r['rtf'] / base:.2f}x" if base else "-"
+            print(f"{r['arrangement']:12s} {r['rtf']:11.3f} {ratio:>11s} {r['wall']:9.1f} "
+                  f"{lat['p50_ms']:6.3f}/{lat['p99_ms']:6.3f}/{lat['max_ms']:7.3f} {r['misses']:5d} {r['timeouts']:8d}  "
+                  f"{r['lost']['imu']}, {r['lost']['ground_truth']}, {r['lost']['rotor_cmd']}")
+        for r in runs:
+            cpu = ", ".join(f"{n} {c:.0%}" for n, c in sorted(r["cpu"].items(), key=lambda kv: -kv[1]))
+            comp = ", ".join(f"{n} {c['p50_ms']:.3f}" for n, c in r["compute"].items() if c.get("p50_ms") is not None)
+            print(f"  {r['arrangement']}: CPU / flight wall: {cpu}; compute p50 per tick [ms]: {comp}")
+        free = [free_running(sc, args.free_duration, out, f"free_{sc}") for sc in args.free.split(",") if sc]
+        if free:
+            print(f"== free-running against the wall clock, composed, {args.free_duration:g} sim s "
+                  f"(deadline: one control period, 2 ms)")
+            print(f"{'scenario':14s} {'sim/wall':>8s} {'lat p50/p99/max [ms]':>22s} {'missed':>7s} {'late p99 [ms]':>13s}"
+                  f" {'failsafes':>9s}  result")
+            for r in free:
+                lat, late = r["latency"], r["lateness"]
+                print(f"{r['scenario']:14s} {r['rtf']:8.3f} {lat['p50_ms']:6.3f}/{lat['p99_ms']:6.3f}/{lat['max_ms']:7.3f} "
+                      f"{r['misses']:7d} {late['p99_ms'] or 0:13.3f} {r['failsafes']:9d}  "
+                      f"{'CRASH (' + r['crash'] + ')' if r['crashed'] else 'no crash'} after {r['ticks']} ticks")
 
 
 if __name__ == "__main__":

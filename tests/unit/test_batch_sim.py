@@ -103,3 +103,29 @@ def test_moment_function_disturbance(params):
     res = sim.run(x0, lambda t, x: np.full((1, 4), u), 0.2, disturbance=dist)
     assert res.final_state[0, 10] < 0  # negative pitch moment -> negative pitch rate
     assert res.final_state[0, 10] == pytest.approx(-0.01 / params.Iy * 0.15, rel=0.05)
+
+
+def test_single_vehicle_crash_check_equals_the_batch_rule():
+    """CrashMonitor.check_one (the plant's float path) gives the batch rule's verdict, tilt timer included."""
+    from quad_model.crash import CrashMonitor
+
+    rng = np.random.default_rng(3)
+    rules = CrashRules()
+    batch, single = CrashMonitor(rules, 1), CrashMonitor(rules, 1)
+    seen = set()
+    for k in range(3000):
+        x = rng.normal(0.0, 1.0, 16)
+        if k % 200 < 80:                        # a sustained tilt, in the arena, above the floor
+            x[0:3] = 0.0, 0.0, -1.5
+            x[6:8] = 1.6, -1.6
+        else:
+            x[0:2] *= 3.5                       # inside and outside the arena
+            x[2] = rng.uniform(-2.0, 0.3)       # above and below the floor
+            x[6:8] = rng.uniform(-2.0, 2.0, 2) if k % 40 < 30 else 0.0
+        if k % 97 == 0:
+            x[rng.integers(16)] = np.nan
+        a = batch.check(x[None], 0.002)[0]
+        b = single.check_one(x.tolist(), 0.002)
+        assert a == b, (k, x)
+        seen.add(a)
+    assert seen == {"", "ground", "arena", "tilt", "nonfinite"}

@@ -67,6 +67,7 @@ class DfbcNode(LockstepController):
         self.period_warned = False
         self.ended = False
         self.pub_ref = self.stream_publisher(Odometry, topics.REFERENCE)
+        self._ref = odom_msg(0, np.zeros(12), twist_body=False, child=topics.WORLD_FRAME)  # refilled each tick
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors)
         self.announce_ready()
@@ -146,7 +147,7 @@ class DfbcNode(LockstepController):
     def _reference_msg(self, ns: int, ref) -> Odometry:
         x = np.zeros(12)
         x[0:3], x[3:6], x[8], x[11] = ref.pos, ref.vel, ref.yaw, ref.yaw_rate
-        return odom_msg(ns, x, twist_body=False, child=topics.WORLD_FRAME)
+        return odom_msg(ns, x, twist_body=False, child=topics.WORLD_FRAME, out=self._ref)
 
     def _publish(self, ns: int, w_rpm: np.ndarray) -> None:
         super()._publish(ns, w_rpm)

@@ -66,7 +66,21 @@ def summarize_bag(path: str | Path) -> dict:
         out["target_switches"] = len(switches)
     failsafes = [e for e in flight.events if e.get("event") == "failsafe"]
     out["failsafes"] = len(failsafes)
+    out["timing"] = timing(flight)
     return out
+
+
+def timing(flight: Flight) -> dict:
+    """The flight's deadline figures: mode, command latency (tick publish -> its rotor_cmd, p50/p99/max
+    ms), missed deadlines (commands later than one control period, or never), tick lateness
+    against the wall clock (free-running) and each node's compute time per tick."""
+    end = flight.event("end") or {}
+    compute = {e["node"]: e["compute"] for e in flight.events if e.get("event") == "timing" and "node" in e}
+    if "compute" in end:
+        compute = {"plant": end["compute"], **compute}
+    return {"mode": "lockstep" if end.get("lockstep", True) else "free-running",
+            "cmd_latency_ms": end.get("cmd_latency"), "deadline_misses": end.get("deadline_misses"),
+            "tick_lateness_ms": end.get("tick_lateness"), "compute_per_tick_ms": compute}
 
 
 def format_summary(summary: dict) -> str:
@@ -75,6 +89,11 @@ def format_summary(summary: dict) -> str:
              f"flown: {summary.get('sim_time_s')} sim s, end: {summary['end']}"
              + (f", CRASH ({summary['crash_reason']})" if summary["crashed"] else ", no crash"),
              f"real-time factor: {summary.get('real_time_factor')}, command timeouts: {summary.get('cmd_timeouts')}"]
+    tm = summary.get("timing") or {}
+    lat = tm.get("cmd_latency_ms") or {}
+    if lat.get("n"):
+        lines.append(f"{tm['mode']}: command latency p50 {lat['p50_ms']:.3f} / p99 {lat['p99_ms']:.3f} / max "
+                     f"{lat['max_ms']:.3f} ms, {tm.get('deadline_misses')} of {lat['n']} ticks past one control period")
     if "energy" in summary:
         lines.append(f"energy E = int ||u||^2 dt: {summary['energy']:.3f}, saturated commands: "
                      f"{100 * summary['saturated_fraction']:.1f}%")

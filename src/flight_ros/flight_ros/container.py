@@ -15,6 +15,7 @@ SIGINT/SIGTERM. Either way each node is closed (a recorder closes its bag) befor
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import time
@@ -90,6 +91,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     executor = EventsExecutor()
     for n in nodes:
         executor.add_node(n)
+    # what start-up built lives as long as the process: keep it out of the collector's full
+    # passes, which otherwise stall a tick by 5-20 ms now and then
+    gc.collect()
+    gc.freeze()
     # SIGTERM ends the process as Ctrl-C does, so that launchers can stop it cleanly
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     spinner = Spinner(executor, bus)

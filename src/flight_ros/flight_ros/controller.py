@@ -33,6 +33,7 @@ class LockstepController(FlightNode):
         self.failsafe_active = False
         self.hover_cmd_rpm = np.zeros(4)
         self.pub_cmd = self.stream_publisher(JointState, topics.ROTOR_CMD)
+        self._cmd = rotor_msg(0, np.zeros(4))  # refilled each tick
         self.declare_event_publisher()
         self.report_timing_on_end()
         self.stream_subscription(Odometry, topics.STATE, self._on_state)
@@ -61,7 +62,7 @@ class LockstepController(FlightNode):
 
     def _publish(self, ns: int, w_rpm: np.ndarray) -> None:
         """Answer tick ns with rotor speeds w_rpm (4,) [rpm]; its inputs (and older) are dropped."""
-        self.pub_cmd.publish(rotor_msg(ns, w_rpm))
+        self.pub_cmd.publish(rotor_msg(ns, w_rpm, self._cmd))
         self.join.done(ns)
 
     def _failsafe(self, ns: int, why: str) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from array import array
 from typing import Any
 
 import numpy as np
@@ -40,22 +41,48 @@ def to_stamp(ns: int) -> Time:
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
-def imu_msg(ns: int, accel: np.ndarray, gyro: np.ndarray) -> Imu:
-    m = Imu()
-    m.header.stamp = to_stamp(ns)
-    m.header.frame_id = topics.BODY_FRAME
-    m.orientation_covariance[0] = -1.0  # no orientation estimate in this message
-    m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = map(float, accel)
-    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = map(float, gyro)
+# Builders take ``out``: a message of theirs to refill instead of building a new one (a nested
+# Python message costs 10-30 us to construct; the graph sends ~7 a tick). A refilled message is
+# sent again only after its previous publish has been delivered (intra-process: the queue is
+# drained within the tick; DDS: serialized at publish), so a subscriber owns a message for the
+# duration of its callback and must copy what it keeps.
+
+def set_time(t: Time, ns: int) -> None:
+    """Write ns into a builtin_interfaces/Time in place."""
+    t.sec = ns // 1_000_000_000
+    t.nanosec = ns % 1_000_000_000
+
+
+def set_stamp(header, ns: int) -> None:
+    """Write stamp ns into ``header.stamp`` in place."""
+    set_time(header.stamp, ns)
+
+
+def imu_msg(ns: int, accel: np.ndarray, gyro: np.ndarray, out: Imu | None = None) -> Imu:
+    """Specific force (3,) [m/s^2] and gyro (3,) [rad/s], FRD -> Imu (no orientation)."""
+    m = out
+    if m is None:
+        m = Imu()
+        m.header.frame_id = topics.BODY_FRAME
+        m.orientation_covariance[0] = -1.0  # no orientation estimate in this message
+    set_stamp(m.header, ns)
+    a, w = m.linear_acceleration, m.angular_velocity
+    a.x, a.y, a.z = float(accel[0]), float(accel[1]), float(accel[2])
+    w.x, w.y, w.z = float(gyro[0]), float(gyro[1]), float(gyro[2])
     return m
 
 
-def rotor_msg(ns: int, w_rpm: np.ndarray) -> JointState:
+def rotor_msg(ns: int, w_rpm: np.ndarray, out: JointState | None = None) -> JointState:
     """Rotor speeds [rpm] (4,) -> JointState rotor_1..4 with velocity in rad/s."""
-    m = JointState()
-    m.header.stamp = to_stamp(ns)
-    m.name = list(topics.ROTOR_JOINTS)
-    m.velocity = [float(v) for v in rpm_to_rad_s(np.asarray(w_rpm, dtype=float))]
+    m = out
+    if m is None:
+        m = JointState()
+        m.name = list(topics.ROTOR_JOINTS)
+        m.velocity = array("d", (0.0, 0.0, 0.0, 0.0))
+    set_stamp(m.header, ns)
+    vel = m.velocity
+    w = rpm_to_rad_s(np.asarray(w_rpm, dtype=float))
+    vel[0], vel[1], vel[2], vel[3] = float(w[0]), float(w[1]), float(w[2]), float(w[3])
     return m
 
 
@@ -64,27 +91,34 @@ def rotors_from_msg(m: JointState) -> np.ndarray:
     if len(m.velocity) != 4 or len(m.name) != 4:
         raise ValueError(f"rotor message must carry 4 named velocities, got names {list(m.name)} and "
                          f"{len(m.velocity)} velocities")
+    v = np.array(m.velocity, dtype=float)
+    if tuple(m.name) == topics.ROTOR_JOINTS:
+        return rad_s_to_rpm(v)
     try:
         idx = [list(m.name).index(j) for j in topics.ROTOR_JOINTS]
     except ValueError:
         raise ValueError(f"rotor message names must be {topics.ROTOR_JOINTS}, got {list(m.name)}") from None
-    return rad_s_to_rpm(np.asarray(m.velocity, dtype=float)[idx])
+    return rad_s_to_rpm(v[idx])
 
 
-def odom_msg(ns: int, x: np.ndarray, twist_body: bool, child: str = topics.BODY_FRAME) -> Odometry:
+def odom_msg(ns: int, x: np.ndarray, twist_body: bool, child: str = topics.BODY_FRAME,
+             out: Odometry | None = None) -> Odometry:
     """(>=12,) state -> Odometry in world_ned; twist in body frame if twist_body else world."""
-    m = Odometry()
-    m.header.stamp = to_stamp(ns)
-    m.header.frame_id = topics.WORLD_FRAME
-    m.child_frame_id = child
-    p = m.pose.pose.position
-    p.x, p.y, p.z = map(float, x[0:3])
+    m = out
+    if m is None:
+        m = Odometry()
+        m.header.frame_id = topics.WORLD_FRAME
+        m.child_frame_id = child
+    set_stamp(m.header, ns)
     xs = [float(v) for v in x[:12]]
+    p = m.pose.pose.position
+    p.x, p.y, p.z = xs[0], xs[1], xs[2]
     o = m.pose.pose.orientation
-    o.x, o.y, o.z, o.w = euler_to_quat_one(*xs[6:9])
+    o.x, o.y, o.z, o.w = euler_to_quat_one(xs[6], xs[7], xs[8])
     v = body_velocity_one(xs) if twist_body else xs[3:6]
-    m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = map(float, v)
-    m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z = map(float, x[9:12])
+    lin, ang = m.twist.twist.linear, m.twist.twist.angular
+    lin.x, lin.y, lin.z = v[0], v[1], v[2]
+    ang.x, ang.y, ang.z = xs[9], xs[10], xs[11]
     return m
 
 
@@ -116,21 +150,28 @@ def state_from_odom(m: Odometry) -> np.ndarray:
     return np.array([p.x, p.y, p.z, *v, *euler, ang.x, ang.y, ang.z])
 
 
-def pose_msg(ns: int, position: np.ndarray, quat: np.ndarray) -> PoseStamped:
-    m = PoseStamped()
-    m.header.stamp = to_stamp(ns)
-    m.header.frame_id = topics.WORLD_FRAME
+def pose_msg(ns: int, position: np.ndarray, quat: np.ndarray, out: PoseStamped | None = None) -> PoseStamped:
+    """Position (3,) [m] and quaternion (4,) (x, y, z, w) in world_ned -> PoseStamped."""
+    m = out
+    if m is None:
+        m = PoseStamped()
+        m.header.frame_id = topics.WORLD_FRAME
+    set_stamp(m.header, ns)
     m.pose.position.x, m.pose.position.y, m.pose.position.z = map(float, position)
     o = m.pose.orientation
     o.x, o.y, o.z, o.w = map(float, quat)
     return m
 
 
-def vector_msg(ns: int, v: np.ndarray, frame: str = topics.BODY_FRAME) -> Vector3Stamped:
-    m = Vector3Stamped()
-    m.header.stamp = to_stamp(ns)
-    m.header.frame_id = frame
-    m.vector.x, m.vector.y, m.vector.z = map(float, v)
+def vector_msg(ns: int, v: np.ndarray, frame: str = topics.BODY_FRAME,
+               out: Vector3Stamped | None = None) -> Vector3Stamped:
+    """(3,) vector -> Vector3Stamped in ``frame``."""
+    m = out
+    if m is None:
+        m = Vector3Stamped()
+        m.header.frame_id = frame
+    set_stamp(m.header, ns)
+    m.vector.x, m.vector.y, m.vector.z = float(v[0]), float(v[1]), float(v[2])
     return m
 
 

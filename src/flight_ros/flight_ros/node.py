@@ -32,14 +32,21 @@ class StreamPublisher:
         self._pub = node.create_publisher(msg_type, topic, qos)
         self.topic = self._pub.topic_name
         self._bus = bus
+        self._remote = 0
+        self._next_check = 0.0
         if bus is not None:
             bus.add_publisher(self.topic)
 
     def publish(self, msg) -> None:
         if self._bus is not None:
             self._bus.deliver(self.topic, msg)
-            # ~1 us; a DDS publish costs 10-40 us even with nobody listening
-            if self._pub.get_subscription_count() == 0:
+            # a DDS publish costs 10-40 us even with nobody listening: only when a subscriber in
+            # another process is matched (looked up every 50 ms while there is none, then every 0.5 s)
+            now = time.monotonic()
+            if now >= self._next_check:
+                self._remote = self._pub.get_subscription_count()
+                self._next_check = now + (0.5 if self._remote else 0.05)
+            if not self._remote:
                 return
         self._pub.publish(msg)
 

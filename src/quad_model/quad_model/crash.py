@@ -51,3 +51,19 @@ class CrashMonitor:
             reason[(x[:, 2] >= r.ground_z) & finite] = CRASH_GROUND
         reason[~finite] = CRASH_NONFINITE
         return reason
+
+    def check_one(self, x: list[float], dt: float) -> str:
+        """The rule of ``check`` for one vehicle (batch of 1) on Python floats: a 16-state list
+        after a step of dt [s] -> reason ('' where fine). numpy costs ~10x more at B = 1."""
+        r = self.rules
+        if not all(map(math.isfinite, x)):
+            self._tilt_time[0] = 0.0
+            return CRASH_NONFINITE
+        tilted = abs(x[6]) > r.max_tilt or abs(x[7]) > r.max_tilt
+        self._tilt_time[0] = self._tilt_time[0] + dt if tilted else 0.0
+        if r.ground_z is not None and x[2] >= r.ground_z:
+            return CRASH_GROUND
+        if r.arena_half_size is not None and (abs(x[0] - r.arena_center[0]) > r.arena_half_size
+                                              or abs(x[1] - r.arena_center[1]) > r.arena_half_size):
+            return CRASH_ARENA
+        return CRASH_TILT if self._tilt_time[0] > r.tilt_hold + 1e-12 else CRASH_NONE

@@ -71,13 +71,12 @@ class PlantCore:
         for _ in range(self.substeps):
             self.m_ext = self.dist.moment(body_velocity_one(x)[0], self.dt)
             x = rk4_step_one(x, u, self.params, self.limits, self.m_ext.tolist(), self.force_scale, self.dt)
-        x_new = np.array(x)
         # crashes are judged once a tick (2 ms at 500 Hz): fine for ground, arena and tilt
-        reason = self.crash.check(x_new[None], self.tick_period)[0]
+        reason = self.crash.check_one(x, self.tick_period)
         if reason:
             self.crash_reason = reason
         else:
-            self.x = x_new
+            self.x = np.array(x)
         self.tick_index += 1
         self.t = self.tick_index * self.tick_period
         return self.crash_reason

@@ -56,6 +56,10 @@ def declare_mocap_parameters(node: Node) -> MocapConfig:
     return MocapConfig.from_mapping(raw)
 
 
+# free-running: the last part of the wait for a tick's wall-clock time is spent spinning [s]
+SPIN_MARGIN = 0.0003
+
+
 class PlantNode(FlightNode):
     def __init__(self):
         super().__init__("plant")
@@ -113,6 +117,11 @@ class PlantNode(FlightNode):
         self.lateness = array("d")     # s, tick publish - its wall-clock due time (free-running)
         self.deadline_misses = 0
         self.compute = TickTimer()
+        # refilled every tick (messages.py: building a message costs more than sending it)
+        self._m_clock = Clock()
+        self._m_imu = msgs.imu_msg(0, np.zeros(3), np.zeros(3))
+        self._m_rotors = msgs.rotor_msg(0, np.zeros(4))
+        self._m_truth = msgs.odom_msg(0, np.zeros(16), twist_body=False)
         pub = self.stream_publisher
         self.pub_clock = pub(Clock, topics.CLOCK)
         self.pub_progress = pub(Clock, topics.PROGRESS, LATCHED_QOS)
@@ -151,7 +160,9 @@ class PlantNode(FlightNode):
     def _publish_tick(self) -> None:
         ns = self.core.tick_index * self.tick_ns
         r = self.core.readings()
-        self.pub_clock.publish(Clock(clock=msgs.to_stamp(ns)))
+        clock = self._m_clock
+        msgs.set_time(clock.clock, ns)
+        self.pub_clock.publish(clock)
         if self.core.tick_index % 50 == 0:
             self.pub_progress.publish(Clock(clock=msgs.to_stamp(ns)))
         if self.mocap is not None:
@@ -162,12 +173,16 @@ class PlantNode(FlightNode):
         self._tick_sent = time.perf_counter()
         # what the estimators and controllers wait for first; the ground truth (recorder only)
         # goes out while they compute (each DDS publish costs ~0.2-0.3 ms between processes)
-        self.pub_imu.publish(msgs.imu_msg(ns, r.accel, r.gyro))
-        self.pub_rotors.publish(msgs.rotor_msg(ns, r.rotors))
-        self.pub_truth.publish(msgs.odom_msg(ns, r.truth, twist_body=False))
+        self.pub_imu.publish(msgs.imu_msg(ns, r.accel, r.gyro, self._m_imu))
+        self.pub_rotors.publish(msgs.rotor_msg(ns, r.rotors, self._m_rotors))
+        self.pub_truth.publish(msgs.odom_msg(ns, r.truth, twist_body=False, out=self._m_truth))
 
     def _await_command(self, spinner, ns: int, deadline: float, timeout_is_error: bool) -> None:
-        """Spin until tick ns's rotor_cmd is in or the wall-clock deadline (perf_counter s) passes."""
+        """Spin until tick ns's rotor_cmd is in or the wall-clock deadline (perf_counter s) passes.
+
+        The graph gets at least one turn even when the deadline has passed already (a tick
+        published late): a late command is late, but a tick's inputs are always delivered."""
+        spinner.spin_once(0.0)
         while self.cmd_ns < ns and rclpy.ok():
             remaining = deadline - time.perf_counter()
             if remaining <= 0:
@@ -177,6 +192,15 @@ class PlantNode(FlightNode):
                                              f"(last command stamped {self.cmd_ns * 1e-9:.3f} s); holding it")
                 return
             spinner.spin_once(min(remaining, 0.1))
+
+    def _wait_until(self, spinner, due: float) -> None:
+        """Serve callbacks until the perf_counter time ``due``: waits in the executor until
+        SPIN_MARGIN before it (a timed wait here overshoots by 0.1-0.2 ms, at p99 by 1-2 ms),
+        then spins on the clock, as real-time loops do."""
+        while rclpy.ok() and (remaining := due - time.perf_counter()) > SPIN_MARGIN:
+            spinner.spin_once(remaining - SPIN_MARGIN)
+        while time.perf_counter() < due:
+            pass
 
     def run(self, spinner) -> None:
         """Fly: the process's driving loop (``spinner.spin_once`` lets every callback run)."""
@@ -192,9 +216,7 @@ class PlantNode(FlightNode):
             k = self.core.tick_index
             ns = k * self.tick_ns
             if not self.lockstep:
-                due = wall0 + k * period
-                while rclpy.ok() and (remaining := due - time.perf_counter()) > 0:
-                    spinner.spin_once(remaining)
+                self._wait_until(spinner, wall0 + k * period)
             t0 = time.perf_counter()
             self._publish_tick()
             if not self.lockstep:

@@ -17,7 +17,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from flight_ros.container import node_main
-from flight_ros.messages import all_finite, stamp_seconds, uninitialised_odometry
+from flight_ros.messages import all_finite, set_stamp, stamp_ns, stamp_seconds, uninitialised_odometry
 from flight_ros.node import FlightNode
 from flight_ros.params import declare_from_defaults
 from quad_model import load_params, topics
@@ -38,6 +38,9 @@ class EkfNode(FlightNode):
         self.config = EkfConfig.load(load_params().gravity, **values)
         self.ekf = MocapImuEkf(self.config)
         self._pub = self.stream_publisher(Odometry, topics.STATE)
+        self._odom = Odometry()
+        self._odom.header.frame_id = topics.WORLD_FRAME
+        self._odom.child_frame_id = topics.BODY_FRAME
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose)
         self.report_timing_on_end()
@@ -87,10 +90,8 @@ class EkfNode(FlightNode):
         self._pub.publish(self._odometry(msg, est))
 
     def _odometry(self, imu: Imu, est: EkfEstimate) -> Odometry:
-        m = Odometry()
-        m.header.stamp = imu.header.stamp   # exactly the imu stamp, not a float round trip
-        m.header.frame_id = topics.WORLD_FRAME
-        m.child_frame_id = topics.BODY_FRAME
+        m = self._odom  # refilled each tick (flight_ros.messages: building costs more than sending)
+        set_stamp(m.header, stamp_ns(imu.header.stamp))   # exactly the imu stamp, not a float round trip
         pp, po = m.pose.pose.position, m.pose.pose.orientation
         pp.x, pp.y, pp.z = est.position.tolist()
         po.x, po.y, po.z, po.w = est.quaternion.tolist()
@@ -100,9 +101,9 @@ class EkfNode(FlightNode):
         R = quat_to_rot(est.quaternion)
         T = np.eye(6)
         T[3:, 3:] = R  # attitude error about the body axes -> about the world axes (REP-103 pose covariance)
-        m.pose.covariance = (T @ est.pose_covariance() @ T.T).ravel()
+        m.pose.covariance[:] = (T @ est.pose_covariance() @ T.T).ravel()
         gyro_var = self.config.gyro_noise_density ** 2 / self._last_dt
-        m.twist.covariance = est.twist_covariance(gyro_var).ravel()
+        m.twist.covariance[:] = est.twist_covariance(gyro_var).ravel()
         if not all_finite(*est.position.tolist(), *est.velocity_body.tolist()):
             # cannot happen with finite inputs; say so loudly rather than feed NaN to a controller
             self.get_logger().error(f"EKF produced a non-finite state at t = {est.stamp:.4f} s")

@@ -17,7 +17,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from flight_ros.container import node_main
 from flight_ros.join import StampJoin
-from flight_ros.messages import all_finite, rotors_from_msg, stamp_ns
+from flight_ros.messages import all_finite, rotors_from_msg, stamp_ns, vector_msg
 from flight_ros.node import FlightNode
 from flight_ros.params import declare_from_defaults
 from quad_model import load_params, topics
@@ -39,6 +39,7 @@ class MomentEstimatorNode(FlightNode):
         self.estimator = MomentEstimator(load_params(), self.config)
         self._join = StampJoin(("gyro", "rpm", "vb"))
         self._pub = self.stream_publisher(Vector3Stamped, topics.MOMENT_EXT)
+        self._out = vector_msg(0, (0.0, 0.0, 0.0))  # refilled each tick
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors)
         self.stream_subscription(Odometry, topics.STATE, self._on_state)
@@ -83,9 +84,9 @@ class MomentEstimatorNode(FlightNode):
             self.warn("stale", f"{kind} of tick {key} ns arrived after a later tick was computed: dropped")
             return
         if self._join.complete(key):
-            self._compute(key, msg.header.stamp)
+            self._compute(key)
 
-    def _compute(self, key: int, stamp) -> None:
+    def _compute(self, key: int) -> None:
         # older incomplete ticks can no longer be filtered in order: done() forgets them
         entry = self._join.done(key)
         try:
@@ -93,11 +94,7 @@ class MomentEstimatorNode(FlightNode):
         except InputRejected as exc:
             self.warn("rejected", str(exc))
             return
-        m = Vector3Stamped()
-        m.header.stamp = stamp
-        m.header.frame_id = topics.BODY_FRAME
-        m.vector.x, m.vector.y, m.vector.z = sample.m_ext.tolist()
-        self._pub.publish(m)
+        self._pub.publish(vector_msg(key, sample.m_ext, out=self._out))
 
 
 def main(args: list[str] | None = None) -> int:
