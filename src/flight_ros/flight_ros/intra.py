@@ -16,6 +16,8 @@ import contextlib
 from collections import deque
 from typing import Any, Callable
 
+from .cdr import serialize
+
 _ACTIVE: list["IntraProcessBus"] = []
 
 
@@ -80,8 +82,7 @@ class IntraProcessBus:
         for callback, raw in subs:
             if raw:
                 if data is None:
-                    from rclpy.serialization import serialize_message
-                    data = serialize_message(msg)
+                    data = serialize(msg)
                 self.queue.append((callback, data))
             else:
                 self.queue.append((callback, msg))

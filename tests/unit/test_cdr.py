@@ -1,0 +1,60 @@
+"""flight_ros.cdr encodes the stream types exactly as rclpy does: rclpy and rosbags decode its bytes
+to the message that went in, whatever the frame names, lengths and values."""
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from flight_bringup.bag_writer import TYPESTORE
+from flight_ros import cdr
+from flight_ros import messages as m
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+RNG = np.random.default_rng(7)
+FRAMES = ["", "a", "ab", "abc", "base_link_frd", "world_ned", "x" * 13]
+
+
+def _samples():
+    for frame in FRAMES:
+        ns = int(RNG.integers(0, 10**12))
+        imu = m.imu_msg(ns, RNG.normal(size=3), RNG.normal(size=3))
+        imu.header.frame_id = frame
+        imu.angular_velocity_covariance[:] = RNG.normal(size=9)
+        odom = m.odom_msg(ns, RNG.normal(size=16), twist_body=True, child=frame[::-1])
+        odom.header.frame_id = frame
+        odom.pose.covariance[:] = RNG.normal(size=36)
+        odom.twist.covariance[:] = RNG.normal(size=36)
+        js = m.rotor_msg(ns, RNG.uniform(3000, 12000, 4))
+        js.header.frame_id = frame
+        js.position = [float(v) for v in RNG.normal(size=len(frame) % 3)]
+        js.name = [frame + str(i) for i in range(4)]
+        yield imu
+        yield odom
+        yield js
+        yield m.pose_msg(ns, RNG.normal(size=3), RNG.normal(size=4))
+        v = m.vector_msg(ns, RNG.normal(size=3), frame)
+        yield v
+        yield Clock(clock=m.to_stamp(ns))
+    yield JointState()
+
+
+def _equal(a, b) -> bool:
+    if hasattr(a, "get_fields_and_field_types"):
+        return all(_equal(getattr(a, f), getattr(b, f)) for f in a.get_fields_and_field_types())
+    if isinstance(a, (list, tuple)) or hasattr(a, "__len__") and not isinstance(a, str):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+@pytest.mark.parametrize("msg", list(_samples()), ids=lambda x: type(x).__name__)
+def test_fast_cdr_decodes_to_the_same_message(msg):
+    data = cdr.serialize(msg)
+    assert _equal(deserialize_message(data, type(msg)), msg)
+    # rclpy pads the whole buffer to a multiple of 8 bytes; the encoding itself is the same
+    assert 0 <= len(serialize_message(msg)) - len(data) <= 8
+    msgtype = {Imu: "sensor_msgs/msg/Imu", Odometry: "nav_msgs/msg/Odometry", JointState: "sensor_msgs/msg/JointState",
+               PoseStamped: "geometry_msgs/msg/PoseStamped", Vector3Stamped: "geometry_msgs/msg/Vector3Stamped",
+               Clock: "rosgraph_msgs/msg/Clock"}[type(msg)]
+    TYPESTORE.deserialize_cdr(data, msgtype)  # rosbags' strict reader takes it too
