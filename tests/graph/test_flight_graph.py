@@ -1,4 +1,5 @@
-"""Flights of the real ROS 2 graph (separate rclpy processes over DDS), judged from their bags."""
+"""Flights of the real ROS 2 graph (rclpy nodes in the default arrangement: one container with
+intra-process delivery; DDS to the launcher), judged from their bags."""
 import numpy as np
 import pytest
 
@@ -57,6 +58,24 @@ def test_lockstep_runs_are_reproducible(tmp_path):
     assert len(a.truth) == len(b.truth) == 1000
     np.testing.assert_array_equal(a.truth.v, b.truth.v)
     assert not any(e.get("event") == "failsafe" for e in a.events + b.events)
+
+
+def test_lockstep_streams_do_not_depend_on_the_process_arrangement(tmp_path):
+    """The adaptive graph (every node) flown composed in one container and as one process per
+    node: identical state/odom, moment_ext and rotor_cmd streams, stamp for stamp and value for value."""
+    s = load_scenario("hover_square_adaptive_roll", {"duration": 1.5})
+    runs = {c: run_scenario(s, tmp_path, c, progress=False, compose=c) for c in ("all", "separate")}
+    assert runs["all"].summary["processes"] == {"container": [*s.nodes, "recorder"]}
+    assert len(runs["separate"].summary["processes"]) == len(s.nodes) + 1
+    f = {c: read_flight(r.bag) for c, r in runs.items()}
+    for c, r in runs.items():
+        assert r.summary["cmd_timeouts"] == 0 and not r.summary["crashed"], c
+    for stream in ("state", "moment_ext", "cmd"):
+        a, b = getattr(f["all"], stream), getattr(f["separate"], stream)
+        assert len(a) == len(b) > 600, stream
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.v, b.v)
+
 
 
 def test_graph_flight_equals_batch_simulation(tmp_path):

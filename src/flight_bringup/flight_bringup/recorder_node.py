@@ -66,9 +66,11 @@ class RecorderNode(FlightNode):
         for (resolved, msgtype, _), name in zip(entries, names):
             self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), _qos_for(name), raw=True)
         # the bag's receive times: sim time, from /clock whether or not /clock is recorded
-        self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS, timed=False)
+        # (timed: its stamps give the recorder's work a tick to count to)
+        self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS)
         if self.stop_on_end:
             self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False)
+        self.report_timing_on_end()
         self.announce_ready()
         self.get_logger().info(f"recording {len(names)} topics to {path} ({storage}); waiting for their publishers")
 

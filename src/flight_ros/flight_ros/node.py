@@ -61,6 +61,14 @@ def _header_key(msg) -> int:
     return stamp_ns(msg.header.stamp)
 
 
+def _clock_key(msg) -> int:
+    return stamp_ns(msg.clock)
+
+
+def _no_key(_msg) -> None:
+    return None
+
+
 class FlightNode(Node):
     """Base of every node of the graph (see the module docstring)."""
 
@@ -81,8 +89,8 @@ class FlightNode(Node):
                             qos: QoSProfile = STREAM_QOS, raw: bool = False, timed: bool = True) -> None:
         """Subscribe ``callback``; its wall time counts to the tick of the message's stamp."""
         if timed:
-            has_header = not raw and "header" in msg_type.get_fields_and_field_types()
-            key = _header_key if has_header else (lambda _m: None)
+            fields = () if raw else msg_type.get_fields_and_field_types()
+            key = _header_key if "header" in fields else _clock_key if "clock" in fields else _no_key
             timer = self.tick_timer
             inner = callback
 
