@@ -4,6 +4,7 @@
     flight-experiment run hover_square [--out bags]     # or: waypoint_track, robustness, altitude, all
     flight-experiment run headline                      # the main job: G&CNet vs DFBC with the weight
     flight-experiment report all
+    flight-experiment run all --jobs 2                  # two flights in the air at once (default: cores)
 
 Each flight is recorded to bags/<experiment>/<flight>; a flight whose summary exists is not
 flown again, so an interrupted run continues where it stopped. ``run`` ends with the
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -77,50 +79,123 @@ def _done(out: Path, f: FlightSpec) -> dict | None:
     return json.loads(p.read_text()) if p.is_file() else None
 
 
-def fly(f: FlightSpec, out: Path) -> dict:
+def fly(f: FlightSpec, out: Path, progress: bool = True) -> dict:
     """Fly one flight unless its summary exists; returns the summary."""
     done = _done(out, f)
     if done is not None:
         return done
     bag = flight_dir(out, f)
     # an interrupted flight is flown again from the start: no bag, no logs of the old attempt
-    shutil.rmtree(bag, ignore_errors=True)
-    shutil.rmtree(bag.parent / f"{bag.name}.run", ignore_errors=True)
+    _forget(out, f)
     overrides = f.overrides
     if f.sweep_param is not None:
         overrides = _deep_merge(overrides, {"controller": {"params": {f.sweep_param: f.sweep_value}}})
     scenario = load_scenario(f.scenario, overrides)
-    res = run_scenario(scenario, bag.parent, bag.name)
+    res = run_scenario(scenario, bag.parent, bag.name, progress=progress)
     return res.summary
 
 
-def run_experiment(name: str, exps: dict, out: Path) -> list[tuple[FlightSpec, dict]]:
-    """Fly every flight of an experiment (sweeps until the first crash); prints progress."""
-    exp = exps[name]
-    results = []
-    print(f"== {name}: {exp.get('description', '')}")
-    for fname, spec in exp["flights"].items():
+def _forget(out: Path, f: FlightSpec) -> None:
+    bag = flight_dir(out, f)
+    shutil.rmtree(bag, ignore_errors=True)
+    shutil.rmtree(bag.parent / f"{bag.name}.run", ignore_errors=True)
+
+
+def experiment_flights(name: str, exps: dict) -> list[list[FlightSpec]]:
+    """The flights of an experiment as streams: a lone flight, or a sweep's flights in order."""
+    streams = []
+    for fname, spec in exps[name]["flights"].items():
         base = dict(experiment=name, scenario=spec["scenario"], overrides=spec.get("set") or {})
         if "sweep" not in spec:
-            flights = [FlightSpec(name=fname, **base)]
+            streams.append([FlightSpec(name=fname, **base)])
         else:
             sw = spec["sweep"]
-            flights = [FlightSpec(name=f"{fname}_{sw['param']}_{v:.2f}", sweep_param=sw["param"], sweep_value=v, **base)
-                       for v in sweep_values(sw)]
-        for f in flights:
+            streams.append([FlightSpec(name=f"{fname}_{sw['param']}_{v:.2f}", sweep_param=sw["param"],
+                                       sweep_value=v, **base) for v in sweep_values(sw)])
+    return streams
+
+
+def _fly_quietly(f: FlightSpec, out: Path) -> tuple[dict, float]:
+    t0 = time.monotonic()
+    return fly(f, out, progress=False), time.monotonic() - t0
+
+
+def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> dict[str, list[tuple[FlightSpec, dict]]]:
+    """Fly every flight of the experiments, ``jobs`` at a time (each in its own processes and ROS
+    domain); a sweep goes on until its first crash. With jobs > 1 a sweep's next values fly while
+    earlier ones are still in the air; those beyond the first crash are then dropped, bag and
+    all, so the result is that of flying them one by one. Prints a line per flight as it lands."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    for n in names:
+        print(f"== {n}: {exps[n].get('description', '')}")
+    streams = [st for n in names for st in experiment_flights(n, exps)]
+    results: dict[str, list[tuple[FlightSpec, dict]]] = {n: [] for n in names}
+    # stream index -> index of its next flight to start, and of its first crash (None: none yet)
+    nxt = [0] * len(streams)
+    stop = [None] * len(streams)
+    done: dict[tuple[int, int], dict] = {}
+
+    def report(f: FlightSpec, s: dict, wall: float | None) -> None:
+        status = f"crash ({s['crash_reason']})" if s["crashed"] else "finished"
+        print(f"   {f.experiment + '/' + f.name:40s} {status:18s} E = {s.get('energy', float('nan')):8.3f}  "
+              f"{'(recorded earlier)' if wall is None else f'{wall:6.1f} s wall'}", flush=True)
+
+    def settle(si: int, k: int, s: dict) -> None:
+        done[(si, k)] = s
+        if streams[si][k].sweep_param is not None and s["crashed"] and (stop[si] is None or k < stop[si]):
+            stop[si] = k
+
+    def next_flight() -> tuple[int, int] | None:
+        for si, st in enumerate(streams):
+            k = nxt[si]
+            if k < len(st) and (stop[si] is None or k < stop[si]):
+                nxt[si] += 1
+                return si, k
+        return None
+
+    # flights recorded earlier first (instant), so that a resumed sweep knows where it stopped
+    for si, st in enumerate(streams):
+        while nxt[si] < len(st) and (stop[si] is None) and _done(out, st[nxt[si]]) is not None:
+            k = nxt[si]
+            settle(si, k, _done(out, st[k]))
+            report(st[k], done[(si, k)], None)
+            nxt[si] += 1
+    if jobs <= 1:
+        while (job := next_flight()) is not None:
+            si, k = job
             t0 = time.monotonic()
-            cached = _done(out, f) is not None
+            s = fly(streams[si][k], out)
+            settle(si, k, s)
+            report(streams[si][k], s, time.monotonic() - t0)
+    else:
+        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+            running: dict[cf.Future, tuple[int, int]] = {}
             try:
-                s = fly(f, out)
-            except LaunchError as exc:
-                print(f"   {f.name}: FAILED to run: {exc}", file=sys.stderr)
+                while True:
+                    while len(running) < jobs and (job := next_flight()) is not None:
+                        running[pool.submit(_fly_quietly, streams[job[0]][job[1]], out)] = job
+                    if not running:
+                        break
+                    finished, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
+                    for fut in finished:
+                        si, k = running.pop(fut)
+                        s, wall = fut.result()
+                        settle(si, k, s)
+                        report(streams[si][k], s, wall)
+            except BaseException:
+                for fut in running:
+                    fut.cancel()
                 raise
-            status = f"crash ({s['crash_reason']})" if s["crashed"] else "finished"
-            print(f"   {f.name:28s} {status:18s} E = {s.get('energy', float('nan')):8.3f}  "
-                  f"{'(recorded earlier)' if cached else f'{time.monotonic() - t0:6.1f} s wall'}")
-            results.append((f, s))
-            if f.sweep_param is not None and s["crashed"]:
-                break  # the sweep ends at the first crash
+    for si, st in enumerate(streams):
+        for k, f in enumerate(st):
+            if (si, k) not in done:
+                continue
+            if stop[si] is not None and k > stop[si]:
+                _forget(out, f)  # flown ahead of the sweep's first crash: not part of the sweep
+                continue
+            results[f.experiment].append((f, done[(si, k)]))
     return results
 
 
@@ -131,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="bags", help="where the bags go (bags/<experiment>/<flight>)")
     ap.add_argument("--reports", default="reports", help="where reports go")
     ap.add_argument("--fresh", action="store_true", help="fly again even the flights recorded earlier")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                    help="flights in the air at once, each in its own processes and ROS domain "
+                         "(default: the number of cores)")
     args = ap.parse_args(argv)
     try:
         exps = load_experiments()
@@ -156,10 +234,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.fresh:
                 for n in names:
                     shutil.rmtree(out / n, ignore_errors=True)
-            for n in names:
-                t0 = time.monotonic()
-                run_experiment(n, exps, out)
-                print(f"   {n}: {time.monotonic() - t0:.0f} s wall")
+            t0 = time.monotonic()
+            run_experiments(names, exps, out, max(1, args.jobs))
+            print(f"   flown in {time.monotonic() - t0:.0f} s wall ({max(1, args.jobs)} at a time)")
         path = report_experiments(names, exps, out, reports)
     except (LaunchError, ScenarioError) as exc:
         print(f"flight-experiment: {exc}", file=sys.stderr)
