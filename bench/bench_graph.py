@@ -4,7 +4,7 @@ Part 1 (lockstep, 500 Hz): flies one scenario (default: adaptive hover with ever
 moment estimator and the recorder, default noise) once per process arrangement -- ``separate``
 (one process per node), ``chain`` (tick chain composed, recorder apart), ``all`` (one container)
 -- in this one run, and prints each real-time factor (the plant's own clock while flying), the
-ratios to ``separate``, CPU per process, command latency, messages lost (recorded vs published)
+ratios to ``separate``, CPU seconds per process, command latency, messages lost (recorded vs published)
 and command timeouts.
 
 Part 2 (free-running, composed): flies the G&CNet and the DFBC for --free-duration sim seconds
@@ -60,7 +60,7 @@ def lockstep(scenario: str, duration: float, arrangement: str, out: str) -> dict
     lost = {"imu": ticks - len(f.imu), "ground_truth": ticks - len(f.truth), "rotor_cmd": ticks - len(f.cmd)}
     flying = sm["sim_time_s"] / sm["real_time_factor"]
     return {"arrangement": arrangement, "rtf": sm["real_time_factor"], "wall": res.wall_s, "flying": flying,
-            "cpu": {n: c / flying for n, c in cpu.items()}, "lost": lost, "timeouts": sm["cmd_timeouts"],
+            "cpu": cpu, "lost": lost, "timeouts": sm["cmd_timeouts"],
             "latency": sm["timing"]["cmd_latency_ms"], "misses": sm["timing"]["deadline_misses"],
             "compute": sm["timing"]["compute_per_tick_ms"]}
 
@@ -98,9 +98,10 @@ def main() -> None:
                   f"{lat['p50_ms']:6.3f}/{lat['p99_ms']:6.3f}/{lat['max_ms']:7.3f} {r['misses']:5d} {r['timeouts']:8d}  "
                   f"{r['lost']['imu']}, {r['lost']['ground_truth']}, {r['lost']['rotor_cmd']}")
         for r in runs:
-            cpu = ", ".join(f"{n} {c:.0%}" for n, c in sorted(r["cpu"].items(), key=lambda kv: -kv[1]))
+            cpu = ", ".join(f"{n} {c:.1f}" for n, c in sorted(r["cpu"].items(), key=lambda kv: -kv[1]))
             comp = ", ".join(f"{n} {c['p50_ms']:.3f}" for n, c in r["compute"].items() if c.get("p50_ms") is not None)
-            print(f"  {r['arrangement']}: CPU / flight wall: {cpu}; compute p50 per tick [ms]: {comp}")
+            print(f"  {r['arrangement']}: CPU s per process (with children and start-up) over {r['flying']:.1f} s of "
+                  f"flight: {cpu}; compute p50 per tick [ms]: {comp}")
         free = [free_running(sc, args.free_duration, out, f"free_{sc}") for sc in args.free.split(",") if sc]
         if free:
             print(f"== free-running against the wall clock, composed, {args.free_duration:g} sim s "

@@ -12,7 +12,6 @@ from flight_bringup.bag_writer import SegmentedBagWriter
 from flight_bringup.scenario import ScenarioError, load_scenario
 from quad_model import topics
 from flight_ros import messages as ros_io
-from flight_ros.qos import LATCHED_QOS, STREAM_QOS
 
 
 def _write_cmds(writer, n, u_rpm, t0=0):
@@ -121,3 +120,22 @@ def test_bad_scenarios_name_file_and_key(tmp_path, text, words):
 def test_unknown_scenario_name():
     with pytest.raises(ScenarioError, match="no scenario"):
         load_scenario("no_such_scenario")
+
+
+def test_writer_process_makes_one_indexed_file_and_keeps_every_message(tmp_path):
+    """BagSink -> the bag_sink process: with segment_seconds 0 a bag of one closed MCAP file holding
+    every message sent, the recorder's figures in metadata custom_data; an existing path is refused."""
+    from flight_bringup.bag_sink import BagSink
+
+    sink = BagSink(tmp_path / "one", "mcap", 0.0, [("/rotor_cmd", topics.TYPES[topics.ROTOR_CMD], [])])
+    for b in range(20):
+        sink.send([("/rotor_cmd", (50 * b + i) * 2_000_000, serialize_message(ros_io.rotor_msg(i, np.full(4, 7000.0))))
+                   for i in range(50)])
+    assert sink.close({"recorder_dropped": "0"}) == 0
+    files = sorted(p.name for p in (tmp_path / "one").iterdir())
+    assert files == ["metadata.yaml", "one_0.mcap"]
+    with Reader(tmp_path / "one") as r:
+        assert r.message_count == 1000 == sum(1 for _ in r.messages())
+    assert "recorder_dropped" in (tmp_path / "one" / "metadata.yaml").read_text()
+    with pytest.raises(FileExistsError):
+        BagSink(tmp_path / "one", "mcap", 0.0, [])

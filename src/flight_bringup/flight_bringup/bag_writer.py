@@ -46,6 +46,8 @@ class SegmentedBagWriter:
     """Write raw CDR messages to a rosbag2 bag at ``path`` (must not exist).
 
     storage: 'mcap' (default) or 'sqlite3'. Timestamps are integer nanoseconds.
+    segment_seconds <= 0: one segment for the whole bag, closed (indexed) at the end: one file a
+    viewer opens directly, crash-safe as long as this writer gets to close it.
     """
 
     path: Path
@@ -91,7 +93,7 @@ class SegmentedBagWriter:
         self._seg_count += 1
         self._seg_start = t_ns if self._seg_start is None else min(self._seg_start, t_ns)
         self._seg_end = t_ns if self._seg_end is None else max(self._seg_end, t_ns)
-        if time.monotonic() - self._opened_at >= self.segment_seconds:
+        if 0 < self.segment_seconds <= time.monotonic() - self._opened_at:
             self.flush()
 
     def flush(self) -> None:

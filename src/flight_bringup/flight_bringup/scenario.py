@@ -27,7 +27,7 @@ ROS parameters of each node of the graph (written to a --params-file by the laun
                                   # (dfbc_indi's dfbc.yaml); track_offset: [[dx, dy, dz], ...] shifts them
       switch_period: 4.0
       params: {...}               # extra parameters of the controller node
-    record: {storage: mcap, segment_seconds: 1.0}
+    record: {storage: mcap, segment_seconds: 1.0}   # 0: one indexed file for the whole flight
     compose: all                  # process arrangement: all | chain | separate (flight_bringup.launcher)
 """
 from __future__ import annotations
