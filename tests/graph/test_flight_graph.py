@@ -49,28 +49,18 @@ def test_topics_arrive_at_their_rates_with_frames(hover_flight):
     assert e["position_rmse_m"] < 0.01 and e["attitude_rmse_deg"] < 1.0
 
 
-def test_lockstep_runs_are_reproducible(tmp_path):
-    """Same scenario and seed, default noise: two runs give identical ground truth, bit for bit."""
-    s = load_scenario("track_dfbc", {"duration": 2.0})
-    ra, rb = (run_scenario(s, tmp_path, n, progress=False) for n in ("a", "b"))
-    a, b = read_flight(ra.bag), read_flight(rb.bag)
-    assert ra.summary["cmd_timeouts"] == 0 and rb.summary["cmd_timeouts"] == 0
-    assert len(a.truth) == len(b.truth) == 1000
-    np.testing.assert_array_equal(a.truth.v, b.truth.v)
-    assert not any(e.get("event") == "failsafe" for e in a.events + b.events)
-
-
 def test_lockstep_streams_do_not_depend_on_the_process_arrangement(tmp_path):
-    """The adaptive graph (every node) flown composed in one container and as one process per
-    node: identical state/odom, moment_ext and rotor_cmd streams, stamp for stamp and value for value."""
+    """Lockstep is reproducible whatever the processes: the adaptive graph (every node, default
+    noise) flown composed in one container and as one process per node gives identical ground
+    truth, state/odom, moment_ext and rotor_cmd streams, stamp for stamp and bit for bit."""
     s = load_scenario("hover_square_adaptive_roll", {"duration": 1.5})
     runs = {c: run_scenario(s, tmp_path, c, progress=False, compose=c) for c in ("all", "separate")}
     assert runs["all"].summary["processes"] == {"container": [*s.nodes, "recorder"]}
     assert len(runs["separate"].summary["processes"]) == len(s.nodes) + 1
     f = {c: read_flight(r.bag) for c, r in runs.items()}
     for c, r in runs.items():
-        assert r.summary["cmd_timeouts"] == 0 and not r.summary["crashed"], c
-    for stream in ("state", "moment_ext", "cmd"):
+        assert r.summary["cmd_timeouts"] == 0 and not r.summary["crashed"] and r.summary["failsafes"] == 0, c
+    for stream in ("truth", "state", "moment_ext", "cmd"):
         a, b = getattr(f["all"], stream), getattr(f["separate"], stream)
         assert len(a) == len(b) > 600, stream
         np.testing.assert_array_equal(a.t, b.t)
