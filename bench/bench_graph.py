@@ -55,6 +55,8 @@ def lockstep(scenario: str, duration: float, arrangement: str, out: str) -> dict
     stop.set()
     f = read_flight(res.bag)
     end = f.event("end")
+    if end is None:
+        raise SystemExit(f"bench: the {arrangement} flight's bag {res.bag} has no end event; logs in {res.run_dir}")
     ticks = end["ticks"]
     sm = res.summary
     lost = {"imu": ticks - len(f.imu), "ground_truth": ticks - len(f.truth), "rotor_cmd": ticks - len(f.cmd)}

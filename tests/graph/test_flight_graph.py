@@ -51,20 +51,25 @@ def test_topics_arrive_at_their_rates_with_frames(hover_flight):
 
 def test_lockstep_streams_do_not_depend_on_the_process_arrangement(tmp_path):
     """Lockstep is reproducible whatever the processes: the adaptive graph (every node, default
-    noise) flown composed in one container and as one process per node gives identical ground
+    noise) flown in one container, as the tick chain's container and a recorder apart, and as one
+    process per node gives identical ground
     truth, state/odom, moment_ext and rotor_cmd streams, stamp for stamp and bit for bit."""
     s = load_scenario("hover_square_adaptive_roll", {"duration": 1.5})
-    runs = {c: run_scenario(s, tmp_path, c, progress=False, compose=c) for c in ("all", "separate")}
+    runs = {c: run_scenario(s, tmp_path, c, progress=False, compose=c) for c in ("all", "chain", "separate")}
     assert runs["all"].summary["processes"] == {"container": [*s.nodes, "recorder"]}
     assert len(runs["separate"].summary["processes"]) == len(s.nodes) + 1
     f = {c: read_flight(r.bag) for c, r in runs.items()}
     for c, r in runs.items():
         assert r.summary["cmd_timeouts"] == 0 and not r.summary["crashed"] and r.summary["failsafes"] == 0, c
-    for stream in ("truth", "state", "moment_ext", "cmd"):
-        a, b = getattr(f["all"], stream), getattr(f["separate"], stream)
-        assert len(a) == len(b) > 600, stream
-        np.testing.assert_array_equal(a.t, b.t)
-        np.testing.assert_array_equal(a.v, b.v)
+        # the events of every node reach the recorder, whichever process it is in
+        timing = {e["node"] for e in f[c].events if e.get("event") == "timing"}
+        assert f[c].event("start") and f[c].event("end") and timing == {*s.nodes, "recorder"} - {"plant"}, c
+    for other in ("chain", "separate"):
+        for stream in ("truth", "state", "moment_ext", "cmd"):
+            a, b = getattr(f["all"], stream), getattr(f[other], stream)
+            assert len(a) == len(b) > 600, (other, stream)
+            np.testing.assert_array_equal(a.t, b.t)
+            np.testing.assert_array_equal(a.v, b.v)
 
 
 

@@ -144,7 +144,9 @@ class _Graph:
         """Start process ``proc`` running ``nodes``: a container, or the one node's executable."""
         log = self.run_dir / f"{proc}.log"
         if composed:
-            cmd = [_bin(CONTAINER), "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(params_file)]
+            # a recorder in another process must get every message from the first tick on
+            dds = [] if "recorder" in nodes else ["--dds-always"]
+            cmd = [_bin(CONTAINER), "--nodes", ",".join(nodes), *dds, "--ros-args", "--params-file", str(params_file)]
         else:
             cmd = [_bin(EXECUTABLES[nodes[0]]), "--ros-args", "-r", f"__node:={nodes[0]}",
                    "--params-file", str(params_file)]

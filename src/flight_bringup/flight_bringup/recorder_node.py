@@ -64,12 +64,13 @@ class RecorderNode(FlightNode):
         entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(_qos_for(n))]) for n in names]
         self.sink = BagSink(path, storage, float(d("segment_seconds", 1.0).value), entries)
         for (resolved, msgtype, _), name in zip(entries, names):
-            self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), _qos_for(name), raw=True)
+            self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), _qos_for(name), raw=True,
+                                     intra=name != topics.EVENTS)
         # the bag's receive times: sim time, from /clock whether or not /clock is recorded
         # (timed: its stamps give the recorder's work a tick to count to)
         self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS)
         if self.stop_on_end:
-            self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False)
+            self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False, intra=False)
         self.report_timing_on_end()
         self.announce_ready()
         self.get_logger().info(f"recording {len(names)} topics to {path} ({storage}); waiting for their publishers")
@@ -107,7 +108,9 @@ class RecorderNode(FlightNode):
                 pass
 
     def done(self) -> bool:
-        self._flush()
+        # called on every turn of the process's loop: a quiet stream's last batch goes out once old
+        if time.monotonic() - self._batch_at >= BATCH_SECONDS:
+            self._flush()
         # after the end event, finish once the streams have been quiet for drain seconds
         return self.end_seen_at is not None and time.monotonic() - self.last_msg_at > self.drain
 

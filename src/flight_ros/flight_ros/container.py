@@ -62,7 +62,7 @@ def registered_nodes() -> dict[str, object]:
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, name: str = "flight_container",
-              compose: bool | None = None) -> int:
+              compose: bool | None = None, dds_always: bool = False) -> int:
     """rclpy.init (parses --ros-args), build the nodes, spin them until done or SIGINT/SIGTERM.
 
     A node whose construction raises ValueError or OSError (bad parameters, a wrong model
@@ -72,7 +72,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
 
     rclpy.init(args=args)
     compose = len(factories) > 1 if compose is None else compose
-    bus = intra.IntraProcessBus() if compose else None
+    bus = intra.IntraProcessBus(dds_always) if compose else None
     nodes: list[Node] = []
     try:
         if bus is not None:
@@ -142,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     known = registered_nodes()
     ap = argparse.ArgumentParser(prog="flight_container", description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", required=True, help=f"comma-separated node names, of: {', '.join(sorted(known))}")
+    ap.add_argument("--dds-always", action="store_true",
+                    help="publish every topic on DDS too from its first message, not only while a subscriber "
+                         "outside is matched (for one that must miss nothing, e.g. a recorder in another process)")
     a = ap.parse_args(own)
     names = [n.strip() for n in a.nodes.split(",") if n.strip()]
     unknown = [n for n in names if n not in known]
@@ -149,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flight_container: unknown node(s) {unknown}; known: {sorted(known)}", file=sys.stderr)
         return 2
     factories = [known[n].load() for n in names]
-    return run_nodes(factories, [argv[0], *ros_args], "flight_container", compose=True)
+    return run_nodes(factories, [argv[0], *ros_args], "flight_container", compose=True, dds_always=a.dds_always)
 
 
 if __name__ == "__main__":

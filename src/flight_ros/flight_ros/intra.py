@@ -39,7 +39,10 @@ def building(bus: "IntraProcessBus"):
 class IntraProcessBus:
     """Topic -> local subscribers, and the FIFO of deliveries not yet run."""
 
-    def __init__(self) -> None:
+    def __init__(self, dds_always: bool = False) -> None:
+        #: publish every message on DDS too, from the first (for subscribers in other processes that
+        #: must miss nothing, e.g. a recorder apart); else only while one is matched
+        self.dds_always = dds_always
         self.queue: deque[tuple[Callable[[Any], None], Any]] = deque()
         self.publishers: dict[str, int] = {}
         self.subscribers: dict[str, list[tuple[Callable[[Any], None], bool]]] = {}

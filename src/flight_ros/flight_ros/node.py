@@ -41,8 +41,12 @@ class StreamPublisher:
     def publish(self, msg) -> None:
         if self._bus is not None:
             self._bus.deliver(self.topic, msg)
+            if self._bus.dds_always:
+                self._pub.publish(serialize(msg))
+                return
             # a DDS publish costs 10-40 us even with nobody listening: only when a subscriber in
-            # another process is matched (looked up every 50 ms while there is none, then every 0.5 s)
+            # another process is matched (looked up every 50 ms while there is none, then every
+            # 0.5 s; what it publishes before the lookup sees a new subscriber, that one misses)
             now = time.monotonic()
             if now >= self._next_check:
                 self._remote = self._pub.get_subscription_count()
@@ -82,12 +86,19 @@ class FlightNode(Node):
         self._timing_reported = False
 
     # -- streams
-    def stream_publisher(self, msg_type, topic: str, qos: QoSProfile = STREAM_QOS) -> StreamPublisher:
-        return StreamPublisher(self, msg_type, topic, qos, self.bus)
+    def stream_publisher(self, msg_type, topic: str, qos: QoSProfile = STREAM_QOS,
+                         intra: bool = True) -> StreamPublisher:
+        """A publisher; ``intra=False`` keeps the topic on DDS even inside a container (a topic that
+        nodes of several processes publish, such as flight/events)."""
+        return StreamPublisher(self, msg_type, topic, qos, self.bus if intra else None)
 
     def stream_subscription(self, msg_type, topic: str, callback: Callable[[Any], None],
-                            qos: QoSProfile = STREAM_QOS, raw: bool = False, timed: bool = True) -> None:
-        """Subscribe ``callback``; its wall time counts to the tick of the message's stamp."""
+                            qos: QoSProfile = STREAM_QOS, raw: bool = False, timed: bool = True,
+                            intra: bool = True) -> None:
+        """Subscribe ``callback``; its wall time counts to the tick of the message's stamp.
+
+        Inside a container a topic with a publisher in the same process is served from it alone
+        (intra-process); ``intra=False`` subscribes over DDS whatever the process holds."""
         if timed:
             fields = () if raw else msg_type.get_fields_and_field_types()
             key = _header_key if "header" in fields else _clock_key if "clock" in fields else _no_key
@@ -104,7 +115,7 @@ class FlightNode(Node):
         def make_dds() -> None:
             self.create_subscription(msg_type, topic, callback, qos, raw=raw)
 
-        if self.bus is None:
+        if self.bus is None or not intra:
             make_dds()
         else:
             self._local_inputs.append(resolved)
@@ -113,14 +124,14 @@ class FlightNode(Node):
     # -- events, warnings, readiness
     def event(self, kind: str, t: float, **fields: Any) -> None:
         """Publish a flight event {"event": kind, "t": sim s, ...} on flight/events."""
-        if self._pub_event is None:
-            self._pub_event = self.stream_publisher(String, topics.EVENTS, LATCHED_QOS)
+        self.declare_event_publisher()
         self._pub_event.publish(event_msg(kind, t, **fields))
 
     def declare_event_publisher(self) -> None:
-        """Create the events publisher now (before composition is finalized)."""
+        """Create the events publisher. Events are few and nodes of every process publish them:
+        they go over DDS (also between the nodes of one container), so every subscriber sees all."""
         if self._pub_event is None:
-            self._pub_event = self.stream_publisher(String, topics.EVENTS, LATCHED_QOS)
+            self._pub_event = self.stream_publisher(String, topics.EVENTS, LATCHED_QOS, intra=False)
 
     def warn(self, kind: str, text: str, first: int = 5, every: int = 100) -> None:
         """Log the first few warnings of each kind, then every 100th, with the running count
@@ -137,7 +148,8 @@ class FlightNode(Node):
     def report_timing_on_end(self) -> None:
         """Publish this node's compute-time figures as a ``timing`` event when the flight ends."""
         self.declare_event_publisher()
-        self.stream_subscription(String, topics.EVENTS, self._on_event_for_timing, LATCHED_QOS, timed=False)
+        self.stream_subscription(String, topics.EVENTS, self._on_event_for_timing, LATCHED_QOS, timed=False,
+                                 intra=False)
 
     def _on_event_for_timing(self, msg: String) -> None:
         if self._timing_reported or '"end"' not in msg.data:
