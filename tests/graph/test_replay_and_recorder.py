@@ -47,7 +47,7 @@ def test_replay_reproduces_the_recorded_estimator_output(tmp_path):
     domain = 231 - os.getpid() % 10
     env = _env(domain)
     out = tmp_path / "replayed"
-    rec = subprocess.Popen([BIN / "recorder", "--ros-args", "-p", f"bag_path:={out}", "-p", "use_sim_time:=true",
+    rec = subprocess.Popen([BIN / "recorder", "--ros-args", "-p", f"bag:={out}", "-p", "use_sim_time:=true",
                             "-p", "stop_on_end:=false", "-p", "topics:=['state/odom']"], env=env)
     ekf = subprocess.Popen([BIN / "ekf_node", "--ros-args", "-r", "__node:=ekf", "-p", "use_sim_time:=true"], env=env)
     try:

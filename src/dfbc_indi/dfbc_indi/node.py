@@ -27,6 +27,7 @@ from sensor_msgs.msg import Imu, JointState
 from flight_ros.container import node_main
 from flight_ros.controller import LockstepController
 from flight_ros.messages import odom_msg, rotors_from_msg, stamp_ns
+from flight_ros.params import Param
 from quad_model import load_params, topics
 from quad_model.trim import hover_rpm
 
@@ -38,23 +39,51 @@ GAIN_VECTORS = ("kp_pos", "kd_vel", "k_att", "k_rate")
 GAIN_SCALARS = ("filter_cutoff_hz", "control_period", "max_tilt_deg", "rotor_lead")
 
 
+def _defaults():
+    """The defaults of config/dfbc.yaml (track, gains), the one source of the node's parameters."""
+    setup = DfbcSetup.load()
+    tr, g = setup.track, setup.gains
+    table = {
+        "config_file": Param("", "another dfbc.yaml for the track, planner and gains; empty: the package's"),
+        "alpha": Param(1.0, "time scale of the plan: p(alpha t); > 1 flies faster"),
+        "corners": Param([float(v) for v in tr.corners.ravel()], "m, NED track corners as a flat x, y, z list"),
+        "laps": Param(int(tr.laps), "laps of the plan"),
+        "total_time": Param(float(tr.total_time), "s, the plan's duration at alpha 1"),
+        "stale_after": Param(-1.0, "s, a state older than this when imu and rotor speeds are in: failsafe; "
+                                   "< 0: two control periods"),
+    }
+    table.update({k: Param([float(v) for v in getattr(g, k)], "INDI gain vector (dfbc.yaml)") for k in GAIN_VECTORS})
+    table.update({k: Param(float(getattr(g, k)), "INDI tracker setting (dfbc.yaml)") for k in GAIN_SCALARS})
+    return table
+
+
 class DfbcNode(LockstepController):
+    PUBLISHES = (topics.ROTOR_CMD, topics.REFERENCE, topics.EVENTS)
+    SUBSCRIBES = (topics.STATE, topics.IMU, topics.ROTOR_SPEEDS)
+
+    @classmethod
+    def parameter_table(cls) -> dict[str, Param]:
+        return _defaults()
+
     def __init__(self):
         super().__init__("dfbc_indi", ("imu", "rotors"))
-        d = self.declare_parameter
-        setup = DfbcSetup.load(d("config_file", "").value or None)
+        P = self.params
+        setup = DfbcSetup.load(P["config_file"] or None)
         tr = setup.track
-        corners = list(d("corners", [float(v) for v in tr.corners.ravel()]).value)
+        # a config_file other than the package's gives the defaults of whatever was not set
+        given = set(getattr(self, "_parameter_overrides", {}))
+        pick = (lambda k, v: P[k] if k in given else v)
+        corners = list(pick("corners", [float(v) for v in tr.corners.ravel()]))
         if len(corners) % 3 or len(corners) < 6:
             raise ValueError("parameter corners must hold at least two x, y, z triples")
-        track = TrackSpec(np.reshape(corners, (-1, 3)), int(d("laps", tr.laps).value),
-                          float(d("total_time", tr.total_time).value), tr.start_yaw, tr.first_yaw, tr.yaw_step)
+        track = TrackSpec(np.reshape(corners, (-1, 3)), int(pick("laps", tr.laps)),
+                          float(pick("total_time", tr.total_time)), tr.start_yaw, tr.first_yaw, tr.yaw_step)
         g = setup.gains
-        gains = {k: [float(v) for v in d(k, list(getattr(g, k))).value] for k in GAIN_VECTORS}
-        gains.update({k: float(d(k, float(getattr(g, k))).value) for k in GAIN_SCALARS})
+        gains = {k: [float(v) for v in pick(k, list(getattr(g, k)))] for k in GAIN_VECTORS}
+        gains.update({k: float(pick(k, float(getattr(g, k)))) for k in GAIN_SCALARS})
         gains = IndiGains(**{**g.__dict__, **gains})
-        self.alpha = float(d("alpha", 1.0).value)
-        self.stale_after = float(d("stale_after", 2.0 * gains.control_period).value)
+        self.alpha = float(P["alpha"])
+        self.stale_after = float(P["stale_after"]) if P["stale_after"] >= 0 else 2.0 * gains.control_period
         self.p = load_params()
         self.trajectory = plan_track(track, setup.planner)
         self.ctrl = DfbcController(self.trajectory, self.p, self.p.limits(ROTOR_LIMITS), gains, self.alpha)

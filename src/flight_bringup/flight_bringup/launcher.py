@@ -218,7 +218,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         raise LaunchError(f"bag {bag} exists already; choose another run name or delete it")
     run_dir.mkdir(parents=True, exist_ok=True)
     params = s.node_parameters()
-    params["recorder"].update(topics=_recorded_topics(s), bag_path=str(bag.resolve()), storage=(s.raw.get("record") or {}).get("storage", "mcap"),
+    params["recorder"].update(topics=_recorded_topics(s), bag=str(bag.resolve()), storage=(s.raw.get("record") or {}).get("storage", "mcap"),
                               segment_seconds=float((s.raw.get("record") or {}).get("segment_seconds", 1.0)))
     for node, extra in (param_overrides or {}).items():
         params.setdefault(node, {}).update(extra)

@@ -21,6 +21,7 @@ from std_msgs.msg import String
 from flight_ros.container import node_main
 from flight_ros.messages import stamp_ns
 from flight_ros.node import FlightNode
+from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos
 from quad_model import topics
 
@@ -39,16 +40,26 @@ def msg_class(msgtype: str):
 
 
 class RecorderNode(FlightNode):
+    PARAMETERS = {
+        "bag": Param("", "the rosbag2 directory to write (must not exist); empty: bags/flight_<date>_<time>"),
+        "storage": Param("mcap", "mcap or sqlite3"),
+        "topics": Param(list(topics.TYPES), "topics to record"),
+        "segment_seconds": Param(1.0, "s of wall time per closed segment file; 0: one indexed file at the end"),
+        "drain_seconds": Param(0.5, "s without messages after the plant's end event before finishing"),
+        "stop_on_end": Param(True, "finish after the plant's end event (false: run until Ctrl-C)"),
+    }
+    PUBLISHES = (topics.EVENTS,)
+    SUBSCRIBES = tuple(topics.TYPES)
     finishes = True
 
     def __init__(self):
         super().__init__("recorder")
-        d = self.declare_parameter
-        path = d("bag_path", "bags/flight").value
-        storage = d("storage", "mcap").value
-        names = list(d("topics", [t for t in topics.TYPES]).value)
-        self.drain = d("drain_seconds", 0.5).value
-        self.stop_on_end = d("stop_on_end", True).value
+        P = self.params
+        path = P["bag"] or time.strftime("bags/flight_%Y%m%d_%H%M%S")
+        storage = P["storage"]
+        names = list(P["topics"])
+        self.drain = P["drain_seconds"]
+        self.stop_on_end = P["stop_on_end"]
         unknown = [n for n in names if n not in topics.TYPES]
         if unknown:
             raise ValueError(f"recorder: no known type for topic(s) {unknown}; known: {sorted(topics.TYPES)}")
@@ -62,7 +73,7 @@ class RecorderNode(FlightNode):
         if storage not in STORAGES:
             raise ValueError(f"unknown bag storage {storage!r}; use one of {sorted(STORAGES)}")
         entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(_qos_for(n))]) for n in names]
-        self.sink = BagSink(path, storage, float(d("segment_seconds", 1.0).value), entries)
+        self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
         for (resolved, msgtype, _), name in zip(entries, names):
             self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), _qos_for(name), raw=True,
                                      intra=name != topics.EVENTS)

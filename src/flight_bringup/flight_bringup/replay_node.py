@@ -19,6 +19,7 @@ from rosgraph_msgs.msg import Clock
 from flight_ros.container import node_main
 from flight_ros.messages import to_stamp
 from flight_ros.node import FlightNode
+from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS, STREAM_QOS
 from quad_model import topics
 
@@ -28,15 +29,25 @@ from .recorder_node import msg_class
 class ReplayNode(FlightNode):
     """Publishes with plain DDS publishers (raw bytes), also when composed."""
 
+    PARAMETERS = {
+        "bag": Param("", "the rosbag2 directory to play (required)"),
+        "topics": Param([""], "topics to play; ['']: every topic of the bag but /clock"),
+        "rate": Param(1.0, "playback speed (x recorded sim time); 0: as fast as the subscribers take it"),
+        "wait_for_subscribers": Param(1, "subscribers each played topic must have before playing starts"),
+        "wait_timeout": Param(10.0, "s to wait for them; then it plays anyway"),
+    }
+    PUBLISHES = ("(the bag's topics)", topics.CLOCK)
+
     def __init__(self):
         super().__init__("replay")
-        d = self.declare_parameter
-        self.bag = d("bag", "").value
+        P = self.params
+        self.bag = P["bag"]
         if not self.bag:
-            raise ValueError("parameter 'bag' (a rosbag2 directory) is required")
-        wanted = [t.strip("/") for t in d("topics", [""]).value if t]
-        self.rate = float(d("rate", 1.0).value)
-        self.wait_for = int(d("wait_for_subscribers", 1).value)
+            raise ValueError("parameter 'bag' (a rosbag2 directory) is required: replay --ros-args -p bag:=DIR")
+        wanted = [t.strip("/") for t in P["topics"] if t]
+        self.rate = float(P["rate"])
+        self.wait_for = int(P["wait_for_subscribers"])
+        self.wait_timeout = float(P["wait_timeout"])
         self.reader = Reader(self.bag)
         self.reader.open()
         available = {c.topic.strip("/"): c for c in self.reader.connections}
@@ -54,7 +65,10 @@ class ReplayNode(FlightNode):
         self.count = 0
 
     def run(self, spinner) -> None:
-        deadline = time.monotonic() + 30.0
+        self.get_logger().info(f"replaying {len(self.pubs)} topics of {self.bag} at rate {self.rate:g}; waiting up to "
+                               f"{self.wait_timeout:g} s for {self.wait_for} subscriber(s) on each of "
+                               f"{', '.join(c.topic for c in self.conns)}")
+        deadline = time.monotonic() + self.wait_timeout
         while rclpy.ok() and time.monotonic() < deadline and \
                 any(p.get_subscription_count() < self.wait_for for p in self.pubs.values()):
             spinner.spin_once(0.05)

@@ -42,8 +42,20 @@ class Spinner:
         self.executor = executor
         self.bus = bus
         self._last_dds = time.monotonic()
+        #: set by SIGINT/SIGTERM; the next spin_once raises KeyboardInterrupt (never inside a callback)
+        self.stop_requested = False
+
+    def request_stop(self, *_args) -> None:
+        self.stop_requested = True
 
     def spin_once(self, timeout_sec: float = 0.0) -> None:
+        if self.stop_requested:
+            raise KeyboardInterrupt
+        self._turn(timeout_sec)
+        if self.stop_requested:
+            raise KeyboardInterrupt
+
+    def _turn(self, timeout_sec: float) -> None:
         if self.bus is not None and self.bus.queue:
             self.bus.drain()
             now = time.monotonic()
@@ -69,8 +81,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     file, an existing bag) prints "name: message" and the process exits 2, no traceback.
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    # our own handlers: SIGINT and SIGTERM raise KeyboardInterrupt in the spin loop, so that every
+    # node is closed (and may still log) while the context is valid, then rclpy shuts down
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     compose = len(factories) > 1 if compose is None else compose
     bus = intra.IntraProcessBus(dds_always) if compose else None
     nodes: list[Node] = []
@@ -83,7 +98,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         else:
             nodes = [make() for make in factories]
     except (ValueError, OSError) as exc:
-        print(f"{name}: {exc}", file=sys.stderr)
+        print(str(exc) if str(exc).startswith(f"{name}:") else f"{name}: {exc}", file=sys.stderr)
         for n in nodes:
             _close(n)
         rclpy.try_shutdown()
@@ -95,9 +110,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     # passes, which otherwise stall a tick by 5-20 ms now and then
     gc.collect()
     gc.freeze()
-    # SIGTERM ends the process as Ctrl-C does, so that launchers can stop it cleanly
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     spinner = Spinner(executor, bus)
+    # SIGTERM ends the process as Ctrl-C does, so that launchers can stop it cleanly
+    signal.signal(signal.SIGINT, spinner.request_stop)
+    signal.signal(signal.SIGTERM, spinner.request_stop)
     drivers = [n for n in nodes if hasattr(n, "run")]
     if len(drivers) > 1:
         print(f"{name}: nodes {[n.get_name() for n in drivers]} each drive their process; compose at most one",
@@ -128,10 +144,20 @@ def _close(node: Node) -> None:
         node.destroy_node()
 
 
+def _wants_help(argv: list[str]) -> bool:
+    own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    return "-h" in own or "--help" in own
+
+
 def node_main(make_node: Callable[[], Node], args: list[str] | None = None, name: str | None = None) -> int:
-    """A node executable's body: the node alone in its process (DDS for every topic)."""
-    return run_nodes([make_node], args if args is not None else sys.argv, name or getattr(make_node, "__name__", "node"),
-                     compose=False)
+    """A node executable's body: the node alone in its process (DDS for every topic).
+    ``--help`` prints the node's topics and parameters and exits 0 without starting anything."""
+    argv = list(args if args is not None else sys.argv)
+    name = name or getattr(make_node, "__name__", "node")
+    if _wants_help(argv) and hasattr(make_node, "help"):
+        print(make_node.help(name))
+        return 0
+    return run_nodes([make_node], argv, name, compose=False)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dds-always", action="store_true",
                     help="publish every topic on DDS too from its first message, not only while a subscriber "
                          "outside is matched (for one that must miss nothing, e.g. a recorder in another process)")
+    ap.epilog = "nodes: " + ", ".join(sorted(known)) + " (each takes its own --help)"
     a = ap.parse_args(own)
     names = [n.strip() for n in a.nodes.split(",") if n.strip()]
     unknown = [n for n in names if n not in known]

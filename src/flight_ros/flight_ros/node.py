@@ -22,6 +22,7 @@ from quad_model import topics
 from . import intra
 from .cdr import serialize
 from .messages import event_msg, stamp_ns
+from .params import Param, declare_table, help_text
 from .qos import LATCHED_QOS, STREAM_QOS
 from .timing import TickTimer
 
@@ -74,10 +75,31 @@ def _no_key(_msg) -> None:
 
 
 class FlightNode(Node):
-    """Base of every node of the graph (see the module docstring)."""
+    """Base of every node of the graph (see the module docstring).
+
+    A subclass states its parameters in ``PARAMETERS`` (name -> Param; or overrides
+    ``parameter_table``) and its topics in ``PUBLISHES`` / ``SUBSCRIBES``: ``self.params`` holds
+    the values in effect, and ``--help`` lists them without building the node."""
+
+    PARAMETERS: dict[str, Param] = {}
+    PUBLISHES: tuple[str, ...] = ()
+    SUBSCRIBES: tuple[str, ...] = ()
+
+    @classmethod
+    def parameter_table(cls) -> dict[str, Param]:
+        return cls.PARAMETERS
+
+    @classmethod
+    def help(cls, prog: str) -> str:
+        import sys as _sys
+
+        doc = (_sys.modules[cls.__module__].__doc__ or cls.__doc__ or "").strip().split("\n\n")[0]
+        return help_text(prog, doc, cls.parameter_table(), cls.PUBLISHES, cls.SUBSCRIBES)
 
     def __init__(self, name: str, **kwargs: Any):
         super().__init__(name, **kwargs)
+        # declared first: a misspelt -p is refused before the node does anything
+        self.params = declare_table(self, self.parameter_table())
         self.bus = intra.current_bus()
         self.tick_timer = TickTimer()
         self._warn_counts: dict[str, int] = {}

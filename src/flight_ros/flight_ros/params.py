@@ -1,25 +1,76 @@
-"""Parameters of a node, declared from its one defaults mapping (e.g. a ROS params file section)."""
+"""Parameters of a node: declared from its one table of defaults, unknown ones refused, listed by --help.
+
+A node class states ``PARAMETERS``: name -> ``Param(default, help)``; ``declare_table`` declares
+every entry (so ``-p name:=value`` and ``--params-file`` set them), and refuses, in one line with
+the valid names, any parameter given to the node that it does not declare (ROS would silently
+ignore it). ``help_text`` renders the table for ``--help``.
+"""
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
-from rclpy.node import Node
+# parameters every rclpy node takes
+_IMPLICIT = {"use_sim_time", "start_type_description_service"}
 
 
-def declare_from_defaults(node: Node, defaults: dict[str, Any]) -> dict[str, Any]:
-    """Declare every entry of ``defaults`` as a parameter; -> the values in effect (after -p / --params-file).
+@dataclass(frozen=True)
+class Param:
+    """A parameter's default (its type too) and what it means, with its unit."""
 
-    An integer given for a float parameter (``-p delay:=1``) is accepted as that float.
+    default: Any
+    help: str = ""
+
+
+def declare_table(node, table: dict[str, Param]) -> dict[str, Any]:
+    """Declare every entry of ``table`` on ``node``; -> the values in effect (after -p / --params-file).
+
+    An integer given for a float parameter (``-p delay:=1``) is taken as that float. Raises
+    ValueError naming the node, the unknown parameters and the valid ones.
     """
     from rcl_interfaces.msg import ParameterDescriptor
 
+    unknown = sorted(set(getattr(node, "_parameter_overrides", {})) - set(table) - _IMPLICIT)
+    if unknown:
+        raise ValueError(f"{node.get_name()}: unknown parameter(s) {', '.join(unknown)}; "
+                         f"valid: {', '.join(sorted(table))} (see --help)")
     values = {}
-    for name, default in defaults.items():
-        # dynamic typing lets "1" stand for 1.0; the pure config's validation catches real type errors
-        node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True))
-        values[name] = node.get_parameter(name).value
-    for name, default in defaults.items():
-        v = values[name]
-        if isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
-            values[name] = float(v)
+    for name, p in table.items():
+        # dynamic typing lets "1" stand for 1.0; the pure configs' validation catches real type errors
+        node.declare_parameter(name, p.default, ParameterDescriptor(description=p.help, dynamic_typing=True))
+        v = node.get_parameter(name).value
+        if isinstance(p.default, float) and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        values[name] = v
     return values
+
+
+def table_from_params_file(path: str | Path, section: str) -> dict[str, Param]:
+    """The ``<section>: ros__parameters:`` mapping of a ROS params file as a table; each entry's
+    help is its line's comment (``key: value  # meaning, unit``)."""
+    import yaml
+
+    text = Path(path).read_text()
+    values = (yaml.safe_load(text) or {})[section]["ros__parameters"]
+    comments = {m.group(1): m.group(2).strip() for m in re.finditer(r"^\s+(\w+):[^#\n]*#(.*)$", text, re.M)}
+    return {k: Param(v, comments.get(k, "")) for k, v in values.items()}
+
+
+def help_text(prog: str, summary: str, table: dict[str, Param], publishes: tuple[str, ...] = (),
+              subscribes: tuple[str, ...] = ()) -> str:
+    """--help of a node executable: what it does, its topics and its parameters with defaults."""
+    from quad_model import topics
+
+    lines = [f"usage: {prog} [--ros-args -p NAME:=VALUE ... --params-file FILE -r FROM:=TO]", "", summary.strip(), ""]
+    for title, names in (("publishes", publishes), ("subscribes", subscribes)):
+        if names:
+            lines.append(f"{title}:")
+            lines += [f"  {t:22s} {topics.TYPES.get(t, '')}" for t in names]
+            lines.append("")
+    lines.append("parameters (name, default, meaning):")
+    width = max((len(n) for n in table), default=0)
+    for name, p in table.items():
+        lines.append(f"  {name:{width}s}  {p.default!r:>22}  {p.help}")
+    return "\n".join(lines)

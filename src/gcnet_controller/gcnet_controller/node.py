@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 from flight_ros.container import node_main
 from flight_ros.controller import LockstepController
 from flight_ros.messages import pose_msg, rotors_from_msg, stamp_ns
+from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS
 from quad_model import load_params, topics
 from quad_model.frames import euler_to_quat
@@ -32,20 +33,30 @@ from .targets import TargetTracker
 
 
 class GcnetNode(LockstepController):
+    PARAMETERS = {
+        "model": Param("hover_nominal", "a shipped model (hover_nominal, hover_adaptive, waypoint_adaptive) or an .onnx path"),
+        "targets": Param([0.0, 0.0, -1.5], "m, NED waypoints as a flat x, y, z list"),
+        "mode": Param("timed", "timed: next target every switch_period; gates: on coming within switch_radius"),
+        "switch_period": Param(4.0, "s between target switches (timed)"),
+        "switch_radius": Param(1.2, "m, gate radius (gates)"),
+        "stale_after": Param(0.004, "s, a state older than this when a tick's rotor speeds arrive: failsafe"),
+    }
+    PUBLISHES = (topics.ROTOR_CMD, topics.TARGET, topics.EVENTS)
+    SUBSCRIBES = (topics.STATE, topics.ROTOR_SPEEDS, topics.MOMENT_EXT)
+
     def __init__(self):
         # the model decides which inputs a tick needs: an adaptive one takes moment_ext too
         super().__init__("gcnet_controller", ())
-        d = self.declare_parameter
-        self.policy = GcnetPolicy.load(model_path(d("model", "hover_nominal").value))
-        flat = list(d("targets", [0.0, 0.0, -1.5]).value)
+        P = self.params
+        self.policy = GcnetPolicy.load(model_path(P["model"]))
+        flat = list(P["targets"])
         if len(flat) % 3:
             raise ValueError("parameter targets must hold x, y, z triples")
-        mode = d("mode", "timed").value
+        mode = P["mode"]
         if mode == "gates" and self.policy.task != "waypoint":
             raise ModelError(f"gate mode needs a waypoint model, {self.policy.path} is a {self.policy.task} model")
-        self.tracker = TargetTracker(np.reshape(flat, (-1, 3)), mode, d("switch_period", 4.0).value,
-                                     d("switch_radius", 1.2).value)
-        self.stale_after = d("stale_after", 0.004).value
+        self.tracker = TargetTracker(np.reshape(flat, (-1, 3)), mode, P["switch_period"], P["switch_radius"])
+        self.stale_after = P["stale_after"]
         self.p = load_params()
         self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.join.kinds = frozenset(("state", "rotors", "moment") if self.policy.adaptive else ("state", "rotors"))

@@ -6,18 +6,22 @@ import numpy as np
 from flight_ros import messages as msgs
 from flight_ros.container import node_main
 from flight_ros.node import FlightNode
+from flight_ros.params import Param
 from quad_model import topics
 from quad_model.frames import quat_to_euler
 
 from .mocap import MocapCore
-from .plant_node import declare_mocap_parameters
+from .plant_node import MOCAP_PARAMETERS, mocap_config
 
 
 class MockOptitrackNode(FlightNode):
+    PARAMETERS = {"seed": Param(0, "seed of the mocap noise and drops"), **MOCAP_PARAMETERS}
+    PUBLISHES = (topics.MOCAP_POSE,)
+    SUBSCRIBES = (topics.GROUND_TRUTH,)
+
     def __init__(self):
         super().__init__("mock_optitrack")
-        seed = self.declare_parameter("seed", 0).value
-        self.core = MocapCore(declare_mocap_parameters(self), np.random.default_rng([seed, 2]))
+        self.core = MocapCore(mocap_config(self.params), np.random.default_rng([self.params["seed"], 2]))
         self.pub = self.stream_publisher(msgs.PoseStamped, topics.MOCAP_POSE)
         self.stream_subscription(msgs.Odometry, topics.GROUND_TRUTH, self._on_truth)
         self.report_timing_on_end()

@@ -22,7 +22,6 @@ from array import array
 
 import numpy as np
 import rclpy
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
@@ -30,6 +29,7 @@ from std_msgs.msg import Empty
 from flight_ros import messages as msgs
 from flight_ros.container import node_main
 from flight_ros.node import FlightNode
+from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS
 from flight_ros.timing import TickTimer, stats_ms
 from quad_model import load_params, topics
@@ -42,16 +42,22 @@ from .plant import PlantCore
 from .sensors import SensorConfig
 
 
-def declare_mocap_parameters(node: Node) -> MocapConfig:
-    """Declare mocap.* parameters on a node and return the validated configuration."""
-    d = node.declare_parameter
-    raw = {"rate": d("mocap.rate", 120.0).value, "latency": d("mocap.latency", 0.01).value,
-           "position_noise": d("mocap.position_noise", 0.0).value,
-           "attitude_noise_deg": d("mocap.attitude_noise_deg", 0.0).value,
-           "drop_probability": d("mocap.drop_probability", 0.0).value}
-    flat = list(d("mocap.dropouts", [0.0]).value)  # [t0, t1, t0, t1, ...]; [0.0] means none
+MOCAP_PARAMETERS = {
+    "mocap.rate": Param(120.0, "Hz, capture rate"),
+    "mocap.latency": Param(0.01, "s, capture to release"),
+    "mocap.position_noise": Param(0.0, "m, std per axis"),
+    "mocap.attitude_noise_deg": Param(0.0, "deg, std per axis"),
+    "mocap.drop_probability": Param(0.0, "chance that a capture is lost"),
+    "mocap.dropouts": Param([0.0], "s, flat [t_start, t_end, ...] windows without poses; [0.0]: none"),
+}
+
+
+def mocap_config(params: dict) -> MocapConfig:
+    """The mocap.* parameters -> the validated mocap configuration."""
+    flat = list(params["mocap.dropouts"])
     if len(flat) % 2 == 1 and flat != [0.0]:
         raise ConfigError("mocap.dropouts must hold pairs t_start, t_end")
+    raw = {k.split(".", 1)[1]: params[k] for k in MOCAP_PARAMETERS if k != "mocap.dropouts"}
     raw["dropouts"] = [flat[i:i + 2] for i in range(0, len(flat) - 1, 2)]
     return MocapConfig.from_mapping(raw)
 
@@ -61,48 +67,76 @@ SPIN_MARGIN = 0.0003
 
 
 class PlantNode(FlightNode):
+    PARAMETERS = {
+        "params_file": Param("", "Bebop parameter YAML; empty: quad_model's bebop.yaml"),
+        "rotor_limits": Param("hover", "rotor speed limits of bebop.yaml: hover (5000..10000 rpm) or waypoint"),
+        "physics_rate": Param(1000.0, "Hz, RK4 integration rate (an integer multiple of control_rate)"),
+        "control_rate": Param(500.0, "Hz, sensor and command rate"),
+        "lockstep": Param(True, "wait for each tick's rotor_cmd (false: pace ticks to the wall clock)"),
+        "duration": Param(10.0, "s of sim time to fly"),
+        "cmd_timeout": Param(1.0, "s of wall time to wait for a tick's rotor_cmd in lockstep"),
+        "init_hold": Param(0.0, "s, hold hover trim at the start without waiting for commands"),
+        "wait_for_start": Param(True, "wait for the launcher's flight/start before the first tick"),
+        "seed": Param(0, "seed of the sensor noise and mocap"),
+        "initial_position": Param([0.0, 0.0, -1.5], "m, NED start position (hovering)"),
+        "initial_yaw": Param(0.0, "rad, start heading"),
+        "mocap_inline": Param(True, "publish optitrack/pose from this process (no mock_optitrack node)"),
+        **MOCAP_PARAMETERS,
+        "disturbances.constant_moment": Param([0.0, 0.0, 0.0], "N m, body frame"),
+        "disturbances.side_weight_moment": Param([0.0, 0.0, 0.0], "N m, body frame, of an added weight"),
+        "disturbances.side_weight_mass": Param(0.0, "kg, of the added weight"),
+        "disturbances.forward_pitch_gain": Param(0.0, "N m s/m, pitch moment per forward speed (low-passed)"),
+        "disturbances.forward_pitch_cutoff_hz": Param(1.0, "Hz, low-pass of that moment"),
+        "disturbances.model_scale_keys": Param([""], "bebop.yaml coefficients to scale in the plant only"),
+        "disturbances.model_scale_values": Param([1.0], "their factors"),
+        "sensors.accel_noise": Param(0.0, "m/s^2, std per sample"),
+        "sensors.gyro_noise": Param(0.0, "rad/s, std per sample"),
+        "sensors.rotor_noise": Param(0.0, "rpm, std per sample"),
+        "sensors.accel_bias": Param([0.0, 0.0, 0.0], "m/s^2"),
+        "sensors.gyro_bias": Param([0.0, 0.0, 0.0], "rad/s"),
+        "crash.ground_z": Param(0.0, "m, NED height of the floor"),
+        "crash.arena_half_size": Param(5.0, "m, half side of the arena"),
+    }
+    PUBLISHES = (topics.CLOCK, topics.IMU, topics.ROTOR_SPEEDS, topics.GROUND_TRUTH, topics.MOCAP_POSE,
+                 topics.EVENTS, topics.PROGRESS)
+    SUBSCRIBES = (topics.ROTOR_CMD,)
+
     def __init__(self):
         super().__init__("plant")
-        d = self.declare_parameter
-        params_file = d("params_file", "").value
-        self.p = load_params(params_file or None)
-        self.lim = self.p.limits(d("rotor_limits", "hover").value)
-        physics_rate = d("physics_rate", 1000.0).value
-        control_rate = d("control_rate", 500.0).value
+        P = self.params
+        self.p = load_params(P["params_file"] or None)
+        self.lim = self.p.limits(P["rotor_limits"])
+        physics_rate, control_rate = P["physics_rate"], P["control_rate"]
         substeps = int(round(physics_rate / control_rate))
         if substeps < 1 or abs(substeps * control_rate - physics_rate) > 1e-6:
             raise ConfigError("physics_rate must be an integer multiple of control_rate")
-        self.lockstep = d("lockstep", True).value
-        self.duration = d("duration", 10.0).value
-        self.cmd_timeout = d("cmd_timeout", 1.0).value
-        self.init_hold = d("init_hold", 0.0).value
-        self.wait_for_start = d("wait_for_start", True).value
-        seed = d("seed", 0).value
-        pos = list(d("initial_position", [0.0, 0.0, -1.5]).value)
-        yaw = d("initial_yaw", 0.0).value
-        scale_keys = list(d("disturbances.model_scale_keys", [""]).value)
-        scale_values = list(d("disturbances.model_scale_values", [1.0]).value)
+        self.lockstep = P["lockstep"]
+        self.duration = P["duration"]
+        self.cmd_timeout = P["cmd_timeout"]
+        self.init_hold = P["init_hold"]
+        self.wait_for_start = P["wait_for_start"]
+        seed = P["seed"]
+        scale_keys = list(P["disturbances.model_scale_keys"])
+        scale_values = list(P["disturbances.model_scale_values"])
         if len(scale_keys) != len(scale_values):
             raise ConfigError("disturbances.model_scale_keys and model_scale_values must have equal lengths")
         dist = DisturbanceConfig.from_mapping({
-            "constant_moment": list(d("disturbances.constant_moment", [0.0, 0.0, 0.0]).value),
-            "side_weight": {"moment": list(d("disturbances.side_weight_moment", [0.0, 0.0, 0.0]).value),
-                            "mass": d("disturbances.side_weight_mass", 0.0).value},
-            "forward_pitch": {"gain": d("disturbances.forward_pitch_gain", 0.0).value,
-                              "cutoff_hz": d("disturbances.forward_pitch_cutoff_hz", 1.0).value},
+            "constant_moment": list(P["disturbances.constant_moment"]),
+            "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
+                            "mass": P["disturbances.side_weight_mass"]},
+            "forward_pitch": {"gain": P["disturbances.forward_pitch_gain"],
+                              "cutoff_hz": P["disturbances.forward_pitch_cutoff_hz"]},
             "model_scale": {k: v for k, v in zip(scale_keys, scale_values) if k},
         })
         sensors = SensorConfig.from_mapping({
-            "accel_noise": d("sensors.accel_noise", 0.0).value, "gyro_noise": d("sensors.gyro_noise", 0.0).value,
-            "rotor_noise": d("sensors.rotor_noise", 0.0).value,
-            "accel_bias": list(d("sensors.accel_bias", [0.0, 0.0, 0.0]).value),
-            "gyro_bias": list(d("sensors.gyro_bias", [0.0, 0.0, 0.0]).value)})
-        crash = CrashRules(ground_z=d("crash.ground_z", 0.0).value,
-                           arena_half_size=d("crash.arena_half_size", 5.0).value)
+            "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
+            "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
+            "gyro_bias": list(P["sensors.gyro_bias"])})
+        crash = CrashRules(ground_z=P["crash.ground_z"], arena_half_size=P["crash.arena_half_size"])
+        pos, yaw = list(P["initial_position"]), P["initial_yaw"]
         self.core = PlantCore(self.p, self.lim, hover_state(self.p, pos, yaw), 1.0 / physics_rate, substeps,
                               dist, sensors, crash, seed)
-        self.mocap = MocapCore(declare_mocap_parameters(self), np.random.default_rng([seed, 2])) \
-            if d("mocap_inline", True).value else None
+        self.mocap = MocapCore(mocap_config(P), np.random.default_rng([seed, 2])) if P["mocap_inline"] else None
         self.tick_ns = int(round(1e9 / control_rate))
         self.trim = np.full(4, hover_command(self.p, self.lim))
         self.u = self.trim.copy()
@@ -212,36 +246,39 @@ class PlantNode(FlightNode):
         period = self.tick_ns * 1e-9
         wall0 = time.perf_counter()
         end_reason = "duration"
-        while rclpy.ok() and self.core.tick_index < n_ticks:
-            k = self.core.tick_index
-            ns = k * self.tick_ns
-            if not self.lockstep:
-                self._wait_until(spinner, wall0 + k * period)
-            t0 = time.perf_counter()
-            self._publish_tick()
-            if not self.lockstep:
-                self.lateness.append(self._tick_sent - (wall0 + k * period))
-            self.compute.add(ns, time.perf_counter() - t0)
-            holding = self.lockstep and ns * 1e-9 < self.init_hold
-            if holding:
-                spinner.spin_once(0.0)
-            elif self.lockstep:
-                self._await_command(spinner, ns, time.perf_counter() + self.cmd_timeout, True)
-            else:
-                self._await_command(spinner, ns, wall0 + (k + 1) * period, False)
-            if not holding and (self.cmd_ns < ns or self.latency and self.cmd_ns == ns
-                                and self.latency[-1] > period):
-                self.deadline_misses += 1
-            t0 = time.perf_counter()
-            crashed = self.core.step(self.trim if holding else self.u)
-            self.compute.add(ns, time.perf_counter() - t0)
-            if crashed:
-                end_reason = "crash"
+        try:
+            while rclpy.ok() and self.core.tick_index < n_ticks:
+                k = self.core.tick_index
+                ns = k * self.tick_ns
+                if not self.lockstep:
+                    self._wait_until(spinner, wall0 + k * period)
+                t0 = time.perf_counter()
                 self._publish_tick()
-                self.event("crash", self.core.t, reason=self.core.crash_reason,
-                           position=[round(float(v), 4) for v in self.core.x[0:3]])
-                self.get_logger().error(f"crash ({self.core.crash_reason}) at t = {self.core.t:.3f} s")
-                break
+                if not self.lockstep:
+                    self.lateness.append(self._tick_sent - (wall0 + k * period))
+                self.compute.add(ns, time.perf_counter() - t0)
+                holding = self.lockstep and ns * 1e-9 < self.init_hold
+                if holding:
+                    spinner.spin_once(0.0)
+                elif self.lockstep:
+                    self._await_command(spinner, ns, time.perf_counter() + self.cmd_timeout, True)
+                else:
+                    self._await_command(spinner, ns, wall0 + (k + 1) * period, False)
+                if not holding and (self.cmd_ns < ns or self.latency and self.cmd_ns == ns
+                                    and self.latency[-1] > period):
+                    self.deadline_misses += 1
+                t0 = time.perf_counter()
+                crashed = self.core.step(self.trim if holding else self.u)
+                self.compute.add(ns, time.perf_counter() - t0)
+                if crashed:
+                    end_reason = "crash"
+                    self._publish_tick()
+                    self.event("crash", self.core.t, reason=self.core.crash_reason,
+                               position=[round(float(v), 4) for v in self.core.x[0:3]])
+                    self.get_logger().error(f"crash ({self.core.crash_reason}) at t = {self.core.t:.3f} s")
+                    break
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the flight ends here, and says so
+            end_reason = "interrupted"
         wall = time.perf_counter() - wall0
         rtf = self.core.t / wall if wall > 0 else None
         self.event("end", self.core.t, reason=end_reason, ticks=self.core.tick_index, cmd_timeouts=self.timeouts,
@@ -256,8 +293,11 @@ class PlantNode(FlightNode):
             f"deadlines, {self.timeouts} command timeouts")
         # let the latched events reach late subscribers (the recorder) before the process ends
         t_end = time.monotonic() + 0.3
-        while time.monotonic() < t_end:
-            spinner.spin_once(0.05)
+        try:
+            while time.monotonic() < t_end:
+                spinner.spin_once(0.05)
+        except KeyboardInterrupt:
+            pass
 
 
 def main(args=None) -> int:

@@ -19,10 +19,10 @@ from sensor_msgs.msg import Imu
 from flight_ros.container import node_main
 from flight_ros.messages import all_finite, set_stamp, stamp_ns, stamp_seconds, uninitialised_odometry
 from flight_ros.node import FlightNode
-from flight_ros.params import declare_from_defaults
+from flight_ros.params import Param, table_from_params_file
 from quad_model import load_params, topics
 
-from .config import EKF_SECTION, node_parameters
+from .config import EKF_SECTION, default_config_path
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
 from .so3 import quat_to_rot
 
@@ -30,12 +30,18 @@ NODE_NAME = "ekf"
 
 
 class EkfNode(FlightNode):
+    PUBLISHES = (topics.STATE, topics.EVENTS)
+    SUBSCRIBES = (topics.IMU, topics.MOCAP_POSE)
+
+    @classmethod
+    def parameter_table(cls) -> dict[str, Param]:
+        # the one source of the defaults: config/estimators.yaml (its comments give the units)
+        return table_from_params_file(default_config_path(), EKF_SECTION)
     """The ROS shell of MocapImuEkf."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        values = declare_from_defaults(self, node_parameters(EKF_SECTION))
-        self.config = EkfConfig.load(load_params().gravity, **values)
+        self.config = EkfConfig.load(load_params().gravity, **self.params)
         self.ekf = MocapImuEkf(self.config)
         self._pub = self.stream_publisher(Odometry, topics.STATE)
         self._odom = Odometry()

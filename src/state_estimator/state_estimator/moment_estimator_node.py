@@ -19,10 +19,10 @@ from flight_ros.container import node_main
 from flight_ros.join import StampJoin
 from flight_ros.messages import all_finite, rotors_from_msg, stamp_ns, vector_msg
 from flight_ros.node import FlightNode
-from flight_ros.params import declare_from_defaults
+from flight_ros.params import Param, table_from_params_file
 from quad_model import load_params, topics
 
-from .config import MOMENT_SECTION, node_parameters
+from .config import MOMENT_SECTION, default_config_path
 from .ekf import InputRejected
 from .moment_estimator import MomentEstimator, MomentEstimatorConfig
 
@@ -30,12 +30,18 @@ NODE_NAME = "moment_estimator"
 
 
 class MomentEstimatorNode(FlightNode):
+    PUBLISHES = (topics.MOMENT_EXT, topics.EVENTS)
+    SUBSCRIBES = (topics.IMU, topics.ROTOR_SPEEDS, topics.STATE)
+
+    @classmethod
+    def parameter_table(cls) -> dict[str, Param]:
+        # the one source of the defaults: config/estimators.yaml (its comments give the units)
+        return table_from_params_file(default_config_path(), MOMENT_SECTION)
     """The ROS shell of MomentEstimator, with the per-stamp join of its three inputs."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        values = declare_from_defaults(self, node_parameters(MOMENT_SECTION))
-        self.config = MomentEstimatorConfig.load(**values)
+        self.config = MomentEstimatorConfig.load(**self.params)
         self.estimator = MomentEstimator(load_params(), self.config)
         self._join = StampJoin(("gyro", "rpm", "vb"))
         self._pub = self.stream_publisher(Vector3Stamped, topics.MOMENT_EXT)
