@@ -23,7 +23,7 @@ $(VENV)/.train: requirements-train.txt $(VENV)/.core
 	touch $@
 
 demo: $(VENV)/.core
-	$(BIN)/flight-experiment run headline --fresh --out bags --reports reports
+	$(BIN)/flight-experiment run headline --fresh --out bags --reports out/reports
 
 test: $(VENV)/.train
 	$(BIN)/python -m pytest tests

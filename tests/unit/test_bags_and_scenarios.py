@@ -139,3 +139,13 @@ def test_writer_process_makes_one_indexed_file_and_keeps_every_message(tmp_path)
     assert "recorder_dropped" in (tmp_path / "one" / "metadata.yaml").read_text()
     with pytest.raises(FileExistsError):
         BagSink(tmp_path / "one", "mcap", 0.0, [])
+
+
+def test_nodes_page_is_made_from_the_nodes_tables():
+    """docs/nodes.md is what flight_ros.node_docs renders from the code (rebuild it when this fails)."""
+    from pathlib import Path
+
+    from flight_ros.node_docs import render
+
+    page = Path(__file__).resolve().parents[2] / "docs" / "nodes.md"
+    assert page.read_text() == render(), "docs/nodes.md is stale: python -m flight_ros.node_docs docs/nodes.md"

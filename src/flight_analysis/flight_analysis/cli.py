@@ -1,7 +1,7 @@
 """``flight-analysis``: summaries and reports of recorded flight bags.
 
     flight-analysis summary BAG [BAG ...]
-    flight-analysis report BAG [BAG ...] --out reports/mine
+    flight-analysis report BAG [BAG ...] --out out/mine
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--json", action="store_true")
     r = sub.add_parser("report", help="Markdown report with plots of the given bags")
     r.add_argument("bags", nargs="+")
-    r.add_argument("--out", default="reports/flights")
+    r.add_argument("--out", default="out/flights", help="where the report and plots go (an ignored folder)")
     r.add_argument("--title", default="flight report")
     args = ap.parse_args(argv)
     try:

@@ -85,7 +85,7 @@ def hover_square_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
 
 def track_section(flights: dict, figdir: Path, tag: str) -> tuple[list[str], dict]:
     """G&CNet vs the DFBC sweep: energy over time with lap marks, views, rotor commands."""
-    rows = ["| flight | outcome | laps | lap times [s] | E at lap 4 | E per lap | max saturation |",
+    rows = ["| flight | outcome | laps | lap times [s] | E at lap 4 | E per lap | saturated commands, worst rotor (whole flight) |",
             "|---|---|---|---|---|---|---|"]
     facts: dict = {"dfbc": {}, "gcnet": None}
     labels, fl, laps_all = [], [], []
@@ -207,10 +207,13 @@ def claims(facts: dict) -> list[str]:
     return out
 
 
-def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -> Path:
-    """Write reports/<experiment>.md for each and the claims table in reports/README.md."""
+def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -> tuple[Path, list[str]]:
+    """Write reports/<experiment>.md for each experiment with bags under ``out`` and the claims
+    table in reports/README.md; -> (README path, the experiments rebuilt from bags now). The
+    claims page says which pages were rebuilt now and which are kept from an earlier report."""
     reports.mkdir(parents=True, exist_ok=True)
     facts_all: dict = {}
+    rebuilt: list[str] = []
     sections = {"headline": lambda fl: track_section(fl, reports, "headline"),
                 "hover_square": lambda fl: hover_square_section(fl, reports),
                 "waypoint_track": lambda fl: track_section(fl, reports, "waypoint_track"),
@@ -222,6 +225,7 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
             continue
         lines, facts = sections[name](flights)
         facts_all[name] = facts
+        rebuilt.append(name)
         (reports / f"{name}.md").write_text(f"# {name}\n\n{exps[name].get('description', '')}\n\n"
                                             + "\n".join(lines) + "\n")
     facts_file = reports / "facts.json"
@@ -230,7 +234,10 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
     facts_file.write_text(json.dumps(facts_all, indent=2, default=float))
     text = ["# The paper's claims against our flights", "",
             "Every figure below comes from the recorded bags (`flight-experiment report all` rebuilds it).", ""]
-    text += claims(facts_all) + [""] + [f"- [{n}]({n}.md)" for n in exps if (reports / f"{n}.md").is_file()]
+    text += claims(facts_all) + [""]
+    text += [f"- [{n}]({n}.md): " + ("rebuilt from its bags by the last report" if n in rebuilt else
+                                     "kept from an earlier report (no bags of it were given to the last one)")
+             for n in exps if (reports / f"{n}.md").is_file()]
     path = reports / "README.md"
     path.write_text("\n".join(text) + "\n")
-    return path
+    return path, rebuilt

@@ -95,8 +95,8 @@ def format_summary(summary: dict) -> str:
         lines.append(f"{tm['mode']}: command latency p50 {lat['p50_ms']:.3f} / p99 {lat['p99_ms']:.3f} / max "
                      f"{lat['max_ms']:.3f} ms, {tm.get('deadline_misses')} of {lat['n']} ticks past one control period")
     if "energy" in summary:
-        lines.append(f"energy E = int ||u||^2 dt: {summary['energy']:.3f}, saturated commands: "
-                     f"{100 * summary['saturated_fraction']:.1f}%")
+        lines.append(f"energy E = int ||u||^2 dt over the whole flight: {summary['energy']:.3f}; saturated "
+                     f"commands (all rotors, whole flight): {100 * summary['saturated_fraction']:.1f}%")
     if "final_position" in summary:
         lines.append(f"final position (NED): {summary['final_position']} m, max tilt {summary['max_tilt_deg']} deg")
     if "estimator" in summary:

@@ -139,7 +139,7 @@ def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> d
 
     def report(f: FlightSpec, s: dict, wall: float | None) -> None:
         status = f"crash ({s['crash_reason']})" if s["crashed"] else "finished"
-        print(f"   {f.experiment + '/' + f.name:40s} {status:18s} E = {s.get('energy', float('nan')):8.3f}  "
+        print(f"   {f.experiment + '/' + f.name:40s} {status:18s} E(whole flight) = {s.get('energy', float('nan')):8.3f}  "
               f"{'(recorded earlier)' if wall is None else f'{wall:6.1f} s wall'}", flush=True)
 
     def settle(si: int, k: int, s: dict) -> None:
@@ -204,7 +204,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("action", choices=["list", "run", "report"])
     ap.add_argument("experiment", nargs="?", default="all")
     ap.add_argument("--out", default="bags", help="where the bags go (bags/<experiment>/<flight>)")
-    ap.add_argument("--reports", default="reports", help="where reports go")
+    ap.add_argument("--reports", default="out/reports",
+                    help="where reports go (default out/reports; the committed ones: --reports reports)")
     ap.add_argument("--fresh", action="store_true", help="fly again even the flights recorded earlier")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                     help="flights in the air at once, each in its own processes and ROS domain "
@@ -237,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.monotonic()
             run_experiments(names, exps, out, max(1, args.jobs))
             print(f"   flown in {time.monotonic() - t0:.0f} s wall ({max(1, args.jobs)} at a time)")
-        path = report_experiments(names, exps, out, reports)
+        path, rebuilt = report_experiments(names, exps, out, reports)
     except (LaunchError, ScenarioError) as exc:
         print(f"flight-experiment: {exc}", file=sys.stderr)
         return 1
@@ -245,10 +246,13 @@ def main(argv: list[str] | None = None) -> int:
         print("flight-experiment: interrupted; finished flights are kept, run the same command to go on",
               file=sys.stderr)
         return 130
-    for n in names:
+    for n in rebuilt:  # the tables rebuilt now, as the report shows them
         md = reports / f"{n}.md"
-        if md.is_file():  # the experiment's table, as the report shows it
-            print("\n" + "\n".join(line for line in md.read_text().splitlines() if line.startswith("|")))
+        print(f"\n{n} (rebuilt from {out / n}):\n" + "\n".join(line for line in md.read_text().splitlines()
+                                                               if line.startswith("|")))
+    kept = [n for n in names if n not in rebuilt]
+    if kept:
+        print(f"\nno bags under {out} for {', '.join(kept)}: their pages in {reports} (if any) are from an earlier report")
     print(f"\nreports: {path} and {reports}/<experiment>.md with the plots beside them "
           f"({time.monotonic() - t_all:.0f} s wall in all)")
     return 0
