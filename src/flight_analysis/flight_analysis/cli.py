@@ -2,6 +2,7 @@
 
     flight-analysis summary BAG [BAG ...]
     flight-analysis report BAG [BAG ...] --out out/mine
+    flight-analysis export BAG [--out DIR]        # one indexed MCAP file for Foxglove / PlotJuggler
 """
 from __future__ import annotations
 
@@ -23,15 +24,26 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("bags", nargs="+")
     r.add_argument("--out", default="out/flights", help="where the report and plots go (an ignored folder)")
     r.add_argument("--title", default="flight report")
+    e = sub.add_parser("export", help="copy a bag into one indexed MCAP file (for viewers that open one file)")
+    e.add_argument("bag")
+    e.add_argument("--out", default=None, help="new bag directory (default out/<bag name>_mcap)")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "summary":
             for b in args.bags:
                 sm = summarize_bag(b)
                 print(json.dumps(sm, indent=2) if args.json else format_summary(sm) + "\n")
+        elif args.cmd == "export":
+            from pathlib import Path
+
+            from .bag_export import export_mcap
+
+            out = args.out or f"out/{Path(args.bag).resolve().name}_mcap"
+            print(f"one-file MCAP: {export_mcap(args.bag, out, progress=True)} (open it in Foxglove or PlotJuggler; "
+                  f"layout: docs/foxglove_layout.json)")
         else:
             print(f"report: {report(args.bags, args.out, args.title)}")
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, FileExistsError, ValueError) as exc:
         print(f"flight-analysis: {exc}", file=sys.stderr)
         return 1
     return 0

@@ -33,9 +33,14 @@ def report(bags: Sequence[str | Path], out: str | Path, title: str = "flight rep
     """Write out/report.md and PNGs for the given bags; returns the report path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    flights = [read_flight(b) for b in bags]
+    from tqdm import tqdm
+
+    # reading is what takes the time: a bar over the bags (a line per 10 s in a log)
+    flights, sums = [], []
+    for b in tqdm(bags, desc="reading bags", unit="bag", leave=False, disable=len(bags) < 2):
+        flights.append(read_flight(b))
+        sums.append(summarize_bag(b))
     labels = [Path(b).name for b in bags]
-    sums = [summarize_bag(b) for b in bags]
     lines = [f"# {title}", "", "| flight | end | sim s | energy | saturated | EKF pos RMSE [cm] | final position |",
              "|---|---|---|---|---|---|---|"]
     for lab, s in zip(labels, sums):

@@ -74,9 +74,14 @@ class ReplayNode(FlightNode):
             spinner.spin_once(0.05)
         wall0, t0 = time.monotonic(), None
         last_clock = -1
+        total = sum(c.msgcount for c in self.conns)
+        next_report = 0.1
         for conn, t_ns, raw in self.reader.messages(connections=self.conns):
             if not rclpy.ok():
                 break
+            if total and self.count >= next_report * total:  # progress, a line per 10 %
+                self.get_logger().info(f"replayed {self.count} of {total} messages ({100 * next_report:.0f} %)")
+                next_report += 0.1
             t0 = t_ns if t0 is None else t0
             if self.rate > 0:
                 delay = wall0 + (t_ns - t0) * 1e-9 / self.rate - time.monotonic()
