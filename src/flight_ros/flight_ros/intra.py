@@ -48,7 +48,6 @@ class IntraProcessBus:
         self.subscribers: dict[str, list[tuple[Callable[[Any], None], bool]]] = {}
         self._requests: list[tuple[Any, Callable[[], None], str, Callable, bool]] = []
         self.finalized = False
-        self.delivered = 0
 
     def add_publisher(self, topic: str) -> None:
         self.publishers[topic] = self.publishers.get(topic, 0) + 1
@@ -74,9 +73,6 @@ class IntraProcessBus:
         else:
             make_dds()
 
-    def local_topic(self, topic: str) -> bool:
-        return topic in self.subscribers
-
     def deliver(self, topic: str, msg: Any) -> None:
         subs = self.subscribers.get(topic)
         if not subs:
@@ -98,5 +94,4 @@ class IntraProcessBus:
             callback, msg = q.popleft()
             callback(msg)
             n += 1
-        self.delivered += n
         return n

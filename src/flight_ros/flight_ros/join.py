@@ -56,6 +56,3 @@ class StampJoin:
     def discard(self, ns: int) -> None:
         """Forget tick ``ns`` without answering it."""
         self._pending.pop(ns, None)
-
-    def __len__(self) -> int:
-        return len(self._pending)

@@ -57,10 +57,6 @@ class StreamPublisher:
         # CDR bytes from flight_ros.cdr: a third of what rclpy's conversion costs for these types
         self._pub.publish(serialize(msg))
 
-    def get_subscription_count(self) -> int:
-        local = len(self._bus.subscribers.get(self.topic, ())) if self._bus is not None else 0
-        return local + self._pub.get_subscription_count()
-
 
 def _header_key(msg) -> int:
     return stamp_ns(msg.header.stamp)
@@ -162,10 +158,6 @@ class FlightNode(Node):
         self._warn_counts[kind] = n
         if n <= first or n % every == 0:
             self.get_logger().warning(f"{text} [{kind} #{n}]")
-
-    @property
-    def warning_counts(self) -> dict[str, int]:
-        return dict(self._warn_counts)
 
     def report_timing_on_end(self) -> None:
         """Publish this node's compute-time figures as a ``timing`` event when the flight ends."""

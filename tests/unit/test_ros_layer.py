@@ -1,0 +1,67 @@
+"""The pure parts of the ROS layer: stamp join, per-tick timing, intra-process routing."""
+import itertools
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message
+
+from flight_ros import messages as m
+from flight_ros.intra import IntraProcessBus
+from flight_ros.join import StampJoin
+from flight_ros.timing import TickTimer, stats_ms
+from sensor_msgs.msg import JointState
+
+
+def test_join_completes_a_tick_whatever_the_order_of_its_inputs():
+    for order in itertools.permutations(["state", "rotors", "moment"]):
+        j = StampJoin(("state", "rotors", "moment"))
+        done = []
+        for kind in order:
+            assert j.add(10, kind, kind.upper())
+            if j.complete(10):
+                done.append(j.done(10))
+        assert done == [{"state": "STATE", "rotors": "ROTORS", "moment": "MOMENT"}]
+
+
+def test_join_forgets_answered_and_older_ticks_and_caps_what_waits():
+    j = StampJoin(("a", "b"), max_pending=3)
+    j.add(1, "a", 0)
+    j.add(2, "a", 0)
+    j.add(3, "a", 0)
+    j.add(3, "b", 0)
+    assert j.complete(3) and not j.complete(2)
+    j.done(3)
+    assert not j.add(2, "b", 0) and not j.add(3, "a", 0)   # answered: refused
+    assert not j.has(1, "a") and not j.has(2, "a")          # older than an answered tick: forgotten
+    for k in range(10, 16):
+        j.add(k, "a", 0)
+    assert [k for k in range(10, 16) if j.has(k, "a")] == [13, 14, 15]
+
+
+def test_tick_timer_sums_callbacks_per_tick():
+    t = TickTimer()
+    for key, s in [(0, 1e-3), (0, 2e-3), (None, 1e-3), (2, 5e-3), (1, 1e-3), (4, 1e-3)]:
+        t.add(key, s)
+    # tick 0: 1 + 2 + 1 (no stamp: the tick in progress) ms; tick 2: 5 + 1 (late input of tick 1) ms
+    assert list(np.round(np.array(t.samples) * 1e3, 6)) == [4.0, 6.0]
+    s = t.summary()
+    assert s["n"] == 3 and s["max_ms"] == pytest.approx(6.0) and s["total_s"] == pytest.approx(0.011)
+    assert stats_ms([])["p50_ms"] is None
+
+
+def test_bus_routes_local_topics_fifo_and_serializes_once_for_raw_subscribers():
+    bus = IntraProcessBus()
+    got, dds = [], []
+    bus.add_publisher("/rotor_cmd")
+    bus.request_subscription("/rotor_cmd", lambda msg: got.append(("obj", msg)), False, lambda: dds.append("cmd"))
+    bus.request_subscription("/rotor_cmd", lambda data: got.append(("raw", data)), True, lambda: dds.append("raw"))
+    bus.request_subscription("/imu", lambda msg: got.append(("imu", msg)), False, lambda: dds.append("imu"))
+    bus.finalize()
+    assert dds == ["imu"]   # no local publisher of imu: that one is a DDS subscription
+    first, second = m.rotor_msg(2, np.full(4, 7000.0)), m.rotor_msg(4, np.full(4, 8000.0))
+    bus.deliver("/rotor_cmd", first)
+    bus.deliver("/rotor_cmd", second)
+    assert got == [] and bus.drain() == 4
+    assert [k for k, _ in got] == ["obj", "raw", "obj", "raw"] and got[0][1] is first
+    back = deserialize_message(got[3][1], JointState)
+    assert m.stamp_ns(back.header.stamp) == 4 and m.rotors_from_msg(back) == pytest.approx(np.full(4, 8000.0))
