@@ -34,9 +34,16 @@ def test_every_executable_answers_help_and_creates_nothing(tmp_path):
     assert {"plant", "recorder", "replay", "flight_container", "flight-run", "flight-experiment",
             "flight-analysis", "gcnet-dataset", "gcnet-train"} <= set(scripts)
     env = {**os.environ, "ROS_DOMAIN_ID": str(210 + os.getpid() % 10), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    for exe in scripts:
-        r = subprocess.run([BIN / exe, "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
-        assert r.returncode == 0 and "usage" in r.stdout.lower(), (exe, r.stdout[-400:], r.stderr[-400:])
+    # a few at a time: each is a Python start-up and its imports
+    from concurrent.futures import ThreadPoolExecutor
+
+    def run(exe):
+        return exe, subprocess.run([BIN / exe, "--help"], capture_output=True, text=True, timeout=120,
+                                   cwd=tmp_path, env=env)
+
+    with ThreadPoolExecutor(3) as pool:
+        for exe, r in pool.map(run, scripts):
+            assert r.returncode == 0 and "usage" in r.stdout.lower(), (exe, r.stdout[-400:], r.stderr[-400:])
     assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
 
 
