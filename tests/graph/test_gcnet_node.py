@@ -91,3 +91,8 @@ def test_wrong_model_is_refused_at_start(tmp_path, domain):
     r = subprocess.run([BIN / "gcnet_controller", "--ros-args", "-p", "model:=no_such_model"], env=env,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "no shipped model" in r.stdout + r.stderr
+    # a model made for other rotor limits than the plant's, named with both sides
+    r = subprocess.run([BIN / "gcnet_controller", "--ros-args", "-p", "model:=waypoint_adaptive",
+                        "-p", "rotor_limits:=hover", "-p", "mode:=gates"], env=env, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "3000..12000" in r.stderr and "5000..10000" in r.stderr, r.stderr

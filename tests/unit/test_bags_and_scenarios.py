@@ -149,3 +149,20 @@ def test_nodes_page_is_made_from_the_nodes_tables():
 
     page = Path(__file__).resolve().parents[2] / "docs" / "nodes.md"
     assert page.read_text() == render(), "docs/nodes.md is stale: python -m flight_ros.node_docs docs/nodes.md"
+
+
+def test_a_model_that_does_not_fit_the_scenario_is_refused(tmp_path):
+    """Contracts from the model's metadata: rotor limits against the plant's, task against the
+    target mode; whether the moment estimator runs follows the metadata, not the file name."""
+    from flight_bringup.scenario import ScenarioError
+
+    wp = GOOD.replace("hover_nominal", "waypoint_adaptive")
+    with pytest.raises(ScenarioError, match=r"controller.model: model waypoint_adaptive commands 3000..12000 rpm, "
+                                            r"the plant of this scenario \(rotor_limits: hover\) 5000..10000 rpm"):
+        load_scenario(_scenario(tmp_path, wp))
+    with pytest.raises(ScenarioError, match="controller.mode: .*waypoint model, which flies mode gates"):
+        load_scenario(_scenario(tmp_path, wp + "rotor_limits: waypoint\n"))
+    s = load_scenario(_scenario(tmp_path, wp.replace("targets:", "mode: gates, targets:") + "rotor_limits: waypoint\n"))
+    assert s.adaptive and "moment_estimator" in s.nodes
+    assert s.node_parameters()["gcnet_controller"]["rotor_limits"] == "waypoint"
+    assert not load_scenario(_scenario(tmp_path, GOOD)).adaptive

@@ -131,7 +131,7 @@ class Scenario:
         c = self.controller
         ctrl = dict(c.get("params") or {})
         if c["type"] == "gcnet":
-            ctrl.update(model=str(c["model"]), mode=c.get("mode", "timed"),
+            ctrl.update(model=str(c["model"]), mode=c.get("mode", "timed"), rotor_limits=self.rotor_limits,
                         targets=[float(v) for t in c["targets"] for v in t],
                         switch_period=float(c.get("switch_period", 4.0)))
         elif r.get("track_offset"):  # the DFBC plans its own track: give it the shifted corners
@@ -196,6 +196,31 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Sc
     return scenario_from_mapping(raw, source, default_name=path.stem)
 
 
+def _check_model(c: dict, limits: str, source: str) -> bool:
+    """The model's metadata against the scenario: its rotor limits must be the plant's, a waypoint
+    model passes gates and a hover model holds timed targets; -> whether it is adaptive (and the
+    moment estimator runs)."""
+    from gcnet_controller.models import model_path
+    from gcnet_controller.policy import GcnetPolicy, ModelError
+    from quad_model import load_params
+
+    try:
+        policy = GcnetPolicy.load(model_path(str(c["model"])))
+    except (ModelError, FileNotFoundError) as exc:
+        raise _fail(source, "controller.model", str(exc)) from None
+    plant = load_params().limits(limits)
+    m = policy.limits
+    if not (math.isclose(m.w_min, plant.w_min) and math.isclose(m.w_max, plant.w_max)):
+        raise _fail(source, "controller.model", f"model {c['model']} commands {m.w_min:g}..{m.w_max:g} rpm, the plant "
+                                                f"of this scenario (rotor_limits: {limits}) {plant.w_min:g}..{plant.w_max:g} rpm")
+    mode = c.get("mode", "timed")
+    want = "gates" if policy.task == "waypoint" else "timed"
+    if mode != want:
+        raise _fail(source, "controller.mode", f"model {c['model']} is a {policy.task} model, which flies mode {want}, "
+                                               f"not {mode}")
+    return policy.adaptive
+
+
 def _deep_merge(base: dict, top: dict) -> dict:
     out = dict(base)
     for k, v in top.items():
@@ -230,8 +255,7 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
             raise _fail(source, "controller.targets", "must be a list of [x, y, z] waypoints")
         if c.get("mode", "timed") not in ("timed", "gates"):
             raise _fail(source, "controller.mode", f"must be 'timed' or 'gates', got {c.get('mode')!r}")
-        adaptive = "adaptive" in str(c["model"])
-    adaptive = bool(c.get("adaptive", adaptive))
+        adaptive = _check_model(c, limits, source)
     if c["type"] == "dfbc" and "laps_flown" in c and "duration" not in raw:
         # fly exactly laps_flown laps of the time-scaled plan (+1 s to settle at the end)
         from dfbc_indi.controller import DfbcSetup

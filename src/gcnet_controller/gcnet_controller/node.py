@@ -40,6 +40,8 @@ class GcnetNode(LockstepController):
         "switch_period": Param(4.0, "s between target switches (timed)"),
         "switch_radius": Param(1.2, "m, gate radius (gates)"),
         "stale_after": Param(0.004, "s, a state older than this when a tick's rotor speeds arrive: failsafe"),
+        "rotor_limits": Param("", "the plant's rotor limits (hover / waypoint of bebop.yaml): a model made for "
+                                  "others is refused; empty: not checked"),
     }
     PUBLISHES = (topics.ROTOR_CMD, topics.TARGET, topics.EVENTS)
     SUBSCRIBES = (topics.STATE, topics.ROTOR_SPEEDS, topics.MOMENT_EXT)
@@ -48,7 +50,9 @@ class GcnetNode(LockstepController):
         # the model decides which inputs a tick needs: an adaptive one takes moment_ext too
         super().__init__("gcnet_controller", ())
         P = self.params
-        self.policy = GcnetPolicy.load(model_path(P["model"]))
+        self.p = load_params()
+        plant_limits = self.p.limits(P["rotor_limits"]) if P["rotor_limits"] else None
+        self.policy = GcnetPolicy.load(model_path(P["model"]), expect_limits=plant_limits)
         flat = list(P["targets"])
         if len(flat) % 3:
             raise ValueError("parameter targets must hold x, y, z triples")
@@ -57,7 +61,6 @@ class GcnetNode(LockstepController):
             raise ModelError(f"gate mode needs a waypoint model, {self.policy.path} is a {self.policy.task} model")
         self.tracker = TargetTracker(np.reshape(flat, (-1, 3)), mode, P["switch_period"], P["switch_radius"])
         self.stale_after = P["stale_after"]
-        self.p = load_params()
         self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.join.kinds = frozenset(("state", "rotors", "moment") if self.policy.adaptive else ("state", "rotors"))
         self.t0_ns: int | None = None
