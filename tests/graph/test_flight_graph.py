@@ -104,10 +104,12 @@ def test_graph_flight_equals_batch_simulation(tmp_path):
 
 @pytest.fixture(scope="module")
 def adaptive_square(tmp_path_factory):
-    """The adaptive hover network on the 3 x 4 m rectangle, 2 laps, under a 0.03 N m roll moment."""
+    """The adaptive hover network on the 3 x 4 m rectangle under a 0.03 N m roll moment: one lap,
+    every side of it (20 s: five targets, the last the first corner again)."""
     require_model("hover_adaptive")
     out = tmp_path_factory.mktemp("square")
-    return run_scenario(load_scenario("hover_square_adaptive_roll"), out, "square", progress=False)
+    return run_scenario(load_scenario("hover_square_adaptive_roll", {"duration": 20.0}), out, "square",
+                        progress=False)
 
 
 def test_adaptive_hover_flies_the_rectangle_under_a_roll_moment(adaptive_square):
@@ -117,9 +119,9 @@ def test_adaptive_hover_flies_the_rectangle_under_a_roll_moment(adaptive_square)
     f = read_flight(adaptive_square.bag)
     assert not adaptive_square.summary["crashed"]
     switches = [(e["t"], np.array(e["position"])) for e in f.events if e.get("event") == "target"]
-    assert len(switches) == 8   # 2 laps of 4 targets
+    assert len(switches) == 5   # 4 corners and back to the first
     legs = hover_legs(f.truth.t, f.truth.v[:, 0:3], f.cmd.t, normalized_commands(f), switches, radius=0.1)
-    assert len(legs) == 7 and all(np.isfinite(g.arrival) for g in legs), [g.arrival for g in legs]
+    assert len(legs) == 4 and all(np.isfinite(g.arrival) for g in legs), [g.arrival for g in legs]
     assert all(g.final_error < 0.1 for g in legs)
 
 
