@@ -28,8 +28,7 @@ from flight_ros.container import node_main
 from flight_ros.controller import LockstepController
 from flight_ros.messages import odom_msg, rotors_from_msg, stamp_ns
 from flight_ros.params import Param
-from quad_model import load_params, topics
-from quad_model.trim import hover_rpm
+from quad_model import topics
 
 from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup
 from .indi import IndiGains, Measurement
@@ -84,12 +83,10 @@ class DfbcNode(LockstepController):
         gains = IndiGains(**{**g.__dict__, **gains})
         self.alpha = float(P["alpha"])
         self.stale_after = float(P["stale_after"]) if P["stale_after"] >= 0 else 2.0 * gains.control_period
-        self.p = load_params()
         self.trajectory = plan_track(track, setup.planner)
         self.ctrl = DfbcController(self.trajectory, self.p, self.p.limits(ROTOR_LIMITS), gains, self.alpha)
         self.lap_times = self.trajectory.lap_times(self.alpha)
         self.next_lap = 0
-        self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.nominal_period = gains.control_period
         self.first_input_ns: int | None = None
         self.prev_tick_ns: int | None = None

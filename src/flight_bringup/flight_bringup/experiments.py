@@ -157,10 +157,10 @@ def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> d
 
     # flights recorded earlier first (instant), so that a resumed sweep knows where it stopped
     for si, st in enumerate(streams):
-        while nxt[si] < len(st) and (stop[si] is None) and _done(out, st[nxt[si]]) is not None:
+        while nxt[si] < len(st) and stop[si] is None and (s := _done(out, st[nxt[si]])) is not None:
             k = nxt[si]
-            settle(si, k, _done(out, st[k]))
-            report(st[k], done[(si, k)], None)
+            settle(si, k, s)
+            report(st[k], s, None)
             nxt[si] += 1
     if jobs <= 1:
         while (job := next_flight()) is not None:

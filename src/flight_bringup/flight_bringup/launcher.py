@@ -4,7 +4,7 @@ everything, and return the bag and a summary.
 The arrangement of processes (``compose``, a scenario key and ``flight-run --compose``):
 
 - ``all`` (default): every node, the recorder too, in one container process (intra-process
-  delivery on one EventsExecutor; the bag is written by the recorder's own thread);
+  delivery on one EventsExecutor; the bag is written by the recorder's writer process);
 - ``chain``: plant, estimators and controller in one container, the recorder in its own process;
 - ``separate``: one process per node, as ``ros2 run`` users start them.
 

@@ -12,17 +12,16 @@ SIGINT/SIGTERM.
 from __future__ import annotations
 
 import importlib
-import json
 import time
 
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from flight_ros.container import node_main
-from flight_ros.messages import stamp_ns
+from flight_ros.messages import end_event, stamp_ns
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
-from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos
+from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos, qos_for
 from quad_model import topics
 
 from .bag_sink import BagSink
@@ -72,10 +71,10 @@ class RecorderNode(FlightNode):
         self.max_batch = 0
         if storage not in STORAGES:
             raise ValueError(f"unknown bag storage {storage!r}; use one of {sorted(STORAGES)}")
-        entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(_qos_for(n))]) for n in names]
+        entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(qos_for(n))]) for n in names]
         self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
         for (resolved, msgtype, _), name in zip(entries, names):
-            self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), _qos_for(name), raw=True,
+            self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), qos_for(name), raw=True,
                                      intra=name != topics.EVENTS)
         # the bag's receive times: sim time, from /clock whether or not /clock is recorded
         # (timed: its stamps give the recorder's work a tick to count to)
@@ -111,12 +110,8 @@ class RecorderNode(FlightNode):
         self._batch_at = time.monotonic()
 
     def _on_event(self, msg: String) -> None:
-        if self.end_seen_at is None and '"end"' in msg.data:
-            try:
-                if json.loads(msg.data).get("event") == "end":
-                    self.end_seen_at = time.monotonic()
-            except json.JSONDecodeError:
-                pass
+        if self.end_seen_at is None and end_event(msg) is not None:
+            self.end_seen_at = time.monotonic()
 
     def done(self) -> bool:
         # called on every turn of the process's loop: a quiet stream's last batch goes out once old
@@ -135,10 +130,6 @@ class RecorderNode(FlightNode):
         else:
             self.get_logger().info(f"bag {self.sink.path}: {self.sink.sent} messages in {self.batches} batches, "
                                    "none dropped")
-
-
-def _qos_for(name: str):
-    return LATCHED_QOS if name == topics.EVENTS else STREAM_QOS
 
 
 def main(args=None) -> int:

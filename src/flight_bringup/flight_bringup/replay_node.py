@@ -20,7 +20,7 @@ from flight_ros.container import node_main
 from flight_ros.messages import to_stamp
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
-from flight_ros.qos import LATCHED_QOS, STREAM_QOS
+from flight_ros.qos import STREAM_QOS, qos_for
 from quad_model import topics
 
 from .recorder_node import msg_class
@@ -58,8 +58,7 @@ class ReplayNode(FlightNode):
         self.conns = [available[t] for t in names]
         self.pubs = {}
         for c in self.conns:
-            qos = LATCHED_QOS if c.topic.strip("/") == topics.EVENTS else STREAM_QOS
-            self.pubs[c.topic] = self.create_publisher(msg_class(c.msgtype), c.topic.strip("/"), qos)
+            self.pubs[c.topic] = self.create_publisher(msg_class(c.msgtype), c.topic.strip("/"), qos_for(c.topic))
         self.clock_pub = None if topics.CLOCK.strip("/") in names else \
             self.create_publisher(Clock, topics.CLOCK, STREAM_QOS)
         self.count = 0

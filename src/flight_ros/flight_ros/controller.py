@@ -15,7 +15,8 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
-from quad_model import topics
+from quad_model import load_params, topics
+from quad_model.trim import hover_rpm
 
 from .join import StampJoin
 from .messages import odom_initialised, rotor_msg, stamp_ns, state_from_odom
@@ -23,15 +24,17 @@ from .node import FlightNode
 
 
 class LockstepController(FlightNode):
-    """Subclasses set ``hover_cmd_rpm`` (4,), subscribe their other inputs (``self.join.add``
-    then ``self._try(ns)``) and implement ``_try(ns)``: compute tick ns if ``join.complete(ns)``."""
+    """Subclasses subscribe their other inputs (``self.join.add`` then ``self._try(ns)``) and
+    implement ``_try(ns)``: compute tick ns if ``join.complete(ns)``. ``p``: the Bebop parameters;
+    ``hover_cmd_rpm`` (4,): the hover-trim speed of the failsafe and of uninitialised ticks."""
 
     def __init__(self, name: str, kinds: Iterable[str]):
         super().__init__(name)
         self.join = StampJoin(("state", *kinds))
         self.last_state_ns = -1
         self.failsafe_active = False
-        self.hover_cmd_rpm = np.zeros(4)
+        self.p = load_params()
+        self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.pub_cmd = self.stream_publisher(JointState, topics.ROTOR_CMD)
         self._cmd = rotor_msg(0, np.zeros(4))  # refilled each tick
         self.declare_event_publisher()

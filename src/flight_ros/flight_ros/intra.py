@@ -44,13 +44,14 @@ class IntraProcessBus:
         #: must miss nothing, e.g. a recorder apart); else only while one is matched
         self.dds_always = dds_always
         self.queue: deque[tuple[Callable[[Any], None], Any]] = deque()
-        self.publishers: dict[str, int] = {}
+        self.publishers: set[str] = set()   # topics with a publisher in this process
         self.subscribers: dict[str, list[tuple[Callable[[Any], None], bool]]] = {}
-        self._requests: list[tuple[Any, Callable[[], None], str, Callable, bool]] = []
+        # (topic, callback, raw, make_dds) of subscriptions made before finalize()
+        self._requests: list[tuple[str, Callable[[Any], None], bool, Callable[[], None]]] = []
         self.finalized = False
 
     def add_publisher(self, topic: str) -> None:
-        self.publishers[topic] = self.publishers.get(topic, 0) + 1
+        self.publishers.add(topic)
 
     def request_subscription(self, topic: str, callback: Callable[[Any], None], raw: bool,
                              make_dds: Callable[[], None]) -> None:

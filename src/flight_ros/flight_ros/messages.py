@@ -180,6 +180,17 @@ def event_msg(kind: str, t: float, **fields: Any) -> String:
     return String(data=json.dumps({"event": kind, "t": round(float(t), 6), **fields}))
 
 
+def end_event(msg: String) -> dict | None:
+    """The plant's ``end`` event if ``msg`` (flight/events) is it, else None (also for malformed JSON)."""
+    if '"end"' not in msg.data:  # most events are not: skip parsing them
+        return None
+    try:
+        ev = json.loads(msg.data)
+    except json.JSONDecodeError:
+        return None
+    return ev if isinstance(ev, dict) and ev.get("event") == "end" else None
+
+
 def all_finite(*values: float) -> bool:
     """True when every scalar is finite."""
     return all(math.isfinite(v) for v in values)

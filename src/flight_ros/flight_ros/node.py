@@ -2,13 +2,12 @@
 
 A FlightNode is an rclpy Node with stream publishers and subscriptions that use intra-process
 delivery when the node is composed in a container with their peers (``flight_ros.intra``) and
-DDS otherwise; wall time spent in its callbacks summed per tick (``timing_summary()``, and a
+DDS otherwise; wall time spent in its callbacks summed per tick (``tick_timer.summary()``, and a
 ``timing`` event on flight/events when the plant ends the flight); a warning limiter; the
 ``flight/ready`` announcement the launcher waits for; and events on flight/events.
 """
 from __future__ import annotations
 
-import json
 import time
 from typing import Any, Callable
 
@@ -21,7 +20,7 @@ from quad_model import topics
 
 from . import intra
 from .cdr import serialize
-from .messages import event_msg, stamp_ns
+from .messages import end_event, event_msg, stamp_ns
 from .params import Param, declare_table, help_text
 from .qos import LATCHED_QOS, STREAM_QOS
 from .timing import TickTimer
@@ -100,7 +99,6 @@ class FlightNode(Node):
         self.tick_timer = TickTimer()
         self._warn_counts: dict[str, int] = {}
         self._pub_event: StreamPublisher | None = None
-        self._local_inputs: list[str] = []
         self._timing_reported = False
 
     # -- streams
@@ -136,7 +134,6 @@ class FlightNode(Node):
         if self.bus is None or not intra:
             make_dds()
         else:
-            self._local_inputs.append(resolved)
             self.bus.request_subscription(resolved, callback, raw, make_dds)
 
     # -- events, warnings, readiness
@@ -166,13 +163,8 @@ class FlightNode(Node):
                                  intra=False)
 
     def _on_event_for_timing(self, msg: String) -> None:
-        if self._timing_reported or '"end"' not in msg.data:
-            return
-        try:
-            ev = json.loads(msg.data)
-        except json.JSONDecodeError:
-            return
-        if ev.get("event") == "end":
+        ev = None if self._timing_reported else end_event(msg)
+        if ev is not None:
             self._timing_reported = True
             c = self.tick_timer.summary()
             self.event("timing", ev.get("t", 0.0), node=self.get_name(), compute=c)

@@ -14,6 +14,14 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def qos_for(topic: str) -> QoSProfile:
+    """The QoS the recorder and replay use for a topic (name with or without its leading /):
+    latched for the events, the stream QoS for the rest."""
+    from quad_model import topics
+
+    return LATCHED_QOS if topic.strip("/") == topics.EVENTS else STREAM_QOS
+
+
 def bag_qos(profile: QoSProfile):
     """An rclpy QoS profile -> the rosbags Qos that a bag records as the offered profile."""
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime

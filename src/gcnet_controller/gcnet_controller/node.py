@@ -23,9 +23,8 @@ from flight_ros.controller import LockstepController
 from flight_ros.messages import pose_msg, rotors_from_msg, stamp_ns
 from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS
-from quad_model import load_params, topics
+from quad_model import topics
 from quad_model.frames import euler_to_quat
-from quad_model.trim import hover_rpm
 
 from .models import model_path
 from .policy import GcnetPolicy, ModelError
@@ -50,7 +49,6 @@ class GcnetNode(LockstepController):
         # the model decides which inputs a tick needs: an adaptive one takes moment_ext too
         super().__init__("gcnet_controller", ())
         P = self.params
-        self.p = load_params()
         plant_limits = self.p.limits(P["rotor_limits"]) if P["rotor_limits"] else None
         self.policy = GcnetPolicy.load(model_path(P["model"]), expect_limits=plant_limits)
         flat = list(P["targets"])
@@ -61,7 +59,6 @@ class GcnetNode(LockstepController):
             raise ModelError(f"gate mode needs a waypoint model, {self.policy.path} is a {self.policy.task} model")
         self.tracker = TargetTracker(np.reshape(flat, (-1, 3)), mode, P["switch_period"], P["switch_radius"])
         self.stale_after = P["stale_after"]
-        self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.join.kinds = frozenset(("state", "rotors", "moment") if self.policy.adaptive else ("state", "rotors"))
         self.t0_ns: int | None = None
         self.pub_target = self.stream_publisher(PoseStamped, topics.TARGET, LATCHED_QOS)
