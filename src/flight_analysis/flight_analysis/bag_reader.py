@@ -1,12 +1,23 @@
-"""Read a flight bag (any rosbag2 bag of this graph) into numpy arrays, with rosbags only."""
+"""Read a flight bag (any rosbag2 bag of this graph) into numpy arrays, with rosbags only.
+
+A damaged bag is read as far as it is intact: a segment file that is missing, or cut short (a
+full disk, a copy interrupted), costs only its own messages. Each loss is a gap in
+``Flight.gaps``: {"topics": [...], "from_s", "to_s" (bag receive time, sim s), "messages_lost",
+"why": "segment bag_7.mcap truncated (812 of 2000 messages intact)"}. An MCAP segment cut in the
+middle is read record by record (the mcap package's stream reader) up to its last whole chunk.
+"""
 from __future__ import annotations
 
 import json
+import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
+import yaml
 from rosbags.rosbag2 import Reader
+from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from quad_model import topics
@@ -43,6 +54,8 @@ class Flight:
     reference: Series | None = None
     events: list[dict] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
+    #: what a damaged bag lost: one dict per missing or truncated segment (see the module doc)
+    gaps: list[dict] = field(default_factory=list)
 
     def event(self, kind: str) -> dict | None:
         return next((e for e in self.events if e.get("event") == kind), None)
@@ -82,6 +95,8 @@ def _odom(msg, twist_body: bool) -> list[float]:
 
 def _rotors(msg) -> list[float]:
     names = list(msg.name)
+    if len(msg.velocity) != len(names) or not set(topics.ROTOR_JOINTS) <= set(names):
+        return [float("nan")] * 4  # a malformed message, recorded as it came (the nodes refused it)
     idx = [names.index(j) for j in topics.ROTOR_JOINTS]
     return list(rad_s_to_rpm(np.asarray(msg.velocity, dtype=float)[idx]))
 
@@ -99,6 +114,135 @@ _DECODERS = {
 }
 
 
+def _take(flight: Flight, rows: dict[str, tuple[list, list]], topic: str, msgtype: str, raw: bytes,
+          only: set[str] | None) -> None:
+    """Count one message and, when it is one of the graph's topics asked for, decode it into rows."""
+    key = next((k for k in _DECODERS if topic == "/" + k or topic.endswith("/" + k)), None)
+    flight.counts[topic] = flight.counts.get(topic, 0) + 1
+    is_event = topic.endswith(topics.EVENTS)
+    if not is_event and (key is None or (only is not None and _DECODERS[key][0] not in only)):
+        return
+    msg = deserialize(raw, msgtype)
+    if is_event:
+        try:
+            flight.events.append(json.loads(msg.data))
+        except json.JSONDecodeError:
+            flight.events.append({"event": "unparsed", "data": msg.data})
+        return
+    attr, decode = _DECODERS[key]
+    if key == topics.STATE and msg.pose.covariance[0] < 0:
+        return  # "no estimate yet" (the EKF before its first pose)
+    ts, vs = rows.setdefault(attr, ([], []))
+    ts.append(_t(msg))
+    vs.append(decode(msg))
+
+
+def _bag_info(path: Path) -> dict:
+    """metadata.yaml's rosbag2_bagfile_information (a malformed file: ValueError naming it)."""
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (yaml.YAMLError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path / 'metadata.yaml'}: not a rosbag2 metadata file ({exc})") from None
+    return info
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _looks_damaged(path: Path, info: dict) -> bool:
+    """A listed segment is missing, or an MCAP one does not end in its magic (cut short): cheap
+    checks (no file is read beyond its last 8 bytes) that keep intact bags on rosbags' reader."""
+    for rel in info.get("relative_file_paths") or []:
+        file = path / rel
+        if not file.is_file():
+            return True
+        if file.suffix == ".mcap":
+            with open(file, "rb") as f:
+                if f.seek(0, 2) < 16:
+                    return True
+                f.seek(-8, 2)
+                if f.read(8) != _MCAP_MAGIC:
+                    return True
+    return False
+
+
+def _mcap_messages(file: Path) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, msgtype, log time ns, cdr) of an MCAP file in file order, up to where it is cut.
+
+    Raises whatever the stream reader meets at a cut (EndOfFile, a short record): the caller
+    keeps the messages yielded until then."""
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    with open(file, "rb") as f:
+        for rec in StreamReader(f).records:
+            if isinstance(rec, Message):
+                topic, msgtype = channels[rec.channel_id]
+                yield topic, msgtype, rec.log_time, rec.data
+            elif isinstance(rec, Channel):
+                channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec.name
+
+
+def _sqlite_messages(file: Path) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, msgtype, receive time ns, cdr) of a rosbag2 sqlite3 segment, in time order."""
+    con = sqlite3.connect(f"file:{file}?mode=ro", uri=True)
+    try:
+        yield from con.execute("SELECT topics.name, topics.type, messages.timestamp, messages.data FROM messages "
+                               "JOIN topics ON messages.topic_id = topics.id ORDER BY messages.timestamp")
+    finally:
+        con.close()
+
+
+def _read_segments(path: Path, info: dict, flight: Flight, rows: dict, only: set[str] | None) -> None:
+    """Read a damaged bag one segment at a time, each as far as it is intact; record the gaps."""
+    files = {f["path"]: f for f in info.get("files") or []}
+    recorded = sorted(t["topic_metadata"]["name"] for t in info.get("topics_with_message_count") or []
+                      if t.get("message_count", 0) > 0)
+    for rel in info.get("relative_file_paths") or []:
+        entry = files.get(rel, {})
+        start = int((entry.get("starting_time") or {}).get("nanoseconds_since_epoch", 0))
+        end = start + int((entry.get("duration") or {}).get("nanoseconds", 0))
+        expected = entry.get("message_count")
+        file = path / rel
+        name = Path(rel).name
+        if not file.is_file():
+            flight.gaps.append(_gap(recorded, start, end, expected, f"segment {name} missing"))
+            continue
+        n, last, reason = 0, None, None
+        messages = _mcap_messages(file) if file.suffix == ".mcap" else _sqlite_messages(file)
+        while True:
+            # only what the file's reader raises marks the segment's end; a bad message (CDR)
+            # raises from _take as it would for an intact bag
+            try:
+                topic, msgtype, t_ns, raw = next(messages)
+            except StopIteration:
+                break
+            except sqlite3.Error as exc:
+                reason = f"damaged: {exc}"
+                break
+            except Exception:   # the file ends inside a record: EndOfFile, a short read, a bad length
+                reason = "truncated"
+                break
+            _take(flight, rows, topic, msgtype, raw, only)
+            n, last = n + 1, t_ns
+        if reason is None and expected is not None and n < expected:
+            reason = "truncated"   # ends cleanly at a record, short of what metadata.yaml counts
+        if reason is not None:
+            lost = None if expected is None else max(0, expected - n)
+            why = f"segment {name} {reason} ({n} of {expected if expected is not None else '?'} messages intact)"
+            flight.gaps.append(_gap(recorded, last if last is not None else start, end, lost, why))
+
+
+def _gap(topics_: list[str], from_ns: int, to_ns: int, lost: int | None, why: str) -> dict:
+    """One gap of a damaged bag: which topics, from when to when [s, bag receive time], why."""
+    return {"topics": list(topics_), "from_s": round(from_ns * 1e-9, 6), "to_s": round(to_ns * 1e-9, 6),
+            "messages_lost": lost, "why": why}
+
+
 def read_flight(path: str | Path, only: set[str] | None = None) -> Flight:
     """Decode the graph's topics of a bag (in any namespace) into a Flight.
 
@@ -108,28 +252,18 @@ def read_flight(path: str | Path, only: set[str] | None = None) -> Flight:
     path = Path(path)
     if not (path / "metadata.yaml").is_file():
         raise FileNotFoundError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
-    flight = Flight(path)
-    rows: dict[str, tuple[list, list]] = {}
-    with Reader(path) as reader:
-        for conn, _, raw in reader.messages():
-            key = next((k for k in _DECODERS if conn.topic == "/" + k or conn.topic.endswith("/" + k)), None)
-            flight.counts[conn.topic] = flight.counts.get(conn.topic, 0) + 1
-            is_event = conn.topic.endswith(topics.EVENTS)
-            if not is_event and (key is None or (only is not None and _DECODERS[key][0] not in only)):
-                continue
-            msg = deserialize(raw, conn.msgtype)
-            if is_event:
-                try:
-                    flight.events.append(json.loads(msg.data))
-                except json.JSONDecodeError:
-                    flight.events.append({"event": "unparsed", "data": msg.data})
-                continue
-            attr, decode = _DECODERS[key]
-            if key == topics.STATE and msg.pose.covariance[0] < 0:
-                continue  # "no estimate yet" (the EKF before its first pose)
-            ts, vs = rows.setdefault(attr, ([], []))
-            ts.append(_t(msg))
-            vs.append(decode(msg))
+    info = _bag_info(path)
+    flight, rows = Flight(path), {}
+    if not _looks_damaged(path, info):
+        try:
+            with Reader(path) as reader:
+                for conn, _, raw in reader.messages():
+                    _take(flight, rows, conn.topic, conn.msgtype, raw, only)
+        except ReaderError:
+            flight, rows = Flight(path), {}   # damaged after all (inside a file): read segment by segment
+            _read_segments(path, info, flight, rows, only)
+    else:
+        _read_segments(path, info, flight, rows, only)
     for attr, (ts, vs) in rows.items():
         order = np.argsort(np.asarray(ts), kind="stable")
         setattr(flight, attr, Series(np.asarray(ts)[order], np.asarray(vs, dtype=float)[order]))

@@ -1,4 +1,5 @@
-"""The figures of one flight, from its bag: end, crash, energy, errors, timing."""
+"""The figures of one flight, from its bag: end, crash, energy, errors, timing, and what a damaged
+bag lost (gaps)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -43,7 +44,11 @@ def estimator_errors(flight: Flight) -> dict | None:
 
 
 def summarize_bag(path: str | Path) -> dict:
-    """A JSON-able summary of a flight bag."""
+    """A JSON-able summary of a flight bag.
+
+    ``gaps``: what a damaged bag lost (empty for an intact one), one dict per missing or cut
+    segment: topics, from_s / to_s [s, bag receive time = sim time], messages_lost, why; every
+    other figure is computed from what is intact."""
     flight = read_flight(path)
     end = flight.event("end") or {}
     crash = flight.event("crash")
@@ -67,7 +72,22 @@ def summarize_bag(path: str | Path) -> dict:
     failsafes = [e for e in flight.events if e.get("event") == "failsafe"]
     out["failsafes"] = len(failsafes)
     out["timing"] = timing(flight)
+    out["gaps"] = [dict(g) for g in flight.gaps]
+    if flight.gaps:
+        out["gap_seconds"] = round(gap_seconds(flight.gaps), 6)
+        out["messages_lost"] = sum(g["messages_lost"] or 0 for g in flight.gaps)
     return out
+
+
+def gap_seconds(gaps: list[dict]) -> float:
+    """Total time [s] the gaps cover (overlapping gaps counted once)."""
+    total, reach = 0.0, float("-inf")
+    for g in sorted(gaps, key=lambda g: g["from_s"]):
+        lo, hi = max(g["from_s"], reach), g["to_s"]
+        if hi > lo:
+            total += hi - lo
+        reach = max(reach, hi)
+    return total
 
 
 def timing(flight: Flight) -> dict:
@@ -103,4 +123,9 @@ def format_summary(summary: dict) -> str:
         e = summary["estimator"]
         lines.append(f"EKF vs truth: position {100 * e['position_rmse_m']:.2f} cm, velocity "
                      f"{100 * e['velocity_rmse_m_s']:.2f} cm/s, attitude {e['attitude_rmse_deg']:.2f} deg RMSE")
+    # right under the bag line: every figure above was computed without these spans
+    for k, g in enumerate(summary.get("gaps") or []):
+        lost = "" if g.get("messages_lost") is None else f", {g['messages_lost']} messages lost"
+        lines.insert(1 + k, f"GAP {g['from_s']:.3f}-{g['to_s']:.3f} s of {', '.join(g['topics']) or 'every topic'}: "
+                            f"{g['why']}{lost}")
     return "\n".join(lines)

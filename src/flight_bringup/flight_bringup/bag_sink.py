@@ -6,6 +6,12 @@ a 4-byte little-endian length and a pickle: first ``{"topics": [(name, msgtype, 
 then lists of ``(topic, t_ns, data)``, optionally ``{"custom_data": {...}}``; end of input (the
 recorder closed the pipe, or died) closes the bag: every message sent is in it.
 
+The process answers on stdout, one line each: ``ok`` once the bag exists (its first
+metadata.yaml written), and ``error: <reason>`` when the storage fails (a full disk, a
+read-only directory, a file-size limit), after which it exits 1; the segments closed before the
+fault stay in the bag, readable. So a recorder refuses an unwritable bag at start and reports a
+fault later in one line (``BagSink.failed``), never with the writer's traceback.
+
     python -m flight_bringup.bag_sink BAG_PATH STORAGE SEGMENT_SECONDS
 """
 from __future__ import annotations
@@ -15,6 +21,7 @@ import os
 import pickle
 import signal
 import struct
+import select
 import subprocess
 import sys
 from pathlib import Path
@@ -22,25 +29,55 @@ from pathlib import Path
 _LEN = struct.Struct("<I")
 _F_SETPIPE_SZ = 1031        # Linux: a 1 MiB pipe holds ~0.5 s of a flight's messages
 _PIPE_SIZE = 1 << 20
+START_TIMEOUT_S = 30.0      # the writer process's start (an interpreter and rosbags: ~0.5 s)
+
+
+class BagSinkError(OSError):
+    """The recorder cannot write its bag; the message is the one line to show."""
 
 
 class BagSink:
     """The recorder's end: ``send(batch)`` hands a list of (topic, t_ns, cdr) to the writer process."""
 
     def __init__(self, path: str | Path, storage: str, segment_seconds: float, topics: list[tuple]):
+        """Start the writer process and wait until it has made the bag.
+
+        Raises BagSinkError (one line: "recorder: cannot write bag PATH: REASON") when the bag
+        cannot be made (a read-only or full directory), FileExistsError when it exists."""
         path = Path(path)
         if path.exists():
             raise FileExistsError(f"bag {path} exists already; not overwriting")
         self.path = path
         self.proc = subprocess.Popen([sys.executable, "-m", "flight_bringup.bag_sink", str(path), storage,
-                                      str(segment_seconds)], stdin=subprocess.PIPE, stdout=None, stderr=None)
+                                      str(segment_seconds)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=None)
         try:
             fcntl.fcntl(self.proc.stdin.fileno(), _F_SETPIPE_SZ, _PIPE_SIZE)
         except OSError:
             pass  # the default 64 KiB pipe works too, with less slack
         self.sent = 0
+        #: the one line saying why the bag cannot be written any more; None while it is healthy
         self.failed: str | None = None
         self._frame({"topics": topics})
+        # wait for the bag to exist: an unwritable directory is refused now, before the flight
+        answer = self._answer(START_TIMEOUT_S)
+        if answer != "ok":
+            self.proc.stdin.close()
+            self.proc.wait(5)
+            raise BagSinkError(self.failed or f"recorder: cannot write bag {path}: writer process said {answer!r}")
+
+    def _answer(self, timeout: float | None) -> str:
+        """The writer's next line ('' when it ended without one); sets ``failed`` on an error line."""
+        ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
+        line = self.proc.stdout.readline().decode(errors="replace").strip() if ready else ""
+        if line.startswith("error: "):
+            self.failed = f"recorder: {line[len('error: '):]}"
+        elif not line and not self.failed:
+            rc = self.proc.poll()
+            self.failed = (f"recorder: cannot write bag {self.path}: the writer process ended (exit code {rc})"
+                           if rc is not None else f"recorder: cannot write bag {self.path}: the writer process "
+                           f"did not answer in {timeout} s")
+        return line
 
     def _frame(self, obj) -> None:
         if self.failed:
@@ -49,11 +86,16 @@ class BagSink:
         try:
             self.proc.stdin.write(_LEN.pack(len(data)) + data)
             self.proc.stdin.flush()
-        except (BrokenPipeError, OSError) as exc:
-            rc = self.proc.poll()
-            self.failed = f"bag writer process for {self.path} ended (exit code {rc}): {exc}"
+        except OSError:
+            # the writer ended: its stdout says why (a storage fault), or it died without a word
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                pass
+            self._answer(0.0)
 
     def send(self, batch: list[tuple[str, int, bytes]]) -> None:
+        """Hand a batch to the writer; after a fault (``failed`` set) batches are dropped."""
         if batch:
             self._frame(batch)
             self.sent += len(batch)
@@ -67,10 +109,14 @@ class BagSink:
         except OSError:
             pass
         try:
-            return self.proc.wait(timeout)
+            rc = self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            return self.proc.wait()
+            rc = self.proc.wait()
+        if rc != 0 and not self.failed:
+            self._answer(0.0)   # a fault while closing the last segment is told on stdout, like any other
+        self.proc.stdout.close()
+        return rc
 
 
 def _read_exact(f, n: int) -> bytes | None:
@@ -91,37 +137,54 @@ def main(argv: list[str] | None = None) -> int:
     # the recorder ends this process by closing the pipe, after its last message: a Ctrl-C
     # reaching the whole process group must not cut the bag short
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from .bag_writer import SegmentedBagWriter
+    # a file-size limit (RLIMIT_FSIZE) must end the bag like a full disk (EFBIG), not kill us
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    from .bag_writer import BagWriteError, SegmentedBagWriter
 
     path, storage, segment_seconds = argv[0], argv[1], float(argv[2])
     stdin = os.fdopen(sys.stdin.fileno(), "rb", buffering=1 << 16)
     bag = None
     try:
-        while True:
-            head = _read_exact(stdin, _LEN.size)
-            if head is None:
-                break
-            body = _read_exact(stdin, _LEN.unpack(head)[0])
-            if body is None:
-                break
-            frame = pickle.loads(body)
-            if isinstance(frame, list):
-                write = bag.write
-                for topic, t_ns, data in frame:
-                    write(topic, t_ns, data)
-            elif "topics" in frame:
-                bag = SegmentedBagWriter(path, storage, segment_seconds)
-                for name, msgtype, qos in frame["topics"]:
-                    bag.add_topic(name, msgtype, qos)
-            elif "custom_data" in frame:
-                bag.custom_data.update(frame["custom_data"])
-    except OSError as exc:
-        print(f"bag writer: {path}: {exc.strerror or exc}; closed segments are kept", file=sys.stderr)
+        try:
+            while True:
+                head = _read_exact(stdin, _LEN.size)
+                if head is None:
+                    break
+                body = _read_exact(stdin, _LEN.unpack(head)[0])
+                if body is None:
+                    break
+                frame = pickle.loads(body)
+                if isinstance(frame, list):
+                    write = bag.write
+                    for topic, t_ns, data in frame:
+                        write(topic, t_ns, data)
+                elif "topics" in frame:
+                    bag = SegmentedBagWriter(path, storage, segment_seconds)
+                    for name, msgtype, qos in frame["topics"]:
+                        bag.add_topic(name, msgtype, qos)
+                    _say("ok")
+                elif "custom_data" in frame:
+                    bag.custom_data.update(frame["custom_data"])
+        finally:
+            if bag is not None:
+                bag.close()   # whatever ended the loop; a no-op once a storage fault ended the bag
+    except BagWriteError as exc:
+        # one line for the recorder to show; the bag keeps every segment closed before the fault
+        _say(f"error: {exc}")
         return 1
-    finally:
-        if bag is not None:
-            bag.close()
+    except OSError as exc:   # not the bag's storage (e.g. our stdin): still one line, no traceback
+        _say(f"error: cannot write bag {path}: {exc.strerror or exc}")
+        return 1
     return 0
+
+
+def _say(line: str) -> None:
+    """One answer line to the recorder (stdout is its pipe; a closed one is no reason for a traceback)."""
+    try:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
+    except OSError:
+        pass
 
 
 if __name__ == "__main__":

@@ -6,10 +6,17 @@ recorder would leave nothing readable. This writer closes a segment file every
 the way ``ros2 bag record --max-bag-duration`` splits a bag. A Ctrl-C or SIGTERM closes the
 open segment too; a SIGKILL loses at most the open segment. Any rosbag2 reader (rosbags,
 ros2 bag) opens the result as one bag.
+
+Storage faults (a full disk, a directory made read-only, a file-size limit) end the bag, not the
+process: the first OSError abandons the open segment, leaves metadata.yaml as it was (listing
+every segment closed before the fault, each still readable) and raises ``BagWriteError`` with
+one line naming the bag, the problem and the segments kept; every later write raises it again.
 """
 from __future__ import annotations
 
+import os
 import shutil
+import sqlite3
 import time
 from dataclasses import dataclass, field
 from io import StringIO
@@ -23,6 +30,19 @@ from ruamel.yaml import YAML
 
 STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+# what a full disk, a read-only directory or a file-size limit raises (sqlite3 storage: its own errors)
+STORAGE_ERRORS = (OSError, sqlite3.Error)
+
+
+class BagWriteError(OSError):
+    """The bag cannot be written any more (one line: bag path, problem, closed segments kept)."""
+
+
+def kept_segments(n: int) -> str:
+    """'closed segments 0..12 kept' for n closed segments listed in metadata.yaml."""
+    if n <= 0:
+        return "no closed segment kept"
+    return "closed segment 0 kept" if n == 1 else f"closed segments 0..{n - 1} kept"
 
 
 @dataclass
@@ -63,14 +83,21 @@ class SegmentedBagWriter:
             raise ValueError(f"unknown bag storage {self.storage!r}; use one of {sorted(STORAGES)}")
         if self.path.exists():
             raise FileExistsError(f"bag {self.path} exists already; not overwriting")
-        self.path.mkdir(parents=True)
         self._segments: list[_Segment] = []
         self._writer: Writer | None = None
         self._conns: dict[str, object] = {}
         self._seg_start = self._seg_end = None
         self._seg_count = 0
         self._opened_at = 0.0
-        self._write_metadata()
+        #: segments listed in the metadata.yaml on disk (what a reader finds)
+        self.published = 0
+        #: the one-line reason once a storage fault ended the bag; None while it is healthy
+        self.failed: str | None = None
+        try:
+            self.path.mkdir(parents=True)
+            self._write_metadata()
+        except STORAGE_ERRORS as exc:
+            self._fail(exc, at_start=True)
 
     def add_topic(self, name: str, msgtype: str, qos: list[Qos] | None = None) -> None:
         """Register a topic (msgtype like 'sensor_msgs/msg/Imu') before writing to it."""
@@ -83,12 +110,19 @@ class SegmentedBagWriter:
             self._add_connection(self.topics[name])
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        """Append one serialized message; rotates the segment when it is old enough."""
+        """Append one serialized message; rotates the segment when it is old enough.
+
+        Raises BagWriteError (once the storage failed, on every call) instead of OSError."""
         if topic not in self.topics:
             raise KeyError(f"topic {topic!r} was not added to the bag")
-        if self._writer is None:
-            self._open_segment()
-        self._writer.write(self._conns[topic], int(t_ns), data)
+        if self.failed:
+            raise BagWriteError(self.failed)
+        try:
+            if self._writer is None:
+                self._open_segment()
+            self._writer.write(self._conns[topic], int(t_ns), data)
+        except STORAGE_ERRORS as exc:
+            self._fail(exc)
         self.topics[topic].count += 1
         self._seg_count += 1
         self._seg_start = t_ns if self._seg_start is None else min(self._seg_start, t_ns)
@@ -97,11 +131,20 @@ class SegmentedBagWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Close the open segment (if any) and publish it in metadata.yaml."""
+        """Close the open segment (if any) and publish it in metadata.yaml (BagWriteError on a fault)."""
+        if self.failed:
+            raise BagWriteError(self.failed)
         if self._writer is None:
             return
-        writer, self._writer = self._writer, None
-        writer.close()
+        try:
+            self._close_segment()
+        except STORAGE_ERRORS as exc:
+            self._fail(exc)
+
+    def _close_segment(self) -> None:
+        # self._writer stays set until its file is closed, so that a fault here aborts it
+        self._writer.close()
+        self._writer = None
         index = len(self._segments)
         plugin_suffix = STORAGES[self.storage][1]
         name = f"{self.path.name}_{index}{plugin_suffix}"
@@ -112,7 +155,31 @@ class SegmentedBagWriter:
         self._write_metadata()
 
     def close(self) -> None:
-        self.flush()
+        """Close the open segment; after a storage fault, nothing more to do (no error)."""
+        if not self.failed:
+            self.flush()
+
+    def _fail(self, exc: Exception, at_start: bool = False) -> None:
+        """End the bag on a storage fault: drop the open segment, keep the published ones, raise.
+        at_start: the bag could not even be made (no segments to speak of)."""
+        if self._writer is not None:
+            writer, self._writer = self._writer, None
+            try:
+                writer.abort()    # closes its file without writing an index: nothing more to write
+            except STORAGE_ERRORS:
+                pass
+        # the half-written segment is not in metadata.yaml; removing it gives some space back
+        shutil.rmtree(self._tmp_dir(len(self._segments)), ignore_errors=True)
+        try:
+            os.unlink(self.path / "metadata.yaml.tmp")
+        except OSError:
+            pass
+        reason = getattr(exc, "strerror", None) or str(exc)
+        self.failed = f"cannot write bag {self.path}: {reason}" + ("" if at_start else
+                                                                    f" ({kept_segments(self.published)})")
+        err = BagWriteError(self.failed)
+        err.errno = getattr(exc, "errno", None)
+        raise err from None
 
     @property
     def message_count(self) -> int:
@@ -170,6 +237,7 @@ class SegmentedBagWriter:
         tmp = self.path / "metadata.yaml.tmp"
         tmp.write_text(buf.getvalue())
         tmp.replace(self.path / "metadata.yaml")
+        self.published = len(segs)
 
     def _closed_counts(self) -> dict[str, int]:
         # per-topic totals minus what sits in the open segment

@@ -8,6 +8,12 @@ log and to the bag's metadata (custom_data). The bag is crash-safe (see bag_writ
 SIGKILLed recorder leaves a bag with everything it had sent. The recorder finishes by itself once
 the plant's ``end`` event has arrived and no message has come for ``drain_seconds``, or on
 SIGINT/SIGTERM.
+
+Storage faults: a bag that cannot be made (a read-only or full directory) is refused at start
+in one line ("recorder: cannot write bag PATH: Permission denied"), before the flight; a
+fault during the flight (disk full, directory made read-only) is logged once, as one error
+line naming the bag, the problem and the closed segments kept, and the recorder keeps running
+(dropping what it can no longer write) so that the flight itself is not disturbed.
 """
 from __future__ import annotations
 
@@ -72,7 +78,9 @@ class RecorderNode(FlightNode):
         if storage not in STORAGES:
             raise ValueError(f"unknown bag storage {storage!r}; use one of {sorted(STORAGES)}")
         entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(qos_for(n))]) for n in names]
+        # raises BagSinkError (an OSError, one line) when the bag cannot be made: refused at start
         self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
+        self._fault_logged = False
         for (resolved, msgtype, _), name in zip(entries, names):
             self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), qos_for(name), raw=True,
                                      intra=name != topics.EVENTS)
@@ -92,6 +100,8 @@ class RecorderNode(FlightNode):
         batch = self._batch
 
         def write(data: bytes) -> None:
+            if self.sink.failed:
+                return   # the bag ended on a storage fault (logged once): nothing can be written
             batch.append((topic, self.now_ns, data))
             now = time.monotonic()
             self.last_msg_at = now
@@ -105,9 +115,15 @@ class RecorderNode(FlightNode):
             self.batches += 1
             self.sink.send(self._batch)
             self._batch.clear()
-            if self.sink.failed:
-                self.warn("sink", self.sink.failed)
+            self._log_fault()
         self._batch_at = time.monotonic()
+
+    def _log_fault(self) -> None:
+        """The sink's one line about a storage fault, logged once."""
+        if self.sink.failed and not self._fault_logged:
+            self._fault_logged = True
+            # the logger names the node already: "[recorder]: cannot write bag ..."
+            self.get_logger().error(self.sink.failed.removeprefix("recorder: "))
 
     def _on_event(self, msg: String) -> None:
         if self.end_seen_at is None and end_event(msg) is not None:
@@ -124,9 +140,11 @@ class RecorderNode(FlightNode):
         self._flush()
         rc = self.sink.close({"recorder_messages": str(self.sink.sent), "recorder_dropped": "0",
                               "recorder_batches": str(self.batches), "recorder_max_batch": str(self.max_batch)})
-        if rc != 0 or self.sink.failed:
-            self.get_logger().error(f"bag {self.sink.path}: writer failed ({self.sink.failed or f'exit code {rc}'}); "
-                                    "the closed segments are kept")
+        if self.sink.failed:
+            self._log_fault()
+        elif rc != 0:
+            self.get_logger().error(f"cannot write bag {self.sink.path}: the writer process ended "
+                                    f"(exit code {rc}); the closed segments are kept")
         else:
             self.get_logger().info(f"bag {self.sink.path}: {self.sink.sent} messages in {self.batches} batches, "
                                    "none dropped")

@@ -13,6 +13,10 @@ options). A killed run therefore loses at most the shards in flight, and the sam
 regenerates exactly those. Shards and the manifest are written atomically (temporary file,
 then rename); the manifest is rewritten after every finished shard, so readers may use a
 dataset while it grows.
+
+Every shard's sha256 is in the manifest: training reads with ``verify=True`` and refuses a shard
+whose bytes changed (bit rot, a bad copy) in one line naming the file and both hashes; the same
+``generate`` command re-makes such a shard (and a missing one) on resume.
 """
 from __future__ import annotations
 
@@ -297,9 +301,12 @@ def _existing_shards(out: Path, manifest: dict, old: dict | None, tasks: dict[in
     for entry in (old or {}).get("shards", []):
         path = out / entry["file"]
         if entry["index"] in tasks and path.is_file():
-            if _sha256(path) == entry["sha256"]:
+            actual = _sha256(path)
+            if actual == entry["sha256"]:
                 kept[entry["index"]] = entry
             else:  # changed after it was recorded: regenerate rather than trust it
+                print(f"gcnet-dataset: {path}: sha256 {actual} differs from the manifest's {entry['sha256']}; "
+                      "re-making the shard", file=sys.stderr)
                 path.unlink()
     for index, task in tasks.items():
         if index in kept:
@@ -475,14 +482,29 @@ def _run_dask(scheduler, pending: list[ShardTask], finished, bar) -> None:
 
 
 # ------------------------------------------------------------------------ reading
+def verify_shard(path: str | os.PathLike, entry: dict) -> None:
+    """Raise DatasetError (one line: the file, both hashes, the remedy) unless the shard file of
+    manifest ``entry`` in dataset ``path`` exists with the sha256 the manifest recorded."""
+    file = Path(path) / entry["file"]
+    if not file.is_file():
+        raise DatasetError(f"shard {file} listed in {Path(path) / MANIFEST_NAME} is missing; rerun the same "
+                           "gcnet-dataset generate command to re-make it")
+    actual = _sha256(file)
+    if actual != entry["sha256"]:
+        raise DatasetError(f"shard {file}: sha256 {actual} does not match the manifest's {entry['sha256']}; "
+                           "rerun the same gcnet-dataset generate command to re-make it")
+
+
 def iter_shards(path: str | os.PathLike, verify: bool = False) -> Iterable[tuple[dict, dict[str, np.ndarray]]]:
-    """(manifest entry, arrays) for every shard the manifest lists, in index order."""
+    """(manifest entry, arrays) for every shard the manifest lists, in index order.
+
+    verify: check each shard's sha256 against the manifest first (DatasetError on a mismatch)."""
     path = Path(path)
     manifest = read_manifest(path)
     for entry in sorted(manifest.get("shards", []), key=lambda s: s["index"]):
         file = path / entry["file"]
-        if verify and _sha256(file) != entry["sha256"]:
-            raise DatasetError(f"{file}: sha256 does not match the manifest")
+        if verify:
+            verify_shard(path, entry)
         with np.load(file) as z:
             yield entry, {k: z[k] for k in z.files}
 
@@ -508,18 +530,20 @@ def load_trajectories(path: str | os.PathLike, split: str = "all", only_success:
     return {k: np.concatenate(v) for k, v in parts.items()}
 
 
-def load_samples(path: str | os.PathLike, split: str = "train", only_success: bool = True
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def load_samples(path: str | os.PathLike, split: str = "train", only_success: bool = True,
+                 verify: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flattened node and midpoint samples of the selected trajectories.
 
     Returns X (M, nx) float64 states, U (M, 4) commands, traj (M,) int64 trajectory ids, with
     M = (number of selected trajectories) * (2N+1). Failed solves never appear (only_success).
+    verify: refuse a shard whose sha256 is not the manifest's (DatasetError, one line).
     """
-    tr = load_trajectories(path, split, only_success)
+    tr = load_trajectories(path, split, only_success, verify)
     n, K, nx = tr["x"].shape
     return (tr["x"].reshape(n * K, nx).astype(np.float64), tr["u"].reshape(n * K, 4).astype(np.float64),
             np.repeat(tr["traj_id"].astype(np.int64), K))
 
 
 __all__ = ["DatasetError", "ScenarioError", "ShardTask", "generate", "is_test", "iter_shards",
-           "load_samples", "load_trajectories", "plan_manifest", "read_manifest", "solve_shard", "walk_states"]
+           "load_samples", "load_trajectories", "plan_manifest", "read_manifest", "solve_shard", "verify_shard",
+           "walk_states"]

@@ -150,7 +150,10 @@ def _load_one(data_dir: Path) -> tuple[dict, str, tuple[np.ndarray, ...]]:
 
     for _attempt in range(5):
         manifest, sha = read_manifest(data_dir)
-        x_tr, u_tr, t_tr = load_samples(data_dir, split="train", only_success=True)
+        # verify: a shard whose bytes are not the ones the manifest hashed is refused (one line
+        # naming the file and both hashes), never trained on; every shard is read for the train
+        # split (filtered after reading), so checking here covers the test split's files too
+        x_tr, u_tr, t_tr = load_samples(data_dir, split="train", only_success=True, verify=True)
         x_te, u_te, t_te = load_samples(data_dir, split="test", only_success=True)
         _, sha_after = read_manifest(data_dir)
         if sha_after == sha:
