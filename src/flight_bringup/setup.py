@@ -22,6 +22,7 @@ setup(
         "console_scripts": [
             "recorder = flight_bringup.recorder_node:main",
             "replay = flight_bringup.replay_node:main",
+            "rogue_commander = flight_bringup.rogue_node:main",
             "flight-run = flight_bringup.cli:main",
             "flight-experiment = flight_bringup.experiments:main",
         ],

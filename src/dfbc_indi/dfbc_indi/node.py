@@ -121,9 +121,9 @@ class DfbcNode(LockstepController):
     def _sensor_tick(self, ns: int) -> None:
         if self.first_input_ns is None:
             self.first_input_ns = ns
-        if self.join.has(ns, "imu") and self.join.has(ns, "rotors") and not self.join.has(ns, "state"):
+        if self.join.has(ns, "imu") and self.join.has(ns, "rotors"):
             since = self.last_state_ns if self.last_state_ns >= 0 else self.first_input_ns
-            if (ns - since) * 1e-9 > self.stale_after:
+            if self._stale("state", ns, since, self.stale_after):
                 what = "stale" if self.last_state_ns >= 0 else "missing"
                 self._failsafe(ns, f"state {what} for {(ns - since) * 1e-9:.3f} s")
                 return

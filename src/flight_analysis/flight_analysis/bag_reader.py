@@ -20,7 +20,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 
-from quad_model import topics
+from quad_model import guard, topics
 from quad_model.frames import quat_to_euler, rotation_matrix
 from quad_model.units import rad_s_to_rpm
 
@@ -132,6 +132,8 @@ def _take(flight: Flight, rows: dict[str, tuple[list, list]], topic: str, msgtyp
     attr, decode = _DECODERS[key]
     if key == topics.STATE and msg.pose.covariance[0] < 0:
         return  # "no estimate yet" (the EKF before its first pose)
+    if key == topics.ROTOR_CMD and not msg.header.frame_id.startswith(guard.PREFIX):
+        attr = "cmd_unsigned"  # not the run's controller's (a rogue's), unless no command is signed
     ts, vs = rows.setdefault(attr, ([], []))
     ts.append(_t(msg))
     vs.append(decode(msg))
@@ -264,6 +266,12 @@ def read_flight(path: str | Path, only: set[str] | None = None) -> Flight:
             _read_segments(path, info, flight, rows, only)
     else:
         _read_segments(path, info, flight, rows, only)
+    unsigned = rows.pop("cmd_unsigned", None)
+    if unsigned is not None:
+        if "cmd" in rows:
+            flight.counts["rotor_cmd (unsigned, not the controller's)"] = len(unsigned[0])
+        else:  # a graph without command signing (nodes started by hand): every command is the controller's
+            rows["cmd"] = unsigned
     for attr, (ts, vs) in rows.items():
         order = np.argsort(np.asarray(ts), kind="stable")
         setattr(flight, attr, Series(np.asarray(ts)[order], np.asarray(vs, dtype=float)[order]))

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .fault_summary import fault_summary, format_faults
 from .bag_reader import Flight, read_flight
 
 
@@ -37,6 +38,10 @@ def estimator_errors(flight: Flight) -> dict | None:
         return None
     est = flight.state.v[ok]
     tru = flight.truth.v[np.searchsorted(flight.truth.t, flight.state.t[ok])]
+    finite = np.all(np.isfinite(est), axis=1)  # corrupted (NaN) states, recorded as they came, are not errors
+    if not finite.any():
+        return None
+    est, tru = est[finite], tru[finite]
     datt = np.angle(np.exp(1j * (est[:, 6:9] - tru[:, 6:9])))
     return {"position_rmse_m": float(np.sqrt(np.mean(np.sum((est[:, 0:3] - tru[:, 0:3]) ** 2, axis=1)))),
             "velocity_rmse_m_s": float(np.sqrt(np.mean(np.sum((est[:, 3:6] - tru[:, 3:6]) ** 2, axis=1)))),
@@ -71,6 +76,10 @@ def summarize_bag(path: str | Path) -> dict:
         out["target_switches"] = len(switches)
     failsafes = [e for e in flight.events if e.get("event") == "failsafe"]
     out["failsafes"] = len(failsafes)
+    start = flight.event("start") or {}
+    faults = fault_summary(flight.events, 1.0 / float(start.get("control_rate", 500.0)))
+    if faults is not None:
+        out["faults"] = faults
     out["timing"] = timing(flight)
     out["gaps"] = [dict(g) for g in flight.gaps]
     if flight.gaps:
@@ -123,6 +132,8 @@ def format_summary(summary: dict) -> str:
         e = summary["estimator"]
         lines.append(f"EKF vs truth: position {100 * e['position_rmse_m']:.2f} cm, velocity "
                      f"{100 * e['velocity_rmse_m_s']:.2f} cm/s, attitude {e['attitude_rmse_deg']:.2f} deg RMSE")
+    if summary.get("faults"):
+        lines += format_faults(summary["faults"])
     # right under the bag line: every figure above was computed without these spans
     for k, g in enumerate(summary.get("gaps") or []):
         lost = "" if g.get("messages_lost") is None else f", {g['messages_lost']} messages lost"

@@ -10,7 +10,10 @@ The arrangement of processes (``compose``, a scenario key and ``flight-run --com
 
 Lockstep flights give the same streams in every arrangement. Each run gets its own ROS domain id
 (held by a lock file while it flies, so parallel runs never share one) and localhost-only
-discovery. A node that dies ends the run with an error naming it.
+discovery. A node that dies ends the run with an error naming it, unless the scenario's
+``on_death`` says to fly on or respawn it; a scenario's ``faults`` are flown as
+``flight_bringup.fault_runner`` describes (each node a fault targets runs in its own process).
+Every run signs its controller's commands with a fresh key (``flight_ros.guard``).
 """
 from __future__ import annotations
 
@@ -27,13 +30,14 @@ from pathlib import Path
 
 import yaml
 
-from quad_model import topics
+from quad_model import guard, topics
 
+from .fault_runner import FaultRunner, NodeDied
 from .scenario import ARRANGEMENTS, CONTROLLERS, Scenario, load_scenario
 
 EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf_node",
                "moment_estimator": "moment_estimator", "gcnet_controller": "gcnet_controller",
-               "dfbc_indi": "dfbc_indi", "recorder": "recorder"}
+               "dfbc_indi": "dfbc_indi", "recorder": "recorder", "rogue_commander": "rogue_commander"}
 CONTAINER = "flight_container"
 
 
@@ -53,20 +57,14 @@ class RunResult:
 
 def _consumers(s: Scenario) -> dict[str, tuple[str, list[str]]]:
     """topic -> (publisher node, subscriber nodes) of this graph (the recorder is added later)."""
-    ctrl = CONTROLLERS[s.controller["type"]]
-    mocap_pub = "plant" if s.mocap_inline else "mock_optitrack"
-    table = {
-        topics.IMU: ("plant", ["ekf"] + (["moment_estimator"] if s.adaptive else [])
-                     + (["dfbc_indi"] if ctrl == "dfbc_indi" else [])),
-        topics.ROTOR_SPEEDS: ("plant", [ctrl] + (["moment_estimator"] if s.adaptive else [])),
-        topics.GROUND_TRUTH: ("plant", [] if s.mocap_inline else ["mock_optitrack"]),
-        topics.MOCAP_POSE: (mocap_pub, ["ekf"]),
-        topics.STATE: ("ekf", [ctrl] + (["moment_estimator"] if s.adaptive else [])),
-        topics.ROTOR_CMD: (ctrl, ["plant"]),
-    }
-    if s.adaptive:
-        table[topics.MOMENT_EXT] = ("moment_estimator", [ctrl])
-    return table
+    ctrl = s.controller_node
+    moment = ["moment_estimator"] if s.adaptive else []
+    subs = {topics.IMU: ["ekf", *moment] + (["dfbc_indi"] if ctrl == "dfbc_indi" else []),
+            topics.ROTOR_SPEEDS: [ctrl, *moment],
+            topics.GROUND_TRUTH: [] if s.mocap_inline else ["mock_optitrack"],
+            topics.MOCAP_POSE: ["ekf"], topics.STATE: [ctrl, *moment], topics.ROTOR_CMD: ["plant"],
+            topics.MOMENT_EXT: [ctrl]}
+    return {topic: (pub, subs[topic]) for topic, pub in s.publishers().items()}
 
 
 def _recorded_topics(s: Scenario) -> list[str]:
@@ -89,15 +87,22 @@ def _prune(d: dict) -> dict:
 
 
 def processes(s: Scenario, compose: str) -> dict[str, list[str]]:
-    """Process name -> the nodes it runs, for an arrangement of ARRANGEMENTS."""
-    nodes = [*s.nodes, "recorder"]
+    """Process name -> the nodes it runs, for an arrangement of ARRANGEMENTS; the nodes that
+    faults target (``Scenario.isolated``) and a rogue commander get processes of their own."""
+    apart = s.isolated
+    nodes = [n for n in [*s.nodes, "recorder"] if n not in apart]
     if compose == "all":
-        return {"container": nodes}
-    if compose == "chain":
-        return {"container": s.nodes, "recorder": ["recorder"]}
-    if compose == "separate":
-        return {n: [n] for n in nodes}
-    raise LaunchError(f"unknown process arrangement {compose!r}; use one of {list(ARRANGEMENTS)}")
+        procs = {"container": nodes}
+    elif compose == "chain":
+        procs = {"container": nodes[:-1], "recorder": ["recorder"]}
+    elif compose == "separate":
+        procs = {n: [n] for n in nodes}
+    else:
+        raise LaunchError(f"unknown process arrangement {compose!r}; use one of {list(ARRANGEMENTS)}")
+    procs.update({n: [n] for n in apart})
+    if any(f.kind == "rogue" for f in s.faults):
+        procs["rogue_commander"] = ["rogue_commander"]
+    return procs
 
 
 class DomainLease:
@@ -134,27 +139,33 @@ def _bin(name: str) -> str:
 class _Graph:
     """The running processes of one flight."""
 
-    def __init__(self, run_dir: Path, env: dict):
+    def __init__(self, run_dir: Path, env: dict, dds_always: bool = False):
         self.run_dir = run_dir
         self.env = env
+        #: every container publishes everything on DDS (a respawned peer must find it in the history)
+        self.dds_always = dds_always
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
 
-    def start(self, proc: str, nodes: list[str], params_file: Path, composed: bool) -> None:
-        """Start process ``proc`` running ``nodes``: a container, or the one node's executable."""
+    def start(self, proc: str, nodes: list[str], params_file: Path, composed: bool,
+              extra_args: tuple[str, ...] = ()) -> None:
+        """Start process ``proc`` running ``nodes``: a container, or the one node's executable
+        (``extra_args``: more --ros-args, e.g. a respawn's start_after); a restart appends to its log."""
         log = self.run_dir / f"{proc}.log"
         if composed:
             # a recorder in another process must get every message from the first tick on
-            dds = [] if "recorder" in nodes else ["--dds-always"]
+            dds = [] if "recorder" in nodes and not self.dds_always else ["--dds-always"]
             cmd = [_bin(CONTAINER), "--nodes", ",".join(nodes), *dds, "--ros-args", "--params-file", str(params_file)]
         else:
             cmd = [_bin(EXECUTABLES[nodes[0]]), "--ros-args", "-r", f"__node:={nodes[0]}",
                    "--params-file", str(params_file)]
+        cmd += list(extra_args)
         if proc in os.environ.get("FLIGHT_PROFILE", "").split(","):
             # FLIGHT_PROFILE=container,plant writes run_dir/<process>.prof (cProfile) for bench/ to read
             cmd = [sys.executable, "-m", "cProfile", "-o", str(self.run_dir / f"{proc}.prof"), *cmd]
         self.logs[proc] = log
-        self.procs[proc] = subprocess.Popen(cmd, env=self.env, stdout=log.open("w"), stderr=subprocess.STDOUT,
+        out = log.open("a" if proc in self.procs else "w")
+        self.procs[proc] = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, start_new_session=True)
 
     def dead(self, except_: tuple[str, ...] = ()) -> list[tuple[str, int]]:
@@ -220,6 +231,13 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     params = s.node_parameters()
     params["recorder"].update(topics=_recorded_topics(s), bag=str(bag.resolve()), storage=(s.raw.get("record") or {}).get("storage", "mcap"),
                               segment_seconds=float((s.raw.get("record") or {}).get("segment_seconds", 1.0)))
+    key = guard.new_key()
+    params["plant"]["command_key"] = key
+    params[s.controller_node]["command_key"] = key
+    for f in s.faults:
+        if f.kind == "rogue":
+            params["rogue_commander"] = {"at": f.at, "duration": f.duration, "rpm": f.rpm,
+                                         "rotor_limits": s.rotor_limits, "index": f.index}
     for node, extra in (param_overrides or {}).items():
         params.setdefault(node, {}).update(extra)
     params_file = run_dir / "params.yaml"
@@ -236,7 +254,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
            "RCUTILS_COLORIZED_OUTPUT": "0"}
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [sys.prefix, os.environ.get("AMENT_PREFIX_PATH", "")]))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    graph = _Graph(run_dir, env)
+    graph = _Graph(run_dir, env, dds_always=bool(s.isolated))
     proc_of = {n: p for p, ns in procs.items() for n in ns}
     ctx = Context()
     from rclpy.signals import SignalHandlerOptions
@@ -255,10 +273,18 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     node.create_subscription(String, topics.READY, lambda m: ready.add(m.data), LATCHED_QOS)
     t_wall0 = time.monotonic()
     bar = None
+    faults: FaultRunner | None = None
     try:
         # the recorder first, so that it is up before the first message
+        def composed(proc: str) -> bool:
+            return compose != "separate" and proc in ("container", "recorder")
+
+        def restart(proc: str, extra_args: list[str]) -> None:
+            graph.start(proc, procs[proc], params_file, composed(proc), tuple(extra_args))
+
+        faults = FaultRunner(node, graph, s, proc_of, restart, ready) if s.faults or s.on_death else None
         for proc in sorted(procs, key=lambda p: "recorder" not in procs[p]):
-            graph.start(proc, procs[proc], params_file, composed=compose != "separate")
+            graph.start(proc, procs[proc], params_file, composed(proc))
         _wait_matched(node, executor, graph, s, ready, match_timeout, proc_of)
         sim_t = [0.0]
         if progress:  # 10 Hz of sim time, not /clock: a subscriber per tick would cost the graph
@@ -281,11 +307,17 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
             executor.spin_once(timeout_sec=0.1)
             if bar is not None:
                 bar.update(round(min(sim_t[0], s.duration) - bar.n, 2))
-            died = graph.dead(except_=(plant_proc,))
-            if died:
-                n, rc = died[0]
-                raise LaunchError(f"node {n!r} died (exit code {rc}) during the flight; log {graph.logs[n]}:\n"
-                                  f"{graph.tail(n)}")
+            if faults is not None:
+                try:
+                    faults.check_deaths(ignore=(plant_proc,))
+                except NodeDied as exc:
+                    raise LaunchError(str(exc)) from None
+            else:
+                died = graph.dead(except_=(plant_proc,))
+                if died:
+                    n, rc = died[0]
+                    raise LaunchError(f"node {n!r} died (exit code {rc}) during the flight; log {graph.logs[n]}:\n"
+                                      f"{graph.tail(n)}")
             if time.monotonic() - t_wall0 > limit:
                 raise LaunchError(f"flight did not end within {limit:.0f} s of wall time; logs in {run_dir}")
         rc = graph.procs[plant_proc].returncode
@@ -300,6 +332,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     finally:
         if bar is not None:
             bar.close()
+        if faults is not None:
+            faults.close()
         graph.stop_all()
         executor.shutdown()
         node.destroy_node()

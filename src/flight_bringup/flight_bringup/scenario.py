@@ -29,6 +29,9 @@ ROS parameters of each node of the graph (written to a --params-file by the laun
       params: {...}               # extra parameters of the controller node
     record: {storage: mcap, segment_seconds: 1.0}   # 0: one indexed file for the whole flight
     compose: all                  # process arrangement: all | chain | separate (flight_bringup.launcher)
+    faults:                       # faults flown on purpose (flight_ros.faults): kill, freeze, starve a
+      - {kind: kill, node: ekf, at: 1.0, signal: SIGKILL}   # node; drop, corrupt a topic; a rogue commander
+    on_death: {ekf: respawn}      # node -> end (default) | continue | respawn
 """
 from __future__ import annotations
 
@@ -39,6 +42,8 @@ from typing import Any
 
 import yaml
 
+from flight_ros.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
+from quad_model import topics
 from quad_sim.disturbances import ConfigError, DisturbanceConfig
 from quad_sim.mocap import MocapConfig
 from quad_sim.sensors import SensorConfig
@@ -47,7 +52,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
 _TOP_KEYS = {"name", "description", "duration", "seed", "rotor_limits", "control_rate", "physics_rate",
              "lockstep", "start", "crash", "disturbances", "sensors", "mocap", "estimator", "controller",
-             "record", "cmd_timeout", "track_offset", "compose"}
+             "record", "cmd_timeout", "track_offset", "compose", "faults", "on_death"}
 ARRANGEMENTS = ("all", "chain", "separate")
 
 
@@ -74,7 +79,8 @@ class Scenario:
     mocap_inline: bool
     adaptive: bool = False
     compose: str = "all"
-    extra: dict = field(default_factory=dict)
+    faults: list[Fault] = field(default_factory=list)
+    on_death: dict[str, str] = field(default_factory=dict)
 
     @property
     def nodes(self) -> list[str]:
@@ -87,6 +93,24 @@ class Scenario:
             names.append("moment_estimator")
         names.append(CONTROLLERS[self.controller["type"]])
         return names
+
+    @property
+    def controller_node(self) -> str:
+        return CONTROLLERS[self.controller["type"]]
+
+    def publishers(self) -> dict[str, str]:
+        """Topic -> the node of this graph that publishes it (the streams between nodes)."""
+        table = {topics.IMU: "plant", topics.ROTOR_SPEEDS: "plant", topics.GROUND_TRUTH: "plant",
+                 topics.MOCAP_POSE: "plant" if self.mocap_inline else "mock_optitrack",
+                 topics.STATE: "ekf", topics.ROTOR_CMD: self.controller_node}
+        if self.adaptive:
+            table[topics.MOMENT_EXT] = "moment_estimator"
+        return table
+
+    @property
+    def isolated(self) -> list[str]:
+        """Nodes that run in a process of their own whatever the arrangement (faults, on_death)."""
+        return isolated_nodes(self.faults, self.on_death)
 
     def node_parameters(self) -> dict[str, dict[str, Any]]:
         """ROS parameters per node name (nested mappings become dotted names in a params file)."""
@@ -137,6 +161,14 @@ class Scenario:
         elif r.get("track_offset"):  # the DFBC plans its own track: give it the shifted corners
             ctrl["corners"] = [float(v) for corner in track_corners(r["track_offset"]) for v in corner]
         params[CONTROLLERS[c["type"]]] = ctrl
+        pubs = self.publishers()
+        for node in params:
+            mine = [f for f in self.faults if f.kind in ("drop", "corrupt") and pubs[f.topic] == node]
+            if mine:
+                params[node]["faults"] = encode(mine)
+        holds = process_actions(self.faults)
+        if holds:
+            plant["hold_at"] = [t for t, _, _ in holds]
         return params
 
 
@@ -281,10 +313,16 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
     seed = raw.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise _fail(source, "seed", f"must be a non-negative integer, got {seed!r}")
-    return Scenario(
+    s = Scenario(
         name=str(raw.get("name", default_name)), source=source, raw=raw,
         duration=_number(raw, "duration", source, 10.0, positive=True), seed=seed,
         rotor_limits=limits, control_rate=control_rate, physics_rate=physics_rate,
         lockstep=bool(raw.get("lockstep", True)), start_position=[float(v) for v in pos],
         start_yaw=_number(start, "yaw", source, 0.0), controller=c,
         mocap_inline=bool(mocap.get("inline", True)), adaptive=adaptive, compose=compose)
+    try:
+        s.faults = parse_faults(raw.get("faults"), s.duration, s.nodes, s.publishers())
+        s.on_death = parse_on_death(raw.get("on_death"), s.nodes)
+    except FaultError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    return s

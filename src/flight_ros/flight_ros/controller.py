@@ -6,27 +6,52 @@ estimator has its first estimate (state/odom marked uninitialised) each tick is 
 hover trim. A failsafe (hover-trim speed on all four rotors: thrust that carries the weight with
 no attitude action, the least harmful open-loop command) is announced once per episode as a
 ``failsafe`` event and cleared by the next good tick (``failsafe_cleared``).
+
+Every tick is answered, also when an input never comes (an estimator died, froze, or its message
+was dropped or refused): a watchdog on the steady clock answers the newest tick with the
+failsafe once it has waited ``input_timeout`` wall seconds for its missing inputs, so that a
+lockstep plant goes on; later ticks fail safe at once while an input is stale in sim time (the
+subclasses' ``stale_after``) and its publisher has been silent for SILENT_AFTER wall seconds
+(``_stale``): an estimator that is alive but behind (catching up after a respawn or a freeze)
+is waited for, not overruled. With a ``command_key`` (set by the launcher) every command is signed
+(``flight_ros.guard``), so that the plant can tell it from anyone else's.
 """
 from __future__ import annotations
 
+import time
 from typing import Iterable
 
 import numpy as np
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 
-from quad_model import load_params, topics
+from quad_model import guard, load_params, topics
 from quad_model.trim import hover_rpm
 
 from .join import StampJoin
 from .messages import odom_initialised, rotor_msg, stamp_ns, state_from_odom
 from .node import FlightNode
+from .params import Param
+
+#: s, how often the input watchdog looks (steady clock)
+WATCHDOG_PERIOD = 0.02
+#: s of wall time without any message of an input after which it counts as silent
+SILENT_AFTER = 0.05
 
 
 class LockstepController(FlightNode):
     """Subclasses subscribe their other inputs (``self.join.add`` then ``self._try(ns)``) and
     implement ``_try(ns)``: compute tick ns if ``join.complete(ns)``. ``p``: the Bebop parameters;
     ``hover_cmd_rpm`` (4,): the hover-trim speed of the failsafe and of uninitialised ticks."""
+
+    BASE_PARAMETERS = {
+        **FlightNode.BASE_PARAMETERS,
+        "command_key": Param("", "hex key that signs every rotor_cmd for the plant (set by the launcher); "
+                                 "empty: unsigned"),
+        "input_timeout": Param(0.25, "s of wall time a tick waits for its missing inputs before the failsafe "
+                                     "answers it"),
+    }
 
     def __init__(self, name: str, kinds: Iterable[str]):
         super().__init__(name)
@@ -37,15 +62,27 @@ class LockstepController(FlightNode):
         self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.pub_cmd = self.stream_publisher(JointState, topics.ROTOR_CMD)
         self._cmd = rotor_msg(0, np.zeros(4))  # refilled each tick
+        self._key = bytes.fromhex(self.params["command_key"]) if self.params["command_key"] else b""
+        self.input_timeout = float(self.params["input_timeout"])
         self.declare_event_publisher()
         self.report_timing_on_end()
         self.stream_subscription(Odometry, topics.STATE, self._on_state)
+        self._watch_ns, self._watch_since = -1, 0.0
+        self._last_wall: dict[str, float] = {}   # input kind -> when its last message came (monotonic s)
+        self.create_timer(WATCHDOG_PERIOD, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     @property
     def last_cmd_ns(self) -> int:
         return self.join.last_done
 
+    def _stale(self, kind: str, ns: int, last_ns: int, stale_after: float) -> bool:
+        """True when tick ns lacks input ``kind``, its newest is older than stale_after [s] (sim)
+        and none has come for SILENT_AFTER wall seconds."""
+        return (not self.join.has(ns, kind) and last_ns >= 0 and (ns - last_ns) * 1e-9 > stale_after
+                and time.monotonic() - self._last_wall.get(kind, 0.0) > SILENT_AFTER)
+
     def _on_state(self, msg: Odometry) -> None:
+        self._last_wall["state"] = time.monotonic()
         ns = stamp_ns(msg.header.stamp)
         if not odom_initialised(msg):
             # the estimator has no estimate yet: hold hover trim for this tick (not a failsafe)
@@ -54,18 +91,34 @@ class LockstepController(FlightNode):
                 self._publish(ns, self.hover_cmd_rpm)
             return
         x = state_from_odom(msg)
+        if np.all(np.isfinite(x)):
+            # also for a tick already answered (late): the estimator is alive, the next tick waits for it
+            self.last_state_ns = max(self.last_state_ns, ns)
         if not self.join.add(ns, "state", x):
             return
-        if np.all(np.isfinite(x)):
-            self.last_state_ns = max(self.last_state_ns, ns)
         self._try(ns)
+
+    def _watchdog(self) -> None:
+        """Answer the oldest waiting tick with the failsafe once it has waited input_timeout."""
+        ns = self.join.oldest()
+        if ns < 0:
+            return
+        now = time.monotonic()
+        if ns != self._watch_ns:
+            self._watch_ns, self._watch_since = ns, now
+        elif now - self._watch_since > self.input_timeout:
+            self._failsafe(ns, f"no {', '.join(self.join.missing(ns))} for t = {ns * 1e-9:.3f} s within "
+                               f"{self.input_timeout:g} s")
 
     def _try(self, ns: int) -> None:
         raise NotImplementedError
 
     def _publish(self, ns: int, w_rpm: np.ndarray) -> None:
         """Answer tick ns with rotor speeds w_rpm (4,) [rpm]; its inputs (and older) are dropped."""
-        self.pub_cmd.publish(rotor_msg(ns, w_rpm, self._cmd))
+        m = rotor_msg(ns, w_rpm, self._cmd)
+        if self._key:
+            m.header.frame_id = guard.tag(self._key, ns, m.velocity)
+        self.pub_cmd.publish(m)
         self.join.done(ns)
 
     def _failsafe(self, ns: int, why: str) -> None:

@@ -53,6 +53,15 @@ class StampJoin:
         self.last_done = max(self.last_done, ns)
         return entry
 
+    def oldest(self) -> int:
+        """The oldest unanswered tick holding an input (-1: none). Not the newest: an input stamped
+        in the future (a corrupted message) must not be answered before the ticks it skips."""
+        return min(self._pending, default=-1)
+
+    def missing(self, ns: int) -> list[str]:
+        """The kinds tick ``ns`` still lacks, sorted."""
+        return sorted(self.kinds - self._pending.get(ns, {}).keys())
+
     def discard(self, ns: int) -> None:
         """Forget tick ``ns`` without answering it."""
         self._pending.pop(ns, None)

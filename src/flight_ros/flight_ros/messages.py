@@ -180,15 +180,21 @@ def event_msg(kind: str, t: float, **fields: Any) -> String:
     return String(data=json.dumps({"event": kind, "t": round(float(t), 6), **fields}))
 
 
-def end_event(msg: String) -> dict | None:
-    """The plant's ``end`` event if ``msg`` (flight/events) is it, else None (also for malformed JSON)."""
-    if '"end"' not in msg.data:  # most events are not: skip parsing them
-        return None
+def json_event(msg: String) -> dict | None:
+    """A flight/events message -> its mapping (None for malformed JSON)."""
     try:
         ev = json.loads(msg.data)
     except json.JSONDecodeError:
         return None
-    return ev if isinstance(ev, dict) and ev.get("event") == "end" else None
+    return ev if isinstance(ev, dict) else None
+
+
+def end_event(msg: String) -> dict | None:
+    """The plant's ``end`` event if ``msg`` (flight/events) is it, else None (also for malformed JSON)."""
+    if '"end"' not in msg.data:  # most events are not: skip parsing them
+        return None
+    ev = json_event(msg)
+    return ev if ev is not None and ev.get("event") == "end" else None
 
 
 def all_finite(*values: float) -> bool:

@@ -5,6 +5,11 @@ delivery when the node is composed in a container with their peers (``flight_ros
 DDS otherwise; wall time spent in its callbacks summed per tick (``tick_timer.summary()``, and a
 ``timing`` event on flight/events when the plant ends the flight); a warning limiter; the
 ``flight/ready`` announcement the launcher waits for; and events on flight/events.
+
+Two parameters every FlightNode takes (``BASE_PARAMETERS``), both set by the launcher: ``faults``
+(the drop / corrupt faults of the topics this node publishes, applied at the source, see
+``flight_ros.faults``) and ``start_after`` (a respawned node ignores inputs stamped before it:
+the streams' transient-local history would otherwise replay the last 2 s to it).
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ from quad_model import topics
 
 from . import intra
 from .cdr import serialize
+from .faults import TopicFaults, decode
 from .messages import end_event, event_msg, stamp_ns
 from .params import Param, declare_table, help_text
 from .qos import LATCHED_QOS, STREAM_QOS
@@ -57,6 +63,26 @@ class StreamPublisher:
         self._pub.publish(serialize(msg))
 
 
+class FaultyPublisher:
+    """A StreamPublisher whose messages pass the drop / corrupt faults of its topic first; the
+    node announces each fault as a ``fault`` event on the first message it hits."""
+
+    def __init__(self, node: "FlightNode", inner: StreamPublisher, faults: TopicFaults, key):
+        self._node, self._inner, self._faults, self._key = node, inner, faults, key
+        self.topic = inner.topic
+
+    def publish(self, msg) -> None:
+        ns = self._key(msg)
+        f = self._faults.active(ns)
+        if f is not None and f.index not in self._faults.started:
+            self._faults.started.add(f.index)
+            self._node.event("fault", ns * 1e-9, **f.event_fields(), by=self._node.get_name())
+            self._node.get_logger().warning(f"fault {f.label()} from t = {f.at:g} s for {f.duration:g} s")
+        out = self._faults.apply(msg, ns) if f is not None else msg
+        if out is not None:
+            self._inner.publish(out)
+
+
 def _header_key(msg) -> int:
     return stamp_ns(msg.header.stamp)
 
@@ -69,6 +95,12 @@ def _no_key(_msg) -> None:
     return None
 
 
+def _message_key(msg_type):
+    """The stamp [ns] of a message of this type: its header's, its clock's, or none."""
+    fields = msg_type.get_fields_and_field_types()
+    return _header_key if "header" in fields else _clock_key if "clock" in fields else _no_key
+
+
 class FlightNode(Node):
     """Base of every node of the graph (see the module docstring).
 
@@ -77,6 +109,10 @@ class FlightNode(Node):
     the values in effect, and ``--help`` lists them without building the node."""
 
     PARAMETERS: dict[str, Param] = {}
+    BASE_PARAMETERS = {
+        "faults": Param("", "drop / corrupt faults of this node's topics (JSON; set by the launcher)"),
+        "start_after": Param(0.0, "s (sim), ignore inputs stamped before this (a respawned node; 0: none)"),
+    }
     PUBLISHES: tuple[str, ...] = ()
     SUBSCRIBES: tuple[str, ...] = ()
 
@@ -89,16 +125,20 @@ class FlightNode(Node):
         import sys as _sys
 
         doc = (_sys.modules[cls.__module__].__doc__ or cls.__doc__ or "").strip().split("\n\n")[0]
-        return help_text(prog, doc, cls.parameter_table(), cls.PUBLISHES, cls.SUBSCRIBES)
+        return help_text(prog, doc, {**cls.parameter_table(), **cls.BASE_PARAMETERS}, cls.PUBLISHES,
+                         cls.SUBSCRIBES)
 
     def __init__(self, name: str, **kwargs: Any):
         super().__init__(name, **kwargs)
         # declared first: a misspelt -p is refused before the node does anything
-        self.params = declare_table(self, self.parameter_table())
+        self.params = declare_table(self, {**self.parameter_table(), **self.BASE_PARAMETERS})
+        self._topic_faults = decode(self.params.pop("faults"))
+        self._start_after_ns = round(self.params.pop("start_after") * 1e9)
         self.bus = intra.current_bus()
         self.tick_timer = TickTimer()
         self._warn_counts: dict[str, int] = {}
         self._pub_event: StreamPublisher | None = None
+        self._streams_out: list = []   # the rclpy publishers of its streams
         self._timing_reported = False
 
     # -- streams
@@ -106,7 +146,13 @@ class FlightNode(Node):
                          intra: bool = True) -> StreamPublisher:
         """A publisher; ``intra=False`` keeps the topic on DDS even inside a container (a topic that
         nodes of several processes publish, such as flight/events)."""
-        return StreamPublisher(self, msg_type, topic, qos, self.bus if intra else None)
+        pub = StreamPublisher(self, msg_type, topic, qos, self.bus if intra else None)
+        if qos is STREAM_QOS:
+            self._streams_out.append(pub._pub)
+        mine = [f for f in self._topic_faults if self.resolve_topic_name(f.topic) == pub.topic]
+        if not mine:
+            return pub
+        return FaultyPublisher(self, pub, TopicFaults(mine), _message_key(msg_type))
 
     def stream_subscription(self, msg_type, topic: str, callback: Callable[[Any], None],
                             qos: QoSProfile = STREAM_QOS, raw: bool = False, timed: bool = True,
@@ -115,9 +161,16 @@ class FlightNode(Node):
 
         Inside a container a topic with a publisher in the same process is served from it alone
         (intra-process); ``intra=False`` subscribes over DDS whatever the process holds."""
+        if self._start_after_ns > 0 and not raw:
+            key, first, inner0 = _message_key(msg_type), self._start_after_ns, callback
+
+            def callback(msg, _inner=inner0, _key=key, _first=first):
+                k = _key(msg)
+                if k is None or k >= _first:
+                    _inner(msg)
+
         if timed:
-            fields = () if raw else msg_type.get_fields_and_field_types()
-            key = _header_key if "header" in fields else _clock_key if "clock" in fields else _no_key
+            key = _no_key if raw else _message_key(msg_type)
             timer = self.tick_timer
             inner = callback
 
@@ -176,7 +229,9 @@ class FlightNode(Node):
         publisher (local ones are matched by construction). The launcher starts a flight only
         when every node has said so: with every subscription matched, every publisher-subscriber
         pair is (the launcher's own view of the graph can be seconds ahead of what two other
-        processes have discovered of each other)."""
+        processes have discovered of each other). A respawned node (``start_after``) also waits
+        until each of its streams has a subscriber: its peers are running already, and what it
+        publishes before they see it would come late."""
         pub = self.create_publisher(String, topics.READY, LATCHED_QOS)
         skip = {self.resolve_topic_name(t) for t in exclude} | {"/parameter_events"}
         state: dict[str, Any] = {}
@@ -185,7 +240,8 @@ class FlightNode(Node):
             if self.bus is not None and not self.bus.finalized:
                 return
             subs = [s for s in self.subscriptions if s.topic_name not in skip]
-            if all(s.get_publisher_count() >= 1 for s in subs):
+            outs = self._streams_out if self._start_after_ns > 0 else []
+            if all(s.get_publisher_count() >= 1 for s in subs) and all(p.get_subscription_count() >= 1 for p in outs):
                 pub.publish(String(data=self.get_name()))
                 self.destroy_timer(state["timer"])
 

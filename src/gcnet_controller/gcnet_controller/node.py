@@ -6,13 +6,16 @@ stamped t_k (the plant's lockstep key), so a flight does not depend on message a
 
 Until the estimator has its first estimate (state/odom marked uninitialised) the node answers
 each tick with hover trim. Failsafe (published as a ``failsafe`` event): when the state is
-non-finite, or older than
-``stale_after`` seconds when the tick's rotor speeds arrive (the estimator went quiet), the node
+non-finite, or it (or, adaptive, the moment estimate) is older than
+``stale_after`` seconds when the tick's rotor speeds arrive and its estimator has gone quiet
+(``LockstepController._stale``), or when a tick's inputs do not come within ``input_timeout``, the node
 commands the hover-trim speed on all four rotors: thrust that carries the weight with no
 attitude action, the least harmful open-loop command. Normal control resumes with the next good
 state.
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
@@ -61,6 +64,7 @@ class GcnetNode(LockstepController):
         self.stale_after = P["stale_after"]
         self.join.kinds = frozenset(("state", "rotors", "moment") if self.policy.adaptive else ("state", "rotors"))
         self.t0_ns: int | None = None
+        self.last_moment_ns = -1
         self.pub_target = self.stream_publisher(PoseStamped, topics.TARGET, LATCHED_QOS)
         self.stream_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors)
         if self.policy.adaptive:
@@ -80,14 +84,16 @@ class GcnetNode(LockstepController):
             return
         if not self.join.add(ns, "rotors", w):
             return
-        if not self.join.has(ns, "state") and self.last_state_ns >= 0 \
-                and (ns - self.last_state_ns) * 1e-9 > self.stale_after:
-            self._failsafe(ns, f"state stale by {(ns - self.last_state_ns) * 1e-9:.3f} s")
-            return
+        for kind, last in (("state", self.last_state_ns), ("moment", self.last_moment_ns)):
+            if kind in self.join.kinds and self._stale(kind, ns, last, self.stale_after):
+                self._failsafe(ns, f"{kind} stale by {(ns - last) * 1e-9:.3f} s")
+                return
         self._try(ns)
 
     def _on_moment(self, msg: Vector3Stamped) -> None:
         ns = stamp_ns(msg.header.stamp)
+        self._last_wall["moment"] = time.monotonic()
+        self.last_moment_ns = max(self.last_moment_ns, ns)
         if self.join.add(ns, "moment", np.array([msg.vector.x, msg.vector.y, msg.vector.z])):
             self._try(ns)
 

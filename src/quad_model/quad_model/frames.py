@@ -42,10 +42,14 @@ def euler_to_quat(euler: np.ndarray) -> np.ndarray:
 
 
 def quat_to_euler(quat: np.ndarray) -> np.ndarray:
-    """(..., 4) quaternion (x, y, z, w) -> (..., 3) ZYX Euler (phi, theta, psi) [rad]."""
-    q = np.asarray(quat, dtype=float)
-    zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
-    return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
+    """(..., 4) quaternion (x, y, z, w) -> (..., 3) ZYX Euler (phi, theta, psi) [rad]; NaN where
+    the quaternion is not one (non-finite or zero: a corrupted message, recorded as it came)."""
+    q = np.asarray(quat, dtype=float).reshape(-1, 4)
+    ok = np.all(np.isfinite(q), axis=1) & (np.linalg.norm(np.nan_to_num(q), axis=1) > 0)
+    zyx = np.full((q.shape[0], 3), np.nan)
+    if ok.any():
+        zyx[ok] = Rotation.from_quat(q[ok]).as_euler("ZYX")
+    return zyx[:, ::-1].reshape(np.shape(quat)[:-1] + (3,))
 
 
 def euler_to_quat_one(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:

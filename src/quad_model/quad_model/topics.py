@@ -13,6 +13,7 @@ MOMENT_EXT = "moment_ext"                # geometry_msgs/Vector3Stamped [N m]
 ROTOR_CMD = "rotor_cmd"                  # sensor_msgs/JointState, commanded rad/s
 READY = "flight/ready"                   # std_msgs/String: a node's name once its inputs are all matched
 START = "flight/start"                   # std_msgs/Empty, latched: the launcher's go
+FAULT_ACK = "flight/fault_ack"           # std_msgs/String, latched: the launcher applied process fault <data>
 PROGRESS = "flight/progress"             # rosgraph_msgs/Clock at 10 Hz sim: the launcher's progress bar
 EVENTS = "flight/events"                 # std_msgs/String, JSON: crashes, switches, failsafes, laps
 TARGET = "controller/target"             # geometry_msgs/PoseStamped: the controller's current target

@@ -10,6 +10,24 @@ Every tick waits, from the first: until the estimator has its first pose, it pub
 uninitialised states and the controllers answer with hover trim. ``init_hold`` [s] optionally
 holds trim without waiting for commands at the start.
 
+Who may command the rotors: with a ``command_key`` (the launcher sets one per run) the plant
+obeys only rotor_cmd signed with it (``flight_ros.guard``: the controller the run started),
+and only for the tick in flight (lockstep), or that tick and the one before (free-running, a late
+answer). Others are refused and counted (``foreign_cmds``, ``out_of_tick_cmds`` in the ``end``
+event), the first of each kind with a ``cmd_refused`` event naming rotor_cmd's publishers. A
+composed plant takes its controller's commands intra-process; it watches DDS for other
+publishers of rotor_cmd, so that those are counted too.
+
+Degraded lockstep: when no command comes within ``cmd_timeout`` (the controller is gone or
+frozen) the plant commands hover trim itself (``commander_lost`` event, ``commander_back``
+once commands return) and paces ticks to the wall clock until then, each tick waiting one
+period for its command, so that a controller outage lasts in sim time what it lasts in wall
+time. (A controller in its own failsafe answers every tick, so lockstep goes on as ever.) ``hold_at`` [s]: ticks before which the plant waits for the
+launcher to apply a process fault (``fault_due`` event, answered on flight/fault_ack), so that
+process faults hit the same tick in every run. In lockstep the plant also waits, before its
+next tick, from a launcher's ``node_died`` event with policy respawn until that node's
+``respawned`` (the simulation waits for the graph; see flight_bringup.fault_runner).
+
 Timing, in both modes (the ``end`` event and the run's summary carry it): the latency from a
 tick's publish to the arrival of its rotor_cmd (p50, p99, max), missed deadlines (commands that
 came more than one period after their tick, or never), how late ticks were published against
@@ -24,15 +42,15 @@ import numpy as np
 import rclpy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty
+from std_msgs.msg import Empty, String
 
 from flight_ros import messages as msgs
 from flight_ros.container import node_main
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
-from flight_ros.qos import LATCHED_QOS
+from flight_ros.qos import LATCHED_QOS, STREAM_QOS
 from flight_ros.timing import TickTimer, stats_ms
-from quad_model import load_params, topics
+from quad_model import guard, load_params, topics
 from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
 
@@ -96,6 +114,10 @@ class PlantNode(FlightNode):
         "sensors.gyro_bias": Param([0.0, 0.0, 0.0], "rad/s"),
         "crash.ground_z": Param(0.0, "m, NED height of the floor"),
         "crash.arena_half_size": Param(5.0, "m, half side of the arena"),
+        "command_key": Param("", "hex key rotor_cmd must be signed with (set by the launcher); empty: "
+                                 "commands from any publisher are obeyed"),
+        "hold_at": Param([-1.0], "s, ticks before which to wait for the launcher's fault_ack; [-1.0]: none"),
+        "hold_timeout": Param(10.0, "s of wall time to wait for a fault_ack"),
     }
     PUBLISHES = (topics.CLOCK, topics.IMU, topics.ROTOR_SPEEDS, topics.GROUND_TRUTH, topics.MOCAP_POSE,
                  topics.EVENTS, topics.PROGRESS)
@@ -143,6 +165,15 @@ class PlantNode(FlightNode):
         self.cmd_ns = -1
         self.timeouts = 0
         self.bad_cmds = 0
+        self._key = bytes.fromhex(P["command_key"]) if P["command_key"] else b""
+        self.refused = {"foreign": 0, "out_of_tick": 0}
+        self.commander_lost = False
+        self._last_cmd_wall = 0.0
+        self._holds = sorted((round(t * 1e9), i) for i, t in enumerate(P["hold_at"]) if t >= 0)
+        self.hold_timeout = P["hold_timeout"]
+        self._acks: set[int] = set()
+        self._watch_dds = None
+        self._waiting_for: set[str] = set()   # respawning nodes a lockstep plant waits for
         self.started = not self.wait_for_start
         # timing of the tick in flight: its stamp and when it went out (perf_counter s)
         self._tick_ns = -1
@@ -166,6 +197,15 @@ class PlantNode(FlightNode):
         self.declare_event_publisher()
         self.stream_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, timed=False)
         self.stream_subscription(Empty, topics.START, self._on_start, LATCHED_QOS, timed=False)
+        self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False, intra=False)
+        if self._holds:
+            self.stream_subscription(String, topics.FAULT_ACK, lambda m: self._acks.add(int(m.data)), LATCHED_QOS,
+                                     timed=False, intra=False)
+        if self.bus is not None:
+            from rclpy.clock import Clock as RosClock, ClockType
+
+            self._watch_timer = self.create_timer(0.5, self._watch_rotor_cmd,
+                                                  clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.announce_ready()
         mode = "lockstep" if self.lockstep else "free-running (wall clock)"
         self.get_logger().info(f"plant up: {mode} at {control_rate:g} Hz for {self.duration:g} s; waiting for "
@@ -174,6 +214,27 @@ class PlantNode(FlightNode):
     def _on_start(self, _msg: Empty) -> None:
         self.started = True
 
+    def _on_event(self, msg: String) -> None:
+        d = msg.data
+        if '"node_died"' not in d and '"respawned"' not in d:
+            return  # most events are neither: skip parsing them
+        ev = msgs.json_event(msg) or {}
+        kind = ev.get("event")
+        if kind == "node_died" and ev.get("policy") == "respawn":
+            self._waiting_for.add(str(ev.get("node")))
+        elif kind == "respawned":
+            self._waiting_for.discard(str(ev.get("node")))
+
+    def _refuse(self, why: str, msg: JointState, ns: int) -> None:
+        self.refused[why] += 1
+        if self.refused[why] == 1:
+            pubs = sorted({i.node_name for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topics.ROTOR_CMD))})
+            text = ("not signed by the run's controller" if why == "foreign" else
+                    f"stamped {ns * 1e-9:.3f} s, outside the tick in flight ({self._tick_ns * 1e-9:.3f} s)")
+            self.event("cmd_refused", max(self._tick_ns, 0) * 1e-9, reason=why, stamp=ns * 1e-9, publishers=pubs)
+            self.get_logger().error(f"refused a rotor_cmd {text}; rotor_cmd publishers: {', '.join(pubs)}")
+        self.warn(f"cmd_{why}", f"refused rotor_cmd ({why})", first=1, every=1000)
+
     def _on_cmd(self, msg: JointState) -> None:
         try:
             w = msgs.rotors_from_msg(msg)
@@ -181,15 +242,68 @@ class PlantNode(FlightNode):
             self.bad_cmds += 1
             self.warn("cmd_malformed", f"rejected rotor_cmd: {exc}")
             return
+        ns = msgs.stamp_ns(msg.header.stamp)
+        if self._key and not guard.verify(self._key, ns, msg.velocity, msg.header.frame_id):
+            self._refuse("foreign", msg, ns)
+            return
         if not np.all(np.isfinite(w)):
             self.bad_cmds += 1
             self.warn("cmd_nonfinite", "rejected non-finite rotor_cmd; holding the last command")
             return
-        ns = msgs.stamp_ns(msg.header.stamp)
+        if self.commander_lost:
+            # alive again (its first answers may be for old ticks: refused below); lockstep resumes
+            self.commander_lost = False
+            self._last_cmd_wall = time.perf_counter()
+            self.event("commander_back", max(self._tick_ns, 0) * 1e-9, stamp=ns * 1e-9)
+            self.get_logger().info(f"rotor_cmd back (stamped {ns * 1e-9:.3f} s)")
+        if ns != self._tick_ns and (self.lockstep or ns != self._tick_ns - self.tick_ns or ns <= self.cmd_ns):
+            self._refuse("out_of_tick", msg, ns)
+            return
         if ns == self._tick_ns:
             self.latency.append(time.perf_counter() - self._tick_sent)
         self.u = self.lim.to_u(w)
         self.cmd_ns = ns
+        self._last_cmd_wall = time.perf_counter()
+
+    def _on_cmd_watch(self, msg: JointState) -> None:
+        """rotor_cmd over DDS in a composed plant: the controller's own (also delivered
+        intra-process) are skipped, any other is refused and counted."""
+        ns = msgs.stamp_ns(msg.header.stamp)
+        if not (self._key and guard.verify(self._key, ns, msg.velocity, msg.header.frame_id)):
+            self._refuse("foreign", msg, ns)
+
+    def _watch_rotor_cmd(self) -> None:
+        """Composed: once rotor_cmd has a publisher beyond the local controller, listen on DDS too."""
+        if not self.bus.finalized:
+            return
+        topic = self.resolve_topic_name(topics.ROTOR_CMD)
+        if topic in self.bus.publishers and self.count_publishers(topic) <= 1:
+            return  # only the local controller: keep looking
+        if topic in self.bus.publishers:
+            self._watch_dds = self.create_subscription(JointState, topics.ROTOR_CMD, self._on_cmd_watch, STREAM_QOS)
+        # else the commands come over DDS anyway, and _on_cmd sees every publisher's
+        self.destroy_timer(self._watch_timer)
+
+    def _await_respawn(self, spinner, ns: int) -> None:
+        """Lockstep: wait (serving callbacks) until every respawning node is back (60 s at most)."""
+        self.get_logger().warning(f"waiting at t = {ns * 1e-9:.3f} s for {', '.join(sorted(self._waiting_for))} "
+                                  f"to come back")
+        t_end = time.monotonic() + 60.0
+        while self._waiting_for and rclpy.ok() and time.monotonic() < t_end:
+            spinner.spin_once(0.01)
+        if self._waiting_for:
+            self.get_logger().error(f"{', '.join(sorted(self._waiting_for))} not back within 60 s; flying on")
+            self._waiting_for.clear()
+
+    def _hold(self, spinner, index: int, ns: int) -> None:
+        """Wait (serving callbacks) until the launcher has applied process fault ``index``."""
+        self.event("fault_due", ns * 1e-9, index=index)
+        t_end = time.monotonic() + self.hold_timeout
+        while index not in self._acks and rclpy.ok():
+            if time.monotonic() > t_end:
+                self.get_logger().error(f"no fault_ack {index} within {self.hold_timeout} s; flying on")
+                return
+            spinner.spin_once(0.01)
 
     def _publish_tick(self) -> None:
         ns = self.core.tick_index * self.tick_ns
@@ -223,7 +337,13 @@ class PlantNode(FlightNode):
                 if timeout_is_error:
                     self.timeouts += 1
                     self.warn("cmd_timeout", f"no rotor_cmd for t = {ns * 1e-9:.3f} s within {self.cmd_timeout} s "
-                                             f"(last command stamped {self.cmd_ns * 1e-9:.3f} s); holding it")
+                                             f"(last command stamped {self.cmd_ns * 1e-9:.3f} s); hover trim")
+                if not self.commander_lost and (timeout_is_error
+                                                or time.perf_counter() - self._last_cmd_wall > self.cmd_timeout):
+                    self.commander_lost = True
+                    self.event("commander_lost", ns * 1e-9, last_cmd=self.cmd_ns * 1e-9)
+                    self.get_logger().error(f"no rotor_cmd since t = {self.cmd_ns * 1e-9:.3f} s: commanding hover "
+                                            f"trim, ticks paced to the wall clock")
                 return
             spinner.spin_once(min(remaining, 0.1))
 
@@ -245,13 +365,29 @@ class PlantNode(FlightNode):
         n_ticks = int(round(self.duration * 1e9 / self.tick_ns))
         period = self.tick_ns * 1e-9
         wall0 = time.perf_counter()
+        self._last_cmd_wall = wall0
         end_reason = "duration"
+        paced: tuple[int, float] | None = None   # lockstep paced to the wall clock since (tick, wall)
         try:
             while rclpy.ok() and self.core.tick_index < n_ticks:
                 k = self.core.tick_index
                 ns = k * self.tick_ns
+                while self._holds and ns >= self._holds[0][0]:
+                    t_hold = time.perf_counter()
+                    self._hold(spinner, self._holds.pop(0)[1], ns)
+                    wall0 += time.perf_counter() - t_hold   # free-running: the hold is not lateness
+                    paced = None
+                if self._waiting_for and self.lockstep:
+                    self._await_respawn(spinner, ns)
+                    paced = None
+                if self.lockstep and self.commander_lost:
+                    paced = paced or (k, time.perf_counter())
+                else:
+                    paced = None
                 if not self.lockstep:
                     self._wait_until(spinner, wall0 + k * period)
+                elif paced:
+                    self._wait_until(spinner, paced[1] + (k - paced[0]) * period)
                 t0 = time.perf_counter()
                 self._publish_tick()
                 if not self.lockstep:
@@ -260,6 +396,8 @@ class PlantNode(FlightNode):
                 holding = self.lockstep and ns * 1e-9 < self.init_hold
                 if holding:
                     spinner.spin_once(0.0)
+                elif paced:
+                    self._await_command(spinner, ns, paced[1] + (k + 1 - paced[0]) * period, False)
                 elif self.lockstep:
                     self._await_command(spinner, ns, time.perf_counter() + self.cmd_timeout, True)
                 else:
@@ -268,7 +406,7 @@ class PlantNode(FlightNode):
                                     and self.latency[-1] > period):
                     self.deadline_misses += 1
                 t0 = time.perf_counter()
-                crashed = self.core.step(self.trim if holding else self.u)
+                crashed = self.core.step(self.trim if holding or self.commander_lost else self.u)
                 self.compute.add(ns, time.perf_counter() - t0)
                 if crashed:
                     end_reason = "crash"
@@ -282,7 +420,8 @@ class PlantNode(FlightNode):
         wall = time.perf_counter() - wall0
         rtf = self.core.t / wall if wall > 0 else None
         self.event("end", self.core.t, reason=end_reason, ticks=self.core.tick_index, cmd_timeouts=self.timeouts,
-                   rejected_cmds=self.bad_cmds, wall_s=round(wall, 3),
+                   rejected_cmds=self.bad_cmds, foreign_cmds=self.refused["foreign"],
+                   out_of_tick_cmds=self.refused["out_of_tick"], wall_s=round(wall, 3),
                    real_time_factor=round(rtf, 3) if rtf else None, lockstep=self.lockstep,
                    cmd_latency=stats_ms(self.latency), deadline_misses=self.deadline_misses,
                    tick_lateness=stats_ms(self.lateness), compute=self.compute.summary())
