@@ -25,10 +25,12 @@ setup(
             "rogue_commander = flight_bringup.rogue_node:main",
             "flight-run = flight_bringup.cli:main",
             "flight-experiment = flight_bringup.experiments:main",
+            "flight-reliability = flight_bringup.reliability:main",
         ],
         "flight_ros.nodes": [
             "recorder = flight_bringup.recorder_node:RecorderNode",
             "replay = flight_bringup.replay_node:ReplayNode",
+            "rogue_commander = flight_bringup.rogue_node:RogueCommander",
         ],
     },
 )

@@ -285,7 +285,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         faults = FaultRunner(node, graph, s, proc_of, restart, ready) if s.faults or s.on_death else None
         for proc in sorted(procs, key=lambda p: "recorder" not in procs[p]):
             graph.start(proc, procs[proc], params_file, composed(proc))
-        _wait_matched(node, executor, graph, s, ready, match_timeout, proc_of)
+        _wait_matched(node, executor, graph, s, ready, match_timeout, proc_of,
+                      [faults.pub_event] if faults is not None else [])
         sim_t = [0.0]
         if progress:  # 10 Hz of sim time, not /clock: a subscriber per tick would cost the graph
             node.create_subscription(Clock, topics.PROGRESS,
@@ -311,6 +312,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                 try:
                     faults.check_deaths(ignore=(plant_proc,))
                 except NodeDied as exc:
+                    t_end = time.monotonic() + 0.5   # the node_died event reaches the recorder first
+                    while time.monotonic() < t_end:
+                        executor.spin_once(timeout_sec=0.05)
                     raise LaunchError(str(exc)) from None
             else:
                 died = graph.dead(except_=(plant_proc,))
@@ -351,10 +355,11 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
 
 
 def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], timeout: float,
-                  proc_of: dict[str, str]) -> None:
+                  proc_of: dict[str, str], own: list = ()) -> None:
     """Block until every node has announced its subscriptions matched (flight/ready) and, as seen
     from here, every stream has its publisher and each subscriber in another process than its
-    publisher (subscribers in the publisher's own container are served intra-process)."""
+    publisher (subscribers in the publisher's own container are served intra-process), and each
+    of the launcher's ``own`` publishers (its fault events) reaches the recorder."""
     table = _consumers(s)
     deadline = time.monotonic() + timeout
     missing: list[str] = []
@@ -373,6 +378,9 @@ def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], t
                 missing.append(f"{name}: no publisher (expected {pub})")
             if n_sub < len(remote):
                 missing.append(f"{name}: {n_sub} of {len(remote)} subscribers ({', '.join(remote)})")
+        for pub in own:
+            if pub.get_subscription_count() < 1:
+                missing.append(f"{pub.topic_name} of the launcher: no subscriber yet (recorder)")
         waiting = sorted(set(proc_of) - ready)
         if waiting:
             missing.append(f"not ready (inputs unmatched): {', '.join(waiting)}")

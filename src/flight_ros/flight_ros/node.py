@@ -8,8 +8,8 @@ DDS otherwise; wall time spent in its callbacks summed per tick (``tick_timer.su
 
 Two parameters every FlightNode takes (``BASE_PARAMETERS``), both set by the launcher: ``faults``
 (the drop / corrupt faults of the topics this node publishes, applied at the source, see
-``flight_ros.faults``) and ``start_after`` (a respawned node ignores inputs stamped before it:
-the streams' transient-local history would otherwise replay the last 2 s to it).
+``flight_ros.faults``) and ``start_after`` (a respawned node: it subscribes its streams
+volatile, without their transient-local history, and ignores inputs stamped before it).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import String
 
 from quad_model import topics
@@ -161,6 +161,11 @@ class FlightNode(Node):
 
         Inside a container a topic with a publisher in the same process is served from it alone
         (intra-process); ``intra=False`` subscribes over DDS whatever the process holds."""
+        if self._start_after_ns > 0 and qos.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+            # a respawned node takes the streams from now on: their 2 s of history would come first,
+            # and a reliable reader holds back every new message until the old ones are in
+            qos = QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
+                             durability=DurabilityPolicy.VOLATILE)
         if self._start_after_ns > 0 and not raw:
             key, first, inner0 = _message_key(msg_type), self._start_after_ns, callback
 

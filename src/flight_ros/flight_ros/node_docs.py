@@ -29,7 +29,7 @@ def render() -> str:
                 lines.append(f"{title}: " + ", ".join(f"`{t}` ({topics.TYPES[t]})" if t in topics.TYPES else t
                                                       for t in names) + ".")
         lines += ["", "| parameter | default | meaning |", "|---|---|---|"]
-        for pname, p in cls.parameter_table().items():
+        for pname, p in {**cls.parameter_table(), **cls.BASE_PARAMETERS}.items():
             lines.append(f"| `{pname}` | `{p.default!r}` | {p.help.replace('|', '/')} |")
         lines.append("")
     return "\n".join(lines)

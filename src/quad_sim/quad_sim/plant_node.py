@@ -121,7 +121,7 @@ class PlantNode(FlightNode):
     }
     PUBLISHES = (topics.CLOCK, topics.IMU, topics.ROTOR_SPEEDS, topics.GROUND_TRUTH, topics.MOCAP_POSE,
                  topics.EVENTS, topics.PROGRESS)
-    SUBSCRIBES = (topics.ROTOR_CMD,)
+    SUBSCRIBES = (topics.ROTOR_CMD, topics.START, topics.EVENTS, topics.FAULT_ACK)
 
     def __init__(self):
         super().__init__("plant")

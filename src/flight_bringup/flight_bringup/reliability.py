@@ -1,0 +1,390 @@
+"""``flight-reliability``: the fault matrix and the soak of config/reliability.yaml, flown through the
+ROS 2 graph, and their report.
+
+    flight-reliability run                      # every case, then the soak, then the report
+    flight-reliability run --only matrix        # or: soak
+    flight-reliability report --reports reports # rebuild reports/reliability.md from the bags
+
+Flights go to bags/reliability/<case> (the soak's memory samples to bags/reliability/soak.run/
+memory.csv); a case whose summary exists is not flown again, so an interrupted run goes on where
+it stopped. The report (default out/reports; the committed one: --reports reports) holds the
+matrix with each case's outcome, the figures (faults tried, survived, messages lost) and the
+soak's memory curve per node (PNG).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .launcher import LaunchError, run_scenario
+from .scenario import SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
+
+RELIABILITY_FILE = SCENARIO_DIR.parent / "reliability.yaml"
+EXPECTATIONS = ("recover", "end", "unchanged")
+PERIOD = 0.002
+STREAMS = ("imu", "rotors", "truth", "state", "cmd")
+
+
+def load_matrix(path: Path = RELIABILITY_FILE) -> dict:
+    """{"cases": {name: spec}, "soak": spec}, validated (every case's scenario loads)."""
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
+    cases = data.get("cases")
+    if not isinstance(cases, dict) or not cases:
+        raise ScenarioError(f"{path}: key 'cases' must map case names to their flights")
+    for name, c in cases.items():
+        where = f"{path}: cases.{name}"
+        if not isinstance(c, dict) or "scenario" not in c:
+            raise ScenarioError(f"{where} needs a 'scenario'")
+        if c.get("expect") not in EXPECTATIONS:
+            raise ScenarioError(f"{where}.expect must be one of {list(EXPECTATIONS)}, got {c.get('expect')!r}")
+        if c["expect"] == "unchanged" and c.get("compare") not in cases:
+            raise ScenarioError(f"{where}.compare must name another case")
+        load_scenario(c["scenario"], c.get("set") or {})
+    soak = data.get("soak") or {}
+    for key in ("scenario", "duration"):
+        if key not in soak:
+            raise ScenarioError(f"{path}: soak.{key} is required")
+    return {"cases": cases, "soak": soak}
+
+
+def _summary(run_dir: Path) -> dict | None:
+    p = run_dir / "summary.json"
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def fly_case(name: str, spec: dict, out: Path) -> dict:
+    """Fly one case unless done; -> its record {summary, error}."""
+    record = out / f"{name}.run" / "case.json"
+    if record.is_file():
+        return json.loads(record.read_text())
+    shutil.rmtree(out / name, ignore_errors=True)
+    shutil.rmtree(out / f"{name}.run", ignore_errors=True)
+    error = None
+    try:
+        run_scenario(load_scenario(spec["scenario"], spec.get("set") or {}), out, name, progress=False)
+    except LaunchError as exc:
+        error = str(exc).splitlines()[0]
+    summary = _summary(out / f"{name}.run")
+    if summary is None:  # the run ended early: summarize what the bag holds
+        from flight_analysis.summary import summarize_bag
+
+        summary = summarize_bag(out / name) if (out / name / "metadata.yaml").is_file() else {}
+    rec = {"case": name, "summary": summary, "error": error}
+    record.parent.mkdir(parents=True, exist_ok=True)
+    record.write_text(json.dumps(rec, indent=1))
+    return rec
+
+
+class MemorySampler(threading.Thread):
+    """Samples the resident memory (VmRSS) of every process of a run every ``period`` wall seconds
+    into a CSV: wall_s, process, rss_mb."""
+
+    def __init__(self, path: Path, period: float):
+        super().__init__(daemon=True)
+        self.path, self.period = path, period
+        self.procs: dict = {}
+        self.stop_event = threading.Event()
+
+    def start_with(self, procs: dict) -> None:
+        self.procs = procs
+        self.start()
+
+    def run(self) -> None:
+        t0 = time.monotonic()
+        with self.path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["wall_s", "process", "rss_mb"])
+            while not self.stop_event.wait(self.period):
+                for name, p in self.procs.items():
+                    rss = _rss_mb(p.pid)
+                    if rss is not None:
+                        w.writerow([round(time.monotonic() - t0, 2), name, round(rss, 2)])
+                f.flush()
+
+
+def _rss_mb(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def fly_soak(spec: dict, out: Path) -> dict:
+    """The soak flight with its memory samples; -> its summary (flown once, then read back)."""
+    done = _summary(out / "soak.run")
+    if done is not None and (out / "soak.run" / "memory.csv").is_file():
+        return done
+    shutil.rmtree(out / "soak", ignore_errors=True)
+    shutil.rmtree(out / "soak.run", ignore_errors=True)
+    (out / "soak.run").mkdir(parents=True)
+    sampler = MemorySampler(out / "soak.run" / "memory.csv", float(spec.get("sample_s", 2.0)))
+    s = load_scenario(spec["scenario"], {"duration": float(spec["duration"])})
+    try:
+        res = run_scenario(s, out, "soak", compose=spec.get("compose", "separate"), on_started=sampler.start_with)
+    finally:
+        sampler.stop_event.set()
+        if sampler.is_alive():
+            sampler.join(5.0)
+    return res.summary
+
+
+# -- judging ------------------------------------------------------------------------------------
+
+def lost_before(flight, t: float) -> int:
+    """Ticks missing from the recorded streams before sim time t (each stream from its first stamp)."""
+    missing = 0
+    for attr in STREAMS:
+        s = getattr(flight, attr)
+        if s is None or not len(s):
+            continue
+        ts = np.unique(np.round(s.t[s.t < t - 1e-9] / PERIOD).astype(int))
+        if len(ts):
+            missing += int(ts[-1] - ts[0] + 1 - len(ts))
+    return missing
+
+
+def judge(name: str, spec: dict, rec: dict, out: Path, records: dict) -> dict:
+    """One row of the matrix: what happened and whether it is what the case expects."""
+    from flight_analysis.bag_reader import read_flight
+
+    s = rec["summary"] or {}
+    fs = (s.get("faults") or {}).get("faults") or []
+    faults = (spec.get("set") or {}).get("faults") or []
+    t_fault = min((f["at"] for f in faults), default=None)
+    bag = out / name
+    readable, lost, identical = False, None, None
+    if (bag / "metadata.yaml").is_file():
+        fl = read_flight(bag)
+        readable = fl.event("start") is not None
+        if t_fault is not None:
+            lost = lost_before(fl, t_fault)
+        if spec["expect"] == "unchanged":
+            base = read_flight(out / spec["compare"])
+            identical = all(getattr(base, a) is not None and getattr(fl, a) is not None
+                            and np.array_equal(getattr(base, a).t, getattr(fl, a).t)
+                            and np.array_equal(getattr(base, a).v, getattr(fl, a).v) for a in ("truth", "state", "cmd"))
+    recorded = len(fs) == len(faults)
+    finished = rec["error"] is None and s.get("end") == "duration" and not s.get("crashed")
+    after = [f.get("failsafe_after_periods") for f in fs]
+    recovered = all(f.get("recovered_t") is not None or f.get("first_failsafe_t") is None for f in fs)
+    if spec["expect"] == "recover":
+        ok = finished and recovered and all(a is None or a <= 1 for a in after)
+        outcome = "recovered" if ok else ("crash" if s.get("crashed") else "not recovered" if finished else "ended")
+    elif spec["expect"] == "end":
+        ok = rec["error"] is not None and "died" in rec["error"]
+        outcome = "ended as its policy says" if ok else "flew on"
+    else:
+        ok = finished and bool(identical)
+        outcome = "identical to " + spec["compare"] if identical else "differs from " + spec["compare"]
+    ok = ok and readable and (not faults or recorded) and (lost in (None, 0))
+    refused = (s.get("faults") or {}).get("refused_cmds") or {}
+    return {"case": name, "fault": ", ".join(f["label"] for f in fs) or "none", "expect": spec["expect"],
+            "policy": ", ".join(f"{k}: {v}" for k, v in ((spec.get("set") or {}).get("on_death") or {}).items()) or "end",
+            "failsafe_after_periods": after, "recovered": recovered, "outcome": outcome, "ok": ok,
+            "lost_before_fault": lost, "bag_readable": readable, "fault_recorded": recorded,
+            "refused_foreign": refused.get("foreign"), "refused_out_of_tick": refused.get("out_of_tick"),
+            "failsafes": s.get("failsafes"), "respawns": len((s.get("faults") or {}).get("respawns") or []),
+            "wall_s": s.get("wall_s")}
+
+
+# -- report -------------------------------------------------------------------------------------
+
+def soak_figures(out: Path) -> dict | None:
+    """Per process: RSS at the start and end of the soak's second half and its growth; the bag's
+    completeness (messages per stream vs ticks)."""
+    path = out / "soak.run" / "memory.csv"
+    s = _summary(out / "soak.run")
+    if not path.is_file() or s is None:
+        return None
+    rows = list(csv.DictReader(path.open()))
+    per: dict[str, list[tuple[float, float]]] = {}
+    for r in rows:
+        per.setdefault(r["process"], []).append((float(r["wall_s"]), float(r["rss_mb"])))
+    mem = {}
+    for proc, pts in per.items():
+        t, m = np.array(pts).T
+        half = t >= t[-1] / 2
+        slope = np.polyfit(t[half], m[half], 1)[0] * 60.0 if half.sum() > 2 else float("nan")
+        mem[proc] = {"first_mb": round(float(m[0]), 1), "mid_mb": round(float(m[half][0]), 1),
+                     "last_mb": round(float(m[-1]), 1), "second_half_mb_per_min": round(float(slope), 3)}
+    from flight_analysis.bag_reader import read_flight
+
+    fl = read_flight(out / "soak")
+    end = fl.event("end") or {}
+    ticks = end.get("ticks", 0)
+    counts = {a: (len(getattr(fl, a)) if getattr(fl, a) is not None else 0) for a in ("imu", "rotors", "truth", "cmd")}
+    return {"summary": s, "memory": mem, "per": per, "ticks": ticks, "counts": counts,
+            "lost": lost_before(fl, float(end.get("t", 0.0)) + PERIOD)}
+
+
+def _memory_plot(per: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for proc, pts in sorted(per.items()):
+        t, m = np.array(pts).T
+        ax.plot(t / 60.0, m, label=proc)
+    ax.set_xlabel("wall time [min]")
+    ax.set_ylabel("resident memory [MB]")
+    ax.set_title("soak: memory of every node's process")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _timeline_plot(out: Path, cases: list[str], path: Path) -> None:
+    """Altitude of a few faulted flights, with their faults and failsafes marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from flight_analysis.bag_reader import read_flight
+
+    fig, axes = plt.subplots(len(cases), 1, figsize=(8, 2.2 * len(cases)), sharex=True)
+    for ax, name in zip(np.atleast_1d(axes), cases):
+        fl = read_flight(out / name, only={"truth"})
+        ax.plot(fl.truth.t, -fl.truth.v[:, 2], lw=1.0, color="k", label="height (truth)")
+        for e in fl.events:
+            if e.get("event") == "fault" and "action" not in e or e.get("action") in ("kill", "stop", "starve"):
+                ax.axvline(e["t"], color="tab:red", lw=1.2)
+            elif e.get("event") in ("failsafe", "commander_lost"):
+                ax.axvline(e["t"], color="tab:orange", ls="--", lw=1.0)
+            elif e.get("event") in ("failsafe_cleared", "commander_back", "respawned"):
+                ax.axvline(e["t"], color="tab:green", ls=":", lw=1.2)
+        ax.set_ylabel("height [m]")
+        ax.set_title(f"{name}: fault (red), failsafe (orange), recovery (green)", fontsize=9)
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[-1].set_xlabel("sim time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(matrix: dict, out: Path, reports: Path) -> Path:
+    cases = matrix["cases"]
+    recs = {n: json.loads((out / f"{n}.run" / "case.json").read_text()) for n in cases
+            if (out / f"{n}.run" / "case.json").is_file()}
+    rows = [judge(n, cases[n], recs[n], out, recs) for n in cases if n in recs]
+    reports.mkdir(parents=True, exist_ok=True)
+    figdir = reports / "reliability"
+    figdir.mkdir(exist_ok=True)
+    tried = [r for r in rows if r["fault"] != "none"]
+    lines = ["# Reliability: faults flown on purpose, and a soak", "",
+             f"Made by `flight-reliability run` / `flight-reliability report --reports {reports}` from the bags in "
+             f"`{out}` (cases and soak: `src/flight_bringup/config/reliability.yaml`). Every flight is the real graph "
+             "in lockstep (one container, each faulted node in a process of its own); what each fault does and each "
+             "node's defined answer to it is in docs/scenarios.md (Faults).", "",
+             f"**{len(tried)} faults tried, {sum(r['ok'] for r in tried)} handled as defined**, "
+             f"{sum((r['lost_before_fault'] or 0) for r in tried)} messages lost before a fault, "
+             f"{sum(r['bag_readable'] for r in rows)} of {len(rows)} bags readable to their end.", "",
+             "| case | fault | on death | failsafe after [periods] | outcome | lost before fault | refused rotor_cmd (foreign / off-tick) | respawns | as defined |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        after = ", ".join("-" if a is None else str(a) for a in r["failsafe_after_periods"]) or "-"
+        lines.append(f"| {r['case']} | {r['fault']} | {r['policy']} | {after} | {r['outcome']} | "
+                     f"{'-' if r['lost_before_fault'] is None else r['lost_before_fault']} | "
+                     f"{r['refused_foreign'] or 0} / {r['refused_out_of_tick'] or 0} | {r['respawns']} | "
+                     f"{'yes' if r['ok'] else '**no**'} |")
+    lines += ["", "Failsafe after: control periods from the fault's first tick to the first failsafe (the "
+              "controller's, or the plant's own `commander_lost` when the controller is the one gone); 0 means "
+              "the faulted tick itself was answered by it; '-' no failsafe (none needed: the fault changed "
+              "nothing the controller uses, e.g. the EKF dead-reckons through a pose dropout). Outcome "
+              "'recovered': flown to the end without a crash, every failsafe cleared."]
+    timeline = [n for n in ("kill_ekf_respawn", "freeze_controller", "drop_state") if n in recs]
+    if timeline:
+        _timeline_plot(out, timeline, figdir / "fault_timelines.png")
+        lines += ["", "![faulted flights](reliability/fault_timelines.png)"]
+    soak = soak_figures(out)
+    if soak is not None:
+        _memory_plot(soak["per"], figdir / "soak_memory.png")
+        s = soak["summary"]
+        lines += ["", f"## Soak: {s.get('sim_time_s')} s of sim time in lockstep, one process per node", "",
+                  f"{s.get('wall_s')} s of wall time ({s.get('real_time_factor')}x real time), end: {s.get('end')}, "
+                  f"crash: {s.get('crashed')}, command timeouts: {s.get('cmd_timeouts')}; {soak['ticks']} ticks, "
+                  f"recorded per stream: " + ", ".join(f"{k} {v}" for k, v in soak["counts"].items())
+                  + f"; ticks missing from the bag: {soak['lost']}.", "",
+                  "| process | RSS first [MB] | at half time [MB] | last [MB] | growth over the second half [MB/min] |",
+                  "|---|---|---|---|---|"]
+        for proc, m in sorted(soak["memory"].items()):
+            lines.append(f"| {proc} | {m['first_mb']} | {m['mid_mb']} | {m['last_mb']} | {m['second_half_mb_per_min']} |")
+        lines += ["", "![soak memory](reliability/soak_memory.png)"]
+    path = reports / "reliability.md"
+    path.write_text("\n".join(lines) + "\n")
+    (figdir / "matrix.json").write_text(json.dumps(rows, indent=1))
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="flight-reliability", description=__doc__.splitlines()[0])
+    ap.add_argument("action", choices=["run", "report", "list"])
+    ap.add_argument("--only", choices=["matrix", "soak"], help="fly only the fault matrix or only the soak")
+    ap.add_argument("--out", default="bags/reliability", help="where the bags go")
+    ap.add_argument("--reports", default="out/reports", help="where the report goes (the committed one: reports)")
+    ap.add_argument("--fresh", action="store_true", help="fly again what was flown before")
+    args = ap.parse_args(argv)
+    try:
+        matrix = load_matrix()
+    except ScenarioError as exc:
+        print(f"flight-reliability: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    if args.action == "list":
+        for n, c in matrix["cases"].items():
+            print(f"{n:26s} expect {c['expect']:9s} {c['scenario']}")
+        return 0
+    if args.fresh:
+        shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        if args.action == "run" and args.only != "soak":
+            cases = matrix["cases"]
+            for k, (name, spec) in enumerate(cases.items(), 1):
+                t0 = time.monotonic()
+                done = (out / f"{name}.run" / "case.json").is_file()
+                rec = fly_case(name, spec, out)
+                s = rec["summary"] or {}
+                status = rec["error"] or (f"crash ({s.get('crash_reason')})" if s.get("crashed") else "finished")
+                print(f"[{k}/{len(cases)}] {name:26s} {status[:60]:60s} "
+                      f"{'(recorded earlier)' if done else f'{time.monotonic() - t0:5.1f} s wall'}", flush=True)
+        if args.action == "run" and args.only != "matrix":
+            spec = matrix["soak"]
+            print(f"soak: {spec['duration']:g} s of sim time of {spec['scenario']} ({spec.get('compose', 'separate')})",
+                  flush=True)
+            s = fly_soak(spec, out)
+            print(f"soak: {s.get('end')}, {s.get('wall_s')} s wall", flush=True)
+        path = write_report(matrix, out, Path(args.reports))
+    except (LaunchError, ScenarioError) as exc:
+        print(f"flight-reliability: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("flight-reliability: interrupted; finished flights are kept, run the same command to go on",
+              file=sys.stderr)
+        return 130
+    print("\n".join(line for line in path.read_text().splitlines() if line.startswith("|") or line.startswith("**")))
+    print(f"\nreport: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
