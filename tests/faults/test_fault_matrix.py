@@ -60,14 +60,16 @@ def test_topic_faults_fail_safe_at_their_tick_and_recover(tmp_path):
 
 
 def test_a_rogue_commander_and_a_starved_estimator_change_nothing_in_lockstep(baseline, tmp_path):
-    """Full-throttle rotor_cmd from another node for 1.5 s, and the EKF given 30% of the CPU for
+    """Full-throttle rotor_cmd from another node for 1 s, and the EKF given 30% of the CPU for
     1 s: the plant refuses and counts every rogue command, and the flight is the fault-free one,
     stamp for stamp and bit for bit (the starved EKF is only slower)."""
-    faults = [{"kind": "rogue", "at": 0.5, "duration": 1.5},
+    faults = [{"kind": "rogue", "at": 0.5, "duration": 1.0},
               {"kind": "starve", "node": "ekf", "at": 0.8, "duration": 1.0, "share": 0.3}]
     run = run_scenario(hover(2.5, faults=faults), tmp_path, "rogue", progress=False)
     s = run.summary
-    assert s["faults"]["refused_cmds"]["foreign"] == pytest.approx(1.5 / PERIOD, abs=2)
+    rogue = next(f for f in s["faults"]["faults"] if f["fault"] == "rogue")
+    assert rogue["sent"] == pytest.approx(1.0 / PERIOD, abs=2)
+    assert s["faults"]["refused_cmds"]["foreign"] == rogue["sent"]   # every one refused
     assert s["failsafes"] == 0 and s["cmd_timeouts"] == 0
     assert "ekf" in s["processes"]                                        # the starved node ran apart
     a, b = read_flight(baseline.bag), read_flight(run.bag)

@@ -24,7 +24,8 @@ def fault_summary(events: list[dict], control_period: float = 0.002) -> dict | N
     "commander_lost": n} or None for a flight without faults, failsafes or deaths. Per fault:
     index, label, at, duration, first_failsafe_t, failsafe_after_periods (ticks from the fault
     to the first failsafe; 0: the faulted tick itself was answered by the failsafe), recovered_t
-    (the first failsafe_cleared or commander_back after it), by."""
+    (the first failsafe_cleared or commander_back after it), by, and for a rogue the commands it
+    sent."""
     faults: dict[int, dict] = {}
     for e in events:
         if e.get("event") != "fault" or e.get("index") is None:
@@ -33,6 +34,9 @@ def fault_summary(events: list[dict], control_period: float = 0.002) -> dict | N
         if i not in faults:  # a freeze or starvation has a start and an end record: keep the first
             faults[i] = {"index": i, "label": _label(e), "fault": e.get("fault"), "at": e.get("at", e.get("t")),
                          "duration": e.get("duration", 0.0), "by": e.get("by")}
+    for e in events:  # what a fault's injector reports at its end (the rogue: commands sent)
+        if e.get("event") == "fault_end" and e.get("index") in faults and "sent" in e:
+            faults[e["index"]]["sent"] = e["sent"]
     failsafes = [e for e in events if e.get("event") == "failsafe"]
     recoveries = [e for e in events if e.get("event") in ("failsafe_cleared", "commander_back")]
     lost = [e for e in events if e.get("event") == "commander_lost"]

@@ -15,7 +15,7 @@ cases:
   corrupt_cmd_nan:      {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: corrupt, topic: rotor_cmd, at: 1.0, duration: 0.01, how: nan}]}}
   corrupt_state_past:   {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: corrupt, topic: state/odom, at: 1.0, duration: 0.01, how: past}]}}
   corrupt_state_future: {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: corrupt, topic: state/odom, at: 1.0, duration: 0.01, how: future}]}}
-  rogue_commander:      {scenario: hover_point, expect: unchanged, compare: baseline, set: {<<: *hover, faults: [{kind: rogue, at: 0.5, duration: 2.0}]}}
+  rogue_commander:      {scenario: hover_point, expect: unchanged, compare: baseline, set: {<<: *hover, faults: [{kind: rogue, at: 0.5, duration: 1.0}]}}
   starve_ekf:           {scenario: hover_point, expect: unchanged, compare: baseline, set: {<<: *hover, faults: [{kind: starve, node: ekf, at: 0.5, duration: 2.0, share: 0.2}]}}
   freeze_ekf:           {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: freeze, node: ekf, at: 1.0, duration: 0.2}]}}
   freeze_controller:    {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: freeze, node: gcnet_controller, at: 1.0, duration: 0.2}]}}

@@ -191,13 +191,17 @@ def judge(name: str, spec: dict, rec: dict, out: Path, records: dict) -> dict:
     else:
         ok = finished and bool(identical)
         outcome = "identical to " + spec["compare"] if identical else "differs from " + spec["compare"]
-    ok = ok and readable and (not faults or recorded) and (lost in (None, 0))
     refused = (s.get("faults") or {}).get("refused_cmds") or {}
+    sent = sum(f.get("sent", 0) for f in fs if f.get("fault") == "rogue")
+    if any(f.get("fault") == "rogue" for f in fs):
+        ok = ok and sent > 0 and refused.get("foreign") == sent   # every rogue command refused
+    ok = ok and readable and (not faults or recorded) and (lost in (None, 0))
     return {"case": name, "fault": ", ".join(f["label"] for f in fs) or "none", "expect": spec["expect"],
             "policy": ", ".join(f"{k}: {v}" for k, v in ((spec.get("set") or {}).get("on_death") or {}).items()) or "end",
             "failsafe_after_periods": after, "recovered": recovered, "outcome": outcome, "ok": ok,
             "lost_before_fault": lost, "bag_readable": readable, "fault_recorded": recorded,
             "refused_foreign": refused.get("foreign"), "refused_out_of_tick": refused.get("out_of_tick"),
+            "rogue_sent": sent if any(f.get("fault") == "rogue" for f in fs) else None,
             "failsafes": s.get("failsafes"), "respawns": len((s.get("faults") or {}).get("respawns") or []),
             "wall_s": s.get("wall_s")}
 
@@ -298,14 +302,16 @@ def write_report(matrix: dict, out: Path, reports: Path) -> Path:
              f"**{len(tried)} faults tried, {sum(r['ok'] for r in tried)} handled as defined**, "
              f"{sum((r['lost_before_fault'] or 0) for r in tried)} messages lost before a fault, "
              f"{sum(r['bag_readable'] for r in rows)} of {len(rows)} bags readable to their end.", "",
-             "| case | fault | on death | failsafe after [periods] | outcome | lost before fault | refused rotor_cmd (foreign / off-tick) | respawns | as defined |",
+             "| case | fault | on death | failsafe after [periods] | outcome | lost before fault | refused rotor_cmd (foreign / off-tick; rogue sent) | respawns | as defined |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         after = ", ".join("-" if a is None else str(a) for a in r["failsafe_after_periods"]) or "-"
-        lines.append(f"| {r['case']} | {r['fault']} | {r['policy']} | {after} | {r['outcome']} | "
-                     f"{'-' if r['lost_before_fault'] is None else r['lost_before_fault']} | "
-                     f"{r['refused_foreign'] or 0} / {r['refused_out_of_tick'] or 0} | {r['respawns']} | "
-                     f"{'yes' if r['ok'] else '**no**'} |")
+        refused = f"{r['refused_foreign'] or 0} / {r['refused_out_of_tick'] or 0}"
+        if r["rogue_sent"] is not None:
+            refused += f"; {r['rogue_sent']}"
+        lost = "-" if r["lost_before_fault"] is None else r["lost_before_fault"]
+        lines.append(f"| {r['case']} | {r['fault']} | {r['policy']} | {after} | {r['outcome']} | {lost} | "
+                     f"{refused} | {r['respawns']} | {'yes' if r['ok'] else '**no**'} |")
     lines += ["", "Failsafe after: control periods from the fault's first tick to the first failsafe (the "
               "controller's, or the plant's own `commander_lost` when the controller is the one gone); 0 means "
               "the faulted tick itself was answered by it; '-' no failsafe (none needed: the fault changed "

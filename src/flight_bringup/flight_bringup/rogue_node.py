@@ -3,8 +3,9 @@
 Another node on the run's domain publishing full-throttle rotor_cmd (every rotor at ``rpm``,
 default the plant's maximum) for each tick it sees on /clock between ``at`` and ``at +
 duration`` (sim s), stamped with that tick, as a confused or hostile second controller would.
-The plant must refuse every one (``flight_ros.guard``). It announces itself with a ``fault``
-event on flight/events when it starts.
+The plant must refuse every one (``quad_model.guard``). It announces itself with a ``fault``
+event on flight/events when it starts, and says how many it sent with a ``fault_end`` event
+once it sees the first tick past its window.
 """
 from __future__ import annotations
 
@@ -48,7 +49,10 @@ class RogueCommander(FlightNode):
 
     def _on_clock(self, msg: Clock) -> None:
         ns = stamp_ns(msg.clock)
-        if not self.t0_ns <= ns < self.t1_ns:
+        if ns >= self.t1_ns and self.sent >= 0:
+            self.event("fault_end", ns * 1e-9, index=self.index, fault="rogue", sent=self.sent, by=self.get_name())
+            self.sent = -1   # reported: done
+        if not self.t0_ns <= ns < self.t1_ns or self.sent < 0:
             return
         if self.sent == 0:
             self.event("fault", ns * 1e-9, index=self.index, fault="rogue", at=self.t0_ns * 1e-9,

@@ -266,23 +266,49 @@ class PlantNode(FlightNode):
         self._last_cmd_wall = time.perf_counter()
 
     def _on_cmd_watch(self, msg: JointState) -> None:
-        """rotor_cmd over DDS in a composed plant: the controller's own (also delivered
-        intra-process) are skipped, any other is refused and counted."""
+        """rotor_cmd over DDS in a composed plant (the watcher thread): the controller's own, also
+        delivered intra-process, are skipped; any other is refused and counted."""
         ns = msgs.stamp_ns(msg.header.stamp)
         if not (self._key and guard.verify(self._key, ns, msg.velocity, msg.header.frame_id)):
             self._refuse("foreign", msg, ns)
 
     def _watch_rotor_cmd(self) -> None:
-        """Composed: once rotor_cmd has a publisher beyond the local controller, listen on DDS too."""
+        """Composed: once rotor_cmd has a publisher beyond the local controller, listen on DDS too,
+        on a node and executor of their own in a thread: the container's executor serves DDS
+        only between intra-process deliveries, one callback at a time, too seldom for a
+        500 Hz intruder (and its DDS copies of the controller's commands)."""
         if not self.bus.finalized:
             return
         topic = self.resolve_topic_name(topics.ROTOR_CMD)
         if topic in self.bus.publishers and self.count_publishers(topic) <= 1:
             return  # only the local controller: keep looking
         if topic in self.bus.publishers:
-            self._watch_dds = self.create_subscription(JointState, topics.ROTOR_CMD, self._on_cmd_watch, STREAM_QOS)
+            import threading
+
+            from rclpy.executors import SingleThreadedExecutor
+
+            node = rclpy.create_node(f"{self.get_name()}_cmd_watch", context=self.context)
+            node.create_subscription(JointState, topics.ROTOR_CMD, self._on_cmd_watch, STREAM_QOS)
+            ex = SingleThreadedExecutor(context=self.context)
+            ex.add_node(node)
+            self._watch_dds = (node, ex)
+            threading.Thread(target=self._spin_watch, args=(ex,), daemon=True).start()
         # else the commands come over DDS anyway, and _on_cmd sees every publisher's
         self.destroy_timer(self._watch_timer)
+
+    def _spin_watch(self, ex) -> None:
+        try:
+            while rclpy.ok(context=self.context) and self._watch_dds is not None:
+                ex.spin_once(timeout_sec=0.1)
+        except Exception:  # the context shut down under it: the flight is over
+            pass
+
+    def close(self) -> None:
+        if self._watch_dds is not None:
+            node, ex = self._watch_dds
+            self._watch_dds = None
+            ex.shutdown(timeout_sec=1.0)
+            node.destroy_node()
 
     def _await_respawn(self, spinner, ns: int) -> None:
         """Lockstep: wait (serving callbacks) until every respawning node is back (60 s at most)."""
