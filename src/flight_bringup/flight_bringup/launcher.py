@@ -13,7 +13,7 @@ Lockstep flights give the same streams in every arrangement. Each run gets its o
 discovery. A node that dies ends the run with an error naming it, unless the scenario's
 ``on_death`` says to fly on or respawn it; a scenario's ``faults`` are flown as
 ``flight_bringup.fault_runner`` describes (each node a fault targets runs in its own process).
-Every run signs its controller's commands with a fresh key (``flight_ros.guard``).
+Every run signs its controller's commands with a fresh key (``quad_model.guard``).
 """
 from __future__ import annotations
 
@@ -282,11 +282,12 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         def restart(proc: str, extra_args: list[str]) -> None:
             graph.start(proc, procs[proc], params_file, composed(proc), tuple(extra_args))
 
-        faults = FaultRunner(node, graph, s, proc_of, restart, ready) if s.faults or s.on_death else None
+        faults = FaultRunner(node, graph, s, proc_of, restart, ready)
         for proc in sorted(procs, key=lambda p: "recorder" not in procs[p]):
             graph.start(proc, procs[proc], params_file, composed(proc))
+        # with faults, the launcher's own events (fault, node_died) must reach the bag
         _wait_matched(node, executor, graph, s, ready, match_timeout, proc_of,
-                      [faults.pub_event] if faults is not None else [])
+                      [faults.pub_event] if s.faults or s.on_death else [])
         sim_t = [0.0]
         if progress:  # 10 Hz of sim time, not /clock: a subscriber per tick would cost the graph
             node.create_subscription(Clock, topics.PROGRESS,
@@ -308,20 +309,13 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
             executor.spin_once(timeout_sec=0.1)
             if bar is not None:
                 bar.update(round(min(sim_t[0], s.duration) - bar.n, 2))
-            if faults is not None:
-                try:
-                    faults.check_deaths(ignore=(plant_proc,))
-                except NodeDied as exc:
-                    t_end = time.monotonic() + 0.5   # the node_died event reaches the recorder first
-                    while time.monotonic() < t_end:
-                        executor.spin_once(timeout_sec=0.05)
-                    raise LaunchError(str(exc)) from None
-            else:
-                died = graph.dead(except_=(plant_proc,))
-                if died:
-                    n, rc = died[0]
-                    raise LaunchError(f"node {n!r} died (exit code {rc}) during the flight; log {graph.logs[n]}:\n"
-                                      f"{graph.tail(n)}")
+            try:
+                faults.check_deaths(ignore=(plant_proc,))
+            except NodeDied as exc:
+                t_end = time.monotonic() + 0.5   # the node_died event reaches the recorder first
+                while time.monotonic() < t_end:
+                    executor.spin_once(timeout_sec=0.05)
+                raise LaunchError(str(exc)) from None
             if time.monotonic() - t_wall0 > limit:
                 raise LaunchError(f"flight did not end within {limit:.0f} s of wall time; logs in {run_dir}")
         rc = graph.procs[plant_proc].returncode

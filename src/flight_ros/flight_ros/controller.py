@@ -8,13 +8,13 @@ no attitude action, the least harmful open-loop command) is announced once per e
 ``failsafe`` event and cleared by the next good tick (``failsafe_cleared``).
 
 Every tick is answered, also when an input never comes (an estimator died, froze, or its message
-was dropped or refused): a watchdog on the steady clock answers the newest tick with the
+was dropped or refused): a watchdog on the steady clock answers the oldest waiting tick with the
 failsafe once it has waited ``input_timeout`` wall seconds for its missing inputs, so that a
 lockstep plant goes on; later ticks fail safe at once while an input is stale in sim time (the
 subclasses' ``stale_after``) and its publisher has been silent for SILENT_AFTER wall seconds
 (``_stale``): an estimator that is alive but behind (catching up after a respawn or a freeze)
 is waited for, not overruled. With a ``command_key`` (set by the launcher) every command is signed
-(``flight_ros.guard``), so that the plant can tell it from anyone else's.
+(``quad_model.guard``), so that the plant can tell it from anyone else's.
 """
 from __future__ import annotations
 
@@ -99,9 +99,11 @@ class LockstepController(FlightNode):
         self._try(ns)
 
     def _watchdog(self) -> None:
-        """Answer the oldest waiting tick with the failsafe once it has waited input_timeout."""
+        """Answer the oldest waiting tick with the failsafe once it has waited input_timeout (not
+        before the first tick is answered: at the start, discovery between processes can hold
+        the first messages back for seconds; the lockstep plant waits for them)."""
         ns = self.join.oldest()
-        if ns < 0:
+        if ns < 0 or self.join.last_done < 0:
             return
         now = time.monotonic()
         if ns != self._watch_ns:

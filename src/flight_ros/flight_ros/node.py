@@ -44,6 +44,10 @@ class StreamPublisher:
         if bus is not None:
             bus.add_publisher(self.topic)
 
+    def subscribers(self) -> int:
+        """DDS subscribers matched now (those in other processes, and any DDS one here)."""
+        return self._pub.get_subscription_count()
+
     def publish(self, msg) -> None:
         if self._bus is not None:
             self._bus.deliver(self.topic, msg)
@@ -138,7 +142,7 @@ class FlightNode(Node):
         self.tick_timer = TickTimer()
         self._warn_counts: dict[str, int] = {}
         self._pub_event: StreamPublisher | None = None
-        self._streams_out: list = []   # the rclpy publishers of its streams
+        self._streams_out: list[StreamPublisher] = []
         self._timing_reported = False
 
     # -- streams
@@ -148,7 +152,7 @@ class FlightNode(Node):
         nodes of several processes publish, such as flight/events)."""
         pub = StreamPublisher(self, msg_type, topic, qos, self.bus if intra else None)
         if qos is STREAM_QOS:
-            self._streams_out.append(pub._pub)
+            self._streams_out.append(pub)
         mine = [f for f in self._topic_faults if self.resolve_topic_name(f.topic) == pub.topic]
         if not mine:
             return pub
@@ -246,7 +250,7 @@ class FlightNode(Node):
                 return
             subs = [s for s in self.subscriptions if s.topic_name not in skip]
             outs = self._streams_out if self._start_after_ns > 0 else []
-            if all(s.get_publisher_count() >= 1 for s in subs) and all(p.get_subscription_count() >= 1 for p in outs):
+            if all(s.get_publisher_count() >= 1 for s in subs) and all(p.subscribers() >= 1 for p in outs):
                 pub.publish(String(data=self.get_name()))
                 self.destroy_timer(state["timer"])
 

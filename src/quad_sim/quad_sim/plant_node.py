@@ -11,7 +11,7 @@ uninitialised states and the controllers answer with hover trim. ``init_hold`` [
 holds trim without waiting for commands at the start.
 
 Who may command the rotors: with a ``command_key`` (the launcher sets one per run) the plant
-obeys only rotor_cmd signed with it (``flight_ros.guard``: the controller the run started),
+obeys only rotor_cmd signed with it (``quad_model.guard``: the controller the run started),
 and only for the tick in flight (lockstep), or that tick and the one before (free-running, a late
 answer). Others are refused and counted (``foreign_cmds``, ``out_of_tick_cmds`` in the ``end``
 event), the first of each kind with a ``cmd_refused`` event naming rotor_cmd's publishers. A
@@ -22,9 +22,11 @@ Degraded lockstep: when no command comes within ``cmd_timeout`` (the controller 
 frozen) the plant commands hover trim itself (``commander_lost`` event, ``commander_back``
 once commands return) and paces ticks to the wall clock until then, each tick waiting one
 period for its command, so that a controller outage lasts in sim time what it lasts in wall
-time. (A controller in its own failsafe answers every tick, so lockstep goes on as ever.) ``hold_at`` [s]: ticks before which the plant waits for the
-launcher to apply a process fault (``fault_due`` event, answered on flight/fault_ack), so that
-process faults hit the same tick in every run. In lockstep the plant also waits, before its
+time. (A controller in its own failsafe answers every tick, so lockstep goes on as ever.)
+
+Faults (flight_bringup.fault_runner): ``hold_at`` [s] lists ticks before which the plant waits
+for the launcher to apply a process fault (``fault_due`` event, answered on flight/fault_ack),
+so that process faults hit the same tick in every run. In lockstep the plant also waits, before its
 next tick, from a launcher's ``node_died`` event with policy respawn until that node's
 ``respawned`` (the simulation waits for the graph; see flight_bringup.fault_runner).
 
