@@ -4,7 +4,7 @@ the plant refused.
 
 Event sources (flight/events): ``fault`` (by the node that applied it: the publisher of a topic
 fault, the launcher for a process fault, the rogue commander), ``failsafe`` /
-``failsafe_cleared`` (controller), ``commander_lost`` / ``commander_back`` and the ``end``
+``failsafe_cleared``, ``degraded`` / ``degraded_cleared`` (controller), ``commander_lost`` / ``commander_back`` and the ``end``
 counts (plant), ``node_died`` / ``respawned`` (launcher).
 """
 from __future__ import annotations
@@ -38,7 +38,8 @@ def fault_summary(events: list[dict], control_period: float = 0.002) -> dict | N
         if e.get("event") == "fault_end" and e.get("index") in faults and "sent" in e:
             faults[e["index"]]["sent"] = e["sent"]
     failsafes = [e for e in events if e.get("event") == "failsafe"]
-    recoveries = [e for e in events if e.get("event") in ("failsafe_cleared", "commander_back")]
+    degraded = [e for e in events if e.get("event") == "degraded"]
+    recoveries = [e for e in events if e.get("event") in ("failsafe_cleared", "commander_back", "degraded_cleared")]
     lost = [e for e in events if e.get("event") == "commander_lost"]
     deaths = [{k: e.get(k) for k in ("node", "t", "exit_code", "policy")} for e in events
               if e.get("event") == "node_died"]
@@ -49,7 +50,7 @@ def fault_summary(events: list[dict], control_period: float = 0.002) -> dict | N
     # each failsafe (or lost commander) is the doing of the latest fault begun before it
     spans = sorted((float(f["at"]), float(f["at"]) + float(f["duration"] or 0.0), i) for i, f in faults.items())
     caused: dict[int, list[float]] = {i: [] for i in faults}
-    for e in failsafes + lost:
+    for e in failsafes + lost + degraded:
         cause = [i for at, end, i in spans if at - 1e-9 <= e["t"] <= end + ATTRIBUTION_WINDOW]
         if cause:
             caused[cause[-1]].append(e["t"])
@@ -60,7 +61,7 @@ def fault_summary(events: list[dict], control_period: float = 0.002) -> dict | N
         rec = [e["t"] for e in recoveries if first is not None and e["t"] >= first]
         f["recovered_t"] = min(rec) if rec else None
     end_ev = next((e for e in events if e.get("event") == "end"), {})
-    return {"faults": [faults[i] for i in sorted(faults)], "failsafes": len(failsafes),
+    return {"faults": [faults[i] for i in sorted(faults)], "failsafes": len(failsafes), "degraded": len(degraded),
             "commander_lost": len(lost), "node_deaths": deaths, "respawns": respawns,
             "refused_cmds": {"foreign": end_ev.get("foreign_cmds"), "out_of_tick": end_ev.get("out_of_tick_cmds"),
                              "malformed": end_ev.get("rejected_cmds")}}

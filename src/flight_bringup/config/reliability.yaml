@@ -2,7 +2,8 @@
 # scenario of config/scenarios plus overrides (deep-merged), its `faults` and `on_death` as in
 # any scenario (flight_ros.faults). `expect`: recover (flies to its end without a crash, each
 # fault's failsafe cleared), end (the run ends with an error naming the dead node, bag kept),
-# unchanged (lockstep streams identical to the case named by `compare`).
+# continue (the flight goes on without the dead node, in the controller's failsafe: to its end
+# or to a crash), unchanged (lockstep streams identical to the case named by `compare`).
 hover: &hover {duration: 3.0}
 cases:
   baseline:             {scenario: hover_point, expect: recover, set: *hover}
@@ -22,6 +23,7 @@ cases:
   kill_ekf_respawn:     {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: kill, node: ekf, at: 1.0}], on_death: {ekf: respawn}}}
   kill_controller_respawn: {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: kill, node: gcnet_controller, at: 1.0, signal: SIGTERM}], on_death: {gcnet_controller: respawn}}}
   kill_moment_respawn:  {scenario: hover_square_adaptive_roll, expect: recover, set: {duration: 3.0, faults: [{kind: kill, node: moment_estimator, at: 1.0}], on_death: {moment_estimator: respawn}}}
+  kill_moment_continue: {scenario: hover_square_adaptive_roll, expect: continue, set: {duration: 3.0, faults: [{kind: kill, node: moment_estimator, at: 1.0}], on_death: {moment_estimator: continue}}}
   kill_ekf_end:         {scenario: hover_point, expect: end, set: {<<: *hover, faults: [{kind: kill, node: ekf, at: 1.0, signal: SIGTERM}]}}
   dfbc_freeze_ekf:      {scenario: track_dfbc, expect: recover, set: {duration: 3.0, faults: [{kind: freeze, node: ekf, at: 1.5, duration: 0.1}]}}
 # 10 minutes of sim time in lockstep, every node of the adaptive graph in its own process so that

@@ -29,7 +29,7 @@ from .launcher import LaunchError, run_scenario
 from .scenario import SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
 
 RELIABILITY_FILE = SCENARIO_DIR.parent / "reliability.yaml"
-EXPECTATIONS = ("recover", "end", "unchanged")
+EXPECTATIONS = ("recover", "end", "continue", "unchanged")
 PERIOD = 0.002
 STREAMS = ("imu", "rotors", "truth", "state", "cmd")
 
@@ -107,11 +107,22 @@ class MemorySampler(threading.Thread):
             w = csv.writer(f)
             w.writerow(["wall_s", "process", "rss_mb"])
             while not self.stop_event.wait(self.period):
+                now = round(time.monotonic() - t0, 2)
                 for name, p in self.procs.items():
-                    rss = _rss_mb(p.pid)
-                    if rss is not None:
-                        w.writerow([round(time.monotonic() - t0, 2), name, round(rss, 2)])
+                    # a process and its children (the recorder's bag writer process)
+                    for k, pid in enumerate([p.pid, *_children(p.pid)]):
+                        rss = _rss_mb(pid)
+                        if rss is not None:
+                            w.writerow([now, name if k == 0 else f"{name} (child {k})", round(rss, 2)])
                 f.flush()
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for t in Path(f"/proc/{pid}/task").iterdir()
+                for c in (t / "children").read_text().split()]
+    except OSError:
+        return []
 
 
 def _rss_mb(pid: int) -> float | None:
@@ -185,6 +196,11 @@ def judge(name: str, spec: dict, rec: dict, out: Path, records: dict) -> dict:
     if spec["expect"] == "recover":
         ok = finished and recovered and all(a is None or a <= 1 for a in after)
         outcome = "recovered" if ok else ("crash" if s.get("crashed") else "not recovered" if finished else "ended")
+    elif spec["expect"] == "continue":
+        deaths = (s.get("faults") or {}).get("node_deaths") or []
+        ok = (rec["error"] is None and s.get("end") in ("duration", "crash") and bool(deaths)
+              and all(a is not None and a <= 1 for a in after))
+        outcome = ("flew on in failsafe to " + ("a crash" if s.get("crashed") else "its end")) if ok else "stopped"
     elif spec["expect"] == "end":
         ok = rec["error"] is not None and "died" in rec["error"]
         outcome = "ended as its policy says" if ok else "flew on"

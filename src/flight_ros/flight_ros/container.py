@@ -23,6 +23,7 @@ from importlib.metadata import entry_points
 from typing import Callable, Sequence
 
 import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -85,7 +86,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
 
     # our own handlers: SIGINT and SIGTERM raise KeyboardInterrupt in the spin loop, so that every
     # node is closed (and may still log) while the context is valid, then rclpy shuts down
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy_impl.RCLError as exc:  # e.g. a -p value that is not YAML: rcl's words, in one line
+        print(f"{name}: bad --ros-args: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return 2
     compose = len(factories) > 1 if compose is None else compose
     bus = intra.IntraProcessBus(dds_always) if compose else None
     nodes: list[Node] = []

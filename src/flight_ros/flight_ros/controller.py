@@ -38,6 +38,8 @@ from .params import Param
 WATCHDOG_PERIOD = 0.02
 #: s of wall time without any message of an input after which it counts as silent
 SILENT_AFTER = 0.05
+#: the topic each input kind of the join comes on (for the failsafe's words)
+KIND_TOPICS = {"state": topics.STATE, "rotors": topics.ROTOR_SPEEDS, "moment": topics.MOMENT_EXT, "imu": topics.IMU}
 
 
 class LockstepController(FlightNode):
@@ -109,8 +111,8 @@ class LockstepController(FlightNode):
         if ns != self._watch_ns:
             self._watch_ns, self._watch_since = ns, now
         elif now - self._watch_since > self.input_timeout:
-            self._failsafe(ns, f"no {', '.join(self.join.missing(ns))} for t = {ns * 1e-9:.3f} s within "
-                               f"{self.input_timeout:g} s")
+            missing = ", ".join(KIND_TOPICS.get(k, k) for k in self.join.missing(ns))
+            self._failsafe(ns, f"no {missing} for t = {ns * 1e-9:.3f} s within {self.input_timeout:g} s")
 
     def _try(self, ns: int) -> None:
         raise NotImplementedError

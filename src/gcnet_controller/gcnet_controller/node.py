@@ -6,12 +6,13 @@ stamped t_k (the plant's lockstep key), so a flight does not depend on message a
 
 Until the estimator has its first estimate (state/odom marked uninitialised) the node answers
 each tick with hover trim. Failsafe (published as a ``failsafe`` event): when the state is
-non-finite, or it (or, adaptive, the moment estimate) is older than
-``stale_after`` seconds when the tick's rotor speeds arrive and its estimator has gone quiet
-(``LockstepController._stale``), or when a tick's inputs do not come within ``input_timeout``, the node
+non-finite, or older than ``stale_after`` seconds when the tick's rotor speeds arrive and the
+estimator has gone quiet (``LockstepController._stale``), or when a tick's inputs do not come
+within ``input_timeout``, the node
 commands the hover-trim speed on all four rotors: thrust that carries the weight with no
 attitude action, the least harmful open-loop command. Normal control resumes with the next good
-state.
+state. An adaptive model whose moment estimate goes quiet flies on with M_ext = 0 (its nominal
+case) and says so (``degraded``, ``degraded_cleared`` when the estimate is back).
 """
 from __future__ import annotations
 
@@ -65,6 +66,7 @@ class GcnetNode(LockstepController):
         self.join.kinds = frozenset(("state", "rotors", "moment") if self.policy.adaptive else ("state", "rotors"))
         self.t0_ns: int | None = None
         self.last_moment_ns = -1
+        self.moment_degraded = False   # flying with M_ext = 0 while the moment estimator is silent
         self.pub_target = self.stream_publisher(PoseStamped, topics.TARGET, LATCHED_QOS)
         self.stream_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors)
         if self.policy.adaptive:
@@ -84,16 +86,26 @@ class GcnetNode(LockstepController):
             return
         if not self.join.add(ns, "rotors", w):
             return
-        for kind, last in (("state", self.last_state_ns), ("moment", self.last_moment_ns)):
-            if kind in self.join.kinds and self._stale(kind, ns, last, self.stale_after):
-                self._failsafe(ns, f"{kind} stale by {(ns - last) * 1e-9:.3f} s")
-                return
+        if "moment" in self.join.kinds and self._stale("moment", ns, self.last_moment_ns, self.stale_after):
+            # the moment estimate is an extra input: without it, fly on it as zero (the nominal case)
+            if not self.moment_degraded:
+                self.moment_degraded = True
+                why = f"{topics.MOMENT_EXT} stale by {(ns - self.last_moment_ns) * 1e-9:.3f} s"
+                self.get_logger().error(f"degraded at t = {ns * 1e-9:.3f} s: {why}; flying with M_ext = 0")
+                self.event("degraded", ns * 1e-9, reason=why, input=topics.MOMENT_EXT)
+            self.join.add(ns, "moment", np.zeros(3))
+        if self._stale("state", ns, self.last_state_ns, self.stale_after):
+            self._failsafe(ns, f"state stale by {(ns - self.last_state_ns) * 1e-9:.3f} s")
+            return
         self._try(ns)
 
     def _on_moment(self, msg: Vector3Stamped) -> None:
         ns = stamp_ns(msg.header.stamp)
         self._last_wall["moment"] = time.monotonic()
         self.last_moment_ns = max(self.last_moment_ns, ns)
+        if self.moment_degraded:
+            self.moment_degraded = False
+            self.event("degraded_cleared", ns * 1e-9, input=topics.MOMENT_EXT)
         if self.join.add(ns, "moment", np.array([msg.vector.x, msg.vector.y, msg.vector.z])):
             self._try(ns)
 
