@@ -26,6 +26,7 @@ setup(
             "flight-run = flight_bringup.cli:main",
             "flight-experiment = flight_bringup.experiments:main",
             "flight-reliability = flight_bringup.reliability:main",
+            "flight-robustness = flight_bringup.robustness:main",
         ],
         "flight_ros.nodes": [
             "recorder = flight_bringup.recorder_node:RecorderNode",

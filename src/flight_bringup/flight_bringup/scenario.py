@@ -127,6 +127,10 @@ class Scenario:
         if "forward_pitch" in dist:
             dist_params["forward_pitch_gain"] = float(dist["forward_pitch"].get("gain", 0.0))
             dist_params["forward_pitch_cutoff_hz"] = float(dist["forward_pitch"].get("cutoff_hz", 1.0))
+        if "battery_sag" in dist:
+            dist_params["battery_sag"] = float(dist["battery_sag"])
+        if "cmd_delay_ticks" in dist:
+            dist_params["cmd_delay_ticks"] = int(dist["cmd_delay_ticks"])
         if dist.get("model_scale"):
             dist_params["model_scale_keys"] = list(dist["model_scale"])
             dist_params["model_scale_values"] = [float(v) for v in dist["model_scale"].values()]

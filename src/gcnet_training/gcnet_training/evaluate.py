@@ -54,6 +54,7 @@ HOVER_TAIL = 4.0         # s flown after the largest T_opt (hold check window)
 WAYPOINT_TAIL = 1.0      # s flown after the largest T_opt
 WAYPOINT_CRASH_MARGIN = 0.25  # s after T_opt up to which a crash of a flight that never passed counts
 FRESH_SEED = 20_240_901  # fresh held-out states: a seed no dataset uses (checked)
+GRAPH_PERIOD = 0.002     # s, the graph's control period (flights under a reality gap)
 
 
 @dataclass
@@ -241,17 +242,22 @@ class FlightMetrics:
 
 def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarray,
         m_ext: np.ndarray | None = None, feed_m_ext: bool = True, dt: float = 1e-3,
-        n_plot: int = 25) -> FlightMetrics:
+        n_plot: int = 25, plant=None) -> FlightMetrics:
     """Fly (B, 16) states x0 under ``policy``; m_ext (B, 3) [N m] is a real disturbance.
 
     feed_m_ext: an adaptive policy gets the true m_ext as input (else zeros); a nominal policy
-    never gets it.
+    never gets it. ``plant``: a reality gap (``quad_sim.gaps.BatchPlant``: the plant's own
+    coefficients, added mass, external moment, battery sag, command delay); the policy then runs
+    at the graph's 500 Hz, and an adaptive policy gets the moment the nominal model does not
+    explain (``plant.unmodeled_moment``, what an ideal onboard estimator measures) plus m_ext.
     """
     x0 = np.asarray(x0, dtype=float)[:, :NX]
     B = len(x0)
     p = load_params()
     task = policy.task
-    sim = BatchSimulator(p, policy.limits, dt=dt, crash_rules=CRASH_RULES)
+    sim = BatchSimulator(p if plant is None else plant.params, policy.limits, dt=dt, crash_rules=CRASH_RULES)
+    period = dt if plant is None else GRAPH_PERIOD
+    delayed: list[np.ndarray] = []   # commands waiting out the plant's command delay
     m_in = None
     if policy.adaptive:
         m_in = (m_ext if (m_ext is not None and feed_m_ext) else np.zeros((B, 3))).astype(float)
@@ -266,14 +272,22 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
     closest_t = np.full(B, np.nan)
 
     def control(t: float, x: np.ndarray) -> np.ndarray:
-        inp = x if m_in is None else np.hstack([x, m_in])
+        m = m_in
+        if m is not None and plant is not None and feed_m_ext:
+            m = m + plant.unmodeled_moment(p, x)
+        inp = x if m is None else np.hstack([x, m])
         u = np.asarray(policy(inp), dtype=float)
-        energy[:] += np.where(t < T_opt, np.sum(u * u, axis=1) * dt, 0.0)
+        energy[:] += np.where(t < T_opt, np.sum(u * u, axis=1) * period, 0.0)
+        if plant is not None:
+            u = np.minimum(u, plant.u_max)
+            if plant.cmd_delay_ticks:
+                delayed.append(u)
+                u = delayed.pop(0) if len(delayed) > plant.cmd_delay_ticks else delayed[0]
         pos = np.linalg.norm(x[:, 0:3], axis=1)
         if task == "hover":
             inside = ((pos < POS_TOL) & (np.linalg.norm(x[:, 3:6], axis=1) < VEL_TOL)
                       & (np.max(np.abs(_wrap(x[:, 6:9])), axis=1) < ANG_TOL))
-            last_out[~inside] = t + dt
+            last_out[~inside] = t + period
         else:
             closest[:] = np.minimum(closest, pos)
             course_err = np.abs(_wrap(np.arctan2(x[:, 4], x[:, 3]) - math.pi / 4))
@@ -289,8 +303,13 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
         return u
 
     duration = float(np.max(T_opt)) + (HOVER_TAIL if task == "hover" else WAYPOINT_TAIL)
-    dist = Disturbance(moment=m_ext) if m_ext is not None else None
-    res = sim.run(x0, control, duration, control_period=None, disturbance=dist, record_every=20)
+    if plant is None:
+        dist = Disturbance(moment=m_ext) if m_ext is not None else None
+    else:
+        moment = plant.moment if m_ext is None else plant.moment + m_ext
+        dist = Disturbance(moment=moment if np.any(moment) else None, force_scale=plant.force_scale)
+    res = sim.run(x0, control, duration, control_period=None if plant is None else GRAPH_PERIOD,
+                  disturbance=dist, record_every=20)
     crashed = res.crashed
     if task == "hover":
         t_end = res.t[-1]

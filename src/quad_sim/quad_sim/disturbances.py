@@ -6,6 +6,8 @@ Configured from a scenario's ``plant.disturbances`` mapping (all optional):
     side_weight: {moment: [-0.06, 0, 0], mass: 0.04}   # N m and kg: the paper's bumper weight
     forward_pitch: {gain: 0.004, cutoff_hz: 1.0}        # unmodeled pitch moment in forward flight
     model_scale: {kw: 0.97, tau: 1.2}      # rotor-model mismatch: factors on bebop.yaml entries
+    battery_sag: 0.1                       # the rotors reach only (1 - sag) of the model's w_max
+    cmd_delay_ticks: 2                     # commands act this many control ticks late
 
 The forward-flight pitch moment is My = -gain * vBx * |vBx| [N m] (vBx in m/s), passed through a
 first-order low-pass: low-frequency and mostly negative in forward flight, so a nominal network
@@ -20,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_model.params import BebopParams
+from quad_model.params import BebopParams, RotorLimits
 
 
 class ConfigError(ValueError):
@@ -63,10 +65,13 @@ class DisturbanceConfig:
     forward_pitch_gain: float = 0.0
     forward_pitch_cutoff_hz: float = 1.0
     model_scale: dict = field(default_factory=dict)
+    battery_sag: float = 0.0
+    cmd_delay_ticks: int = 0
 
     @classmethod
     def from_mapping(cls, data: Any, key: str = "disturbances") -> "DisturbanceConfig":
-        d = _check_keys(data, key, {"constant_moment", "side_weight", "forward_pitch", "model_scale"})
+        d = _check_keys(data, key, {"constant_moment", "side_weight", "forward_pitch", "model_scale",
+                                    "battery_sag", "cmd_delay_ticks"})
         kw: dict[str, Any] = {}
         if "constant_moment" in d:
             kw["constant_moment"] = _vec3(d["constant_moment"], f"{key}.constant_moment")
@@ -85,6 +90,15 @@ class DisturbanceConfig:
             if not isinstance(ms, dict):
                 raise ConfigError(f"{key}.model_scale must map bebop.yaml keys to factors")
             kw["model_scale"] = {str(k): _num(v, f"{key}.model_scale.{k}", True) for k, v in ms.items()}
+        if "battery_sag" in d:
+            kw["battery_sag"] = _num(d["battery_sag"], f"{key}.battery_sag")
+            if not 0.0 <= kw["battery_sag"] < 1.0:
+                raise ConfigError(f"{key}.battery_sag must lie in [0, 1), got {kw['battery_sag']}")
+        if "cmd_delay_ticks" in d:
+            n = d["cmd_delay_ticks"]
+            if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+                raise ConfigError(f"{key}.cmd_delay_ticks must be a non-negative integer, got {n!r}")
+            kw["cmd_delay_ticks"] = n
         return cls(**kw)
 
     def plant_params(self, nominal: BebopParams) -> BebopParams:
@@ -96,6 +110,10 @@ class DisturbanceConfig:
                 raise ConfigError(f"disturbances.model_scale: {k!r} is not a scalable bebop.yaml key; known: {sorted(names)}")
             changes[k] = getattr(nominal, k) * s
         return dataclasses.replace(nominal, **changes)
+
+    def u_max(self, limits: RotorLimits) -> float:
+        """The largest normalized command the rotors reach with the battery sag (1 without)."""
+        return float(limits.to_u(limits.w_max * (1.0 - self.battery_sag))) if self.battery_sag else 1.0
 
     def force_scale(self, nominal: BebopParams) -> float:
         """Specific-force factor of the added mass: m / (m + m_weight)."""

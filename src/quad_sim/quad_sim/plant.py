@@ -5,6 +5,7 @@ the command is held over a tick.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +49,8 @@ class PlantCore:
         self.params = self.dist_cfg.plant_params(params)
         self.force_scale = self.dist_cfg.force_scale(params)
         self.dist = DisturbanceState(self.dist_cfg)
+        self.u_max = self.dist_cfg.u_max(limits)
+        self._delayed: deque = deque()   # commands not yet acting (cmd_delay_ticks)
         self.dt = physics_dt
         self.substeps = substeps
         self.x = x0.copy()
@@ -63,10 +66,18 @@ class PlantCore:
         return self.dt * self.substeps
 
     def step(self, u: np.ndarray) -> str:
-        """Hold command u (4,) in [0, 1] over one tick; returns the crash reason ('' if none)."""
+        """Hold command u (4,) in [0, 1] over one tick (capped by the battery sag, acting
+        cmd_delay_ticks late); returns the crash reason ('' if none)."""
         if self.crash_reason:
             return self.crash_reason
-        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0).tolist()
+        u = np.clip(np.asarray(u, dtype=float), 0.0, self.u_max)
+        n = self.dist_cfg.cmd_delay_ticks
+        if n:
+            if not self._delayed:  # before the first command: it acts from the start
+                self._delayed.extend([u] * n)
+            self._delayed.append(u)
+            u = self._delayed.popleft()
+        u = u.tolist()
         x = self.x.tolist()
         for _ in range(self.substeps):
             self.m_ext = self.dist.moment(body_velocity_one(x)[0], self.dt)

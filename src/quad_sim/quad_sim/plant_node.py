@@ -109,6 +109,8 @@ class PlantNode(FlightNode):
         "disturbances.forward_pitch_cutoff_hz": Param(1.0, "Hz, low-pass of that moment"),
         "disturbances.model_scale_keys": Param([""], "bebop.yaml coefficients to scale in the plant only"),
         "disturbances.model_scale_values": Param([1.0], "their factors"),
+        "disturbances.battery_sag": Param(0.0, "fraction of the model's w_max the rotors cannot reach"),
+        "disturbances.cmd_delay_ticks": Param(0, "control ticks between a command and its action"),
         "sensors.accel_noise": Param(0.0, "m/s^2, std per sample"),
         "sensors.gyro_noise": Param(0.0, "rad/s, std per sample"),
         "sensors.rotor_noise": Param(0.0, "rpm, std per sample"),
@@ -151,6 +153,7 @@ class PlantNode(FlightNode):
             "forward_pitch": {"gain": P["disturbances.forward_pitch_gain"],
                               "cutoff_hz": P["disturbances.forward_pitch_cutoff_hz"]},
             "model_scale": {k: v for k, v in zip(scale_keys, scale_values) if k},
+            "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
         })
         sensors = SensorConfig.from_mapping({
             "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],

@@ -1,0 +1,108 @@
+"""``reports/robustness_maps.md``: the robustness maps of ``flight-robustness sweep`` as heatmaps
+(success and energy per controller and gap axis) and the tolerated range of each axis per
+controller."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+#: success fraction a point needs to count as tolerated
+THRESHOLD = 0.9
+
+
+def _grid(points: list[dict], key: str, controllers: list[str], axis: str, values: list[float]) -> np.ndarray:
+    g = np.full((len(controllers), len(values)), np.nan)
+    for p in points:
+        if p["axis"] == axis and p["controller"] in controllers and p["value"] in values:
+            v = p.get(key)
+            g[controllers.index(p["controller"]), values.index(p["value"])] = np.nan if v is None else v
+    return g
+
+
+def heatmaps(points: list[dict], path: Path, key: str, title: str, cmap: str, vmin=None, vmax=None) -> Path:
+    """One row of cells per controller, one panel per axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from quad_sim.gaps import AXES
+
+    axes = [a for a in AXES if any(p["axis"] == a for p in points)]
+    controllers = sorted({p["controller"] for p in points})
+    fig, axs = plt.subplots(len(axes), 1, figsize=(9, 1.0 + 0.55 * len(controllers) * len(axes)), squeeze=False)
+    for ax, name in zip(axs[:, 0], axes):
+        a = AXES[name]
+        values = [v for v in a.values if any(p["axis"] == name and p["value"] == v for p in points)]
+        g = _grid(points, key, controllers, name, values)
+        im = ax.imshow(g, aspect="auto", cmap=cmap, vmin=vmin, vmax=vmax)
+        ax.set_xticks(range(len(values)), [f"{v:g}" for v in values], fontsize=8)
+        ax.set_yticks(range(len(controllers)), controllers, fontsize=8)
+        ax.set_title(f"{a.label} [{a.unit}]" if a.unit else a.label, fontsize=9)
+        for i in range(g.shape[0]):
+            for j in range(g.shape[1]):
+                if np.isfinite(g[i, j]):
+                    ax.text(j, i, f"{100 * g[i, j]:.0f}" if key == "success" else f"{g[i, j]:.2f}",
+                            ha="center", va="center", fontsize=7)
+        fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def tolerated_table(points: list[dict]) -> list[str]:
+    from flight_bringup.robustness import tolerated
+    from quad_sim.gaps import AXES
+
+    controllers = sorted({p["controller"] for p in points})
+    axes = [a for a in AXES if any(p["axis"] == a for p in points)]
+    lines = ["| axis | " + " | ".join(controllers) + " |", "|---|" + "---|" * len(controllers)]
+    for name in axes:
+        a = AXES[name]
+        cells = []
+        for c in controllers:
+            swept = sorted(p["value"] for p in points if p["controller"] == c and p["axis"] == name)
+            r = tolerated(points, c, name, THRESHOLD)
+            if not swept:
+                cells.append("not swept")
+            elif r is None:
+                cells.append("fails at nominal")
+            else:
+                edge = ("" if r[0] > swept[0] else "<= ") + f"{r[0]:g} .. {r[1]:g}" + ("" if r[1] < swept[-1] else " (all swept)")
+                cells.append(edge)
+        lines.append(f"| {a.label} [{a.unit}] | " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_report(points: list[dict], reports: Path) -> Path:
+    """The report and its figures under ``reports``; -> the page."""
+    reports.mkdir(parents=True, exist_ok=True)
+    figdir = reports / "robustness_maps"
+    figdir.mkdir(exist_ok=True)
+    lines = ["# Robustness maps: how large a reality gap each controller survives", "",
+             "Made by `flight-robustness sweep` / `flight-robustness report --reports reports` (batch simulator, "
+             "graph's 500 Hz control; the gap axes and their plants: `quad_sim.gaps`; method and limits: "
+             "`flight_bringup.robustness`)."]
+    if not points:
+        lines += ["", "No points yet: run `flight-robustness sweep`."]
+    else:
+        n = sorted({p["n"] for p in points})
+        lines += ["", f"{len(points)} points, {', '.join(map(str, n))} initial states each. Tolerated range: the "
+                  f"values around the nominal where at least {100 * THRESHOLD:.0f}% of the flights reach and hold "
+                  "the target (hover).", "", *tolerated_table(points), ""]
+        heatmaps(points, figdir / "success.png", "success", "success fraction (%)", "RdYlGn", 0.0, 1.0)
+        heatmaps(points, figdir / "energy.png", "energy_median", "median energy (integral of ||u||^2, s)", "viridis")
+        lines += ["![success](robustness_maps/success.png)", "", "![energy](robustness_maps/energy.png)", "",
+                  "| controller | axis | value | success | crashes | arrival median [s] | energy median | final error median [m] |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for p in sorted(points, key=lambda p: (p["controller"], p["axis"], p["value"])):
+            f = (lambda v, fmt: "-" if v is None else format(v, fmt))
+            lines.append(f"| {p['controller']} | {p['axis']} | {p['value']:g} | {100 * p['success']:.0f}% | {p['crashes']} | "
+                         f"{f(p['arrival_median_s'], '.2f')} | {f(p['energy_median'], '.2f')} | "
+                         f"{f(p['final_error_median_m'], '.3f')} |")
+    path = reports / "robustness_maps.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,224 @@
+"""``flight-robustness``: how large a reality gap of each kind each controller survives.
+
+    flight-robustness sweep [--controllers hover_nominal,hover_adaptive] [--axes kw,tau,...] [--n 50]
+    flight-robustness report [--reports reports]
+
+Each point of a map is one controller flown at one value of one gap axis (``quad_sim.gaps``: the
+plant changes, the controller keeps the nominal model) from ``n`` initial states in the batch
+simulator, with the graph's 500 Hz control; the plant of a point is the one the ROS plant flies
+for the same scenario overrides (``BatchPlant.from_overrides``), so graph spot checks fly the
+same gap. Per point: success fraction, crashes, arrival time and energy.
+
+Controllers (this version): the hover G&CNets, nominal and adaptive, from initial states drawn
+(fixed seed) from the ``near`` region of the hover problem's box, judged as
+``gcnet-eval`` judges them (reach and hold within 0.1 m, 0.1 m/s and 5 deg by WINDOW + 2 s, held
+to the end). The adaptive network gets the moment the nominal model does not explain at each
+state, what an ideal onboard moment estimator measures (our estimator's 8 Hz filter lag is not
+modelled here). The estimator is not in the loop: the state is the true one (the EKF's error
+at the default noise is ~0.5 mm, ~1 cm/s, ~0.05 deg RMSE in graph flights).
+
+Points are written one JSON file each under ``--out`` (default out/robustness); a sweep run again
+skips the points it has, so an interrupted sweep goes on where it stopped. ``--jobs`` flies that
+many points at once in worker processes (default: the cores).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quad_sim.gaps import AXES, BatchPlant
+
+#: s, the hover window (the hold must start by WINDOW + 2 s; near-region optimal times are ~1-2 s)
+WINDOW = 3.0
+SEED = 20_261_216
+HOVER_CONTROLLERS = {"hover_nominal": "hover_nominal", "hover_adaptive": "hover_adaptive"}
+CONTROLLERS = tuple(HOVER_CONTROLLERS)
+
+
+def hover_states(n: int, adaptive: bool, seed: int = SEED) -> np.ndarray:
+    """(n, 16) initial states from the near region of the hover box (the same for every point)."""
+    from gcnet_training.scenarios import load_scenario
+
+    sc = load_scenario("hover_adaptive" if adaptive else "hover_nominal", region="near")
+    return sc.sample_uniform(np.random.default_rng(seed), n)[:, :16]
+
+
+def fly_point(controller: str, axis: str, value: float, n: int, window: float = WINDOW) -> dict:
+    """One point of a map -> its figures (JSON-ready). A flight lasts window + 4 s (the batch
+    simulator's cost is per step, ~20 s a point on one core whatever n up to a few hundred)."""
+    from gcnet_controller.models import model_path
+    from gcnet_controller.policy import GcnetPolicy
+    from gcnet_training.evaluate import fly
+    from quad_model import load_params
+
+    if controller not in HOVER_CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; known: {list(CONTROLLERS)}")
+    a = AXES[axis]
+    policy = GcnetPolicy.load(model_path(HOVER_CONTROLLERS[controller]))
+    p = load_params()
+    plant = BatchPlant.from_overrides(a.overrides(value), p, policy.limits)
+    x0 = hover_states(n, policy.adaptive)
+    t0 = time.perf_counter()
+    m = fly(policy, x0, np.full(n, window), np.ones(n), plant=plant)
+    ok = m.success
+    return {"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
+            "success": float(np.mean(ok)), "crashes": int(m.crashed.sum()),
+            "arrival_median_s": float(np.nanmedian(m.arrival[ok])) if ok.any() else None,
+            "energy_median": float(np.median(m.energy[~m.crashed])) if (~m.crashed).any() else None,
+            "final_error_median_m": float(np.median(m.final_pos_err[~m.crashed])) if (~m.crashed).any() else None,
+            "wall_s": round(time.perf_counter() - t0, 2)}
+
+
+def spot_check(controller: str, axis: str, value: float, out: Path) -> dict:
+    """One point flown through the ROS 2 graph (hover_point, the same gap as scenario overrides,
+    default sensor noise) and in the batch simulator from the graph's start state (hovering at the
+    target): their verdicts (success: reach and hold as in the sweep; crash) and final errors."""
+    from flight_analysis.bag_reader import read_flight
+    from gcnet_controller.models import model_path
+    from gcnet_controller.policy import GcnetPolicy
+    from gcnet_training.evaluate import ANG_TOL, HOLD_MARGIN, HOVER_TAIL, POS_TOL, VEL_TOL, fly
+    from quad_model import hover_state, load_params
+
+    from .launcher import run_scenario
+    from .scenario import load_scenario
+
+    a = AXES[axis]
+    model = HOVER_CONTROLLERS[controller]
+    policy = GcnetPolicy.load(model_path(model))
+    p = load_params()
+    plant = BatchPlant.from_overrides(a.overrides(value), p, policy.limits)
+    duration = WINDOW + HOVER_TAIL
+    m = fly(policy, hover_state(p, [0.0, 0.0, 0.0], 0.0)[None], np.full(1, WINDOW), np.ones(1), plant=plant)
+    s = load_scenario("hover_point", {**a.overrides(value), "duration": duration,
+                                      "controller": {"model": model}})
+    run = run_scenario(s, out, f"{controller}_{axis}_{value:g}", progress=False)
+    fl = read_flight(run.bag, only={"truth"})
+    x, t = fl.truth.v, fl.truth.t
+    target = np.array(s.controller["targets"][0])
+    err = np.linalg.norm(x[:, 0:3] - target, axis=1)
+    inside = (err < POS_TOL) & (np.linalg.norm(x[:, 3:6], axis=1) < VEL_TOL) & (np.max(np.abs(x[:, 6:9]), axis=1) < ANG_TOL)
+    outside = t[~inside]
+    last_out = float(outside[-1]) if len(outside) else 0.0
+    graph_ok = not run.summary["crashed"] and last_out < t[-1] - 1e-9 and last_out <= WINDOW + HOLD_MARGIN
+    return {"controller": controller, "axis": axis, "value": value,
+            "batch": {"success": bool(m.success[0]), "crashed": bool(m.crashed[0]),
+                      "final_error_m": float(m.final_pos_err[0])},
+            "graph": {"success": bool(graph_ok), "crashed": bool(run.summary["crashed"]),
+                      "final_error_m": float(err[-1]), "bag": str(run.bag)}}
+
+
+def point_path(out: Path, controller: str, axis: str, value: float) -> Path:
+    return out / controller / axis / f"{value:g}.json"
+
+
+def _save(out: Path, r: dict) -> None:
+    path = point_path(out, r["controller"], r["axis"], r["value"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(r, indent=1))
+    tmp.replace(path)   # a point is on disk whole or not at all
+
+
+def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int = 1, progress=print,
+          values: dict[str, list[float]] | None = None, window: float = WINDOW) -> list[dict]:
+    """Fly every point not on disk yet, ``jobs`` at a time (processes); -> every point's figures.
+    ``values``: axis -> the values to fly (default: the axis's own)."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    todo = [(c, a, v) for c in controllers for a in axes for v in (values or {}).get(a, AXES[a].values)]
+    have = {k: json.loads(point_path(out, *k).read_text()) for k in todo if point_path(out, *k).is_file()}
+    left = [k for k in todo if k not in have]
+    t0 = time.monotonic()
+
+    def report(k: int, r: dict) -> None:
+        progress(f"[{k}/{len(left)}] {r['controller']:15s} {AXES[r['axis']].describe(r['value']):32s} success "
+                 f"{100 * r['success']:5.1f}%  crashes {r['crashes']:3d}  ({r['wall_s']:.1f} s; "
+                 f"{time.monotonic() - t0:.0f} s in all)")
+
+    if have:
+        progress(f"{len(have)} of {len(todo)} points recorded earlier")
+    if jobs <= 1:
+        for k, key in enumerate(left, 1):
+            have[key] = fly_point(*key, n, window)
+            _save(out, have[key])
+            report(k, have[key])
+    else:
+        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = {pool.submit(fly_point, *key, n, window): key for key in left}
+            for k, fut in enumerate(cf.as_completed(futs), 1):
+                have[futs[fut]] = fut.result()
+                _save(out, have[futs[fut]])
+                report(k, have[futs[fut]])
+    return [have[k] for k in todo]
+
+
+def load_points(out: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted(out.glob("*/*/*.json"))]
+
+
+def tolerated(points: list[dict], controller: str, axis: str, threshold: float = 0.9) -> tuple[float, float] | None:
+    """The contiguous range of values around the nominal where success >= threshold."""
+    a = AXES[axis]
+    by_v = {p["value"]: p["success"] for p in points if p["controller"] == controller and p["axis"] == axis}
+    vals = sorted(by_v)
+    if a.nominal not in by_v or by_v[a.nominal] < threshold:
+        return None
+    i = vals.index(a.nominal)
+    lo = hi = i
+    while lo > 0 and by_v[vals[lo - 1]] >= threshold:
+        lo -= 1
+    while hi < len(vals) - 1 and by_v[vals[hi + 1]] >= threshold:
+        hi += 1
+    return vals[lo], vals[hi]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="flight-robustness", description=__doc__.splitlines()[0])
+    ap.add_argument("action", choices=["sweep", "report", "axes"])
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS))
+    ap.add_argument("--axes", default=",".join(AXES))
+    ap.add_argument("--n", type=int, default=50, help="initial states per point")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="points flown at once (processes)")
+    ap.add_argument("--out", default="out/robustness", help="where the points go")
+    ap.add_argument("--reports", default="out/reports", help="where the report goes (committed: reports)")
+    args = ap.parse_args(argv)
+    if args.action == "axes":
+        for a in AXES.values():
+            print(f"{a.name:12s} {a.label} [{a.unit}]: {', '.join(f'{v:g}' for v in a.values)}")
+        return 0
+    controllers = [c for c in args.controllers.split(",") if c]
+    axes = [a for a in args.axes.split(",") if a]
+    bad = [c for c in controllers if c not in CONTROLLERS] + [a for a in axes if a not in AXES]
+    if bad:
+        print(f"flight-robustness: unknown controller(s) or axis(es) {bad}; controllers: {list(CONTROLLERS)}, "
+              f"axes: {list(AXES)}", file=sys.stderr)
+        return 2
+    if args.n < 1:
+        print(f"flight-robustness: --n must be >= 1, got {args.n}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    try:
+        if args.action == "sweep":
+            t0 = time.monotonic()
+            sweep(out, controllers, axes, args.n, max(1, args.jobs))
+            print(f"swept in {time.monotonic() - t0:.0f} s wall")
+        from flight_analysis.robustness_report import write_report
+
+        path = write_report(load_points(out), Path(args.reports))
+    except KeyboardInterrupt:
+        print("flight-robustness: interrupted; finished points are kept, run the same command to go on",
+              file=sys.stderr)
+        return 130
+    print(f"report: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

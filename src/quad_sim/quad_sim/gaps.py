@@ -1,0 +1,111 @@
+"""Reality-gap axes: each kind of difference between the controllers' model and the vehicle, defined
+once, as scenario overrides of the plant (``overrides(value)``), which the ROS plant flies as any
+scenario and ``BatchPlant.from_overrides`` turns into the batch simulator's plant. So a point of a
+robustness map and its graph spot check fly the same plant.
+
+Axes (value -> what changes in the plant only; the controllers keep the nominal model):
+
+    kw           % change of the thrust coefficient                   model_scale kw
+    tau          factor on the rotor time constant                    model_scale tau
+    mass         % added mass, at the centre (no moment)              side_weight mass
+    inertia      % change of Ix, Iy, Iz                               model_scale Ix, Iy, Iz
+    drag         factor on the drag coefficients kx, ky, kz           model_scale kx, ky, kz
+    moment       constant external roll moment [N m]                  constant_moment
+    battery_sag  % of the model's w_max the rotors cannot reach       battery_sag
+    cmd_delay    control ticks (2 ms) between a command and its action  cmd_delay_ticks
+
+Pure (no rclpy).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from quad_model.params import BebopParams, RotorLimits
+
+from .disturbances import DisturbanceConfig
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One gap axis: its values (in ``unit``), the nominal value, and the plant at a value."""
+
+    name: str
+    label: str
+    unit: str
+    values: tuple[float, ...]
+    nominal: float
+    overrides: Callable[[float], dict]
+
+    def describe(self, value: float) -> str:
+        return f"{self.label} {value:g} {self.unit}".strip()
+
+
+def _scale(keys: tuple[str, ...], factor: Callable[[float], float]) -> Callable[[float], dict]:
+    return lambda v: {"disturbances": {"model_scale": {k: factor(v) for k in keys}}}
+
+
+AXES: dict[str, Axis] = {a.name: a for a in (
+    Axis("kw", "thrust coefficient", "%", (-25, -20, -15, -10, -5, 0, 5, 10, 15, 20, 25), 0,
+         _scale(("kw",), lambda v: 1.0 + v / 100.0)),
+    Axis("tau", "rotor time constant x", "", (0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0), 1.0,
+         _scale(("tau",), lambda v: float(v))),
+    Axis("mass", "added mass", "%", (0, 5, 10, 15, 20, 25, 30, 35, 40), 0,
+         lambda v: {"disturbances": {"side_weight": {"moment": [0.0, 0.0, 0.0], "mass": 0.38 * v / 100.0}}}),
+    Axis("inertia", "inertia", "%", (-30, -20, -10, 0, 10, 20, 30), 0,
+         _scale(("Ix", "Iy", "Iz"), lambda v: 1.0 + v / 100.0)),
+    Axis("drag", "drag coefficients x", "", (0.0, 0.5, 1.0, 1.5, 2.0, 3.0), 1.0,
+         _scale(("kx", "ky", "kz"), lambda v: max(float(v), 1e-9))),
+    Axis("moment", "roll moment", "N m", (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.10), 0.0,
+         lambda v: {"disturbances": {"constant_moment": [float(v), 0.0, 0.0]}}),
+    Axis("battery_sag", "w_max lowered by", "%", (0, 5, 10, 15, 20), 0,
+         lambda v: {"disturbances": {"battery_sag": v / 100.0}}),
+    Axis("cmd_delay", "command delay", "ticks", (0, 1, 2, 3), 0,
+         lambda v: {"disturbances": {"cmd_delay_ticks": int(v)}}),
+)}
+
+
+@dataclass(frozen=True)
+class BatchPlant:
+    """The batch simulator's side of a gap point. params: the plant's coefficients; force_scale
+    (added mass); moment (3,) [N m] constant external moment; u_max: the largest command the
+    rotors reach; cmd_delay_ticks: control ticks a command waits before acting."""
+
+    params: BebopParams
+    force_scale: float
+    moment: np.ndarray
+    u_max: float
+    cmd_delay_ticks: int
+
+    @classmethod
+    def from_overrides(cls, overrides: dict, nominal: BebopParams, limits: RotorLimits) -> "BatchPlant":
+        """The plant of a scenario's ``disturbances`` overrides (what the ROS plant would fly)."""
+        d = DisturbanceConfig.from_mapping((overrides or {}).get("disturbances"))
+        extra = sorted(set(overrides or {}) - {"disturbances"})
+        if extra:
+            raise ValueError(f"gap overrides: only disturbances act in the batch simulator, not {extra}")
+        return cls(d.plant_params(nominal), d.force_scale(nominal), d.constant_moment + d.weight_moment,
+                   d.u_max(limits), d.cmd_delay_ticks)
+
+    def unmodeled_moment(self, nominal: BebopParams, x: np.ndarray) -> np.ndarray:
+        """(B, 16) states -> (B, 3) [N m]: the moment the nominal model does not explain at these
+        states, as the graph's moment estimator measures it (I_nominal dOmega/dt - M_model), with
+        the plant's I dOmega/dt = M_plant + M_external: I_n / I_p (M_p + M_e) - M_n. Rotor
+        accelerations are taken as zero (their term is small beside the others in hover)."""
+        from quad_model.dynamics import model_moments
+
+        w, vb, r = x[:, 12:16], _body_velocity(x), x[:, 11]
+        wd = np.zeros_like(w)
+        ratio = nominal.inertia / self.params.inertia
+        return (ratio * (model_moments(w, wd, vb, r, self.params) + self.moment)
+                - model_moments(w, wd, vb, r, nominal))
+
+
+def _body_velocity(x: np.ndarray) -> np.ndarray:
+    from quad_model.frames import rotation_matrix
+
+    R = rotation_matrix(x[:, 6:9])
+    return np.einsum("bji,bj->bi", R, x[:, 3:6])
+

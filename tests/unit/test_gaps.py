@@ -1,0 +1,76 @@
+"""Reality-gap axes: one definition for the ROS plant and the batch simulator."""
+import numpy as np
+import pytest
+
+from flight_bringup.scenario import load_scenario
+from quad_model import hover_command, hover_state, load_params
+from quad_sim.disturbances import ConfigError, DisturbanceConfig
+from quad_sim.gaps import AXES, BatchPlant
+from quad_sim.plant import PlantCore
+
+
+@pytest.mark.parametrize("axis", list(AXES))
+def test_every_gap_point_is_a_valid_scenario_and_a_batch_plant(axis):
+    p = load_params()
+    lim = p.limits("hover")
+    a = AXES[axis]
+    nominal = BatchPlant.from_overrides(a.overrides(a.nominal), p, lim)
+    assert nominal.params == p and nominal.force_scale == 1.0 and not np.any(nominal.moment)
+    assert nominal.u_max == 1.0 and nominal.cmd_delay_ticks == 0
+    far = a.values[-1] if a.values[-1] != a.nominal else a.values[0]
+    load_scenario("hover_point", a.overrides(far))          # the graph flies it as any scenario
+    gap = BatchPlant.from_overrides(a.overrides(far), p, lim)
+    changed = (gap.params != p, gap.force_scale != 1.0, bool(np.any(gap.moment)), gap.u_max != 1.0,
+               gap.cmd_delay_ticks != 0)
+    assert sum(changed) == 1, changed                        # each axis moves one thing
+
+
+def test_kw_and_mass_points_change_what_they_say():
+    p = load_params()
+    lim = p.limits("hover")
+    assert BatchPlant.from_overrides(AXES["kw"].overrides(-20), p, lim).params.kw == pytest.approx(0.8 * p.kw)
+    assert BatchPlant.from_overrides(AXES["mass"].overrides(40), p, lim).force_scale == pytest.approx(1 / 1.4)
+    assert BatchPlant.from_overrides(AXES["battery_sag"].overrides(20), p, lim).u_max == pytest.approx(
+        lim.to_u(0.8 * lim.w_max))
+
+
+def test_plant_core_caps_commands_by_the_battery_and_delays_them():
+    p = load_params()
+    lim = p.limits("hover")
+    x0 = hover_state(p, [0, 0, -1.5], 0.0)
+
+    def rotors(dist, cmds):
+        core = PlantCore(p, lim, x0, 1e-3, 2, dist)
+        out = []
+        for u in cmds:
+            core.step(np.full(4, u))
+            out.append(core.x[12])
+        return np.array(out)
+
+    cmds = [hover_command(p, lim)] * 5 + [1.0] * 40      # from trim: a repeated first command changes nothing
+    free = rotors(DisturbanceConfig(), cmds)
+    late = rotors(DisturbanceConfig.from_mapping({"cmd_delay_ticks": 2}), cmds)
+    assert np.allclose(late[2:], free[:-2])                  # the same response, two ticks later
+    capped = rotors(DisturbanceConfig.from_mapping({"battery_sag": 0.2}), [1.0] * 400)
+    assert capped[-1] == pytest.approx(0.8 * lim.w_max, rel=1e-3)
+    with pytest.raises(ConfigError, match="battery_sag must lie in"):
+        DisturbanceConfig.from_mapping({"battery_sag": 1.5})
+    with pytest.raises(ConfigError, match="cmd_delay_ticks must be a non-negative integer"):
+        DisturbanceConfig.from_mapping({"cmd_delay_ticks": 1.5})
+
+
+def test_a_sweep_resumes_and_reads_the_tolerated_range(tmp_path):
+    """Two points of the roll-moment map of the nominal hover network (short flights): it holds
+    the target without the moment and loses it under 0.1 N m; run again, the sweep flies nothing,
+    and the tolerated range is read from the points."""
+    from flight_bringup.robustness import sweep, tolerated
+
+    lines = []
+    kw = dict(n=2, values={"moment": [0.0, 0.1]}, window=1.0)
+    pts = sweep(tmp_path, ["hover_nominal"], ["moment"], progress=lines.append, **kw)
+    assert [p["value"] for p in pts] == [0.0, 0.1] and len(lines) == 2
+    assert pts[0]["success"] == 1.0 and pts[1]["success"] < 1.0
+    assert tolerated(pts, "hover_nominal", "moment") == (0.0, 0.0)
+    again = []
+    assert sweep(tmp_path, ["hover_nominal"], ["moment"], progress=again.append, **kw) == pts
+    assert again == ["2 of 2 points recorded earlier"]
