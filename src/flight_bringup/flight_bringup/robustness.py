@@ -18,8 +18,9 @@ modelled here). The estimator is not in the loop: the state is the true one (the
 at the default noise is ~0.5 mm, ~1 cm/s, ~0.05 deg RMSE in graph flights).
 
 Points are written one JSON file each under ``--out`` (default out/robustness); a sweep run again
-skips the points it has, so an interrupted sweep goes on where it stopped. ``--jobs`` flies that
-many points at once in worker processes (default: the cores).
+skips the points it has, so an interrupted sweep goes on where it stopped. Points are flown
+``--chunk`` at a time in one batch (each with its own plant), ``--jobs`` batches at once in
+worker processes (default: the cores).
 """
 from __future__ import annotations
 
@@ -49,9 +50,11 @@ def hover_states(n: int, adaptive: bool, seed: int = SEED) -> np.ndarray:
     return sc.sample_uniform(np.random.default_rng(seed), n)[:, :16]
 
 
-def fly_point(controller: str, axis: str, value: float, n: int, window: float = WINDOW) -> dict:
-    """One point of a map -> its figures (JSON-ready). A flight lasts window + 4 s (the batch
-    simulator's cost is per step, ~20 s a point on one core whatever n up to a few hundred)."""
+def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: float = WINDOW) -> list[dict]:
+    """Points (axis, value) of one controller's maps, flown together in one batch (each point's
+    n vehicles with its own plant: ``BatchPlant.stack``) -> their figures (JSON-ready). A flight
+    lasts window + 4 s; the batch simulator's cost is mostly per step, so stacking points is
+    what makes a map cheap."""
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy
     from gcnet_training.evaluate import fly
@@ -59,20 +62,25 @@ def fly_point(controller: str, axis: str, value: float, n: int, window: float = 
 
     if controller not in HOVER_CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; known: {list(CONTROLLERS)}")
-    a = AXES[axis]
     policy = GcnetPolicy.load(model_path(HOVER_CONTROLLERS[controller]))
     p = load_params()
-    plant = BatchPlant.from_overrides(a.overrides(value), p, policy.limits)
-    x0 = hover_states(n, policy.adaptive)
+    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
+    x0 = np.tile(hover_states(n, policy.adaptive), (len(keys), 1))
     t0 = time.perf_counter()
-    m = fly(policy, x0, np.full(n, window), np.ones(n), plant=plant)
-    ok = m.success
-    return {"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
-            "success": float(np.mean(ok)), "crashes": int(m.crashed.sum()),
-            "arrival_median_s": float(np.nanmedian(m.arrival[ok])) if ok.any() else None,
-            "energy_median": float(np.median(m.energy[~m.crashed])) if (~m.crashed).any() else None,
-            "final_error_median_m": float(np.median(m.final_pos_err[~m.crashed])) if (~m.crashed).any() else None,
-            "wall_s": round(time.perf_counter() - t0, 2)}
+    m = fly(policy, x0, np.full(len(x0), window), np.ones(len(x0)), plant=BatchPlant.stack(plants, n))
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * n, (i + 1) * n)
+        ok, crashed = m.success[sl], m.crashed[sl]
+        fine = ~crashed
+        out.append({"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
+                    "success": float(np.mean(ok)), "crashes": int(crashed.sum()),
+                    "arrival_median_s": float(np.nanmedian(m.arrival[sl][ok])) if ok.any() else None,
+                    "energy_median": float(np.median(m.energy[sl][fine])) if fine.any() else None,
+                    "final_error_median_m": float(np.median(m.final_pos_err[sl][fine])) if fine.any() else None,
+                    "wall_s": wall})
+    return out
 
 
 def spot_check(controller: str, axis: str, value: float, out: Path) -> dict:
@@ -126,36 +134,42 @@ def _save(out: Path, r: dict) -> None:
 
 
 def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int = 1, progress=print,
-          values: dict[str, list[float]] | None = None, window: float = WINDOW) -> list[dict]:
-    """Fly every point not on disk yet, ``jobs`` at a time (processes); -> every point's figures.
-    ``values``: axis -> the values to fly (default: the axis's own)."""
+          values: dict[str, list[float]] | None = None, window: float = WINDOW, chunk: int = 16) -> list[dict]:
+    """Fly every point not on disk yet, ``chunk`` points of a controller per batch run and ``jobs``
+    runs at a time (processes); -> every point's figures. ``values``: axis -> the values to fly
+    (default: the axis's own)."""
     import concurrent.futures as cf
     import multiprocessing as mp
 
     todo = [(c, a, v) for c in controllers for a in axes for v in (values or {}).get(a, AXES[a].values)]
     have = {k: json.loads(point_path(out, *k).read_text()) for k in todo if point_path(out, *k).is_file()}
-    left = [k for k in todo if k not in have]
+    runs = []
+    for c in controllers:
+        left = [(a, v) for cc, a, v in todo if cc == c and (cc, a, v) not in have]
+        runs += [(c, left[i:i + chunk]) for i in range(0, len(left), chunk)]
+    n_left = sum(len(keys) for _, keys in runs)
     t0 = time.monotonic()
+    flown = 0
 
-    def report(k: int, r: dict) -> None:
-        progress(f"[{k}/{len(left)}] {r['controller']:15s} {AXES[r['axis']].describe(r['value']):32s} success "
-                 f"{100 * r['success']:5.1f}%  crashes {r['crashes']:3d}  ({r['wall_s']:.1f} s; "
-                 f"{time.monotonic() - t0:.0f} s in all)")
+    def land(results: list[dict]) -> None:
+        nonlocal flown
+        for r in results:
+            have[(r["controller"], r["axis"], r["value"])] = r
+            _save(out, r)
+            flown += 1
+            progress(f"[{flown}/{n_left}] {r['controller']:15s} {AXES[r['axis']].describe(r['value']):32s} success "
+                     f"{100 * r['success']:5.1f}%  crashes {r['crashes']:3d}  ({time.monotonic() - t0:.0f} s in all)")
 
     if have:
         progress(f"{len(have)} of {len(todo)} points recorded earlier")
-    if jobs <= 1:
-        for k, key in enumerate(left, 1):
-            have[key] = fly_point(*key, n, window)
-            _save(out, have[key])
-            report(k, have[key])
+    if jobs <= 1 or len(runs) <= 1:
+        for c, keys in runs:
+            land(fly_points(c, keys, n, window))
     else:
         with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = {pool.submit(fly_point, *key, n, window): key for key in left}
-            for k, fut in enumerate(cf.as_completed(futs), 1):
-                have[futs[fut]] = fut.result()
-                _save(out, have[futs[fut]])
-                report(k, have[futs[fut]])
+            futs = [pool.submit(fly_points, c, keys, n, window) for c, keys in runs]
+            for fut in cf.as_completed(futs):
+                land(fut.result())
     return [have[k] for k in todo]
 
 
@@ -185,7 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--axes", default=",".join(AXES))
     ap.add_argument("--n", type=int, default=50, help="initial states per point")
-    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="points flown at once (processes)")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="batch runs at once (processes)")
+    ap.add_argument("--chunk", type=int, default=16, help="points per batch run")
     ap.add_argument("--out", default="out/robustness", help="where the points go")
     ap.add_argument("--reports", default="out/reports", help="where the report goes (committed: reports)")
     args = ap.parse_args(argv)
@@ -207,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.action == "sweep":
             t0 = time.monotonic()
-            sweep(out, controllers, axes, args.n, max(1, args.jobs))
+            sweep(out, controllers, axes, args.n, max(1, args.jobs), chunk=max(1, args.chunk))
             print(f"swept in {time.monotonic() - t0:.0f} s wall")
         from flight_analysis.robustness_report import write_report
 

@@ -279,10 +279,16 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
         u = np.asarray(policy(inp), dtype=float)
         energy[:] += np.where(t < T_opt, np.sum(u * u, axis=1) * period, 0.0)
         if plant is not None:
-            u = np.minimum(u, plant.u_max)
-            if plant.cmd_delay_ticks:
+            u = np.minimum(u, np.reshape(plant.u_max, (-1, 1)))
+            if np.any(plant.cmd_delay_ticks):
+                # vehicle b acts on the command of cmd_delay_ticks[b] calls ago (the first one
+                # until there is such a command, as the ROS plant does)
                 delayed.append(u)
-                u = delayed.pop(0) if len(delayed) > plant.cmd_delay_ticks else delayed[0]
+                d = np.broadcast_to(plant.cmd_delay_ticks, (B,))
+                if len(delayed) > int(d.max()) + 1:
+                    delayed.pop(0)
+                h = np.stack(delayed)
+                u = h[np.maximum(len(delayed) - 1 - d, 0), np.arange(B)]
         pos = np.linalg.norm(x[:, 0:3], axis=1)
         if task == "hover":
             inside = ((pos < POS_TOL) & (np.linalg.norm(x[:, 3:6], axis=1) < VEL_TOL)

@@ -18,6 +18,7 @@ Pure (no rclpy).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -71,13 +72,29 @@ AXES: dict[str, Axis] = {a.name: a for a in (
 class BatchPlant:
     """The batch simulator's side of a gap point. params: the plant's coefficients; force_scale
     (added mass); moment (3,) [N m] constant external moment; u_max: the largest command the
-    rotors reach; cmd_delay_ticks: control ticks a command waits before acting."""
+    rotors reach; cmd_delay_ticks: control ticks a command waits before acting.
+
+    ``stack`` puts many points in one batch: every field then holds one value per vehicle
+    (params' coefficients as (B,) arrays, which the dynamics broadcast), so a whole map flies in
+    one run of the batch simulator, whose cost is per step, not per vehicle."""
 
     params: BebopParams
-    force_scale: float
+    force_scale: float | np.ndarray
     moment: np.ndarray
-    u_max: float
-    cmd_delay_ticks: int
+    u_max: float | np.ndarray
+    cmd_delay_ticks: int | np.ndarray
+
+    @classmethod
+    def stack(cls, plants: list["BatchPlant"], each: int) -> "BatchPlant":
+        """``each`` vehicles of every plant, in order: (len(plants) * each) vehicles."""
+        rep = (lambda vals: np.repeat(np.asarray(vals, dtype=float), each, axis=0))
+        first = plants[0].params
+        changed = {f.name: rep([getattr(pl.params, f.name) for pl in plants])
+                   for f in dataclasses.fields(first)
+                   if f.name != "rotor_limits" and any(getattr(pl.params, f.name) != getattr(first, f.name) for pl in plants)}
+        return cls(dataclasses.replace(first, **changed), rep([pl.force_scale for pl in plants]),
+                   rep([pl.moment for pl in plants]), rep([pl.u_max for pl in plants]),
+                   rep([pl.cmd_delay_ticks for pl in plants]).astype(int))
 
     @classmethod
     def from_overrides(cls, overrides: dict, nominal: BebopParams, limits: RotorLimits) -> "BatchPlant":
@@ -98,7 +115,8 @@ class BatchPlant:
 
         w, vb, r = x[:, 12:16], _body_velocity(x), x[:, 11]
         wd = np.zeros_like(w)
-        ratio = nominal.inertia / self.params.inertia
+        q = self.params
+        ratio = nominal.inertia / np.stack(np.broadcast_arrays(q.Ix, q.Iy, q.Iz), axis=-1)
         return (ratio * (model_moments(w, wd, vb, r, self.params) + self.moment)
                 - model_moments(w, wd, vb, r, nominal))
 
