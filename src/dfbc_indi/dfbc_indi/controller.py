@@ -87,14 +87,16 @@ def measurement_from_state(x: np.ndarray, params: BebopParams, force_scale: floa
 class BatchPolicy:
     """BatchSimulator policy: one DfbcController per vehicle, perfect sensing.
 
-    ``force_scale`` must match the simulated disturbance's, so the accelerometer reads what the
-    plant's specific force really is (an added mass scales it). Records every reference sample.
+    ``params`` and ``force_scale`` are the plant's (one for all, or one per vehicle), so that the
+    accelerometer reads what the plant's specific force really is (an added mass scales it, a
+    thrust-coefficient gap changes it). Records every reference sample.
     """
 
-    def __init__(self, controllers: list[DfbcController], params: BebopParams, force_scale: float = 1.0):
+    def __init__(self, controllers: list[DfbcController], params: BebopParams | list[BebopParams],
+                 force_scale: float | np.ndarray = 1.0):
         self.controllers = controllers
-        self.params = params
-        self.force_scale = float(force_scale)
+        self.params = params if isinstance(params, list) else [params] * len(controllers)
+        self.force_scale = np.broadcast_to(np.asarray(force_scale, dtype=float), (len(controllers),))
         self.log_t: list[float] = []
         self.log_ref: list[np.ndarray] = []     # (B, 3) reference positions
         self.saturated_steps = 0
@@ -105,7 +107,7 @@ class BatchPolicy:
         u = np.empty((x.shape[0], 4))
         refs = np.empty((x.shape[0], 3))
         for i, (c, xi) in enumerate(zip(self.controllers, x)):
-            out, ref = c.step(t, measurement_from_state(xi, self.params, self.force_scale))
+            out, ref = c.step(t, measurement_from_state(xi, self.params[i], float(self.force_scale[i])))
             u[i] = out.u
             refs[i] = ref.pos
             self.saturated_steps += int(out.saturated)

@@ -32,6 +32,8 @@ RELIABILITY_FILE = SCENARIO_DIR.parent / "reliability.yaml"
 EXPECTATIONS = ("recover", "end", "continue", "unchanged")
 PERIOD = 0.002
 STREAMS = ("imu", "rotors", "truth", "state", "cmd")
+#: the soak's per-tick streams, as recorded topics
+SOAK_STREAMS = ("/clock", "/imu", "/rotor_speeds", "/ground_truth/odom", "/state/odom", "/moment_ext", "/rotor_cmd")
 
 
 def load_matrix(path: Path = RELIABILITY_FILE) -> dict:
@@ -225,8 +227,8 @@ def judge(name: str, spec: dict, rec: dict, out: Path, records: dict) -> dict:
 # -- report -------------------------------------------------------------------------------------
 
 def soak_figures(out: Path) -> dict | None:
-    """Per process: RSS at the start and end of the soak's second half and its growth; the bag's
-    completeness (messages per stream vs ticks)."""
+    """Per process: RSS at the start, at half time and at the end, and its growth over the second
+    half; the bag's completeness (messages per stream against ticks)."""
     path = out / "soak.run" / "memory.csv"
     s = _summary(out / "soak.run")
     if not path.is_file() or s is None:
@@ -244,12 +246,14 @@ def soak_figures(out: Path) -> dict | None:
                      "last_mb": round(float(m[-1]), 1), "second_half_mb_per_min": round(float(slope), 3)}
     from flight_analysis.bag_reader import read_flight
 
-    fl = read_flight(out / "soak")
+    # counting is enough (and a 10-minute bag holds ~2 million messages): every stream carries
+    # one message per tick
+    fl = read_flight(out / "soak", only=set())
     end = fl.event("end") or {}
-    ticks = end.get("ticks", 0)
-    counts = {a: (len(getattr(fl, a)) if getattr(fl, a) is not None else 0) for a in ("imu", "rotors", "truth", "cmd")}
+    ticks = int(end.get("ticks", 0))
+    counts = {t.strip("/"): fl.counts.get(t, 0) for t in SOAK_STREAMS}
     return {"summary": s, "memory": mem, "per": per, "ticks": ticks, "counts": counts,
-            "lost": lost_before(fl, float(end.get("t", 0.0)) + PERIOD)}
+            "lost": sum(max(0, ticks - c) for c in counts.values())}
 
 
 def _memory_plot(per: dict, path: Path) -> None:

@@ -9,10 +9,12 @@ simulator, with the graph's 500 Hz control; the plant of a point is the one the 
 for the same scenario overrides (``BatchPlant.from_overrides``), so graph spot checks fly the
 same gap. Per point: success fraction, crashes, arrival time and energy.
 
-Controllers (this version): the hover G&CNets, nominal and adaptive, from initial states drawn
-(fixed seed) from the ``near`` region of the hover problem's box, judged as
-``gcnet-eval`` judges them (reach and hold within 0.1 m, 0.1 m/s and 5 deg by WINDOW + 2 s, held
-to the end). The adaptive network gets the moment the nominal model does not explain at each
+Controllers: the hover G&CNets, nominal and adaptive, from initial states drawn (fixed seed)
+from the ``near`` region of the hover problem's box, judged as ``gcnet-eval`` judges them (reach
+and hold within 0.1 m, 0.1 m/s and 5 deg by WINDOW + 2 s, held to the end); the DFBC baseline
+at alpha 1.0 and 1.5 on the track (``fly_dfbc_points``: success = the laps flown without a
+crash and never 0.5 m off the reference; with perfect sensing its flights are deterministic, so
+its seeds only spread the start position by 5 cm). The adaptive network gets the moment the nominal model does not explain at each
 state, what an ideal onboard moment estimator measures (our estimator's 8 Hz filter lag is not
 modelled here). The estimator is not in the loop: the state is the true one (the EKF's error
 at the default noise is ~0.5 mm, ~1 cm/s, ~0.05 deg RMSE in graph flights).
@@ -39,7 +41,11 @@ from quad_sim.gaps import AXES, BatchPlant
 WINDOW = 3.0
 SEED = 20_261_216
 HOVER_CONTROLLERS = {"hover_nominal": "hover_nominal", "hover_adaptive": "hover_adaptive"}
-CONTROLLERS = tuple(HOVER_CONTROLLERS)
+#: the DFBC baseline at these time scales of its plan (controller name -> alpha)
+DFBC_CONTROLLERS = {"dfbc_alpha_1.0": 1.0, "dfbc_alpha_1.5": 1.5}
+CONTROLLERS = (*HOVER_CONTROLLERS, *DFBC_CONTROLLERS)
+#: m, spread of the DFBC's start position over its seeds (seed 0 starts exactly at the corner)
+DFBC_START_SPREAD = 0.05
 
 
 def hover_states(n: int, adaptive: bool, seed: int = SEED) -> np.ndarray:
@@ -60,6 +66,8 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
     from gcnet_training.evaluate import fly
     from quad_model import load_params
 
+    if controller in DFBC_CONTROLLERS:
+        return fly_dfbc_points(controller, keys, n)
     if controller not in HOVER_CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; known: {list(CONTROLLERS)}")
     policy = GcnetPolicy.load(model_path(HOVER_CONTROLLERS[controller]))
@@ -80,6 +88,63 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
                     "energy_median": float(np.median(m.energy[sl][fine])) if fine.any() else None,
                     "final_error_median_m": float(np.median(m.final_pos_err[sl][fine])) if fine.any() else None,
                     "wall_s": wall})
+    return out
+
+
+def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
+    """The DFBC on the track (dfbc.yaml's laps_flown laps at the controller's alpha), perfect
+    sensing, ``seeds`` start positions per point (seed 0 at the first corner, the others within
+    DFBC_START_SPREAD of it); success: flown to the end without a crash and never farther than
+    dfbc.yaml's lost_track_error from the reference."""
+    from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
+    from dfbc_indi.min_snap import plan_track
+    from dfbc_indi.sweep import SweepSpec
+    from quad_model import BatchSimulator, Disturbance, hover_state, load_params
+
+    alpha = DFBC_CONTROLLERS[controller]
+    setup = DfbcSetup.load()
+    spec = SweepSpec.from_mapping(setup.raw.get("sweep"))
+    traj = plan_track(setup.track, setup.planner)
+    p = load_params()
+    lim = p.limits(ROTOR_LIMITS)
+    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, lim) for a, v in keys]
+    st = BatchPlant.stack(plants, seeds)
+    B = len(keys) * seeds
+    rng = np.random.default_rng(SEED)
+    start = np.asarray(traj.waypoints[0], dtype=float)
+    offsets = rng.uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
+    offsets[0] = 0.0
+    x0 = np.array([hover_state(p, start + offsets[b % seeds], float(traj.yaws[0])) for b in range(B)])
+    ctrls = [DfbcController(traj, p, lim, setup.gains, alpha, t0=0.0) for _ in range(B)]
+    inner = BatchPolicy(ctrls, [st.vehicle(b) for b in range(B)], st.force_scale)
+    path = st.command_path(B)
+    planned = traj.lap_times(alpha)[:spec.laps_flown]
+    sim = BatchSimulator(st.params, lim, dt=spec.sim_dt)
+    dist = Disturbance(moment=st.moment, force_scale=st.force_scale)
+    t0 = time.perf_counter()
+    res = sim.run(x0, lambda t, x: path(inner(t, x)), float(planned[-1]), control_period=spec.control_period,
+                  disturbance=dist, record_every=2)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    ref = traj.sample(res.t, alpha).pos
+    err = np.linalg.norm(res.x[:, :, 0:3] - ref[:, None, :], axis=2)          # (K, B)
+    flown = res.t[:, None] <= np.where(res.crashed, res.crash_time, np.inf)[None, :]
+    max_err = np.where(flown, err, 0.0).max(axis=0)
+    u = res.u
+    sat = (u <= 1e-3) | (u >= np.reshape(st.u_max, (1, -1, 1)) - 1e-3)          # (K, B, 4) at a rotor limit
+    ok = ~res.crashed & (max_err <= spec.lost_track_error)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * seeds, (i + 1) * seeds)
+        fine = ~res.crashed[sl]
+        per_rotor = sat[:, sl].mean(axis=(0, 1))
+        out.append({"controller": controller, "axis": axis, "value": value, "n": seeds, "alpha": alpha,
+                    "success": float(np.mean(ok[sl])), "crashes": int(res.crashed[sl].sum()),
+                    "arrival_median_s": float(planned[-1]) if ok[sl].any() else None,
+                    "energy_median": float(np.median(res.energy[sl][fine])) if fine.any() else None,
+                    "final_error_median_m": float(np.median(max_err[sl][fine])) if fine.any() else None,
+                    "saturated_fraction": float(sat[:, sl].any(axis=2).mean()),
+                    "most_saturated_rotor": int(np.argmax(per_rotor)) + 1,
+                    "most_saturated_rotor_fraction": float(per_rotor.max()), "wall_s": wall})
     return out
 
 
@@ -134,15 +199,23 @@ def _save(out: Path, r: dict) -> None:
 
 
 def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int = 1, progress=print,
-          values: dict[str, list[float]] | None = None, window: float = WINDOW, chunk: int = 16) -> list[dict]:
-    """Fly every point not on disk yet, ``chunk`` points of a controller per batch run and ``jobs``
-    runs at a time (processes); -> every point's figures. ``values``: axis -> the values to fly
-    (default: the axis's own)."""
+          values: dict[str, list[float]] | None = None, window: float = WINDOW, chunk: int = 16,
+          seeds: int = 10) -> list[dict]:
+    """Fly every point not on disk yet (or flown with another n), ``chunk`` points of a controller
+    per batch run and ``jobs`` runs at a time (processes); -> every point's figures. n: initial
+    states per hover point; seeds: start positions per DFBC point. ``values``: axis -> the values
+    to fly (default: the axis's own)."""
     import concurrent.futures as cf
     import multiprocessing as mp
 
+    count = {c: seeds if c in DFBC_CONTROLLERS else n for c in controllers}
     todo = [(c, a, v) for c in controllers for a in axes for v in (values or {}).get(a, AXES[a].values)]
-    have = {k: json.loads(point_path(out, *k).read_text()) for k in todo if point_path(out, *k).is_file()}
+    have = {}
+    for k in todo:
+        if point_path(out, *k).is_file():
+            r = json.loads(point_path(out, *k).read_text())
+            if r.get("n") == count[k[0]]:
+                have[k] = r
     runs = []
     for c in controllers:
         left = [(a, v) for cc, a, v in todo if cc == c and (cc, a, v) not in have]
@@ -164,10 +237,10 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
         progress(f"{len(have)} of {len(todo)} points recorded earlier")
     if jobs <= 1 or len(runs) <= 1:
         for c, keys in runs:
-            land(fly_points(c, keys, n, window))
+            land(fly_points(c, keys, count[c], window))
     else:
         with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = [pool.submit(fly_points, c, keys, n, window) for c, keys in runs]
+            futs = [pool.submit(fly_points, c, keys, count[c], window) for c, keys in runs]
             for fut in cf.as_completed(futs):
                 land(fut.result())
     return [have[k] for k in todo]
@@ -198,7 +271,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("action", choices=["sweep", "report", "axes"])
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--axes", default=",".join(AXES))
-    ap.add_argument("--n", type=int, default=50, help="initial states per point")
+    ap.add_argument("--n", type=int, default=50, help="initial states per hover point")
+    ap.add_argument("--seeds", type=int, default=10, help="start positions per DFBC point (its flights are "
+                                                           "deterministic: 1 gives the map, more its spread)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="batch runs at once (processes)")
     ap.add_argument("--chunk", type=int, default=16, help="points per batch run")
     ap.add_argument("--out", default="out/robustness", help="where the points go")
@@ -215,14 +290,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flight-robustness: unknown controller(s) or axis(es) {bad}; controllers: {list(CONTROLLERS)}, "
               f"axes: {list(AXES)}", file=sys.stderr)
         return 2
-    if args.n < 1:
-        print(f"flight-robustness: --n must be >= 1, got {args.n}", file=sys.stderr)
+    if args.n < 1 or args.seeds < 1:
+        print(f"flight-robustness: --n and --seeds must be >= 1, got {args.n} and {args.seeds}", file=sys.stderr)
         return 2
     out = Path(args.out)
     try:
         if args.action == "sweep":
             t0 = time.monotonic()
-            sweep(out, controllers, axes, args.n, max(1, args.jobs), chunk=max(1, args.chunk))
+            sweep(out, controllers, axes, args.n, max(1, args.jobs), chunk=max(1, args.chunk), seeds=args.seeds)
             print(f"swept in {time.monotonic() - t0:.0f} s wall")
         from flight_analysis.robustness_report import write_report
 

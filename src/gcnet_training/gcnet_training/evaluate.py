@@ -257,7 +257,7 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
     task = policy.task
     sim = BatchSimulator(p if plant is None else plant.params, policy.limits, dt=dt, crash_rules=CRASH_RULES)
     period = dt if plant is None else GRAPH_PERIOD
-    delayed: list[np.ndarray] = []   # commands waiting out the plant's command delay
+    path = None if plant is None else plant.command_path(B)   # battery cap and command delay
     m_in = None
     if policy.adaptive:
         m_in = (m_ext if (m_ext is not None and feed_m_ext) else np.zeros((B, 3))).astype(float)
@@ -278,17 +278,8 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
         inp = x if m is None else np.hstack([x, m])
         u = np.asarray(policy(inp), dtype=float)
         energy[:] += np.where(t < T_opt, np.sum(u * u, axis=1) * period, 0.0)
-        if plant is not None:
-            u = np.minimum(u, np.reshape(plant.u_max, (-1, 1)))
-            if np.any(plant.cmd_delay_ticks):
-                # vehicle b acts on the command of cmd_delay_ticks[b] calls ago (the first one
-                # until there is such a command, as the ROS plant does)
-                delayed.append(u)
-                d = np.broadcast_to(plant.cmd_delay_ticks, (B,))
-                if len(delayed) > int(d.max()) + 1:
-                    delayed.pop(0)
-                h = np.stack(delayed)
-                u = h[np.maximum(len(delayed) - 1 - d, 0), np.arange(B)]
+        if path is not None:
+            u = path(u)
         pos = np.linalg.norm(x[:, 0:3], axis=1)
         if task == "hover":
             inside = ((pos < POS_TOL) & (np.linalg.norm(x[:, 3:6], axis=1) < VEL_TOL)

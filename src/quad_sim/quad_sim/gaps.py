@@ -106,6 +106,15 @@ class BatchPlant:
         return cls(d.plant_params(nominal), d.force_scale(nominal), d.constant_moment + d.weight_moment,
                    d.u_max(limits), d.cmd_delay_ticks)
 
+    def command_path(self, batch: int) -> "CommandPath":
+        return CommandPath(self, batch)
+
+    def vehicle(self, b: int) -> BebopParams:
+        """The plant coefficients of vehicle b of a stacked plant (scalars)."""
+        return dataclasses.replace(self.params, **{f.name: float(np.asarray(getattr(self.params, f.name)).ravel()[b])
+                                                    for f in dataclasses.fields(self.params)
+                                                    if np.ndim(getattr(self.params, f.name)) == 1})
+
     def unmodeled_moment(self, nominal: BebopParams, x: np.ndarray) -> np.ndarray:
         """(B, 16) states -> (B, 3) [N m]: the moment the nominal model does not explain at these
         states, as the graph's moment estimator measures it (I_nominal dOmega/dt - M_model), with
@@ -119,6 +128,30 @@ class BatchPlant:
         ratio = nominal.inertia / np.stack(np.broadcast_arrays(q.Ix, q.Iy, q.Iz), axis=-1)
         return (ratio * (model_moments(w, wd, vb, r, self.params) + self.moment)
                 - model_moments(w, wd, vb, r, nominal))
+
+
+class CommandPath:
+    """What happens to a batch of commands (B, 4) between the controller and the rotors under a
+    gap: capped at the battery's u_max, and acting cmd_delay_ticks calls late (vehicle b acts on
+    the command of cmd_delay_ticks[b] calls ago; the first one until there is such a command,
+    as the ROS plant does). Call once per control tick."""
+
+    def __init__(self, plant: BatchPlant, batch: int):
+        self.u_max = np.reshape(plant.u_max, (-1, 1))
+        self.delay = np.broadcast_to(np.asarray(plant.cmd_delay_ticks, dtype=int), (batch,))
+        self.history: list[np.ndarray] = []
+        self._rows = np.arange(batch)
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        u = np.minimum(u, self.u_max)
+        if not self.delay.any():
+            return u
+        self.history.append(u)
+        if len(self.history) > int(self.delay.max()) + 1:
+            self.history.pop(0)
+        h = np.stack(self.history)
+        return h[np.maximum(len(self.history) - 1 - self.delay, 0), self._rows]
+
 
 
 def _body_velocity(x: np.ndarray) -> np.ndarray:
