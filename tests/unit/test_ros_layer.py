@@ -43,10 +43,29 @@ def test_tick_timer_sums_callbacks_per_tick():
     for key, s in [(0, 1e-3), (0, 2e-3), (None, 1e-3), (2, 5e-3), (1, 1e-3), (4, 1e-3)]:
         t.add(key, s)
     # tick 0: 1 + 2 + 1 (no stamp: the tick in progress) ms; tick 2: 5 + 1 (late input of tick 1) ms
-    assert list(np.round(np.array(t.samples) * 1e3, 6)) == [4.0, 6.0]
+    assert t.samples.n == 2 and t.samples.total == pytest.approx(0.010) and t.samples.max == pytest.approx(0.006)
     s = t.summary()
     assert s["n"] == 3 and s["max_ms"] == pytest.approx(6.0) and s["total_s"] == pytest.approx(0.011)
     assert stats_ms([])["p50_ms"] is None
+
+
+def test_timing_histogram_reads_quantiles_within_a_bin_in_constant_memory():
+    """300,000 ticks of timing (a 10-minute flight) in the same few kilobytes as 10; p50 and p99
+    within 1 % of the exact ones, count, mean and max exact."""
+    from flight_ros.timing import TimingHistogram
+
+    rng = np.random.default_rng(3)
+    x = rng.lognormal(np.log(4e-4), 0.6, 300_000)
+    h = TimingHistogram()
+    size = h.counts.nbytes
+    for v in x:
+        h.add(float(v))
+    assert h.counts.nbytes == size < 20_000
+    s, exact = h.stats(), stats_ms(x)
+    assert s["n"] == exact["n"] and s["max_ms"] == exact["max_ms"]
+    assert s["mean_ms"] == pytest.approx(exact["mean_ms"], rel=1e-9)
+    for k in ("p50_ms", "p99_ms"):
+        assert s[k] == pytest.approx(exact[k], rel=0.01)
 
 
 def test_bus_routes_local_topics_fifo_and_serializes_once_for_raw_subscribers():

@@ -38,7 +38,6 @@ the wall clock (free-running), and the plant's own compute time per tick.
 from __future__ import annotations
 
 import time
-from array import array
 
 import numpy as np
 import rclpy
@@ -51,7 +50,7 @@ from flight_ros.container import node_main
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS, STREAM_QOS
-from flight_ros.timing import TickTimer, stats_ms
+from flight_ros.timing import TickTimer, TimingHistogram, stats_ms
 from quad_model import guard, load_params, topics
 from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
@@ -183,8 +182,8 @@ class PlantNode(FlightNode):
         # timing of the tick in flight: its stamp and when it went out (perf_counter s)
         self._tick_ns = -1
         self._tick_sent = 0.0
-        self.latency = array("d")      # s, tick publish -> its rotor_cmd
-        self.lateness = array("d")     # s, tick publish - its wall-clock due time (free-running)
+        self.latency = TimingHistogram()    # s, tick publish -> its rotor_cmd
+        self.lateness = TimingHistogram()   # s, tick publish - its wall-clock due time (free-running)
         self.deadline_misses = 0
         self.compute = TickTimer()
         # refilled every tick (messages.py: building a message costs more than sending it)
@@ -434,7 +433,7 @@ class PlantNode(FlightNode):
                 else:
                     self._await_command(spinner, ns, wall0 + (k + 1) * period, False)
                 if not holding and (self.cmd_ns < ns or self.latency and self.cmd_ns == ns
-                                    and self.latency[-1] > period):
+                                    and self.latency.last > period):
                     self.deadline_misses += 1
                 t0 = time.perf_counter()
                 crashed = self.core.step(self.trim if holding or self.commander_lost else self.u)
