@@ -264,7 +264,7 @@ class PlantNode(FlightNode):
             self._refuse("out_of_tick", msg, ns)
             return
         if ns == self._tick_ns:
-            self.latency.append(time.perf_counter() - self._tick_sent)
+            self.latency.add(time.perf_counter() - self._tick_sent)
         self.u = self.lim.to_u(w)
         self.cmd_ns = ns
         self._last_cmd_wall = time.perf_counter()
@@ -421,7 +421,7 @@ class PlantNode(FlightNode):
                 t0 = time.perf_counter()
                 self._publish_tick()
                 if not self.lockstep:
-                    self.lateness.append(self._tick_sent - (wall0 + k * period))
+                    self.lateness.add(self._tick_sent - (wall0 + k * period))
                 self.compute.add(ns, time.perf_counter() - t0)
                 holding = self.lockstep and ns * 1e-9 < self.init_hold
                 if holding:
