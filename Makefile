@@ -25,8 +25,10 @@ $(VENV)/.train: requirements-train.txt $(VENV)/.core
 demo: $(VENV)/.core
 	$(BIN)/flight-experiment run headline --fresh --out bags --reports out/reports
 
+# the suite runs on every core (pytest-xdist), then the tests that judge wall-clock timing alone
 test: $(VENV)/.train
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest tests -n auto -m "not exclusive"
+	$(BIN)/python -m pytest tests -m exclusive
 
 bench: $(VENV)/.train
 	for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

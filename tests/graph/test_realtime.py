@@ -6,6 +6,7 @@ from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
 
+@pytest.mark.exclusive
 def test_free_running_flight_keeps_the_wall_clock_and_reports_its_deadlines(tmp_path):
     s = load_scenario("track_gcnet", {"duration": 10.0, "lockstep": False})
     res = run_scenario(s, tmp_path, "free", progress=False)

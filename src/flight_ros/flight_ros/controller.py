@@ -51,7 +51,7 @@ class LockstepController(FlightNode):
         **FlightNode.BASE_PARAMETERS,
         "command_key": Param("", "hex key that signs every rotor_cmd for the plant (set by the launcher); "
                                  "empty: unsigned"),
-        "input_timeout": Param(0.25, "s of wall time a tick waits for its missing inputs before the failsafe "
+        "input_timeout": Param(0.5, "s of wall time a tick waits for its missing inputs before the failsafe "
                                      "answers it"),
     }
 
