@@ -39,6 +39,8 @@ EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf
                "moment_estimator": "moment_estimator", "gcnet_controller": "gcnet_controller",
                "dfbc_indi": "dfbc_indi", "recorder": "recorder", "rogue_commander": "rogue_commander"}
 CONTAINER = "flight_container"
+#: Fast DDS defaults of a run's processes (a 50 ms writer heartbeat: see the file)
+FASTDDS_PROFILES = Path(__file__).resolve().parent.parent / "config" / "fastdds_profiles.xml"
 
 
 class LaunchError(RuntimeError):
@@ -252,6 +254,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1",
            "RCUTILS_COLORIZED_OUTPUT": "0"}
+    env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [sys.prefix, os.environ.get("AMENT_PREFIX_PATH", "")]))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     graph = _Graph(run_dir, env, dds_always=bool(s.isolated))
