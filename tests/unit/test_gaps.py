@@ -74,3 +74,17 @@ def test_a_sweep_resumes_and_reads_the_tolerated_range(tmp_path):
     again = []
     assert sweep(tmp_path, ["hover_nominal"], ["moment"], progress=again.append, **kw) == pts
     assert again == ["2 of 2 points recorded earlier"]
+
+
+def test_a_sweep_on_a_dask_cluster_gives_the_same_points(tmp_path):
+    """The same tiny sweep in this process and on a 2-worker Dask LocalCluster: identical figures."""
+    from distributed import LocalCluster
+
+    from flight_bringup.robustness import sweep
+
+    kw = dict(n=2, values={"moment": [0.0, 0.1]}, window=1.0, chunk=1, progress=lambda _: None)
+    local = sweep(tmp_path / "local", ["hover_nominal"], ["moment"], **kw)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dask = sweep(tmp_path / "dask", ["hover_nominal"], ["moment"], scheduler=cluster.scheduler_address, **kw)
+    strip = (lambda pts: [{k: v for k, v in p.items() if k != "wall_s"} for p in pts])
+    assert strip(dask) == strip(local)

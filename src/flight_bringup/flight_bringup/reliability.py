@@ -248,12 +248,14 @@ def soak_figures(out: Path) -> dict | None:
 
     # counting is enough (and a 10-minute bag holds ~2 million messages): every stream carries
     # one message per tick
-    fl = read_flight(out / "soak", only=set())
+    fl = read_flight(out / "soak", only={"moment_ext"})
     end = fl.event("end") or {}
     ticks = int(end.get("ticks", 0))
     counts = {t.strip("/"): fl.counts.get(t, 0) for t in SOAK_STREAMS}
+    # the moment estimate starts with the EKF's first estimate, not at tick 0
+    first = {"moment_ext": int(round(fl.moment_ext.t[0] / PERIOD)) if fl.moment_ext is not None and len(fl.moment_ext) else 0}
     return {"summary": s, "memory": mem, "per": per, "ticks": ticks, "counts": counts,
-            "lost": sum(max(0, ticks - c) for c in counts.values())}
+            "lost": sum(max(0, ticks - first.get(k, 0) - c) for k, c in counts.items())}
 
 
 def _memory_plot(per: dict, path: Path) -> None:

@@ -22,7 +22,8 @@ at the default noise is ~0.5 mm, ~1 cm/s, ~0.05 deg RMSE in graph flights).
 Points are written one JSON file each under ``--out`` (default out/robustness); a sweep run again
 skips the points it has, so an interrupted sweep goes on where it stopped. Points are flown
 ``--chunk`` at a time in one batch (each with its own plant), ``--jobs`` batches at once in
-worker processes (default: the cores).
+worker processes (default: the cores), or on a Dask cluster (``--scheduler``), as the dataset
+generation does.
 """
 from __future__ import annotations
 
@@ -200,11 +201,13 @@ def _save(out: Path, r: dict) -> None:
 
 def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int = 1, progress=print,
           values: dict[str, list[float]] | None = None, window: float = WINDOW, chunk: int = 16,
-          seeds: int = 10) -> list[dict]:
+          seeds: int = 10, scheduler=None) -> list[dict]:
     """Fly every point not on disk yet (or flown with another n), ``chunk`` points of a controller
     per batch run and ``jobs`` runs at a time (processes); -> every point's figures. n: initial
     states per hover point; seeds: start positions per DFBC point. ``values``: axis -> the values
-    to fly (default: the axis's own)."""
+    to fly (default: the axis's own). ``scheduler``: a Dask scheduler address (or
+    distributed.Client) to fly the batch runs on that cluster instead of local processes; the
+    points are the same either way (each run is deterministic)."""
     import concurrent.futures as cf
     import multiprocessing as mp
 
@@ -235,7 +238,19 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
 
     if have:
         progress(f"{len(have)} of {len(todo)} points recorded earlier")
-    if jobs <= 1 or len(runs) <= 1:
+    if scheduler is not None and runs:
+        from distributed import Client, as_completed
+
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        try:
+            futs = [client.submit(fly_points, c, keys, count[c], window, pure=False) for c, keys in runs]
+            for fut in as_completed(futs):
+                land(fut.result())
+                fut.release()
+        finally:
+            if client is not scheduler:
+                client.close()
+    elif jobs <= 1 or len(runs) <= 1:
         for c, keys in runs:
             land(fly_points(c, keys, count[c], window))
     else:
@@ -276,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
                                                            "deterministic: 1 gives the map, more its spread)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="batch runs at once (processes)")
     ap.add_argument("--chunk", type=int, default=16, help="points per batch run")
+    ap.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786); default: local processes")
     ap.add_argument("--out", default="out/robustness", help="where the points go")
     ap.add_argument("--reports", default="out/reports", help="where the report goes (committed: reports)")
     args = ap.parse_args(argv)
@@ -297,7 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.action == "sweep":
             t0 = time.monotonic()
-            sweep(out, controllers, axes, args.n, max(1, args.jobs), chunk=max(1, args.chunk), seeds=args.seeds)
+            sweep(out, controllers, axes, args.n, max(1, args.jobs), chunk=max(1, args.chunk), seeds=args.seeds,
+                  scheduler=args.scheduler)
             print(f"swept in {time.monotonic() - t0:.0f} s wall")
         from flight_analysis.robustness_report import write_report
 
