@@ -71,15 +71,17 @@ def tolerated_table(points: list[dict]) -> list[str]:
             elif r is None:
                 cells.append("fails at nominal")
             else:
-                edge = ("" if r[0] > swept[0] else "<= ") + f"{r[0]:g} .. {r[1]:g}" + ("" if r[1] < swept[-1] else " (all swept)")
-                cells.append(edge)
+                # an end at the sweep's own end is marked +: tolerated at least that far
+                lo = f"{r[0]:g}" + ("+" if r[0] == swept[0] and r[0] != AXES[name].nominal else "")
+                hi = f"{r[1]:g}" + ("+" if r[1] == swept[-1] and r[1] != AXES[name].nominal else "")
+                cells.append(f"{lo} .. {hi}")
         lines.append(f"| {a.label} [{a.unit}] | " + " | ".join(cells) + " |")
     return lines
 
 
 def adaptive_gain(points: list[dict]) -> list[str]:
-    """Where the adaptive network's moment input helps: its success minus the nominal network's,
-    per axis value (percentage points), and the median energy ratio adaptive / nominal."""
+    """Where the adaptive network's moment input helps: per axis, the values where its success
+    and the nominal network's differ."""
     from quad_sim.gaps import AXES
 
     by = {(p["controller"], p["axis"], p["value"]): p for p in points}
@@ -91,12 +93,12 @@ def adaptive_gain(points: list[dict]) -> list[str]:
         cells = []
         for v in vals:
             a, nm = by[("hover_adaptive", name, v)], by[("hover_nominal", name, v)]
-            d = 100 * (a["success"] - nm["success"])
-            cells.append(f"{v:g}: {d:+.0f}")
-        rows.append(f"| {AXES[name].label} [{AXES[name].unit}] | " + ", ".join(cells) + " |")
+            if a["success"] != nm["success"]:
+                cells.append(f"{v:g}: {100 * a['success']:.0f} / {100 * nm['success']:.0f}")
+        rows.append(f"| {AXES[name].label} [{AXES[name].unit}] | " + (", ".join(cells) or "the same everywhere") + " |")
     if not rows:
         return []
-    return ["| axis | value: adaptive minus nominal success [percentage points] |", "|---|---|", *rows]
+    return ["| axis | where they differ, value: adaptive / nominal success [%] |", "|---|---|", *rows]
 
 
 def write_report(points: list[dict], reports: Path) -> Path:
@@ -115,7 +117,8 @@ def write_report(points: list[dict], reports: Path) -> Path:
         lines += ["", f"{len(points)} points, {', '.join(map(str, n))} flights each (hover: initial states; DFBC: "
                   f"start positions). Tolerated range: the values around the nominal where at least "
                   f"{100 * THRESHOLD:.0f}% of the flights succeed (hover: reach and hold the target; DFBC: the laps "
-                  "flown without a crash and within 0.5 m of the reference).", "", *tolerated_table(points), ""]
+                  "flown without a crash and within 0.5 m of the reference); a + marks an end at the sweep's "
+                  "own end (tolerated at least that far).", "", *tolerated_table(points), ""]
         gain = adaptive_gain(points)
         if gain:
             lines += ["Where the moment input helps: the adaptive hover network against the nominal one at the same "
