@@ -59,32 +59,26 @@ def test_plant_core_caps_commands_by_the_battery_and_delays_them():
         DisturbanceConfig.from_mapping({"cmd_delay_ticks": 1.5})
 
 
-def test_a_sweep_resumes_and_reads_the_tolerated_range(tmp_path):
+def test_a_sweep_resumes_reads_the_tolerated_range_and_flies_the_same_on_dask(tmp_path):
     """Two points of the roll-moment map of the nominal hover network (short flights): it holds
-    the target without the moment and loses it under 0.1 N m; run again, the sweep flies nothing,
-    and the tolerated range is read from the points."""
+    the target without the moment and loses it under 0.1 N m; run again, the sweep flies nothing;
+    the tolerated range is read from the points; and the same sweep on a 2-worker Dask
+    LocalCluster gives the same figures."""
+    from distributed import LocalCluster
+
     from flight_bringup.robustness import sweep, tolerated
 
     lines = []
     kw = dict(n=2, values={"moment": [0.0, 0.1]}, window=1.0)
-    pts = sweep(tmp_path, ["hover_nominal"], ["moment"], progress=lines.append, **kw)
+    pts = sweep(tmp_path / "local", ["hover_nominal"], ["moment"], progress=lines.append, **kw)
     assert [p["value"] for p in pts] == [0.0, 0.1] and len(lines) == 2
     assert pts[0]["success"] == 1.0 and pts[1]["success"] < 1.0
     assert tolerated(pts, "hover_nominal", "moment") == (0.0, 0.0)
     again = []
-    assert sweep(tmp_path, ["hover_nominal"], ["moment"], progress=again.append, **kw) == pts
+    assert sweep(tmp_path / "local", ["hover_nominal"], ["moment"], progress=again.append, **kw) == pts
     assert again == ["2 of 2 points recorded earlier"]
-
-
-def test_a_sweep_on_a_dask_cluster_gives_the_same_points(tmp_path):
-    """The same tiny sweep in this process and on a 2-worker Dask LocalCluster: identical figures."""
-    from distributed import LocalCluster
-
-    from flight_bringup.robustness import sweep
-
-    kw = dict(n=2, values={"moment": [0.0, 0.1]}, window=1.0, chunk=1, progress=lambda _: None)
-    local = sweep(tmp_path / "local", ["hover_nominal"], ["moment"], **kw)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        dask = sweep(tmp_path / "dask", ["hover_nominal"], ["moment"], scheduler=cluster.scheduler_address, **kw)
-    strip = (lambda pts: [{k: v for k, v in p.items() if k != "wall_s"} for p in pts])
-    assert strip(dask) == strip(local)
+        dask = sweep(tmp_path / "dask", ["hover_nominal"], ["moment"], scheduler=cluster.scheduler_address,
+                     progress=lambda _: None, **kw)
+    strip = (lambda points: [{k: v for k, v in p.items() if k != "wall_s"} for p in points])
+    assert strip(dask) == strip(pts)
