@@ -2,7 +2,7 @@
 # scenario of config/scenarios plus overrides (deep-merged), its `faults` and `on_death` as in
 # any scenario (flight_ros.faults). `expect`: recover (flies to its end without a crash, each
 # fault's failsafe cleared), end (the run ends with an error naming the dead node, bag kept),
-# continue (the flight goes on without the dead node, in the controller's failsafe: to its end
+# continue (the flight goes on without the dead node, in the failsafe or degraded: to its end
 # or to a crash), unchanged (lockstep streams identical to the case named by `compare`).
 hover: &hover {duration: 3.0}
 cases:

@@ -202,7 +202,7 @@ def judge(name: str, spec: dict, rec: dict, out: Path, records: dict) -> dict:
         deaths = (s.get("faults") or {}).get("node_deaths") or []
         ok = (rec["error"] is None and s.get("end") in ("duration", "crash") and bool(deaths)
               and all(a is not None and a <= 1 for a in after))
-        outcome = ("flew on in failsafe to " + ("a crash" if s.get("crashed") else "its end")) if ok else "stopped"
+        outcome = ("flew on without it to " + ("a crash" if s.get("crashed") else "its end")) if ok else "stopped"
     elif spec["expect"] == "end":
         ok = rec["error"] is not None and "died" in rec["error"]
         outcome = "ended as its policy says" if ok else "flew on"
