@@ -171,7 +171,7 @@ def lost_before(flight, t: float) -> int:
     return missing
 
 
-def judge(name: str, spec: dict, rec: dict, out: Path, records: dict) -> dict:
+def judge(name: str, spec: dict, rec: dict, out: Path) -> dict:
     """One row of the matrix: what happened and whether it is what the case expects."""
     from flight_analysis.bag_reader import read_flight
 
@@ -311,7 +311,7 @@ def write_report(matrix: dict, out: Path, reports: Path) -> Path:
     cases = matrix["cases"]
     recs = {n: json.loads((out / f"{n}.run" / "case.json").read_text()) for n in cases
             if (out / f"{n}.run" / "case.json").is_file()}
-    rows = [judge(n, cases[n], recs[n], out, recs) for n in cases if n in recs]
+    rows = [judge(n, cases[n], recs[n], out) for n in cases if n in recs]
     reports.mkdir(parents=True, exist_ok=True)
     figdir = reports / "reliability"
     figdir.mkdir(exist_ok=True)

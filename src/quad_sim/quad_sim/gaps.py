@@ -19,6 +19,7 @@ Pure (no rclpy).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Callable
 
@@ -44,6 +45,14 @@ class Axis:
         return f"{self.label} {value:g} {self.unit}".strip()
 
 
+@functools.lru_cache(maxsize=1)
+def _mass() -> float:
+    """kg, the vehicle's mass (bebop.yaml): the base of the added-mass axis."""
+    from quad_model.params import load_params
+
+    return load_params().mass
+
+
 def _scale(keys: tuple[str, ...], factor: Callable[[float], float]) -> Callable[[float], dict]:
     return lambda v: {"disturbances": {"model_scale": {k: factor(v) for k in keys}}}
 
@@ -54,7 +63,7 @@ AXES: dict[str, Axis] = {a.name: a for a in (
     Axis("tau", "rotor time constant x", "", (0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0), 1.0,
          _scale(("tau",), lambda v: float(v))),
     Axis("mass", "added mass", "%", (0, 5, 10, 15, 20, 25, 30, 35, 40), 0,
-         lambda v: {"disturbances": {"side_weight": {"moment": [0.0, 0.0, 0.0], "mass": 0.38 * v / 100.0}}}),
+         lambda v: {"disturbances": {"side_weight": {"moment": [0.0, 0.0, 0.0], "mass": _mass() * v / 100.0}}}),
     Axis("inertia", "inertia", "%", (-30, -20, -10, 0, 10, 20, 30), 0,
          _scale(("Ix", "Iy", "Iz"), lambda v: 1.0 + v / 100.0)),
     Axis("drag", "drag coefficients x", "", (0.0, 0.5, 1.0, 1.5, 2.0, 3.0), 1.0,
