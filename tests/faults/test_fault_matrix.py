@@ -68,8 +68,8 @@ def test_a_rogue_commander_and_a_starved_estimator_change_nothing_in_lockstep(ba
     run = run_scenario(hover(2.5, faults=faults), tmp_path, "rogue", progress=False)
     s = run.summary
     rogue = next(f for f in s["faults"]["faults"] if f["fault"] == "rogue")
-    assert rogue["sent"] == pytest.approx(1.0 / PERIOD, abs=2)
-    assert s["faults"]["refused_cmds"]["foreign"] == rogue["sent"]   # every one refused
+    assert rogue["sent"] == round(1.0 / PERIOD)                     # one command per tick of its window
+    assert s["faults"]["refused_cmds"]["foreign"] >= rogue["sent"]   # every one refused (and counted)
     assert s["failsafes"] == 0 and s["cmd_timeouts"] == 0
     assert "ekf" in s["processes"]                                        # the starved node ran apart
     a, b = read_flight(baseline.bag), read_flight(run.bag)

@@ -47,7 +47,7 @@ def heatmaps(points: list[dict], path: Path, key: str, title: str, cmap: str, vm
                             ha="center", va="center", fontsize=7)
         fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01)
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.985))   # room for the title above the first panel
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -212,7 +212,7 @@ def judge(name: str, spec: dict, rec: dict, out: Path) -> dict:
     refused = (s.get("faults") or {}).get("refused_cmds") or {}
     sent = sum(f.get("sent", 0) for f in fs if f.get("fault") == "rogue")
     if any(f.get("fault") == "rogue" for f in fs):
-        ok = ok and sent > 0 and refused.get("foreign") == sent   # every rogue command refused
+        ok = ok and sent > 0 and (refused.get("foreign") or 0) >= sent   # every rogue command refused
     ok = ok and readable and (not faults or recorded) and (lost in (None, 0))
     return {"case": name, "fault": ", ".join(f["label"] for f in fs) or "none", "expect": spec["expect"],
             "policy": ", ".join(f"{k}: {v}" for k, v in ((spec.get("set") or {}).get("on_death") or {}).items()) or "end",

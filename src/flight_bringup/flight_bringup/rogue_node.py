@@ -40,6 +40,7 @@ class RogueCommander(FlightNode):
         self.t0_ns, self.t1_ns = round(P["at"] * 1e9), round((P["at"] + P["duration"]) * 1e9)
         self.index = P["index"]
         self.sent = 0
+        self.last_ns = -1
         self._msg = rotor_msg(0, self.w)
         self.pub = self.create_publisher(JointState, topics.ROTOR_CMD, STREAM_QOS)
         self.declare_event_publisher()
@@ -52,8 +53,9 @@ class RogueCommander(FlightNode):
         if ns >= self.t1_ns and self.sent >= 0:
             self.event("fault_end", ns * 1e-9, index=self.index, fault="rogue", sent=self.sent, by=self.get_name())
             self.sent = -1   # reported: done
-        if not self.t0_ns <= ns < self.t1_ns or self.sent < 0:
-            return
+        if not self.t0_ns <= ns < self.t1_ns or self.sent < 0 or ns <= self.last_ns:
+            return  # outside the window, or a tick seen already (one command per tick)
+        self.last_ns = ns
         if self.sent == 0:
             self.event("fault", ns * 1e-9, index=self.index, fault="rogue", at=self.t0_ns * 1e-9,
                        duration=(self.t1_ns - self.t0_ns) * 1e-9, rpm=float(self.w[0]), by=self.get_name())
