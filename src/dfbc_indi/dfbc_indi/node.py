@@ -12,7 +12,8 @@ filter_cutoff_hz, control_period, max_tilt_deg, rotor_lead) and stale_after (def
 control periods).
 
 Failsafe (a ``failsafe`` event on flight/events): when the tick's state is non-finite, or the
-state is older than ``stale_after`` (or has not come at all that long after the first sensor
+state is older than ``stale_after`` and the estimator has gone quiet (``LockstepController._stale``;
+or it has not come at all that long after the first sensor
 tick) when the tick's imu and rotor speeds are in, the node commands the hover-trim speed on
 all four rotors, as the G&CNet node does: thrust that carries the weight with no attitude
 action, the least harmful open-loop command. The INDI filters are reset, and normal control

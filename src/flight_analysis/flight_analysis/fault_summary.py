@@ -9,14 +9,10 @@ counts (plant), ``node_died`` / ``respawned`` (launcher).
 """
 from __future__ import annotations
 
+from flight_ros.faults import Fault
+
 #: s, a failsafe later than this after a fault's end is not counted as the fault's doing
 ATTRIBUTION_WINDOW = 0.5
-
-
-def _label(e: dict) -> str:
-    what = e.get("node") or e.get("topic") or "rotor_cmd"
-    extra = e.get("signal") if e.get("fault") == "kill" else e.get("how") if e.get("fault") == "corrupt" else None
-    return f"{e.get('fault')} {what}" + (f" ({extra})" if extra else "")
 
 
 def fault_summary(events: list[dict], control_period: float = 0.002) -> dict | None:
@@ -32,7 +28,8 @@ def fault_summary(events: list[dict], control_period: float = 0.002) -> dict | N
             continue
         i = int(e["index"])
         if i not in faults:  # a freeze or starvation has a start and an end record: keep the first
-            faults[i] = {"index": i, "label": _label(e), "fault": e.get("fault"), "at": e.get("at", e.get("t")),
+            faults[i] = {"index": i, "label": Fault.from_event({"index": i, "at": e.get("t", 0.0), **e}).label(),
+                         "fault": e.get("fault"), "at": e.get("at", e.get("t")),
                          "duration": e.get("duration", 0.0), "by": e.get("by")}
     for e in events:  # what a fault's injector reports at its end (the rogue: commands sent)
         if e.get("event") == "fault_end" and e.get("index") in faults and "sent" in e:

@@ -25,6 +25,7 @@ was published before it came back).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 from dataclasses import asdict, dataclass
@@ -76,6 +77,12 @@ class Fault:
         d = self.to_dict()
         d["fault"] = d.pop("kind")
         return d
+
+    @classmethod
+    def from_event(cls, e: dict) -> "Fault":
+        """The fault of a recorded ``fault`` event (``event_fields`` read back)."""
+        names = {f.name for f in dataclasses.fields(cls)} - {"kind"}
+        return cls(kind=str(e.get("fault")), **{k: e[k] for k in names if k in e})
 
     def to_dict(self) -> dict:
         """The fields that mean something for this kind (as a scenario entry, plus index)."""
