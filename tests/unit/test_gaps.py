@@ -9,7 +9,7 @@ from quad_sim.gaps import AXES, BatchPlant
 from quad_sim.plant import PlantCore
 
 
-@pytest.mark.parametrize("axis", list(AXES))
+@pytest.mark.parametrize("axis", [a for a in AXES if not AXES[a].estimator])
 def test_every_gap_point_is_a_valid_scenario_and_a_batch_plant(axis):
     p = load_params()
     lim = p.limits("hover")
@@ -82,3 +82,63 @@ def test_a_sweep_resumes_reads_the_tolerated_range_and_flies_the_same_on_dask(tm
                      progress=lambda _: None, **kw)
     strip = (lambda points: [{k: v for k, v in p.items() if k != "wall_s"} for p in points])
     assert strip(dask) == strip(pts)
+
+
+def test_estimator_axes_change_the_graph_s_mocap_latency_and_noise():
+    base = load_scenario("hover_point").raw
+    late = load_scenario("hover_point", AXES["latency"].overrides(40)).raw
+    assert late["mocap"]["latency"] == pytest.approx(0.04)
+    loud = load_scenario("hover_point", AXES["noise"].overrides(3.0)).raw
+    assert "noise_scale" not in loud                          # the record holds the noise flown
+    for section, keys in (("sensors", ("accel_noise", "gyro_noise", "rotor_noise")),
+                          ("mocap", ("position_noise", "attitude_noise_deg"))):
+        for k in keys:
+            assert loud[section][k] == pytest.approx(3.0 * base[section][k])
+    assert loud["sensors"]["accel_bias"] == base["sensors"]["accel_bias"]   # biases are not noise
+    with pytest.raises(Exception, match="noise_scale: must be >= 0"):
+        load_scenario("hover_point", {"noise_scale": -1})
+    with pytest.raises(ValueError, match="only disturbances act in the batch simulator"):
+        BatchPlant.from_overrides(AXES["latency"].overrides(40), load_params(), load_params().limits("hover"))
+
+
+def test_the_estimator_loop_flies_with_the_ekf_and_loses_it_past_the_apply_delay():
+    """The graph's loop without ROS: with the default 10 ms mocap latency the hover network
+    reaches its target from 0.3 m away; at 40 ms, beyond the EKF's 20 ms apply delay, every pose
+    comes too late, the EKF never starts and the vehicle hovers on trim where it began."""
+    from flight_bringup.estimated_loop import fly_estimated
+    from gcnet_controller.models import model_path
+    from gcnet_controller.policy import GcnetPolicy
+    from gcnet_training.evaluate import CRASH_RULES
+
+    p = load_params()
+    policy = GcnetPolicy.load(model_path("hover_nominal"))
+    x0 = np.array([hover_state(p, [0.3, 0.0, 0.0], 0.0)] * 2)
+    raws = [load_scenario("hover_point", AXES["latency"].overrides(v)).raw for v in (10, 40)]
+    res = fly_estimated(policy, x0, raws, 2.5, CRASH_RULES)
+    err = np.linalg.norm(res.truth[-1, :, 0:3], axis=1)
+    assert not res.crashed.any()
+    assert err[0] < 0.05 and res.energy[0] > 0
+    assert err[1] == pytest.approx(0.3, abs=0.01) and res.energy[1] == 0.0
+
+
+def test_spot_points_pick_a_safe_an_edge_and_a_failing_value():
+    from flight_bringup.robustness import spot_points
+
+    pts = [{"controller": "c", "axis": "kw", "value": v, "success": s}
+           for v, s in ((-25, 0.2), (-20, 0.95), (-10, 1.0), (0, 1.0), (10, 1.0), (20, 0.5), (25, 0.0))]
+    assert spot_points(pts, "c", "kw") == [("safe", 0), ("edge", -20), ("past", -25)]
+    flat = [{**p, "success": 1.0} for p in pts]
+    assert spot_points(flat, "c", "kw") == [("safe", 0), ("edge", -25)]    # nothing fails: no point past it
+
+
+def test_the_fifth_claim_search_adds_each_gap_to_the_side_weight():
+    from flight_bringup.robustness import _longest_run, side_weight, with_side_weight
+
+    w = side_weight()["disturbances"]["side_weight"]
+    both = with_side_weight("battery_sag", 10)["disturbances"]
+    assert both["side_weight"] == w and both["battery_sag"] == pytest.approx(0.1)
+    heavier = with_side_weight("mass", 20)["disturbances"]["side_weight"]
+    assert heavier["moment"] == w["moment"]
+    assert heavier["mass"] == pytest.approx(w["mass"] + 0.2 * load_params().mass)
+    assert side_weight()["disturbances"]["side_weight"] == w               # the definition is not changed
+    assert _longest_run(np.array([0, 1, 1, 0, 1, 1, 1, 0], bool)) == 3 and _longest_run(np.zeros(4, bool)) == 0

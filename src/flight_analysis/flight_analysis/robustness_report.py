@@ -101,8 +101,79 @@ def adaptive_gain(points: list[dict]) -> list[str]:
     return ["| axis | where they differ, value: adaptive / nominal success [%] |", "|---|---|", *rows]
 
 
-def write_report(points: list[dict], reports: Path) -> Path:
+def weight_section(points: list[dict], figdir: Path) -> list[str]:
+    """The fifth claim's search (``flight-robustness sweep --controllers dfbc_weight``): per gap
+    on top of the side weight, the DFBC's largest finishing alpha and how the first failing
+    alpha fails, with a bar chart beside the paper's alpha 1.05."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from quad_sim.gaps import AXES
+
+    pts = sorted(points, key=lambda p: (list(AXES).index(p["axis"]), p["value"]))
+    rows = ["| gap on top of the side weight | largest alpha that finishes | first failure | its most saturated rotor: "
+            "at w_max for (longest stretch) | share of that flight at w_max | E(4 laps) at alpha 1.0 |",
+            "|---|---|---|---|---|---|"]
+    for p in pts:
+        fail = next((f for f in p["flights"] if f["alpha"] == p["first_failed_alpha"]), None)
+        at1 = next((f for f in p["flights"] if abs(f["alpha"] - 1.0) < 1e-9), None)
+        gap = "none (the weight alone)" if p["value"] == AXES[p["axis"]].nominal else AXES[p["axis"]].describe(p["value"])
+        rows.append(f"| {gap} | {p['largest_finished_alpha'] if p['largest_finished_alpha'] is not None else '-'} | "
+                    + (f"alpha {fail['alpha']:g}: {fail['outcome']} | rotor {fail['longest_at_limit_rotor']}: "
+                       f"{fail['longest_at_limit_s']:.2f} s | {100 * max(fail['rotor_at_limit_fraction']):.0f}% |"
+                       if fail else "none up to the sweep's end | - | - |")
+                    + (f" {at1['energy']:.2f} ({at1['outcome']}) |" if at1 else " - |"))
+    labels = [("weight alone" if p["value"] == AXES[p["axis"]].nominal else AXES[p["axis"]].describe(p["value"]))
+              for p in pts]
+    best = [p["largest_finished_alpha"] or 0.0 for p in pts]
+    fig, ax = plt.subplots(figsize=(8, 0.35 * len(pts) + 1.2))
+    ax.barh(range(len(pts)), best, color=["tab:red" if b <= 1.1 else "tab:blue" for b in best])
+    ax.axvline(1.05, color="k", ls="--", lw=1, label="paper: DFBC crashed at alpha 1.05")
+    ax.set_yticks(range(len(pts)), labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("largest DFBC alpha that finishes 4 laps (batch simulator, perfect sensing)")
+    ax.set_xlim(0.6, max(best + [1.2]) + 0.1)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(figdir / "weight_alpha.png", dpi=110)
+    plt.close(fig)
+    return rows + ["", "![weight_alpha](robustness_maps/weight_alpha.png)", ""]
+
+
+def spot_table(spots: list[dict]) -> list[str]:
+    """The graph spot checks: per map point, the batch and the graph verdicts and figures."""
+    from flight_bringup.robustness import SPOT_TOLERANCE
+
+    f = (lambda v, fmt: "-" if v is None else format(v, fmt))
+    agree = sum(r["agree"] for r in spots)
+    tol = "; ".join(f"{k}: {a:g} or {100 * rel:g}%" for k, (a, rel) in SPOT_TOLERANCE.items())
+    rows = [f"{agree} of {len(spots)} spot checks agree (the same success and crash verdicts, and the figures within "
+            f"tolerance: {tol}, whichever is larger; lap time and energy only for successful flights).", "",
+            "| controller | axis | value | point | batch | graph | batch figures | graph figures | agree |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(spots, key=lambda r: (r["controller"], r["axis"], r["value"])):
+        b, g = r["batch"], r["graph"]
+
+        def figs(x):
+            if "final_error_m" in x:
+                return f"final error {f(x['final_error_m'], '.3f')} m"
+            return f"lap 4 {f(x.get('lap_s'), '.2f')} s, E {f(x.get('energy'), '.2f')}"
+
+        verdict = (lambda x: "crash" if x["crashed"] else ("success" if x["success"] else "fail"))
+        rows.append(f"| {r['controller']} | {r['axis']} | {r['value']:g} | {r.get('role', '-')} | {verdict(b)} | "
+                    f"{verdict(g)} | {figs(b)} | {figs(g)} | {'yes' if r['agree'] else '**no**'} |")
+    return rows
+
+
+def write_report(points: list[dict], reports: Path, spots: list[dict] | None = None) -> Path:
     """The report and its figures under ``reports``; -> the page."""
+    from flight_bringup.robustness import WEIGHT_CONTROLLER
+    from quad_sim.gaps import AXES
+
+    weight = [p for p in points if p["controller"] == WEIGHT_CONTROLLER]
+    points = [p for p in points if p["controller"] != WEIGHT_CONTROLLER]
     reports.mkdir(parents=True, exist_ok=True)
     figdir = reports / "robustness_maps"
     figdir.mkdir(exist_ok=True)
@@ -133,6 +204,20 @@ def write_report(points: list[dict], reports: Path) -> Path:
             lines.append(f"| {p['controller']} | {p['axis']} | {p['value']:g} | {100 * p['success']:.0f}% | {p['crashes']} | "
                          f"{f(p['arrival_median_s'], '.2f')} | {f(p['energy_median'], '.2f')} | "
                          f"{f(p['final_error_median_m'], '.3f')} |")
+    if spots:
+        lines += ["", "## Graph spot checks", "",
+                  "Points of each map flown through the ROS 2 graph (`flight-robustness spot`: one safe, one at "
+                  "the edge of the tolerated range, one past it) against the batch point from the same start.", "",
+                  *spot_table(spots)]
+    if weight:
+        lines += ["", "## The fifth claim: which gap, on top of the side weight, makes the DFBC fail early", "",
+                  "The paper's DFBC crashed with the side weight at alpha 1.05 with sustained rpm saturation of one "
+                  "propeller; ours, on the ideal plant with the weight, finishes to alpha "
+                  f"{next((p['largest_finished_alpha'] for p in weight if p['value'] == AXES[p['axis']].nominal), '?')} "
+                  "in the batch simulator. Each row flies the DFBC with the weight plus one gap at alpha 0.70, 0.75, .. 1.75 "
+                  "(`flight-robustness sweep --controllers dfbc_weight`; finished: 4 laps, no crash, never 0.5 m off "
+                  "the reference). Only the plant changes; the DFBC keeps its gains and model.", "",
+                  *weight_section(weight, figdir)]
     path = reports / "robustness_maps.md"
     path.write_text("\n".join(lines) + "\n")
     return path

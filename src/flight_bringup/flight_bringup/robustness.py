@@ -44,7 +44,18 @@ SEED = 20_261_216
 HOVER_CONTROLLERS = {"hover_nominal": "hover_nominal", "hover_adaptive": "hover_adaptive"}
 #: the DFBC baseline at these time scales of its plan (controller name -> alpha)
 DFBC_CONTROLLERS = {"dfbc_alpha_1.0": 1.0, "dfbc_alpha_1.5": 1.5}
-CONTROLLERS = (*HOVER_CONTROLLERS, *DFBC_CONTROLLERS)
+#: the adaptive waypoint G&CNet on the track (controller name -> model)
+TRACK_CONTROLLERS = {"track_adaptive": "waypoint_adaptive"}
+#: laps the track flights fly (as the DFBC's laps_flown) and the time they have for them [s]
+TRACK_LAPS = 4
+TRACK_DURATION = 24.0
+CONTROLLERS = (*HOVER_CONTROLLERS, *TRACK_CONTROLLERS, *DFBC_CONTROLLERS)
+#: the fifth claim's search: the DFBC with the side weight plus one gap, over WEIGHT_ALPHAS
+WEIGHT_CONTROLLER = "dfbc_weight"
+WEIGHT_ALPHAS = tuple(round(0.7 + 0.05 * i, 2) for i in range(22))        # 0.70 .. 1.75
+#: the gaps it tries on top of the weight (axis -> values)
+WEIGHT_GAPS = {"battery_sag": (0, 5, 10, 15, 20), "kw": (-10, -20), "tau": (2.0, 3.0), "cmd_delay": (2,),
+               "mass": (20,), "inertia": (30,), "drag": (3.0,)}
 #: m, spread of the DFBC's start position over its seeds (seed 0 starts exactly at the corner)
 DFBC_START_SPREAD = 0.05
 
@@ -69,9 +80,17 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
 
     if controller in DFBC_CONTROLLERS:
         return fly_dfbc_points(controller, keys, n)
+    if controller == WEIGHT_CONTROLLER:
+        return fly_weight_points(keys, list(WEIGHT_ALPHAS))
+    if controller in TRACK_CONTROLLERS:
+        return fly_track_points(controller, keys, n)
     if controller not in HOVER_CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; known: {list(CONTROLLERS)}")
     policy = GcnetPolicy.load(model_path(HOVER_CONTROLLERS[controller]))
+    if any(AXES[a].estimator for a, _ in keys):
+        if not all(AXES[a].estimator for a, _ in keys):
+            raise ValueError("fly estimator axes and batch-simulator axes in separate runs")
+        return fly_estimated_points(controller, policy, keys, n, window)
     p = load_params()
     plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
     x0 = np.tile(hover_states(n, policy.adaptive), (len(keys), 1))
@@ -92,73 +111,360 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
     return out
 
 
+def hover_verdicts(t: np.ndarray, x: np.ndarray, crashed: np.ndarray, window: float = WINDOW) -> np.ndarray:
+    """(K,) times [s], (K, B, 16) states relative to the target, (B,) crashed -> (B,) success as
+    ``gcnet-eval`` judges a hover (inside 0.1 m, 0.1 m/s and 5 deg from before the end, and from
+    window + HOLD_MARGIN at the latest, to the end)."""
+    from gcnet_training.evaluate import ANG_TOL, HOLD_MARGIN, POS_TOL, VEL_TOL
+
+    inside = ((np.linalg.norm(x[..., 0:3], axis=-1) < POS_TOL) & (np.linalg.norm(x[..., 3:6], axis=-1) < VEL_TOL)
+              & (np.max(np.abs(x[..., 6:9]), axis=-1) < ANG_TOL))                  # (K, B)
+    outside_t = np.where(inside, -np.inf, t[:, None])
+    last_out = np.max(outside_t, axis=0)
+    return ~crashed & (last_out < t[-1] - 1e-9) & (last_out <= window + HOLD_MARGIN)
+
+
+def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]], n: int,
+                         window: float = WINDOW) -> list[dict]:
+    """Points of the axes that act through the estimator (``Axis.estimator``: mocap latency,
+    sensor noise), flown in the graph's loop with the EKF and moment estimator
+    (``estimated_loop``): n vehicles per point, each starting at rest, hovering, at the
+    position and yaw of a near-region initial state (the EKF starts from rest, as in the graph)."""
+    from gcnet_training.evaluate import CRASH_RULES, HOVER_TAIL
+    from quad_model import hover_state, load_params
+
+    from .estimated_loop import fly_estimated
+    from .scenario import load_scenario
+
+    p = load_params()
+    starts = hover_states(n, policy.adaptive)
+    x0 = np.array([hover_state(p, s[0:3], float(s[8])) for s in starts])
+    raws = []
+    for a, v in keys:
+        raw = load_scenario("hover_point", {**AXES[a].overrides(v), "controller": {"model": HOVER_CONTROLLERS[controller]}}).raw
+        raws += [raw] * n
+    t0 = time.perf_counter()
+    res = fly_estimated(policy, np.tile(x0, (len(keys), 1)), raws, window + HOVER_TAIL, CRASH_RULES, seed=SEED)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    ok = hover_verdicts(res.t, res.truth, res.crashed, window)
+    final = np.linalg.norm(res.truth[-1, :, 0:3], axis=1)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * n, (i + 1) * n)
+        fine = ~res.crashed[sl]
+        out.append({"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
+                    "loop": "estimated", "success": float(np.mean(ok[sl])), "crashes": int(res.crashed[sl].sum()),
+                    "arrival_median_s": None,
+                    "energy_median": float(np.median(res.energy[sl][fine])) if fine.any() else None,
+                    "final_error_median_m": float(np.median(final[sl][fine])) if fine.any() else None,
+                    "wall_s": wall})
+    return out
+
+
+def track_start_states(seeds: int, p) -> np.ndarray:
+    """(seeds, 16) hover states at the track's first corner (seed 0 exactly there, the others
+    within DFBC_START_SPREAD of it), heading 0 as the graph's track flights start."""
+    from quad_model import hover_state
+
+    start = np.asarray(_track().waypoints[0], dtype=float)
+    offsets = np.random.default_rng(SEED).uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
+    offsets[0] = 0.0
+    return np.array([hover_state(p, start + o, 0.0) for o in offsets])
+
+
+def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
+    """The adaptive waypoint G&CNet on the track (gates switched within the tracker's radius, as
+    the graph's track_gcnet flies it) for TRACK_LAPS laps within TRACK_DURATION, ``seeds`` start
+    positions per point, at the graph's 500 Hz, with the moment an ideal estimator measures
+    (``BatchPlant.unmodeled_moment``); success: the laps flown without a crash. Lap time: when
+    the tracker counts the last lap (within its radius of the first corner)."""
+    from gcnet_controller.models import model_path
+    from gcnet_controller.policy import GcnetPolicy
+    from gcnet_controller.targets import TargetTracker
+    from gcnet_training.evaluate import GRAPH_PERIOD
+    from quad_model import BatchSimulator, Disturbance, load_params
+    from quad_model.crash import CrashRules
+
+    from .scenario import load_scenario, track_corners
+
+    policy = GcnetPolicy.load(model_path(TRACK_CONTROLLERS[controller]))
+    p = load_params()
+    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
+    st = BatchPlant.stack(plants, seeds)
+    B = len(keys) * seeds
+    x0 = np.tile(track_start_states(seeds, p), (len(keys), 1))
+    corners = np.array(track_corners())
+    trackers = [TargetTracker(corners, "gates") for _ in range(B)]
+    path = st.command_path(B)
+    lap_t = np.full(B, np.nan)
+    energy = np.zeros(B)
+
+    def control(t: float, x: np.ndarray) -> np.ndarray:
+        inp = np.empty((B, 16))
+        for b, tr in enumerate(trackers):
+            if tr.update(t, x[b]).lap == TRACK_LAPS and np.isnan(lap_t[b]):
+                lap_t[b] = t
+            inp[b] = tr.network_input(x[b])
+        m = st.unmodeled_moment(p, x)
+        u = np.asarray(policy(np.hstack([inp, m]) if policy.adaptive else inp), dtype=float)
+        energy[:] += np.where(np.isnan(lap_t), np.sum(u * u, axis=1) * GRAPH_PERIOD, 0.0)
+        return path(u)
+
+    crash = load_scenario("track_gcnet").raw["crash"]
+    sim = BatchSimulator(st.params, policy.limits, dt=1e-3,
+                         crash_rules=CrashRules(ground_z=crash["ground_z"], arena_half_size=crash["arena_half_size"]))
+    dist = Disturbance(moment=st.moment if np.any(st.moment) else None, force_scale=st.force_scale)
+    t0 = time.perf_counter()
+    res = sim.run(x0, control, TRACK_DURATION, control_period=GRAPH_PERIOD, disturbance=dist, record_every=50)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    crashed = res.crashed & ~(res.crash_time > lap_t)      # a crash after the last lap does not count
+    ok = ~crashed & ~np.isnan(lap_t)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * seeds, (i + 1) * seeds)
+        out.append({"controller": controller, "axis": axis, "value": value, "n": seeds, "laps": TRACK_LAPS,
+                    "success": float(np.mean(ok[sl])), "crashes": int(crashed[sl].sum()),
+                    "arrival_median_s": float(np.median(lap_t[sl][ok[sl]])) if ok[sl].any() else None,
+                    "energy_median": float(np.median(energy[sl][ok[sl]])) if ok[sl].any() else None,
+                    "final_error_median_m": None, "wall_s": wall})
+    return out
+
+
+def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray) -> tuple:
+    """Vehicle b: the DFBC at alphas[b] on the track in plant b from x0[b] (perfect sensing),
+    flown until the slowest vehicle's last planned lap (dfbc.yaml's laps_flown) -> (result,
+    planned (B,) end times [s], stacked plant, sweep spec). Each vehicle is judged only to its
+    own planned end."""
+    from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
+    from dfbc_indi.sweep import SweepSpec
+    from quad_model import BatchSimulator, Disturbance, load_params
+
+    setup = DfbcSetup.load()
+    spec = SweepSpec.from_mapping(setup.raw.get("sweep"))
+    traj = _track()
+    p = load_params()
+    lim = p.limits(ROTOR_LIMITS)
+    st = BatchPlant.stack(plants, 1)
+    B = len(plants)
+    ctrls = [DfbcController(traj, p, lim, setup.gains, a, t0=0.0) for a in alphas]
+    inner = BatchPolicy(ctrls, [st.vehicle(b) for b in range(B)], st.force_scale)
+    path = st.command_path(B)
+    planned = np.array([traj.lap_times(a)[spec.laps_flown - 1] for a in alphas])
+    sim = BatchSimulator(st.params, lim, dt=spec.sim_dt)
+    dist = Disturbance(moment=st.moment, force_scale=st.force_scale)
+    res = sim.run(x0, lambda t, x: path(inner(t, x)), float(planned.max()), control_period=spec.control_period,
+                  disturbance=dist, record_every=2)
+    return res, planned, st, spec
+
+
+def _track():
+    from dfbc_indi.controller import DfbcSetup
+    from dfbc_indi.min_snap import plan_track
+
+    setup = DfbcSetup.load()
+    return plan_track(setup.track, setup.planner)
+
+
+def _dfbc_judge(res, planned: np.ndarray, alphas: list[float], u_max, spec) -> dict:
+    """Per vehicle of ``_dfbc_flights``, up to its planned end: crashed (and when, why),
+    lost track (max error > lost_track_error), energy, max error, and rotor saturation (commands
+    at the upper limit u_max: the fraction of ticks per rotor and the longest unbroken stretch
+    [s])."""
+    traj = _track()
+    t = res.t
+    B = len(alphas)
+    ref = np.stack([traj.sample(t, a).pos for a in alphas], axis=1)               # (K, B, 3)
+    err = np.linalg.norm(res.x[:, :, 0:3] - ref, axis=2)                          # (K, B)
+    crashed = res.crashed & (res.crash_time <= planned + 1e-9)
+    end = np.where(crashed, res.crash_time, planned)
+    flown = t[:, None] <= end[None, :]
+    max_err = np.where(flown, err, 0.0).max(axis=0)
+    dt = np.diff(t, append=t[-1])[:, None]
+    energy = np.sum(np.where(flown, np.sum(res.u ** 2, axis=2) * dt, 0.0), axis=0)
+    at_top = (res.u >= np.reshape(u_max, (1, -1, 1)) - 1e-3) & flown[:, :, None]   # (K, B, 4)
+    sat_any = ((res.u <= 1e-3) | at_top) & flown[:, :, None]
+    frac = at_top.sum(axis=0) / np.maximum(flown.sum(axis=0), 1)[:, None]          # (B, 4)
+    longest = np.zeros((B, 4))
+    for b in range(B):
+        for r in range(4):
+            longest[b, r] = _longest_run(at_top[:, b, r]) * float(np.median(np.diff(t)))
+    lost = ~crashed & (max_err > spec.lost_track_error)
+    return {"crashed": crashed, "crash_time": np.where(crashed, res.crash_time, np.nan),
+            "crash_reason": np.where(crashed, res.crash_reason, ""), "lost": lost, "ok": ~crashed & ~lost,
+            "max_err": max_err, "energy": energy, "top_fraction": frac, "top_longest_s": longest,
+            "saturated_fraction": sat_any.any(axis=2).sum(axis=0) / np.maximum(flown.sum(axis=0), 1)}
+
+
+def _longest_run(flags: np.ndarray) -> int:
+    """Length of the longest stretch of True in a 1-D bool array."""
+    if not flags.any():
+        return 0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(np.int8), [0]])))
+    return int((edges[1::2] - edges[0::2]).max())
+
+
 def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
     """The DFBC on the track (dfbc.yaml's laps_flown laps at the controller's alpha), perfect
     sensing, ``seeds`` start positions per point (seed 0 at the first corner, the others within
     DFBC_START_SPREAD of it); success: flown to the end without a crash and never farther than
     dfbc.yaml's lost_track_error from the reference."""
-    from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
-    from dfbc_indi.min_snap import plan_track
-    from dfbc_indi.sweep import SweepSpec
-    from quad_model import BatchSimulator, Disturbance, hover_state, load_params
+    from dfbc_indi.controller import ROTOR_LIMITS
+    from quad_model import hover_state, load_params
 
     alpha = DFBC_CONTROLLERS[controller]
-    setup = DfbcSetup.load()
-    spec = SweepSpec.from_mapping(setup.raw.get("sweep"))
-    traj = plan_track(setup.track, setup.planner)
+    traj = _track()
     p = load_params()
     lim = p.limits(ROTOR_LIMITS)
-    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, lim) for a, v in keys]
-    st = BatchPlant.stack(plants, seeds)
-    B = len(keys) * seeds
+    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, lim) for a, v in keys for _ in range(seeds)]
+    B = len(plants)
     rng = np.random.default_rng(SEED)
     start = np.asarray(traj.waypoints[0], dtype=float)
     offsets = rng.uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
     offsets[0] = 0.0
     x0 = np.array([hover_state(p, start + offsets[b % seeds], float(traj.yaws[0])) for b in range(B)])
-    ctrls = [DfbcController(traj, p, lim, setup.gains, alpha, t0=0.0) for _ in range(B)]
-    inner = BatchPolicy(ctrls, [st.vehicle(b) for b in range(B)], st.force_scale)
-    path = st.command_path(B)
-    planned = traj.lap_times(alpha)[:spec.laps_flown]
-    sim = BatchSimulator(st.params, lim, dt=spec.sim_dt)
-    dist = Disturbance(moment=st.moment, force_scale=st.force_scale)
     t0 = time.perf_counter()
-    res = sim.run(x0, lambda t, x: path(inner(t, x)), float(planned[-1]), control_period=spec.control_period,
-                  disturbance=dist, record_every=2)
+    res, planned, st, spec = _dfbc_flights(plants, [alpha] * B, x0)
     wall = round((time.perf_counter() - t0) / len(keys), 2)
-    ref = traj.sample(res.t, alpha).pos
-    err = np.linalg.norm(res.x[:, :, 0:3] - ref[:, None, :], axis=2)          # (K, B)
-    flown = res.t[:, None] <= np.where(res.crashed, res.crash_time, np.inf)[None, :]
-    max_err = np.where(flown, err, 0.0).max(axis=0)
-    u = res.u
-    sat = (u <= 1e-3) | (u >= np.reshape(st.u_max, (1, -1, 1)) - 1e-3)          # (K, B, 4) at a rotor limit
-    ok = ~res.crashed & (max_err <= spec.lost_track_error)
+    j = _dfbc_judge(res, planned, [alpha] * B, st.u_max, spec)
     out = []
     for i, (axis, value) in enumerate(keys):
         sl = slice(i * seeds, (i + 1) * seeds)
-        fine = ~res.crashed[sl]
-        per_rotor = sat[:, sl].mean(axis=(0, 1))
+        fine = ~j["crashed"][sl]
+        per_rotor = j["top_fraction"][sl].mean(axis=0)
         out.append({"controller": controller, "axis": axis, "value": value, "n": seeds, "alpha": alpha,
-                    "success": float(np.mean(ok[sl])), "crashes": int(res.crashed[sl].sum()),
-                    "arrival_median_s": float(planned[-1]) if ok[sl].any() else None,
-                    "energy_median": float(np.median(res.energy[sl][fine])) if fine.any() else None,
-                    "final_error_median_m": float(np.median(max_err[sl][fine])) if fine.any() else None,
-                    "saturated_fraction": float(sat[:, sl].any(axis=2).mean()),
+                    "success": float(np.mean(j["ok"][sl])), "crashes": int(j["crashed"][sl].sum()),
+                    "arrival_median_s": float(planned[0]) if j["ok"][sl].any() else None,
+                    "energy_median": float(np.median(j["energy"][sl][fine])) if fine.any() else None,
+                    "final_error_median_m": float(np.median(j["max_err"][sl][fine])) if fine.any() else None,
+                    "saturated_fraction": float(np.mean(j["saturated_fraction"][sl])),
                     "most_saturated_rotor": int(np.argmax(per_rotor)) + 1,
                     "most_saturated_rotor_fraction": float(per_rotor.max()), "wall_s": wall})
     return out
 
 
+def side_weight() -> dict:
+    """The side weight's scenario overrides, as the graph's robustness experiment flies them
+    (config/experiments.yaml: experiments.robustness.flights.dfbc.set)."""
+    from .experiments import load_experiments
+
+    return load_experiments()["robustness"]["flights"]["dfbc"]["set"]
+
+
+def with_side_weight(axis: str, value: float) -> dict:
+    """The overrides of gap (axis, value) on top of the side weight: the weight's moment and
+    mass, plus the gap (an added-mass gap adds to the weight's mass)."""
+    import copy
+
+    from .scenario import _deep_merge
+
+    weight = copy.deepcopy(side_weight())
+    gap = AXES[axis].overrides(value)
+    if axis == "mass":
+        weight["disturbances"]["side_weight"]["mass"] += gap["disturbances"]["side_weight"]["mass"]
+        return weight
+    return _deep_merge(weight, gap)
+
+
+def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float]) -> list[dict]:
+    """The fifth claim's search: the DFBC with the side weight plus gap (axis, value), flown at
+    every alpha (one batch: keys x alphas vehicles, perfect sensing, from the first corner) ->
+    per point the outcome of each alpha, the largest alpha that finishes, the first that fails
+    and how, and its rotors' saturation at the upper limit (which rotor, for how long)."""
+    from dfbc_indi.controller import ROTOR_LIMITS
+    from quad_model import hover_state, load_params
+
+    traj = _track()
+    p = load_params()
+    lim = p.limits(ROTOR_LIMITS)
+    plants = [BatchPlant.from_overrides(with_side_weight(a, v), p, lim) for a, v in keys for _ in alphas]
+    every = [float(al) for _ in keys for al in alphas]
+    x0 = np.tile(hover_state(p, traj.waypoints[0], float(traj.yaws[0])), (len(plants), 1))
+    t0 = time.perf_counter()
+    res, planned, st, spec = _dfbc_flights(plants, every, x0)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    j = _dfbc_judge(res, planned, every, st.u_max, spec)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        flights = []
+        for k, al in enumerate(alphas):
+            b = i * len(alphas) + k
+            rotor = int(np.argmax(j["top_longest_s"][b]))
+            flights.append({"alpha": float(al), "outcome": "finished" if j["ok"][b] else (
+                                f"crash ({j['crash_reason'][b]})" if j["crashed"][b] else "lost track"),
+                            "crash_time_s": None if not j["crashed"][b] else float(j["crash_time"][b]),
+                            "lap4_s": float(planned[b]), "energy": float(j["energy"][b]),
+                            "max_error_m": float(j["max_err"][b]),
+                            "saturated_fraction": float(j["saturated_fraction"][b]),
+                            "rotor_at_limit_fraction": [float(f) for f in j["top_fraction"][b]],
+                            "longest_at_limit_rotor": rotor + 1,
+                            "longest_at_limit_s": float(j["top_longest_s"][b, rotor])})
+        finished = [f["alpha"] for f in flights if f["outcome"] == "finished"]
+        failed = next((f for f in flights if f["outcome"] != "finished"), None)
+        out.append({"controller": WEIGHT_CONTROLLER, "axis": axis, "value": value, "n": len(alphas),
+                    "success": len(finished) / len(alphas),
+                    "largest_finished_alpha": max(finished) if finished else None,
+                    "first_failed_alpha": None if failed is None else failed["alpha"],
+                    "first_failure": None if failed is None else failed["outcome"],
+                    "flights": flights, "wall_s": wall,
+                    "verdict": (f"finishes to alpha {max(finished) if finished else '-'}; " +
+                                ("no failure" if failed is None else
+                                 f"{failed['outcome']} at {failed['alpha']:g}, rotor {failed['longest_at_limit_rotor']} "
+                                 f"at its limit for {failed['longest_at_limit_s']:.2f} s"))})
+    return out
+
+
+#: how closely a graph spot check's figures must follow its batch point (the graph flies with
+#: sensor noise and the EKF, the batch simulator on the true state)
+SPOT_TOLERANCE = {"final_error_m": (0.05, 0.10), "lap_s": (0.2, 0.0), "energy": (0.0, 0.05)}
+
+
+def _close(key: str, a: float | None, b: float | None) -> bool:
+    """a and b agree within SPOT_TOLERANCE[key]: (absolute, relative to b); None agrees with None."""
+    if a is None or b is None:
+        return a is None and b is None
+    absolute, relative = SPOT_TOLERANCE[key]
+    return abs(a - b) <= max(absolute, relative * abs(b))
+
+
 def spot_check(controller: str, axis: str, value: float, out: Path) -> dict:
-    """One point flown through the ROS 2 graph (hover_point, the same gap as scenario overrides,
-    default sensor noise) and in the batch simulator from the graph's start state (hovering at the
-    target): their verdicts (success: reach and hold as in the sweep; crash) and final errors."""
+    """One point of a map flown through the ROS 2 graph (the same gap as scenario overrides,
+    default sensor noise, one process per arrangement default) and in the batch simulator (or
+    the estimator loop) from the graph's start -> both verdicts and figures, and whether they
+    agree: the same success and crash, figures within SPOT_TOLERANCE (hover: final error;
+    track: lap time and energy of the 4 laps)."""
+    if controller in HOVER_CONTROLLERS:
+        r = _spot_hover(controller, axis, value, out)
+    elif controller in TRACK_CONTROLLERS or controller in DFBC_CONTROLLERS:
+        r = _spot_track(controller, axis, value, out)
+    else:
+        raise ValueError(f"no spot checks for {controller!r}; known: {list(CONTROLLERS)}")
+    b, g = r["batch"], r["graph"]
+    figures = [k for k in SPOT_TOLERANCE if k in b and (b["success"] or k == "final_error_m")]
+    r["agree"] = bool(b["success"] == g["success"] and b["crashed"] == g["crashed"]
+                      and all(_close(k, g[k], b[k]) for k in figures))
+    r["compared"] = figures
+    return r
+
+
+def _fresh(out: Path, name: str) -> str:
+    """A spot check's run name, its bag and run folder from an interrupted attempt removed."""
+    import shutil
+
+    for d in (out / name, out / f"{name}.run"):
+        shutil.rmtree(d, ignore_errors=True)
+    return name
+
+
+def _spot_hover(controller: str, axis: str, value: float, out: Path) -> dict:
+    """Hover: the graph's hover_point against the batch simulator (or, for an estimator axis, the
+    estimator loop) from the same state; judged as the sweep."""
     from flight_analysis.bag_reader import read_flight
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy
-    from gcnet_training.evaluate import ANG_TOL, HOLD_MARGIN, HOVER_TAIL, POS_TOL, VEL_TOL, fly
+    from gcnet_training.evaluate import CRASH_RULES, HOVER_TAIL, fly
     from quad_model import hover_state, load_params
 
+    from .estimated_loop import fly_estimated
     from .launcher import run_scenario
     from .scenario import load_scenario
 
@@ -166,25 +472,131 @@ def spot_check(controller: str, axis: str, value: float, out: Path) -> dict:
     model = HOVER_CONTROLLERS[controller]
     policy = GcnetPolicy.load(model_path(model))
     p = load_params()
-    plant = BatchPlant.from_overrides(a.overrides(value), p, policy.limits)
     duration = WINDOW + HOVER_TAIL
-    m = fly(policy, hover_state(p, [0.0, 0.0, 0.0], 0.0)[None], np.full(1, WINDOW), np.ones(1), plant=plant)
-    s = load_scenario("hover_point", {**a.overrides(value), "duration": duration,
-                                      "controller": {"model": model}})
-    run = run_scenario(s, out, f"{controller}_{axis}_{value:g}", progress=False)
+    # at rest at the position and yaw of the maps' first initial state: a flight that must reach
+    # the target (one that starts on it passes even if the controller never commands)
+    first = hover_states(1, policy.adaptive)[0]
+    x0 = hover_state(p, first[0:3], float(first[8]))[None]
+    target = load_scenario("hover_point").controller["targets"][0]
+    s = load_scenario("hover_point", {**a.overrides(value), "duration": duration, "controller": {"model": model},
+                                      "start": {"position": [float(t + d) for t, d in zip(target, first[0:3])],
+                                                "yaw": float(first[8])}})
+    if a.estimator:
+        res = fly_estimated(policy, x0, [s.raw], duration, CRASH_RULES, seed=SEED)
+        batch = {"success": bool(hover_verdicts(res.t, res.truth, res.crashed)[0]), "crashed": bool(res.crashed[0]),
+                 "final_error_m": float(np.linalg.norm(res.truth[-1, 0, 0:3]))}
+    else:
+        plant = BatchPlant.from_overrides(a.overrides(value), p, policy.limits)
+        m = fly(policy, x0, np.full(1, WINDOW), np.ones(1), plant=plant)
+        batch = {"success": bool(m.success[0]), "crashed": bool(m.crashed[0]), "final_error_m": float(m.final_pos_err[0])}
+    run = run_scenario(s, out, _fresh(out, f"{controller}_{axis}_{value:g}"), progress=False)
     fl = read_flight(run.bag, only={"truth"})
-    x, t = fl.truth.v, fl.truth.t
     target = np.array(s.controller["targets"][0])
-    err = np.linalg.norm(x[:, 0:3] - target, axis=1)
-    inside = (err < POS_TOL) & (np.linalg.norm(x[:, 3:6], axis=1) < VEL_TOL) & (np.max(np.abs(x[:, 6:9]), axis=1) < ANG_TOL)
-    outside = t[~inside]
-    last_out = float(outside[-1]) if len(outside) else 0.0
-    graph_ok = not run.summary["crashed"] and last_out < t[-1] - 1e-9 and last_out <= WINDOW + HOLD_MARGIN
-    return {"controller": controller, "axis": axis, "value": value,
-            "batch": {"success": bool(m.success[0]), "crashed": bool(m.crashed[0]),
-                      "final_error_m": float(m.final_pos_err[0])},
-            "graph": {"success": bool(graph_ok), "crashed": bool(run.summary["crashed"]),
-                      "final_error_m": float(err[-1]), "bag": str(run.bag)}}
+    x = fl.truth.v[:, None, :].copy()
+    x[:, 0, 0:3] -= target
+    crashed = np.array([bool(run.summary["crashed"])])
+    graph = {"success": bool(hover_verdicts(fl.truth.t, x, crashed)[0]), "crashed": bool(crashed[0]),
+             "final_error_m": float(np.linalg.norm(x[-1, 0, 0:3])), "bag": str(run.bag)}
+    return {"controller": controller, "axis": axis, "value": value, "batch": batch, "graph": graph}
+
+
+def _spot_track(controller: str, axis: str, value: float, out: Path) -> dict:
+    """Track: the graph's track_gcnet / track_dfbc with the gap against the batch point's seed 0
+    (the same start). G&CNet: success = 4 laps without a crash, lap time = the controller's lap
+    event; DFBC: no crash and never lost_track_error off its reference, lap time = the plan's."""
+    from dfbc_indi.sweep import SweepSpec
+    from dfbc_indi.controller import DfbcSetup
+    from flight_analysis.bag_reader import read_flight
+    from flight_analysis.metrics import energy_curve
+    from flight_analysis.summary import normalized_commands
+
+    from .launcher import run_scenario
+    from .scenario import load_scenario
+
+    over = AXES[axis].overrides(value)
+    if controller in TRACK_CONTROLLERS:
+        b = fly_track_points(controller, [(axis, value)], 1)[0]
+        s = load_scenario("track_gcnet", {**over, "duration": TRACK_DURATION,
+                                          "controller": {"model": TRACK_CONTROLLERS[controller]}})
+    else:
+        b = fly_dfbc_points(controller, [(axis, value)], 1)[0]
+        s = load_scenario("track_dfbc", {**over, "controller": {"params": {"alpha": DFBC_CONTROLLERS[controller]}}})
+    batch = {"success": b["success"] == 1.0, "crashed": b["crashes"] > 0, "lap_s": b["arrival_median_s"],
+             "energy": b["energy_median"] if b["success"] == 1.0 else None}
+    run = run_scenario(s, out, _fresh(out, f"{controller}_{axis}_{value:g}"), progress=False)
+    fl = read_flight(run.bag, only={"truth", "cmd"})
+    crashed = bool(run.summary["crashed"])
+    u, t = normalized_commands(fl), fl.cmd.t
+    e = energy_curve(t, u)
+    if controller in TRACK_CONTROLLERS:
+        lap = next((ev["t"] for ev in fl.events if ev.get("event") == "target" and ev.get("lap") == TRACK_LAPS), None)
+        ok = lap is not None and not crashed
+    else:
+        traj, alpha = _track(), DFBC_CONTROLLERS[controller]
+        spec = SweepSpec.from_mapping(DfbcSetup.load().raw.get("sweep"))
+        lap = float(traj.lap_times(alpha)[spec.laps_flown - 1])
+        m = fl.truth.t <= lap
+        err = np.linalg.norm(fl.truth.v[m, 0:3] - traj.sample(fl.truth.t[m], alpha).pos, axis=1)
+        ok = not crashed and float(err.max()) <= spec.lost_track_error
+    graph = {"success": bool(ok), "crashed": crashed, "lap_s": float(lap) if ok else None,
+             "energy": float(np.interp(lap, t, e)) if ok else None, "bag": str(run.bag)}
+    return {"controller": controller, "axis": axis, "value": value, "batch": batch, "graph": graph}
+
+
+def spot_points(points: list[dict], controller: str, axis: str) -> list[tuple[str, float]]:
+    """The graph spot checks of one map: (role, value) for a safe point (the nominal), one near
+    the edge (the end of the tolerated range farther from the nominal) and one past it (the
+    first value beyond that end; or beyond the other end when the range reaches the sweep's
+    end on this side). A map with no failing value has no point past the edge."""
+    vals = sorted(p["value"] for p in points if p["controller"] == controller and p["axis"] == axis)
+    r = tolerated(points, controller, axis)
+    nominal = AXES[axis].nominal
+    if not vals or r is None:
+        return [("safe", nominal)] if nominal in vals else []
+    lo, hi = r
+    out = [("safe", nominal)]
+    ends = sorted([(lo, -1), (hi, +1)], key=lambda e: -abs(e[0] - nominal))
+    edge = next((e for e in ends if e[0] != nominal), None)
+    if edge is not None:
+        out.append(("edge", edge[0]))
+    for end, side in ends:
+        beyond = [v for v in vals if (v - end) * side > 0]
+        if beyond:
+            out.append(("past", min(beyond, key=lambda v: abs(v - end))))
+            break
+    return out
+
+
+def spot_path(out: Path, controller: str, axis: str, value: float) -> Path:
+    return out / "spot" / controller / axis / f"{value:g}.json"
+
+
+def spot_sweep(out: Path, controllers: list[str], axes: list[str], progress=print) -> list[dict]:
+    """Fly the spot checks (``spot_points``) of every map of the points under ``out`` that is not
+    on disk yet -> all spot checks of those maps (resumable as the sweep)."""
+    points = load_points(out)
+    todo = [(c, a, role, v) for c in controllers for a in axes for role, v in spot_points(points, c, a)]
+    done = []
+    t0 = time.monotonic()
+    for i, (c, a, role, v) in enumerate(todo):
+        path = spot_path(out, c, a, v)
+        if path.is_file():
+            r = json.loads(path.read_text())
+        else:
+            r = spot_check(c, a, v, out / "spot_bags")
+            r["role"] = role
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.with_suffix(".tmp").write_text(json.dumps(r, indent=1))
+            path.with_suffix(".tmp").replace(path)
+        done.append(r)
+        progress(f"[{i + 1}/{len(todo)}] spot {c:15s} {AXES[a].describe(v):32s} {role:4s}  batch "
+                 f"{'ok' if r['batch']['success'] else 'FAIL'}  graph {'ok' if r['graph']['success'] else 'FAIL'}  "
+                 f"{'agree' if r['agree'] else 'DISAGREE'}  ({time.monotonic() - t0:.0f} s in all)")
+    return done
+
+
+def load_spots(out: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted((out / "spot").glob("*/*/*.json"))]
 
 
 def point_path(out: Path, controller: str, axis: str, value: float) -> Path:
@@ -211,8 +623,17 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    count = {c: seeds if c in DFBC_CONTROLLERS else n for c in controllers}
-    todo = [(c, a, v) for c in controllers for a in axes for v in (values or {}).get(a, AXES[a].values)]
+    count = {c: seeds if c in DFBC_CONTROLLERS or c in TRACK_CONTROLLERS else len(WEIGHT_ALPHAS) if c == WEIGHT_CONTROLLER else n
+             for c in controllers}
+
+    def axis_values(c: str, a: str):
+        if c == WEIGHT_CONTROLLER:
+            return (values or {}).get(a, WEIGHT_GAPS.get(a, ()))
+        if c not in HOVER_CONTROLLERS and AXES[a].estimator:
+            return ()   # the DFBC's maps fly with perfect sensing only (see the module's docstring)
+        return (values or {}).get(a, AXES[a].values)
+
+    todo = [(c, a, v) for c in controllers for a in axes for v in axis_values(c, a)]
     have = {}
     for k in todo:
         if point_path(out, *k).is_file():
@@ -221,8 +642,11 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
                 have[k] = r
     runs = []
     for c in controllers:
-        left = [(a, v) for cc, a, v in todo if cc == c and (cc, a, v) not in have]
-        runs += [(c, left[i:i + chunk]) for i in range(0, len(left), chunk)]
+        for est in (False, True):
+            left = [(a, v) for cc, a, v in todo if cc == c and (cc, a, v) not in have and AXES[a].estimator == est]
+            # a weight point is already 22 flights; estimator-loop vehicles cost ~100x batch ones
+            size = 1 if c == WEIGHT_CONTROLLER else min(chunk, 2) if est else chunk
+            runs += [(c, left[i:i + size]) for i in range(0, len(left), size)]
     n_left = sum(len(keys) for _, keys in runs)
     t0 = time.monotonic()
     flown = 0
@@ -233,8 +657,9 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
             have[(r["controller"], r["axis"], r["value"])] = r
             _save(out, r)
             flown += 1
-            progress(f"[{flown}/{n_left}] {r['controller']:15s} {AXES[r['axis']].describe(r['value']):32s} success "
-                     f"{100 * r['success']:5.1f}%  crashes {r['crashes']:3d}  ({time.monotonic() - t0:.0f} s in all)")
+            verdict = r.get("verdict") or f"success {100 * r['success']:5.1f}%  crashes {r['crashes']:3d}"
+            progress(f"[{flown}/{n_left}] {r['controller']:15s} {AXES[r['axis']].describe(r['value']):32s} "
+                     f"{verdict}  ({time.monotonic() - t0:.0f} s in all)")
 
     if have:
         progress(f"{len(have)} of {len(todo)} points recorded earlier")
@@ -283,7 +708,7 @@ def tolerated(points: list[dict], controller: str, axis: str, threshold: float =
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="flight-robustness", description=__doc__.splitlines()[0])
-    ap.add_argument("action", choices=["sweep", "report", "axes"])
+    ap.add_argument("action", choices=["sweep", "spot", "report", "axes"])
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--axes", default=",".join(AXES))
     ap.add_argument("--n", type=int, default=50, help="initial states per hover point")
@@ -301,7 +726,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     controllers = [c for c in args.controllers.split(",") if c]
     axes = [a for a in args.axes.split(",") if a]
-    bad = [c for c in controllers if c not in CONTROLLERS] + [a for a in axes if a not in AXES]
+    bad = [c for c in controllers if c not in (*CONTROLLERS, WEIGHT_CONTROLLER)] + [a for a in axes if a not in AXES]
     if bad:
         print(f"flight-robustness: unknown controller(s) or axis(es) {bad}; controllers: {list(CONTROLLERS)}, "
               f"axes: {list(AXES)}", file=sys.stderr)
@@ -316,9 +741,13 @@ def main(argv: list[str] | None = None) -> int:
             sweep(out, controllers, axes, args.n, max(1, args.jobs), chunk=max(1, args.chunk), seeds=args.seeds,
                   scheduler=args.scheduler)
             print(f"swept in {time.monotonic() - t0:.0f} s wall")
+        if args.action == "spot":
+            t0 = time.monotonic()
+            spot_sweep(out, [c for c in controllers if c != WEIGHT_CONTROLLER], axes)
+            print(f"spot checks flown in {time.monotonic() - t0:.0f} s wall")
         from flight_analysis.robustness_report import write_report
 
-        path = write_report(load_points(out), Path(args.reports))
+        path = write_report(load_points(out), Path(args.reports), load_spots(out))
     except KeyboardInterrupt:
         print("flight-robustness: interrupted; finished points are kept, run the same command to go on",
               file=sys.stderr)

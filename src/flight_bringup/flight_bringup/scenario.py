@@ -52,7 +52,9 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
 _TOP_KEYS = {"name", "description", "duration", "seed", "rotor_limits", "control_rate", "physics_rate",
              "lockstep", "start", "crash", "disturbances", "sensors", "mocap", "estimator", "controller",
-             "record", "cmd_timeout", "track_offset", "compose", "faults", "on_death"}
+             "record", "cmd_timeout", "track_offset", "compose", "faults", "on_death", "noise_scale"}
+#: what ``noise_scale`` multiplies: the noise standard deviations (not the biases) of each section
+NOISE_KEYS = {"sensors": ("accel_noise", "gyro_noise", "rotor_noise"), "mocap": ("position_noise", "attitude_noise_deg")}
 ARRANGEMENTS = ("all", "chain", "separate")
 
 
@@ -264,10 +266,29 @@ def _deep_merge(base: dict, top: dict) -> dict:
     return out
 
 
+def _scale_noise(raw: dict, source: str) -> dict:
+    """``noise_scale: k`` multiplies every sensor and mocap noise std (NOISE_KEYS) of the scenario
+    and is then dropped: the run's record holds the noise actually flown."""
+    if "noise_scale" not in raw:
+        return raw
+    k = _number(raw, "noise_scale", source, 1.0)
+    if k < 0:
+        raise _fail(source, "noise_scale", f"must be >= 0, got {k:g}")
+    out = {key: v for key, v in raw.items() if key != "noise_scale"}
+    for section, keys in NOISE_KEYS.items():
+        sec = dict(out.get(section) or {})
+        for key in keys:
+            if key in sec and isinstance(sec[key], (int, float)) and not isinstance(sec[key], bool):
+                sec[key] = sec[key] * k
+        out[section] = sec
+    return out
+
+
 def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario") -> Scenario:
     extra = sorted(set(raw) - _TOP_KEYS)
     if extra:
         raise _fail(source, ", ".join(extra), f"unknown key(s); allowed: {sorted(_TOP_KEYS)}")
+    raw = _scale_noise(raw, source)
     for key, cls in (("disturbances", DisturbanceConfig), ("sensors", SensorConfig), ("mocap", MocapConfig)):
         try:
             cls.from_mapping(raw.get(key), key)

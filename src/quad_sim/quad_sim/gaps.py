@@ -13,6 +13,12 @@ Axes (value -> what changes in the plant only; the controllers keep the nominal 
     moment       constant external roll moment [N m]                  constant_moment
     battery_sag  % of the model's w_max the rotors cannot reach       battery_sag
     cmd_delay    control ticks (2 ms) between a command and its action  cmd_delay_ticks
+    latency      mocap latency, capture to release [ms]                 mocap latency
+    noise        factor on every sensor and mocap noise std             the scenario's noise_scale
+
+The last two act through the state estimator (``estimator=True``): they are flown in the
+graph's loop with the EKF and the moment estimator (``flight_bringup.estimated_loop``), not in
+the batch simulator's true-state loop.
 
 Pure (no rclpy).
 """
@@ -40,6 +46,7 @@ class Axis:
     values: tuple[float, ...]
     nominal: float
     overrides: Callable[[float], dict]
+    estimator: bool = False
 
     def describe(self, value: float) -> str:
         return f"{self.label} {value:g} {self.unit}".strip()
@@ -74,6 +81,11 @@ AXES: dict[str, Axis] = {a.name: a for a in (
          lambda v: {"disturbances": {"battery_sag": v / 100.0}}),
     Axis("cmd_delay", "command delay", "ticks", (0, 1, 2, 3), 0,
          lambda v: {"disturbances": {"cmd_delay_ticks": int(v)}}),
+    # the nominal latency and noise are the graph's defaults (10 ms, x1), not a perfect sensor
+    Axis("latency", "mocap latency", "ms", (0, 10, 20, 30, 40, 60), 10,
+         lambda v: {"mocap": {"latency": v / 1000.0}}, estimator=True),
+    Axis("noise", "sensor noise x", "", (0.0, 1.0, 2.0, 3.0, 5.0), 1.0,
+         lambda v: {"noise_scale": float(v)}, estimator=True),
 )}
 
 
