@@ -22,7 +22,8 @@ def test_every_gap_point_is_a_valid_scenario_and_a_batch_plant(axis):
     gap = BatchPlant.from_overrides(a.overrides(far), p, lim)
     changed = (gap.params != p, gap.force_scale != 1.0, bool(np.any(gap.moment)), gap.u_max != 1.0,
                gap.cmd_delay_ticks != 0)
-    assert sum(changed) == 1, changed                        # each axis moves one thing
+    # each axis moves one thing, a pair (sag_kw, tau_delay) two
+    assert sum(changed) == len(a.overrides(far)["disturbances"]), changed
 
 
 def test_kw_and_mass_points_change_what_they_say():

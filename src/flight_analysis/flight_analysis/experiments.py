@@ -102,12 +102,14 @@ def track_section(flights: dict, figdir: Path, tag: str) -> tuple[list[str], dic
         e = energy_curve(f.cmd.t, u)
         e_laps = [float(np.interp(t0 + lt, f.cmd.t, e)) for lt in laps]
         outcome = f"crash ({s['crash_reason']})" if s["crashed"] else ("finished" if len(laps) >= 4 else "incomplete")
-        sat = float(saturation(u).max())
+        per_rotor = saturation(u)
+        sat = float(per_rotor.max())
         rows.append(f"| {name} | {outcome} | {len(laps)} | {', '.join(f'{x:.2f}' for x in laps)} | "
                     f"{e_laps[3] if len(e_laps) >= 4 else float('nan'):.2f} | "
                     f"{e_laps[-1] / len(e_laps) if e_laps else float('nan'):.2f} | {100 * sat:.0f}% |")
         rec = {"finished": outcome == "finished", "laps": laps, "energy_4": e_laps[3] if len(e_laps) >= 4 else None,
-               "time_4": laps[3] if len(laps) >= 4 else None, "crashed": s["crashed"], "saturation": sat}
+               "time_4": laps[3] if len(laps) >= 4 else None, "crashed": s["crashed"], "saturation": sat,
+               "worst_rotor": int(np.argmax(per_rotor)) + 1}
         if name.startswith("dfbc"):
             facts["dfbc"][name] = rec
         else:
@@ -159,6 +161,32 @@ def altitude_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
     return lines, facts
 
 
+def rows_gap(row, r: dict, ideal: dict) -> None:
+    """Claim 5 again, under the gap the robustness sweep found (``robustness_gap``), beside the
+    ideal-plant flights with the weight (``robustness``)."""
+    gap = r.get("gap", "the found gap")
+    paper = f"claim 5 under a reality gap: {gap}"
+    g, dfbc = r.get("gcnet"), r.get("dfbc", {})
+    if not g or not dfbc:
+        row("5b", paper, "not flown (flight-experiment run robustness_gap)", None)
+        return
+    alpha = (lambda k: float(k.split("_")[-1]))
+    fin = [k for k, v in dfbc.items() if v["finished"]]
+    best = max(fin, key=alpha, default=None)
+    fail = min((k for k, v in dfbc.items() if not v["finished"]), key=alpha, default=None)
+    f = dfbc.get(fail)
+    ideal_best = max((alpha(k) for k, v in ideal.get("dfbc", {}).items() if v["finished"]), default=None)
+    ours = (f"largest finishing DFBC alpha: {alpha(best) if best else None} (ideal plant with the weight: {ideal_best}); "
+            + (f"alpha {alpha(fail):g}: {'crash' if f['crashed'] else 'did not finish'}, rotor {f['worst_rotor']} "
+               f"saturated in {100 * f['saturation']:.0f}% of its commands; " if f else "no DFBC failure; ")
+            + f"G&CNet finished 4 laps: {g['finished']}"
+            + (f", lap 4 at {g['time_4']:.2f} s (DFBC alpha {alpha(best):g}: {dfbc[best]['time_4']:.2f} s)"
+               if g["finished"] and best else ""))
+    # the claim: the DFBC fails near the paper's 1.05 with one rotor saturated for long, the G&CNet flies on
+    ok = (g["finished"] and best is not None and alpha(best) <= 1.1 and f is not None and f["saturation"] >= 0.2)
+    row("5b", paper, ours, ok)
+
+
 def claims(facts: dict) -> list[str]:
     """The paper's claims next to what the flights show (text from the figures, never assumed)."""
     out = ["| # | paper | our flights | agrees? |", "|---|---|---|---|"]
@@ -200,6 +228,7 @@ def claims(facts: dict) -> list[str]:
         f"largest finishing DFBC alpha: {best}; G&CNet finished 4 laps: {rg['finished'] if rg else 'not flown'}",
         # the claim has two halves: DFBC fails early (near the paper's 1.05) AND the G&CNet flies on
         (rg["finished"] and best is not None and best <= 1.1) if rg else None)
+    rows_gap(row, facts.get("robustness_gap", {}), r)
     a = facts.get("altitude", {})
     row(6, "the track with one waypoint 1 m higher, flown by the waypoint network",
         f"{a.get('passes', 0)} gate passes, no crash: {not a.get('crashed', True)}" if a else "not flown",
@@ -218,12 +247,15 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
                 "hover_square": lambda fl: hover_square_section(fl, reports),
                 "waypoint_track": lambda fl: track_section(fl, reports, "waypoint_track"),
                 "robustness": lambda fl: track_section(fl, reports, "robustness"),
+                "robustness_gap": lambda fl: track_section(fl, reports, "robustness_gap"),
                 "altitude": lambda fl: altitude_section(fl, reports)}
     for name in (n for n in exps if n in names):
         flights = _flights(out, name)
         if not flights:
             continue
         lines, facts = sections[name](flights)
+        if exps[name].get("gap"):
+            facts["gap"] = exps[name]["gap"]
         facts_all[name] = facts
         rebuilt.append(name)
         (reports / f"{name}.md").write_text(f"# {name}\n\n{exps[name].get('description', '')}\n\n"

@@ -31,8 +31,12 @@ def heatmaps(points: list[dict], path: Path, key: str, title: str, cmap: str, vm
 
     axes = [a for a in AXES if any(p["axis"] == a for p in points)]
     controllers = sorted({p["controller"] for p in points})
-    fig, axs = plt.subplots(len(axes), 1, figsize=(9, 1.0 + 0.55 * len(controllers) * len(axes)), squeeze=False)
-    for ax, name in zip(axs[:, 0], axes):
+    cols = 2 if len(axes) > 4 else 1
+    rows = -(-len(axes) // cols)
+    fig, axs = plt.subplots(rows, cols, figsize=(8 * cols, 1.0 + 0.5 * max(len(controllers), 2) * rows), squeeze=False)
+    for ax in axs.ravel()[len(axes):]:
+        ax.axis("off")
+    for ax, name in zip(axs.ravel(), axes):
         a = AXES[name]
         values = [v for v in a.values if any(p["axis"] == name and p["value"] == v for p in points)]
         g = _grid(points, key, controllers, name, values)

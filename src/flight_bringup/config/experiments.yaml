@@ -8,7 +8,11 @@ ideal_plant: &ideal_plant
   sensors: {accel_noise: 0.0, gyro_noise: 0.0, rotor_noise: 0.0, accel_bias: [0, 0, 0], gyro_bias: [0, 0, 0]}
   mocap: {inline: true, rate: 120.0, latency: 0.0, position_noise: 0.0, attitude_noise_deg: 0.0}
 side_weight: &side_weight
-  disturbances: {side_weight: {moment: [-0.06, 0.0, 0.0], mass: 0.04}}
+  disturbances: {side_weight: &weight {moment: [-0.06, 0.0, 0.0], mass: 0.04}}
+# the gap that makes the DFBC fail with the weight near the paper's alpha 1.05 (flight-robustness
+# sweep --controllers dfbc_weight: reports/robustness_maps.md): rotors 20 % short of w_max
+weight_and_weak_rotors: &weight_and_weak_rotors
+  disturbances: {side_weight: *weight, battery_sag: 0.2}
 
 experiments:
   headline:
@@ -37,3 +41,9 @@ experiments:
     description: the track with the third waypoint 1 m higher, flown by the waypoint network
     flights:
       gcnet:            {scenario: track_gcnet, set: {track_offset: [[0, 0, 0], [0, 0, 0], [0, 0, -1.0], [0, 0, 0]]}}
+  robustness_gap:
+    description: the track with the side weight and rotors that reach 20 % less than the model's w_max, the gap found by the robustness sweep; DFBC sweep until it crashes, G&CNet
+    gap: the side weight and rotors 20 % short of w_max (battery sag)
+    flights:
+      gcnet:            {scenario: track_gcnet, set: {<<: *weight_and_weak_rotors, duration: 24.0}}
+      dfbc:             {scenario: track_dfbc, set: *weight_and_weak_rotors, sweep: {param: alpha, start: 0.9, step: 0.05, max: 2.5}}

@@ -1,29 +1,44 @@
 """``flight-robustness``: how large a reality gap of each kind each controller survives.
 
-    flight-robustness sweep [--controllers hover_nominal,hover_adaptive] [--axes kw,tau,...] [--n 50]
+    flight-robustness sweep [--controllers hover_nominal,...] [--axes kw,tau,...] [--n 50] [--seeds 10]
+    flight-robustness spot [--controllers ...] [--axes ...]     # graph spot checks of the maps swept
     flight-robustness report [--reports reports]
 
 Each point of a map is one controller flown at one value of one gap axis (``quad_sim.gaps``: the
-plant changes, the controller keeps the nominal model) from ``n`` initial states in the batch
-simulator, with the graph's 500 Hz control; the plant of a point is the one the ROS plant flies
-for the same scenario overrides (``BatchPlant.from_overrides``), so graph spot checks fly the
-same gap. Per point: success fraction, crashes, arrival time and energy.
+plant changes, the controller keeps the nominal model); the plant of a point is the one the ROS
+plant flies for the same scenario overrides (``BatchPlant.from_overrides``), so graph spot checks
+fly the same gap. Per point: success fraction, crashes, arrival or lap time and energy.
 
-Controllers: the hover G&CNets, nominal and adaptive, from initial states drawn (fixed seed)
-from the ``near`` region of the hover problem's box, judged as ``gcnet-eval`` judges them (reach
-and hold within 0.1 m, 0.1 m/s and 5 deg by WINDOW + 2 s, held to the end); the DFBC baseline
-at alpha 1.0 and 1.5 on the track (``fly_dfbc_points``: success = the laps flown without a
-crash and never 0.5 m off the reference; with perfect sensing its flights are deterministic, so
-its seeds only spread the start position by 5 cm). The adaptive network gets the moment the nominal model does not explain at each
-state, what an ideal onboard moment estimator measures (our estimator's 8 Hz filter lag is not
-modelled here). The estimator is not in the loop: the state is the true one (the EKF's error
-at the default noise is ~0.5 mm, ~1 cm/s, ~0.05 deg RMSE in graph flights).
+Controllers and how they are judged:
+- ``hover_nominal``, ``hover_adaptive``: the hover G&CNets from ``n`` initial states drawn (fixed
+  seed) from the ``near`` region of the hover problem's box, judged as ``gcnet-eval`` judges them
+  (reach and hold within 0.1 m, 0.1 m/s and 5 deg by WINDOW + 2 s, held to the end).
+- ``track_adaptive``: the adaptive waypoint G&CNet on the track (gates, as ``track_gcnet``),
+  TRACK_LAPS laps within TRACK_DURATION from ``seeds`` start positions; success: the laps without a
+  crash.
+- ``dfbc_alpha_1.0``, ``dfbc_alpha_1.5``: the DFBC baseline on the track at that alpha from
+  ``seeds`` start positions; success: the laps flown without a crash and never 0.5 m off the
+  reference.
+- ``dfbc_weight`` (not in the default list): the fifth claim's search. The DFBC with the side
+  weight plus one gap (WEIGHT_GAPS), flown at every alpha of WEIGHT_ALPHAS; per point, the
+  largest alpha that finishes and how the next one fails (which rotor sits at w_max, how long).
+
+Sensing: the hover and track points of the batch axes fly on the true state at the graph's 500 Hz
+(the EKF's error at the default noise is ~0.5 mm, ~1 cm/s, ~0.05 deg RMSE in graph flights), and
+the adaptive networks get the moment the nominal model does not explain at each state, what an
+ideal onboard moment estimator measures (our estimator's 8 Hz filter lag is not modelled there).
+The axes that act through the estimator (mocap latency, sensor noise: ``Axis.estimator``) fly in
+the graph's loop with the EKF and the moment estimator (``estimated_loop``), hover controllers
+only; their vehicles start at rest at the initial states' positions and yaws, as the EKF starts.
+Track start positions spread by DFBC_START_SPREAD (seed 0 exactly at the first corner); the
+track flights are deterministic, so their seeds show how sensitive a point is to the start.
 
 Points are written one JSON file each under ``--out`` (default out/robustness); a sweep run again
 skips the points it has, so an interrupted sweep goes on where it stopped. Points are flown
 ``--chunk`` at a time in one batch (each with its own plant), ``--jobs`` batches at once in
 worker processes (default: the cores), or on a Dask cluster (``--scheduler``), as the dataset
-generation does.
+generation does. Spot checks go to ``<out>/spot`` (their bags to ``<out>/spot_bags``), also
+resumable.
 """
 from __future__ import annotations
 
@@ -55,7 +70,7 @@ WEIGHT_CONTROLLER = "dfbc_weight"
 WEIGHT_ALPHAS = tuple(round(0.7 + 0.05 * i, 2) for i in range(22))        # 0.70 .. 1.75
 #: the gaps it tries on top of the weight (axis -> values)
 WEIGHT_GAPS = {"battery_sag": (0, 5, 10, 15, 20), "kw": (-10, -20), "tau": (2.0, 3.0), "cmd_delay": (2,),
-               "mass": (20,), "inertia": (30,), "drag": (3.0,)}
+               "mass": (20,), "inertia": (30,), "drag": (3.0,), "sag_kw": (5, 10, 15)}
 #: m, spread of the DFBC's start position over its seeds (seed 0 starts exactly at the corner)
 DFBC_START_SPREAD = 0.05
 

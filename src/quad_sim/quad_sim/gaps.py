@@ -13,6 +13,8 @@ Axes (value -> what changes in the plant only; the controllers keep the nominal 
     moment       constant external roll moment [N m]                  constant_moment
     battery_sag  % of the model's w_max the rotors cannot reach       battery_sag
     cmd_delay    control ticks (2 ms) between a command and its action  cmd_delay_ticks
+    sag_kw       pair: kw -v % and battery sag v %                      both
+    tau_delay    pair: tau x(1 + v/2) and a command delay of v ticks    both
     latency      mocap latency, capture to release [ms]                 mocap latency
     noise        factor on every sensor and mocap noise std             the scenario's noise_scale
 
@@ -81,12 +83,29 @@ AXES: dict[str, Axis] = {a.name: a for a in (
          lambda v: {"disturbances": {"battery_sag": v / 100.0}}),
     Axis("cmd_delay", "command delay", "ticks", (0, 1, 2, 3), 0,
          lambda v: {"disturbances": {"cmd_delay_ticks": int(v)}}),
+    # chosen pairs, along their diagonal: weak rotors (thrust coefficient and top speed both short)
+    Axis("sag_kw", "kw and w_max both lowered by", "%", (0, 5, 10, 15, 20), 0,
+         lambda v: _pair(("kw", -v), ("battery_sag", v))),
+    # a slow rotor behind a late command
+    Axis("tau_delay", "tau x(1 + v/2) and command delay v ticks", "", (0, 1, 2, 3), 0,
+         lambda v: _pair(("tau", 1.0 + v / 2.0), ("cmd_delay", v))),
     # the nominal latency and noise are the graph's defaults (10 ms, x1), not a perfect sensor
     Axis("latency", "mocap latency", "ms", (0, 10, 20, 30, 40, 60), 10,
          lambda v: {"mocap": {"latency": v / 1000.0}}, estimator=True),
     Axis("noise", "sensor noise x", "", (0.0, 1.0, 2.0, 3.0, 5.0), 1.0,
          lambda v: {"noise_scale": float(v)}, estimator=True),
 )}
+
+
+def _pair(*parts: tuple[str, float]) -> dict:
+    """The overrides of several axes at once (each at its own value), merged."""
+    out: dict = {}
+    for name, value in parts:
+        for section, entries in AXES[name].overrides(value).items():
+            sec = out.setdefault(section, {})
+            for key, v in entries.items():
+                sec[key] = {**sec[key], **v} if isinstance(v, dict) and key in sec else v
+    return out
 
 
 @dataclass(frozen=True)
