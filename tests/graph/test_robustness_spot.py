@@ -14,4 +14,4 @@ def test_graph_and_batch_agree_on_a_safe_and_a_failing_point(tmp_path, value, ex
     assert g["success"] == b["success"] and g["crashed"] == b["crashed"]
     # the graph flies with sensor noise and the EKF: final errors agree to 5 cm or 10 %
     assert abs(g["final_error_m"] - b["final_error_m"]) < max(0.05, 0.1 * b["final_error_m"])
-    assert r["agree"] and r["compared"] == ["final_error_m"]
+    assert r["agree"] and r["compared"] == (["final_error_m"] if expect else [])

@@ -148,13 +148,13 @@ def weight_section(points: list[dict], figdir: Path) -> list[str]:
 
 def spot_table(spots: list[dict]) -> list[str]:
     """The graph spot checks: per map point, the batch and the graph verdicts and figures."""
-    from flight_bringup.robustness import SPOT_TOLERANCE
+    from flight_bringup.robustness import SPOT_TOLERANCE, spot_agree
 
     f = (lambda v, fmt: "-" if v is None else format(v, fmt))
-    agree = sum(r["agree"] for r in spots)
+    agree = sum(spot_agree(r)[0] for r in spots)
     tol = "; ".join(f"{k}: {a:g} or {100 * rel:g}%" for k, (a, rel) in SPOT_TOLERANCE.items())
     rows = [f"{agree} of {len(spots)} spot checks agree (the same success and crash verdicts, and the figures within "
-            f"tolerance: {tol}, whichever is larger; lap time and energy only for successful flights).", "",
+            f"tolerance when both succeed: {tol}, whichever is larger).", "",
             "| controller | axis | value | point | batch | graph | batch figures | graph figures | agree |",
             "|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(spots, key=lambda r: (r["controller"], r["axis"], r["value"])):
@@ -167,7 +167,7 @@ def spot_table(spots: list[dict]) -> list[str]:
 
         verdict = (lambda x: "crash" if x["crashed"] else ("success" if x["success"] else "fail"))
         rows.append(f"| {r['controller']} | {r['axis']} | {r['value']:g} | {r.get('role', '-')} | {verdict(b)} | "
-                    f"{verdict(g)} | {figs(b)} | {figs(g)} | {'yes' if r['agree'] else '**no**'} |")
+                    f"{verdict(g)} | {figs(b)} | {figs(g)} | {'yes' if spot_agree(r)[0] else '**no**'} |")
     return rows
 
 

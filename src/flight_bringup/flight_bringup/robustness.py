@@ -445,20 +445,25 @@ def spot_check(controller: str, axis: str, value: float, out: Path) -> dict:
     """One point of a map flown through the ROS 2 graph (the same gap as scenario overrides,
     default sensor noise, one process per arrangement default) and in the batch simulator (or
     the estimator loop) from the graph's start -> both verdicts and figures, and whether they
-    agree: the same success and crash, figures within SPOT_TOLERANCE (hover: final error;
-    track: lap time and energy of the 4 laps)."""
+    agree (``spot_agree``)."""
     if controller in HOVER_CONTROLLERS:
         r = _spot_hover(controller, axis, value, out)
     elif controller in TRACK_CONTROLLERS or controller in DFBC_CONTROLLERS:
         r = _spot_track(controller, axis, value, out)
     else:
         raise ValueError(f"no spot checks for {controller!r}; known: {list(CONTROLLERS)}")
-    b, g = r["batch"], r["graph"]
-    figures = [k for k in SPOT_TOLERANCE if k in b and (b["success"] or k == "final_error_m")]
-    r["agree"] = bool(b["success"] == g["success"] and b["crashed"] == g["crashed"]
-                      and all(_close(k, g[k], b[k]) for k in figures))
-    r["compared"] = figures
+    r["agree"], r["compared"] = spot_agree(r)
     return r
+
+
+def spot_agree(r: dict) -> tuple[bool, list[str]]:
+    """A spot check's verdict: the batch and graph flights agree on success and crash, and, when
+    they succeed, on their figures (within SPOT_TOLERANCE; a failed flight's figures depend on how
+    it failed) -> (agree, the figures compared)."""
+    b, g = r["batch"], r["graph"]
+    figures = [k for k in SPOT_TOLERANCE if k in b and b["success"] and g["success"]]
+    return (bool(b["success"] == g["success"] and b["crashed"] == g["crashed"]
+                 and all(_close(k, g[k], b[k]) for k in figures)), figures)
 
 
 def _fresh(out: Path, name: str) -> str:
@@ -606,7 +611,7 @@ def spot_sweep(out: Path, controllers: list[str], axes: list[str], progress=prin
         done.append(r)
         progress(f"[{i + 1}/{len(todo)}] spot {c:15s} {AXES[a].describe(v):32s} {role:4s}  batch "
                  f"{'ok' if r['batch']['success'] else 'FAIL'}  graph {'ok' if r['graph']['success'] else 'FAIL'}  "
-                 f"{'agree' if r['agree'] else 'DISAGREE'}  ({time.monotonic() - t0:.0f} s in all)")
+                 f"{'agree' if spot_agree(r)[0] else 'DISAGREE'}  ({time.monotonic() - t0:.0f} s in all)")
     return done
 
 
