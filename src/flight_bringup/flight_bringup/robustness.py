@@ -26,7 +26,9 @@ Controllers and how they are judged:
 Sensing: the hover and track points of the batch axes fly on the true state at the graph's 500 Hz
 (the EKF's error at the default noise is ~0.5 mm, ~1 cm/s, ~0.05 deg RMSE in graph flights), and
 the adaptive networks get the moment the nominal model does not explain at each state, what an
-ideal onboard moment estimator measures (our estimator's 8 Hz filter lag is not modelled there).
+ideal onboard moment estimator measures, delayed by the graph's estimator's 8 Hz Butterworth
+filter (``estimator_lag``; without that lag the adaptive hover network held +30 % inertia in the
+batch simulator and oscillated in the graph).
 The axes that act through the estimator (mocap latency, sensor noise: ``Axis.estimator``) fly in
 the graph's loop with the EKF and the moment estimator (``estimated_loop``), hover controllers
 only; their vehicles start at rest at the initial states' positions and yaws, as the EKF starts.
@@ -110,7 +112,8 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
     plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
     x0 = np.tile(hover_states(n, policy.adaptive), (len(keys), 1))
     t0 = time.perf_counter()
-    m = fly(policy, x0, np.full(len(x0), window), np.ones(len(x0)), plant=BatchPlant.stack(plants, n))
+    m = fly(policy, x0, np.full(len(x0), window), np.ones(len(x0)), plant=BatchPlant.stack(plants, n),
+            moment_lag=estimator_lag(len(x0)))
     wall = round((time.perf_counter() - t0) / len(keys), 2)
     out = []
     for i, (axis, value) in enumerate(keys):
@@ -124,6 +127,18 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
                     "final_error_median_m": float(np.median(m.final_pos_err[sl][fine])) if fine.any() else None,
                     "wall_s": wall})
     return out
+
+
+def estimator_lag(batch: int):
+    """The graph's moment estimator's lag as a model: its Butterworth low-pass (estimators.yaml:
+    order, cutoff, rate) applied to the ideal (B, 3) moment, once per control tick. The estimator
+    filters gyro, rotor speeds and velocity and differentiates the filtered rates; its I dOmega/dt
+    term is exactly the filtered moment, the model moments (quadratic in rotor speed) nearly."""
+    from state_estimator.moment_estimator import ButterworthLowPass, MomentEstimatorConfig
+
+    c = MomentEstimatorConfig.load()
+    lp = ButterworthLowPass(c.cutoff_hz, c.rate_hz, c.filter_order, 3 * batch)
+    return lambda m: lp.step(np.ravel(m)).reshape(np.shape(m))
 
 
 def hover_verdicts(t: np.ndarray, x: np.ndarray, crashed: np.ndarray, window: float = WINDOW) -> np.ndarray:
@@ -213,6 +228,7 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int)
     path = st.command_path(B)
     lap_t = np.full(B, np.nan)
     energy = np.zeros(B)
+    lag = estimator_lag(B)
 
     def control(t: float, x: np.ndarray) -> np.ndarray:
         inp = np.empty((B, 16))
@@ -220,7 +236,7 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int)
             if tr.update(t, x[b]).lap == TRACK_LAPS and np.isnan(lap_t[b]):
                 lap_t[b] = t
             inp[b] = tr.network_input(x[b])
-        m = st.unmodeled_moment(p, x)
+        m = lag(st.unmodeled_moment(p, x))
         u = np.asarray(policy(np.hstack([inp, m]) if policy.adaptive else inp), dtype=float)
         energy[:] += np.where(np.isnan(lap_t), np.sum(u * u, axis=1) * GRAPH_PERIOD, 0.0)
         return path(u)
@@ -507,7 +523,7 @@ def _spot_hover(controller: str, axis: str, value: float, out: Path) -> dict:
                  "final_error_m": float(np.linalg.norm(res.truth[-1, 0, 0:3]))}
     else:
         plant = BatchPlant.from_overrides(a.overrides(value), p, policy.limits)
-        m = fly(policy, x0, np.full(1, WINDOW), np.ones(1), plant=plant)
+        m = fly(policy, x0, np.full(1, WINDOW), np.ones(1), plant=plant, moment_lag=estimator_lag(1))
         batch = {"success": bool(m.success[0]), "crashed": bool(m.crashed[0]), "final_error_m": float(m.final_pos_err[0])}
     run = run_scenario(s, out, _fresh(out, f"{controller}_{axis}_{value:g}"), progress=False)
     fl = read_flight(run.bag, only={"truth"})
@@ -707,7 +723,10 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
 
 
 def load_points(out: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted(out.glob("*/*/*.json"))]
+    """Every point under ``out`` (<controller>/<axis>/<value>.json; spot checks and their bags
+    live beside them)."""
+    return [json.loads(p.read_text()) for c in (*CONTROLLERS, WEIGHT_CONTROLLER)
+            for p in sorted((out / c).glob("*/*.json"))]
 
 
 def tolerated(points: list[dict], controller: str, axis: str, threshold: float = 0.9) -> tuple[float, float] | None:

@@ -242,14 +242,16 @@ class FlightMetrics:
 
 def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarray,
         m_ext: np.ndarray | None = None, feed_m_ext: bool = True, dt: float = 1e-3,
-        n_plot: int = 25, plant=None) -> FlightMetrics:
+        n_plot: int = 25, plant=None, moment_lag=None) -> FlightMetrics:
     """Fly (B, 16) states x0 under ``policy``; m_ext (B, 3) [N m] is a real disturbance.
 
     feed_m_ext: an adaptive policy gets the true m_ext as input (else zeros); a nominal policy
     never gets it. ``plant``: a reality gap (``quad_sim.gaps.BatchPlant``: the plant's own
     coefficients, added mass, external moment, battery sag, command delay); the policy then runs
     at the graph's 500 Hz, and an adaptive policy gets the moment the nominal model does not
-    explain (``plant.unmodeled_moment``, what an ideal onboard estimator measures) plus m_ext.
+    explain (``plant.unmodeled_moment``, what an ideal onboard estimator measures) plus m_ext,
+    passed through ``moment_lag`` ((B, 3) -> (B, 3) once per control tick, e.g. the onboard
+    estimator's filter) when given.
     """
     x0 = np.asarray(x0, dtype=float)[:, :NX]
     B = len(x0)
@@ -275,6 +277,8 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
         m = m_in
         if m is not None and plant is not None and feed_m_ext:
             m = m + plant.unmodeled_moment(p, x)
+            if moment_lag is not None:
+                m = moment_lag(m)
         inp = x if m is None else np.hstack([x, m])
         u = np.asarray(policy(inp), dtype=float)
         energy[:] += np.where(t < T_opt, np.sum(u * u, axis=1) * period, 0.0)
