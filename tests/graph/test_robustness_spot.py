@@ -3,7 +3,7 @@ roll-moment map flown through the ROS 2 graph (from 0.6 m off the target) agree 
 simulator's verdicts."""
 import pytest
 
-from flight_bringup.robustness import spot_check
+from flight_bringup.robustness_spot import spot_check
 
 
 @pytest.mark.parametrize("value, expect", [(0.02, True), (0.1, False)])

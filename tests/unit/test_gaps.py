@@ -123,7 +123,7 @@ def test_the_estimator_loop_flies_with_the_ekf_and_loses_it_past_the_apply_delay
 
 
 def test_spot_points_pick_a_safe_an_edge_and_a_failing_value():
-    from flight_bringup.robustness import spot_points
+    from flight_bringup.robustness_spot import spot_points
 
     pts = [{"controller": "c", "axis": "kw", "value": v, "success": s}
            for v, s in ((-25, 0.2), (-20, 0.95), (-10, 1.0), (0, 1.0), (10, 1.0), (20, 0.5), (25, 0.0))]
@@ -133,7 +133,7 @@ def test_spot_points_pick_a_safe_an_edge_and_a_failing_value():
 
 
 def test_the_fifth_claim_search_adds_each_gap_to_the_side_weight():
-    from flight_bringup.robustness import _longest_run, side_weight, with_side_weight
+    from flight_bringup.robustness_flights import _longest_run, side_weight, with_side_weight
 
     w = side_weight()["disturbances"]["side_weight"]
     both = with_side_weight("battery_sag", 10)["disturbances"]

@@ -58,7 +58,7 @@ def heatmaps(points: list[dict], path: Path, key: str, title: str, cmap: str, vm
 
 
 def tolerated_table(points: list[dict]) -> list[str]:
-    from flight_bringup.robustness import tolerated
+    from .robustness import tolerated
     from quad_sim.gaps import AXES
 
     controllers = sorted({p["controller"] for p in points})
@@ -148,7 +148,7 @@ def weight_section(points: list[dict], figdir: Path) -> list[str]:
 
 def spot_table(spots: list[dict]) -> list[str]:
     """The graph spot checks: per map point, the batch and the graph verdicts and figures."""
-    from flight_bringup.robustness import SPOT_TOLERANCE, spot_agree
+    from .robustness_spot import SPOT_TOLERANCE, spot_agree
 
     f = (lambda v, fmt: "-" if v is None else format(v, fmt))
     agree = sum(spot_agree(r)[0] for r in spots)
@@ -173,7 +173,7 @@ def spot_table(spots: list[dict]) -> list[str]:
 
 def write_report(points: list[dict], reports: Path, spots: list[dict] | None = None) -> Path:
     """The report and its figures under ``reports``; -> the page."""
-    from flight_bringup.robustness import WEIGHT_CONTROLLER
+    from .robustness_flights import WEIGHT_CONTROLLER
     from quad_sim.gaps import AXES
 
     weight = [p for p in points if p["controller"] == WEIGHT_CONTROLLER]

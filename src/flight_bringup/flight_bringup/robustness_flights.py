@@ -1,0 +1,401 @@
+"""The flights of the robustness maps (``flight-robustness``): one function per kind of
+controller flies many points of its maps in one run and returns their figures (JSON-ready).
+What each controller flies and how it is judged: ``flight_bringup.robustness``.
+
+Pure (no rclpy).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from quad_sim.gaps import AXES, BatchPlant
+
+#: s, the hover window (the hold must start by WINDOW + 2 s; near-region optimal times are ~1-2 s)
+WINDOW = 3.0
+SEED = 20_261_216
+HOVER_CONTROLLERS = {"hover_nominal": "hover_nominal", "hover_adaptive": "hover_adaptive"}
+#: the DFBC baseline at these time scales of its plan (controller name -> alpha)
+DFBC_CONTROLLERS = {"dfbc_alpha_1.0": 1.0, "dfbc_alpha_1.5": 1.5}
+#: the adaptive waypoint G&CNet on the track (controller name -> model)
+TRACK_CONTROLLERS = {"track_adaptive": "waypoint_adaptive"}
+#: laps the track flights fly (as the DFBC's laps_flown) and the time they have for them [s]
+TRACK_LAPS = 4
+TRACK_DURATION = 24.0
+CONTROLLERS = (*HOVER_CONTROLLERS, *TRACK_CONTROLLERS, *DFBC_CONTROLLERS)
+#: the fifth claim's search: the DFBC with the side weight plus one gap, over WEIGHT_ALPHAS
+WEIGHT_CONTROLLER = "dfbc_weight"
+WEIGHT_ALPHAS = tuple(round(0.7 + 0.05 * i, 2) for i in range(22))        # 0.70 .. 1.75
+#: the gaps it tries on top of the weight (axis -> values)
+WEIGHT_GAPS = {"battery_sag": (0, 5, 10, 15, 20), "kw": (-10, -20), "tau": (2.0, 3.0), "cmd_delay": (2,),
+               "mass": (20,), "inertia": (30,), "drag": (3.0,), "sag_kw": (5, 10, 15)}
+#: m, spread of the DFBC's start position over its seeds (seed 0 starts exactly at the corner)
+DFBC_START_SPREAD = 0.05
+
+
+def hover_states(n: int, adaptive: bool, seed: int = SEED) -> np.ndarray:
+    """(n, 16) initial states from the near region of the hover box (the same for every point)."""
+    from gcnet_training.scenarios import load_scenario
+
+    sc = load_scenario("hover_adaptive" if adaptive else "hover_nominal", region="near")
+    return sc.sample_uniform(np.random.default_rng(seed), n)[:, :16]
+
+
+def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: float = WINDOW) -> list[dict]:
+    """Points (axis, value) of one controller's maps, flown together in one batch (each point's
+    n vehicles with its own plant: ``BatchPlant.stack``) -> their figures (JSON-ready). A flight
+    lasts window + 4 s; the batch simulator's cost is mostly per step, so stacking points is
+    what makes a map cheap."""
+    from gcnet_controller.models import model_path
+    from gcnet_controller.policy import GcnetPolicy
+    from gcnet_training.evaluate import fly
+    from quad_model import load_params
+
+    if controller in DFBC_CONTROLLERS:
+        return fly_dfbc_points(controller, keys, n)
+    if controller == WEIGHT_CONTROLLER:
+        return fly_weight_points(keys, list(WEIGHT_ALPHAS))
+    if controller in TRACK_CONTROLLERS:
+        return fly_track_points(controller, keys, n)
+    if controller not in HOVER_CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; known: {list(CONTROLLERS)}")
+    policy = GcnetPolicy.load(model_path(HOVER_CONTROLLERS[controller]))
+    if any(AXES[a].estimator for a, _ in keys):
+        if not all(AXES[a].estimator for a, _ in keys):
+            raise ValueError("fly estimator axes and batch-simulator axes in separate runs")
+        return fly_estimated_points(controller, policy, keys, n, window)
+    p = load_params()
+    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
+    x0 = np.tile(hover_states(n, policy.adaptive), (len(keys), 1))
+    t0 = time.perf_counter()
+    m = fly(policy, x0, np.full(len(x0), window), np.ones(len(x0)), plant=BatchPlant.stack(plants, n),
+            moment_lag=estimator_lag(len(x0)))
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * n, (i + 1) * n)
+        ok, crashed = m.success[sl], m.crashed[sl]
+        fine = ~crashed
+        out.append({"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
+                    "success": float(np.mean(ok)), "crashes": int(crashed.sum()),
+                    "arrival_median_s": float(np.nanmedian(m.arrival[sl][ok])) if ok.any() else None,
+                    "energy_median": float(np.median(m.energy[sl][fine])) if fine.any() else None,
+                    "final_error_median_m": float(np.median(m.final_pos_err[sl][fine])) if fine.any() else None,
+                    "wall_s": wall})
+    return out
+
+
+def estimator_lag(batch: int):
+    """The graph's moment estimator's lag as a model: its Butterworth low-pass (estimators.yaml:
+    order, cutoff, rate) applied to the ideal (B, 3) moment, once per control tick. The estimator
+    filters gyro, rotor speeds and velocity and differentiates the filtered rates; its I dOmega/dt
+    term is exactly the filtered moment, the model moments (quadratic in rotor speed) nearly."""
+    from state_estimator.moment_estimator import ButterworthLowPass, MomentEstimatorConfig
+
+    c = MomentEstimatorConfig.load()
+    lp = ButterworthLowPass(c.cutoff_hz, c.rate_hz, c.filter_order, 3 * batch)
+    return lambda m: lp.step(np.ravel(m)).reshape(np.shape(m))
+
+
+def hover_verdicts(t: np.ndarray, x: np.ndarray, crashed: np.ndarray, window: float = WINDOW) -> np.ndarray:
+    """(K,) times [s], (K, B, 16) states relative to the target, (B,) crashed -> (B,) success as
+    ``gcnet-eval`` judges a hover (inside 0.1 m, 0.1 m/s and 5 deg from before the end, and from
+    window + HOLD_MARGIN at the latest, to the end)."""
+    from gcnet_training.evaluate import ANG_TOL, HOLD_MARGIN, POS_TOL, VEL_TOL
+
+    inside = ((np.linalg.norm(x[..., 0:3], axis=-1) < POS_TOL) & (np.linalg.norm(x[..., 3:6], axis=-1) < VEL_TOL)
+              & (np.max(np.abs(x[..., 6:9]), axis=-1) < ANG_TOL))                  # (K, B)
+    outside_t = np.where(inside, -np.inf, t[:, None])
+    last_out = np.max(outside_t, axis=0)
+    return ~crashed & (last_out < t[-1] - 1e-9) & (last_out <= window + HOLD_MARGIN)
+
+
+def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]], n: int,
+                         window: float = WINDOW) -> list[dict]:
+    """Points of the axes that act through the estimator (``Axis.estimator``: mocap latency,
+    sensor noise), flown in the graph's loop with the EKF and moment estimator
+    (``estimated_loop``): n vehicles per point, each starting at rest, hovering, at the
+    position and yaw of a near-region initial state (the EKF starts from rest, as in the graph)."""
+    from gcnet_training.evaluate import CRASH_RULES, HOVER_TAIL
+    from quad_model import hover_state, load_params
+
+    from .estimated_loop import fly_estimated
+    from .scenario import load_scenario
+
+    p = load_params()
+    starts = hover_states(n, policy.adaptive)
+    x0 = np.array([hover_state(p, s[0:3], float(s[8])) for s in starts])
+    raws = []
+    for a, v in keys:
+        raw = load_scenario("hover_point", {**AXES[a].overrides(v), "controller": {"model": HOVER_CONTROLLERS[controller]}}).raw
+        raws += [raw] * n
+    t0 = time.perf_counter()
+    res = fly_estimated(policy, np.tile(x0, (len(keys), 1)), raws, window + HOVER_TAIL, CRASH_RULES, seed=SEED)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    ok = hover_verdicts(res.t, res.truth, res.crashed, window)
+    final = np.linalg.norm(res.truth[-1, :, 0:3], axis=1)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * n, (i + 1) * n)
+        fine = ~res.crashed[sl]
+        out.append({"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
+                    "loop": "estimated", "success": float(np.mean(ok[sl])), "crashes": int(res.crashed[sl].sum()),
+                    "arrival_median_s": None,
+                    "energy_median": float(np.median(res.energy[sl][fine])) if fine.any() else None,
+                    "final_error_median_m": float(np.median(final[sl][fine])) if fine.any() else None,
+                    "wall_s": wall})
+    return out
+
+
+def track_start_states(seeds: int, p) -> np.ndarray:
+    """(seeds, 16) hover states at the track's first corner (seed 0 exactly there, the others
+    within DFBC_START_SPREAD of it), heading 0 as the graph's track flights start."""
+    from quad_model import hover_state
+
+    start = np.asarray(_track().waypoints[0], dtype=float)
+    offsets = np.random.default_rng(SEED).uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
+    offsets[0] = 0.0
+    return np.array([hover_state(p, start + o, 0.0) for o in offsets])
+
+
+def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
+    """The adaptive waypoint G&CNet on the track (gates switched within the tracker's radius, as
+    the graph's track_gcnet flies it) for TRACK_LAPS laps within TRACK_DURATION, ``seeds`` start
+    positions per point, at the graph's 500 Hz, with the moment an ideal estimator measures
+    (``BatchPlant.unmodeled_moment``); success: the laps flown without a crash. Lap time: when
+    the tracker counts the last lap (within its radius of the first corner)."""
+    from gcnet_controller.models import model_path
+    from gcnet_controller.policy import GcnetPolicy
+    from gcnet_controller.targets import TargetTracker
+    from gcnet_training.evaluate import GRAPH_PERIOD
+    from quad_model import BatchSimulator, Disturbance, load_params
+    from quad_model.crash import CrashRules
+
+    from .scenario import load_scenario, track_corners
+
+    policy = GcnetPolicy.load(model_path(TRACK_CONTROLLERS[controller]))
+    p = load_params()
+    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
+    st = BatchPlant.stack(plants, seeds)
+    B = len(keys) * seeds
+    x0 = np.tile(track_start_states(seeds, p), (len(keys), 1))
+    corners = np.array(track_corners())
+    trackers = [TargetTracker(corners, "gates") for _ in range(B)]
+    path = st.command_path(B)
+    lap_t = np.full(B, np.nan)
+    energy = np.zeros(B)
+    lag = estimator_lag(B)
+
+    def control(t: float, x: np.ndarray) -> np.ndarray:
+        inp = np.empty((B, 16))
+        for b, tr in enumerate(trackers):
+            if tr.update(t, x[b]).lap == TRACK_LAPS and np.isnan(lap_t[b]):
+                lap_t[b] = t
+            inp[b] = tr.network_input(x[b])
+        m = lag(st.unmodeled_moment(p, x))
+        u = np.asarray(policy(np.hstack([inp, m]) if policy.adaptive else inp), dtype=float)
+        energy[:] += np.where(np.isnan(lap_t), np.sum(u * u, axis=1) * GRAPH_PERIOD, 0.0)
+        return path(u)
+
+    crash = load_scenario("track_gcnet").raw["crash"]
+    sim = BatchSimulator(st.params, policy.limits, dt=1e-3,
+                         crash_rules=CrashRules(ground_z=crash["ground_z"], arena_half_size=crash["arena_half_size"]))
+    dist = Disturbance(moment=st.moment if np.any(st.moment) else None, force_scale=st.force_scale)
+    t0 = time.perf_counter()
+    res = sim.run(x0, control, TRACK_DURATION, control_period=GRAPH_PERIOD, disturbance=dist, record_every=50)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    crashed = res.crashed & ~(res.crash_time > lap_t)      # a crash after the last lap does not count
+    ok = ~crashed & ~np.isnan(lap_t)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * seeds, (i + 1) * seeds)
+        out.append({"controller": controller, "axis": axis, "value": value, "n": seeds, "laps": TRACK_LAPS,
+                    "success": float(np.mean(ok[sl])), "crashes": int(crashed[sl].sum()),
+                    "arrival_median_s": float(np.median(lap_t[sl][ok[sl]])) if ok[sl].any() else None,
+                    "energy_median": float(np.median(energy[sl][ok[sl]])) if ok[sl].any() else None,
+                    "final_error_median_m": None, "wall_s": wall})
+    return out
+
+
+def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray) -> tuple:
+    """Vehicle b: the DFBC at alphas[b] on the track in plant b from x0[b] (perfect sensing),
+    flown until the slowest vehicle's last planned lap (dfbc.yaml's laps_flown) -> (result,
+    planned (B,) end times [s], stacked plant, sweep spec). Each vehicle is judged only to its
+    own planned end."""
+    from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
+    from dfbc_indi.sweep import SweepSpec
+    from quad_model import BatchSimulator, Disturbance, load_params
+
+    setup = DfbcSetup.load()
+    spec = SweepSpec.from_mapping(setup.raw.get("sweep"))
+    traj = _track()
+    p = load_params()
+    lim = p.limits(ROTOR_LIMITS)
+    st = BatchPlant.stack(plants, 1)
+    B = len(plants)
+    ctrls = [DfbcController(traj, p, lim, setup.gains, a, t0=0.0) for a in alphas]
+    inner = BatchPolicy(ctrls, [st.vehicle(b) for b in range(B)], st.force_scale)
+    path = st.command_path(B)
+    planned = np.array([traj.lap_times(a)[spec.laps_flown - 1] for a in alphas])
+    sim = BatchSimulator(st.params, lim, dt=spec.sim_dt)
+    dist = Disturbance(moment=st.moment, force_scale=st.force_scale)
+    res = sim.run(x0, lambda t, x: path(inner(t, x)), float(planned.max()), control_period=spec.control_period,
+                  disturbance=dist, record_every=2)
+    return res, planned, st, spec
+
+
+def _track():
+    from dfbc_indi.controller import DfbcSetup
+    from dfbc_indi.min_snap import plan_track
+
+    setup = DfbcSetup.load()
+    return plan_track(setup.track, setup.planner)
+
+
+def _dfbc_judge(res, planned: np.ndarray, alphas: list[float], u_max, spec) -> dict:
+    """Per vehicle of ``_dfbc_flights``, up to its planned end: crashed (and when, why),
+    lost track (max error > lost_track_error), energy, max error, and rotor saturation (commands
+    at the upper limit u_max: the fraction of ticks per rotor and the longest unbroken stretch
+    [s])."""
+    traj = _track()
+    t = res.t
+    B = len(alphas)
+    ref = np.stack([traj.sample(t, a).pos for a in alphas], axis=1)               # (K, B, 3)
+    err = np.linalg.norm(res.x[:, :, 0:3] - ref, axis=2)                          # (K, B)
+    crashed = res.crashed & (res.crash_time <= planned + 1e-9)
+    end = np.where(crashed, res.crash_time, planned)
+    flown = t[:, None] <= end[None, :]
+    max_err = np.where(flown, err, 0.0).max(axis=0)
+    dt = np.diff(t, append=t[-1])[:, None]
+    energy = np.sum(np.where(flown, np.sum(res.u ** 2, axis=2) * dt, 0.0), axis=0)
+    at_top = (res.u >= np.reshape(u_max, (1, -1, 1)) - 1e-3) & flown[:, :, None]   # (K, B, 4)
+    sat_any = ((res.u <= 1e-3) | at_top) & flown[:, :, None]
+    frac = at_top.sum(axis=0) / np.maximum(flown.sum(axis=0), 1)[:, None]          # (B, 4)
+    longest = np.zeros((B, 4))
+    for b in range(B):
+        for r in range(4):
+            longest[b, r] = _longest_run(at_top[:, b, r]) * float(np.median(np.diff(t)))
+    lost = ~crashed & (max_err > spec.lost_track_error)
+    return {"crashed": crashed, "crash_time": np.where(crashed, res.crash_time, np.nan),
+            "crash_reason": np.where(crashed, res.crash_reason, ""), "lost": lost, "ok": ~crashed & ~lost,
+            "max_err": max_err, "energy": energy, "top_fraction": frac, "top_longest_s": longest,
+            "saturated_fraction": sat_any.any(axis=2).sum(axis=0) / np.maximum(flown.sum(axis=0), 1)}
+
+
+def _longest_run(flags: np.ndarray) -> int:
+    """Length of the longest stretch of True in a 1-D bool array."""
+    if not flags.any():
+        return 0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(np.int8), [0]])))
+    return int((edges[1::2] - edges[0::2]).max())
+
+
+def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
+    """The DFBC on the track (dfbc.yaml's laps_flown laps at the controller's alpha), perfect
+    sensing, ``seeds`` start positions per point (seed 0 at the first corner, the others within
+    DFBC_START_SPREAD of it); success: flown to the end without a crash and never farther than
+    dfbc.yaml's lost_track_error from the reference."""
+    from dfbc_indi.controller import ROTOR_LIMITS
+    from quad_model import hover_state, load_params
+
+    alpha = DFBC_CONTROLLERS[controller]
+    traj = _track()
+    p = load_params()
+    lim = p.limits(ROTOR_LIMITS)
+    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, lim) for a, v in keys for _ in range(seeds)]
+    B = len(plants)
+    rng = np.random.default_rng(SEED)
+    start = np.asarray(traj.waypoints[0], dtype=float)
+    offsets = rng.uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
+    offsets[0] = 0.0
+    x0 = np.array([hover_state(p, start + offsets[b % seeds], float(traj.yaws[0])) for b in range(B)])
+    t0 = time.perf_counter()
+    res, planned, st, spec = _dfbc_flights(plants, [alpha] * B, x0)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    j = _dfbc_judge(res, planned, [alpha] * B, st.u_max, spec)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        sl = slice(i * seeds, (i + 1) * seeds)
+        fine = ~j["crashed"][sl]
+        per_rotor = j["top_fraction"][sl].mean(axis=0)
+        out.append({"controller": controller, "axis": axis, "value": value, "n": seeds, "alpha": alpha,
+                    "success": float(np.mean(j["ok"][sl])), "crashes": int(j["crashed"][sl].sum()),
+                    "arrival_median_s": float(planned[0]) if j["ok"][sl].any() else None,
+                    "energy_median": float(np.median(j["energy"][sl][fine])) if fine.any() else None,
+                    "final_error_median_m": float(np.median(j["max_err"][sl][fine])) if fine.any() else None,
+                    "saturated_fraction": float(np.mean(j["saturated_fraction"][sl])),
+                    "most_saturated_rotor": int(np.argmax(per_rotor)) + 1,
+                    "most_saturated_rotor_fraction": float(per_rotor.max()), "wall_s": wall})
+    return out
+
+
+def side_weight() -> dict:
+    """The side weight's scenario overrides, as the graph's robustness experiment flies them
+    (config/experiments.yaml: experiments.robustness.flights.dfbc.set)."""
+    from .experiments import load_experiments
+
+    return load_experiments()["robustness"]["flights"]["dfbc"]["set"]
+
+
+def with_side_weight(axis: str, value: float) -> dict:
+    """The overrides of gap (axis, value) on top of the side weight: the weight's moment and
+    mass, plus the gap (an added-mass gap adds to the weight's mass)."""
+    import copy
+
+    from .scenario import _deep_merge
+
+    weight = copy.deepcopy(side_weight())
+    gap = AXES[axis].overrides(value)
+    if axis == "mass":
+        weight["disturbances"]["side_weight"]["mass"] += gap["disturbances"]["side_weight"]["mass"]
+        return weight
+    return _deep_merge(weight, gap)
+
+
+def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float]) -> list[dict]:
+    """The fifth claim's search: the DFBC with the side weight plus gap (axis, value), flown at
+    every alpha (one batch: keys x alphas vehicles, perfect sensing, from the first corner) ->
+    per point the outcome of each alpha, the largest alpha that finishes, the first that fails
+    and how, and its rotors' saturation at the upper limit (which rotor, for how long)."""
+    from dfbc_indi.controller import ROTOR_LIMITS
+    from quad_model import hover_state, load_params
+
+    traj = _track()
+    p = load_params()
+    lim = p.limits(ROTOR_LIMITS)
+    plants = [BatchPlant.from_overrides(with_side_weight(a, v), p, lim) for a, v in keys for _ in alphas]
+    every = [float(al) for _ in keys for al in alphas]
+    x0 = np.tile(hover_state(p, traj.waypoints[0], float(traj.yaws[0])), (len(plants), 1))
+    t0 = time.perf_counter()
+    res, planned, st, spec = _dfbc_flights(plants, every, x0)
+    wall = round((time.perf_counter() - t0) / len(keys), 2)
+    j = _dfbc_judge(res, planned, every, st.u_max, spec)
+    out = []
+    for i, (axis, value) in enumerate(keys):
+        flights = []
+        for k, al in enumerate(alphas):
+            b = i * len(alphas) + k
+            rotor = int(np.argmax(j["top_longest_s"][b]))
+            flights.append({"alpha": float(al), "outcome": "finished" if j["ok"][b] else (
+                                f"crash ({j['crash_reason'][b]})" if j["crashed"][b] else "lost track"),
+                            "crash_time_s": None if not j["crashed"][b] else float(j["crash_time"][b]),
+                            "lap4_s": float(planned[b]), "energy": float(j["energy"][b]),
+                            "max_error_m": float(j["max_err"][b]),
+                            "saturated_fraction": float(j["saturated_fraction"][b]),
+                            "rotor_at_limit_fraction": [float(f) for f in j["top_fraction"][b]],
+                            "longest_at_limit_rotor": rotor + 1,
+                            "longest_at_limit_s": float(j["top_longest_s"][b, rotor])})
+        finished = [f["alpha"] for f in flights if f["outcome"] == "finished"]
+        failed = next((f for f in flights if f["outcome"] != "finished"), None)
+        out.append({"controller": WEIGHT_CONTROLLER, "axis": axis, "value": value, "n": len(alphas),
+                    "success": len(finished) / len(alphas),
+                    "largest_finished_alpha": max(finished) if finished else None,
+                    "first_failed_alpha": None if failed is None else failed["alpha"],
+                    "first_failure": None if failed is None else failed["outcome"],
+                    "flights": flights, "wall_s": wall,
+                    "verdict": (f"finishes to alpha {max(finished) if finished else '-'}; " +
+                                ("no failure" if failed is None else
+                                 f"{failed['outcome']} at {failed['alpha']:g}, rotor {failed['longest_at_limit_rotor']} "
+                                 f"at its limit for {failed['longest_at_limit_s']:.2f} s"))})
+    return out
