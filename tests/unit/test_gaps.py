@@ -67,7 +67,8 @@ def test_a_sweep_resumes_reads_the_tolerated_range_and_flies_the_same_on_dask(tm
     LocalCluster gives the same figures."""
     from distributed import LocalCluster
 
-    from flight_bringup.robustness import sweep, tolerated
+    from flight_bringup.robustness import sweep
+    from flight_bringup.robustness_points import tolerated
 
     lines = []
     kw = dict(n=2, values={"moment": [0.0, 0.1]}, window=1.0)

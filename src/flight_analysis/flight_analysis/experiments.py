@@ -136,9 +136,10 @@ def track_section(flights: dict, figdir: Path, tag: str) -> tuple[list[str], dic
 
 
 def _track_corners() -> np.ndarray:
-    from flight_bringup.scenario import track_corners
+    """(4, 3) the track's corners [m], from their one definition (dfbc_indi's dfbc.yaml)."""
+    from dfbc_indi.controller import DfbcSetup
 
-    return np.array(track_corners())
+    return np.array(DfbcSetup.load().track.corners, dtype=float)
 
 
 def altitude_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:

@@ -55,18 +55,7 @@ from quad_sim.gaps import AXES
 
 from .robustness_flights import (CONTROLLERS, DFBC_CONTROLLERS, HOVER_CONTROLLERS, TRACK_CONTROLLERS,
                                  WEIGHT_ALPHAS, WEIGHT_CONTROLLER, WEIGHT_GAPS, WINDOW, fly_points)
-
-def point_path(out: Path, controller: str, axis: str, value: float) -> Path:
-    return out / controller / axis / f"{value:g}.json"
-
-
-def _save(out: Path, r: dict) -> None:
-    path = point_path(out, r["controller"], r["axis"], r["value"])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(r, indent=1))
-    tmp.replace(path)   # a point is on disk whole or not at all
-
+from .robustness_points import load_points, point_path, save_point
 
 def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int = 1, progress=print,
           values: dict[str, list[float]] | None = None, window: float = WINDOW, chunk: int = 16,
@@ -112,7 +101,7 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
         nonlocal flown
         for r in results:
             have[(r["controller"], r["axis"], r["value"])] = r
-            _save(out, r)
+            save_point(out, r)
             flown += 1
             verdict = r.get("verdict") or f"success {100 * r['success']:5.1f}%  crashes {r['crashes']:3d}"
             progress(f"[{flown}/{n_left}] {r['controller']:15s} {AXES[r['axis']].describe(r['value']):32s} "
@@ -141,29 +130,6 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
             for fut in cf.as_completed(futs):
                 land(fut.result())
     return [have[k] for k in todo]
-
-
-def load_points(out: Path) -> list[dict]:
-    """Every point under ``out`` (<controller>/<axis>/<value>.json; spot checks and their bags
-    live beside them)."""
-    return [json.loads(p.read_text()) for c in (*CONTROLLERS, WEIGHT_CONTROLLER)
-            for p in sorted((out / c).glob("*/*.json"))]
-
-
-def tolerated(points: list[dict], controller: str, axis: str, threshold: float = 0.9) -> tuple[float, float] | None:
-    """The contiguous range of values around the nominal where success >= threshold."""
-    a = AXES[axis]
-    by_v = {p["value"]: p["success"] for p in points if p["controller"] == controller and p["axis"] == axis}
-    vals = sorted(by_v)
-    if a.nominal not in by_v or by_v[a.nominal] < threshold:
-        return None
-    i = vals.index(a.nominal)
-    lo = hi = i
-    while lo > 0 and by_v[vals[lo - 1]] >= threshold:
-        lo -= 1
-    while hi < len(vals) - 1 and by_v[vals[hi + 1]] >= threshold:
-        hi += 1
-    return vals[lo], vals[hi]
 
 
 def main(argv: list[str] | None = None) -> int:

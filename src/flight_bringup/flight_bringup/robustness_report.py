@@ -58,7 +58,7 @@ def heatmaps(points: list[dict], path: Path, key: str, title: str, cmap: str, vm
 
 
 def tolerated_table(points: list[dict]) -> list[str]:
-    from .robustness import tolerated
+    from .robustness_points import tolerated
     from quad_sim.gaps import AXES
 
     controllers = sorted({p["controller"] for p in points})

@@ -10,7 +10,7 @@ import numpy as np
 
 from quad_sim.gaps import AXES, BatchPlant
 
-from .robustness import load_points, tolerated
+from .robustness_points import load_points, tolerated
 from .robustness_flights import (CONTROLLERS, DFBC_CONTROLLERS, HOVER_CONTROLLERS, SEED, TRACK_CONTROLLERS,
                                  TRACK_DURATION, TRACK_LAPS, WINDOW, _track, estimator_lag, fly_dfbc_points,
                                  fly_track_points, hover_states, hover_verdicts)
