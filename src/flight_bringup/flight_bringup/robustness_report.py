@@ -189,25 +189,21 @@ def write_report(points: list[dict], reports: Path, spots: list[dict] | None = N
         lines += ["", "No points yet: run `flight-robustness sweep`."]
     else:
         n = sorted({p["n"] for p in points})
-        lines += ["", f"{len(points)} points, {', '.join(map(str, n))} flights each (hover: initial states; DFBC: "
+        lines += ["", f"{len(points)} points, {', '.join(map(str, n))} flights each (hover: initial states; track: "
                   f"start positions). Tolerated range: the values around the nominal where at least "
-                  f"{100 * THRESHOLD:.0f}% of the flights succeed (hover: reach and hold the target; DFBC: the laps "
-                  "flown without a crash and within 0.5 m of the reference); a + marks an end at the sweep's "
-                  "own end (tolerated at least that far).", "", *tolerated_table(points), ""]
+                  f"{100 * THRESHOLD:.0f}% of the flights succeed (hover: reach and hold the target; track_adaptive: "
+                  "4 laps without a crash; DFBC: the laps flown without a crash and within 0.5 m of the reference); "
+                  "a + marks an end at the sweep's own end (tolerated at least that far). Mocap latency and sensor "
+                  "noise fly in the graph's own loop with the EKF and the moment estimator (hover networks only); "
+                  "the other axes in the batch simulator on the true state, the adaptive networks' moment input "
+                  "through the estimator's filter.", "", *tolerated_table(points), ""]
         gain = adaptive_gain(points)
         if gain:
             lines += ["Where the moment input helps: the adaptive hover network against the nominal one at the same "
                       "gap.", "", *gain, ""]
         heatmaps(points, figdir / "success.png", "success", "success fraction (%)", "RdYlGn", 0.0, 1.0)
         heatmaps(points, figdir / "energy.png", "energy_median", "median energy (integral of ||u||^2, s)", "viridis")
-        lines += ["![success](robustness_maps/success.png)", "", "![energy](robustness_maps/energy.png)", "",
-                  "| controller | axis | value | success | crashes | arrival median [s] | energy median | final error median [m] |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for p in sorted(points, key=lambda p: (p["controller"], p["axis"], p["value"])):
-            f = (lambda v, fmt: "-" if v is None else format(v, fmt))
-            lines.append(f"| {p['controller']} | {p['axis']} | {p['value']:g} | {100 * p['success']:.0f}% | {p['crashes']} | "
-                         f"{f(p['arrival_median_s'], '.2f')} | {f(p['energy_median'], '.2f')} | "
-                         f"{f(p['final_error_median_m'], '.3f')} |")
+        lines += ["![success](robustness_maps/success.png)", "", "![energy](robustness_maps/energy.png)"]
     if spots:
         lines += ["", "## Graph spot checks", "",
                   "Points of each map flown through the ROS 2 graph (`flight-robustness spot`: one safe, one at "
@@ -222,6 +218,16 @@ def write_report(points: list[dict], reports: Path, spots: list[dict] | None = N
                   "(`flight-robustness sweep --controllers dfbc_weight`; finished: 4 laps, no crash, never 0.5 m off "
                   "the reference). Only the plant changes; the DFBC keeps its gains and model.", "",
                   *weight_section(weight, figdir)]
+    if points:
+        f = (lambda v, fmt: "-" if v is None else format(v, fmt))
+        lines += ["", "## Every point", "", "Arrival: hover, the median time the hold begins; track, the median time "
+                  "of the 4th lap.", "",
+                  "| controller | axis | value | success | crashes | arrival median [s] | energy median | final error median [m] |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for p in sorted(points, key=lambda p: (p["controller"], p["axis"], p["value"])):
+            lines.append(f"| {p['controller']} | {p['axis']} | {p['value']:g} | {100 * p['success']:.0f}% | {p['crashes']} | "
+                         f"{f(p['arrival_median_s'], '.2f')} | {f(p['energy_median'], '.2f')} | "
+                         f"{f(p['final_error_median_m'], '.3f')} |")
     path = reports / "robustness_maps.md"
     path.write_text("\n".join(lines) + "\n")
     return path
