@@ -24,6 +24,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -202,6 +203,10 @@ class _Graph:
                 p.wait()
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", run_name: str | None = None,
                  overrides: dict | None = None, match_timeout: float = 60.0, wall_timeout: float | None = None,
                  progress: bool = True, param_overrides: dict | None = None,
@@ -277,6 +282,10 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     t_wall0 = time.monotonic()
     bar = None
     faults: FaultRunner | None = None
+    # a SIGTERM to whoever flies this run (a sweep, a CI job) stops its graph as Ctrl-C does:
+    # without it Python exits at once and the nodes' processes fly on, orphaned
+    prev_term = (signal.signal(signal.SIGTERM, _interrupt)
+                 if threading.current_thread() is threading.main_thread() else None)
     try:
         # the recorder first, so that it is up before the first message
         def composed(proc: str) -> bool:
@@ -340,6 +349,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
         lease.release()
+        if prev_term is not None:
+            signal.signal(signal.SIGTERM, prev_term)
     wall = time.monotonic() - t_wall0
     from flight_analysis.summary import summarize_bag
 
