@@ -240,8 +240,16 @@ def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray)
     planned = np.array([traj.lap_times(a)[spec.laps_flown - 1] for a in alphas])
     sim = BatchSimulator(st.params, lim, dt=spec.sim_dt)
     dist = Disturbance(moment=st.moment, force_scale=st.force_scale)
-    res = sim.run(x0, lambda t, x: path(inner(t, x)), float(planned.max()), control_period=spec.control_period,
-                  disturbance=dist, record_every=2)
+    commanded = []   # the DFBC's own commands, before the battery cap: what the graph's rotor_cmd holds
+
+    def control(t: float, x: np.ndarray) -> np.ndarray:
+        commanded.append(inner(t, x))
+        return path(commanded[-1])
+
+    # recorded every control tick: record k holds the command of control call k (the last twice)
+    res = sim.run(x0, control, float(planned.max()), control_period=spec.control_period,
+                  disturbance=dist, record_every=int(round(spec.control_period / spec.sim_dt)))
+    res.u_commanded = np.array(commanded + commanded[-1:])[:len(res.t)]
     return res, planned, st, spec
 
 
@@ -255,9 +263,9 @@ def _track():
 
 def _dfbc_judge(res, planned: np.ndarray, alphas: list[float], u_max, spec) -> dict:
     """Per vehicle of ``_dfbc_flights``, up to its planned end: crashed (and when, why),
-    lost track (max error > lost_track_error), energy, max error, and rotor saturation (commands
-    at the upper limit u_max: the fraction of ticks per rotor and the longest unbroken stretch
-    [s])."""
+    lost track (max error > lost_track_error), energy (of the DFBC's commands, as the graph's
+    rotor_cmd gives it), max error, and rotor saturation (commands that reach the rotors' upper
+    limit u_max: the fraction of ticks per rotor and the longest unbroken stretch [s])."""
     traj = _track()
     t = res.t
     B = len(alphas)
@@ -268,7 +276,7 @@ def _dfbc_judge(res, planned: np.ndarray, alphas: list[float], u_max, spec) -> d
     flown = t[:, None] <= end[None, :]
     max_err = np.where(flown, err, 0.0).max(axis=0)
     dt = np.diff(t, append=t[-1])[:, None]
-    energy = np.sum(np.where(flown, np.sum(res.u ** 2, axis=2) * dt, 0.0), axis=0)
+    energy = np.sum(np.where(flown, np.sum(res.u_commanded ** 2, axis=2) * dt, 0.0), axis=0)
     at_top = (res.u >= np.reshape(u_max, (1, -1, 1)) - 1e-3) & flown[:, :, None]   # (K, B, 4)
     sat_any = ((res.u <= 1e-3) | at_top) & flown[:, :, None]
     frac = at_top.sum(axis=0) / np.maximum(flown.sum(axis=0), 1)[:, None]          # (B, 4)
