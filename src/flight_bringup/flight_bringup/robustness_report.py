@@ -221,7 +221,8 @@ def write_report(points: list[dict], reports: Path, spots: list[dict] | None = N
     if points:
         f = (lambda v, fmt: "-" if v is None else format(v, fmt))
         lines += ["", "## Every point", "", "Arrival: hover, the median time the hold begins; track, the median time "
-                  "of the 4th lap.", "",
+                  "of the 4th lap. Final error: hover, the distance from the target at the end; DFBC, its largest "
+                  "distance from the reference (its start spread of up to 5 cm included).", "",
                   "| controller | axis | value | success | crashes | arrival median [s] | energy median | final error median [m] |",
                   "|---|---|---|---|---|---|---|---|"]
         for p in sorted(points, key=lambda p: (p["controller"], p["axis"], p["value"])):
