@@ -118,17 +118,15 @@ def weight_section(points: list[dict], figdir: Path) -> list[str]:
 
     pts = sorted(points, key=lambda p: (list(AXES).index(p["axis"]), p["value"]))
     rows = ["| gap on top of the side weight | largest alpha that finishes | first failure | its most saturated rotor: "
-            "at w_max for (longest stretch) | share of that flight at w_max | E(4 laps) at alpha 1.0 |",
-            "|---|---|---|---|---|---|"]
+            "at w_max for (longest stretch) | share of that flight at w_max |",
+            "|---|---|---|---|---|"]
     for p in pts:
         fail = next((f for f in p["flights"] if f["alpha"] == p["first_failed_alpha"]), None)
-        at1 = next((f for f in p["flights"] if abs(f["alpha"] - 1.0) < 1e-9), None)
         gap = "none (the weight alone)" if p["value"] == AXES[p["axis"]].nominal else AXES[p["axis"]].describe(p["value"])
         rows.append(f"| {gap} | {p['largest_finished_alpha'] if p['largest_finished_alpha'] is not None else '-'} | "
                     + (f"alpha {fail['alpha']:g}: {fail['outcome']} | rotor {fail['longest_at_limit_rotor']}: "
                        f"{fail['longest_at_limit_s']:.2f} s | {100 * max(fail['rotor_at_limit_fraction']):.0f}% |"
-                       if fail else "none up to the sweep's end | - | - |")
-                    + (f" {at1['energy']:.2f} ({at1['outcome']}) |" if at1 else " - |"))
+                       if fail else "none up to the sweep's end | - | - |"))
     labels = [("weight alone" if p["value"] == AXES[p["axis"]].nominal else AXES[p["axis"]].describe(p["value"]))
               for p in pts]
     best = [p["largest_finished_alpha"] or 0.0 for p in pts]
