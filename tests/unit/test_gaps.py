@@ -130,7 +130,10 @@ def test_spot_points_pick_a_safe_an_edge_and_a_failing_value():
            for v, s in ((-25, 0.2), (-20, 0.95), (-10, 1.0), (0, 1.0), (10, 1.0), (20, 0.5), (25, 0.0))]
     assert spot_points(pts, "c", "kw") == [("safe", 0), ("edge", -20), ("past", -25)]
     flat = [{**p, "success": 1.0} for p in pts]
-    assert spot_points(flat, "c", "kw") == [("safe", 0), ("edge", -25)]    # nothing fails: no point past it
+    # nothing fails: no point past it, both ends of the range instead
+    assert spot_points(flat, "c", "kw") == [("safe", 0), ("edge", -25), ("edge", 25)]
+    only = [{**p, "success": 1.0 if p["value"] == 0 else 0.0} for p in pts]     # the range is the nominal alone
+    assert spot_points(only, "c", "kw") == [("safe", 0), ("past", -10), ("past", -20)]
 
 
 def test_the_fifth_claim_search_adds_each_gap_to_the_side_weight():

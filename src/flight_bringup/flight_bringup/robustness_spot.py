@@ -154,7 +154,8 @@ def spot_points(points: list[dict], controller: str, axis: str) -> list[tuple[st
     """The graph spot checks of one map: (role, value) for a safe point (the nominal), one near
     the edge (the end of the tolerated range farther from the nominal) and one past it (the
     first value beyond that end; or beyond the other end when the range reaches the sweep's
-    end on this side). A map with no failing value has no point past the edge."""
+    end on this side). A map with fewer than three such points (nothing fails, or the range is
+    the nominal alone) gets the other end of its range, then the next value past the edge."""
     vals = sorted(p["value"] for p in points if p["controller"] == controller and p["axis"] == axis)
     r = tolerated(points, controller, axis)
     nominal = AXES[axis].nominal
@@ -166,11 +167,23 @@ def spot_points(points: list[dict], controller: str, axis: str) -> list[tuple[st
     edge = next((e for e in ends if e[0] != nominal), None)
     if edge is not None:
         out.append(("edge", edge[0]))
+    past = None
     for end, side in ends:
         beyond = [v for v in vals if (v - end) * side > 0]
         if beyond:
+            past = (end, side)
             out.append(("past", min(beyond, key=lambda v: abs(v - end))))
             break
+    chosen = {v for _, v in out}
+    extra = [("edge", end) for end, _ in ends if end not in chosen]
+    if past is not None:
+        extra += [("past", v) for v in sorted((v for v in vals if (v - past[0]) * past[1] > 0),
+                                              key=lambda v: abs(v - past[0])) if v not in chosen]
+    for role, v in extra:
+        if len(out) >= 3:
+            break
+        if v not in {x for _, x in out}:
+            out.append((role, v))
     return out
 
 
