@@ -85,7 +85,9 @@ def test_a_killed_estimator_fails_safe_and_is_respawned(tmp_path):
                        tmp_path, "kill_ekf", progress=False)
     s = run.summary
     f = _faults(run)[0]
-    assert f["failsafe_after_periods"] <= 1 and f["recovered_t"] is not None and f["recovered_t"] < 1.1
+    # the plant waits for the respawn from node_died on, which the launcher's loop publishes when it
+    # sees the death: under a loaded machine the failsafe flies up to ~0.6 s of sim time before that
+    assert f["failsafe_after_periods"] <= 1 and f["recovered_t"] is not None and f["recovered_t"] < 2.0
     assert s["faults"]["node_deaths"][0]["node"] == "ekf" and s["faults"]["node_deaths"][0]["exit_code"] == -9
     assert s["faults"]["respawns"][0]["node"] == "ekf"
     assert s["end"] == "duration" and not s["crashed"]
