@@ -13,17 +13,16 @@ Pure (no rclpy).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from gcnet_controller.policy import GcnetPolicy
-from quad_model import load_params
+from quad_model import hover_command, load_params
 from quad_model.crash import CrashRules
+from quad_model.dynamics import MATH_OPS, rotation_entries
 from quad_model.frames import quat_to_euler_one
 from quad_model.params import RotorLimits
-from quad_model.trim import hover_rpm
 from quad_sim.disturbances import DisturbanceConfig
 from quad_sim.mocap import MocapConfig, MocapCore
 from quad_sim.plant import PlantCore
@@ -69,17 +68,9 @@ class _Vehicle:
             return None
         m = self.moment.update(r.t, r.gyro, r.rotors, est.velocity_body).m_ext
         euler = quat_to_euler_one(*est.quaternion.tolist())
-        R = _rotation(*euler)
+        R = np.array(rotation_entries(*euler, MATH_OPS))   # body -> world, as the controllers turn state/odom
         x = np.concatenate([est.position, R @ est.velocity_body, euler, est.body_rates, r.rotors])
         return x, m
-
-
-def _rotation(phi: float, theta: float, psi: float) -> np.ndarray:
-    """(3, 3) body -> world (ZYX Euler), as the controllers turn state/odom's body twist."""
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    return np.array([[ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-                     [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-                     [-st, sf * ct, cf * ct]])
 
 
 def fly_estimated(policy: GcnetPolicy, x0: np.ndarray, raws: list[dict], duration: float,
@@ -90,7 +81,7 @@ def fly_estimated(policy: GcnetPolicy, x0: np.ndarray, raws: list[dict], duratio
     B = len(x0)
     lim = policy.limits
     vehicles = [_Vehicle(np.asarray(x0[b], float), raws[b], lim, seed + b, tick, crash) for b in range(B)]
-    trim = float(lim.to_u(hover_rpm(load_params())))
+    trim = hover_command(load_params(), lim)
     n = int(round(duration / tick))
     truth = np.empty((n + 1, B, 16))
     crashed = np.zeros(B, dtype=bool)

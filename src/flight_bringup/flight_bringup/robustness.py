@@ -57,26 +57,31 @@ from .robustness_flights import (CONTROLLERS, DFBC_CONTROLLERS, HOVER_CONTROLLER
                                  WEIGHT_ALPHAS, WEIGHT_CONTROLLER, WEIGHT_GAPS, WINDOW, fly_points)
 from .robustness_points import load_points, point_path, save_point
 
+
 def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int = 1, progress=print,
           values: dict[str, list[float]] | None = None, window: float = WINDOW, chunk: int = 16,
           seeds: int = 10, scheduler=None) -> list[dict]:
     """Fly every point not on disk yet (or flown with another n), ``chunk`` points of a controller
     per batch run and ``jobs`` runs at a time (processes); -> every point's figures. n: initial
-    states per hover point; seeds: start positions per DFBC point. ``values``: axis -> the values
+    states per hover point; seeds: start positions per track (DFBC, track network) point. ``values``: axis -> the values
     to fly (default: the axis's own). ``scheduler``: a Dask scheduler address (or
     distributed.Client) to fly the batch runs on that cluster instead of local processes; the
     points are the same either way (each run is deterministic)."""
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    count = {c: seeds if c in DFBC_CONTROLLERS or c in TRACK_CONTROLLERS else len(WEIGHT_ALPHAS) if c == WEIGHT_CONTROLLER else n
-             for c in controllers}
+    def flights_per_point(c: str) -> int:
+        if c == WEIGHT_CONTROLLER:
+            return len(WEIGHT_ALPHAS)
+        return seeds if c in DFBC_CONTROLLERS or c in TRACK_CONTROLLERS else n
+
+    count = {c: flights_per_point(c) for c in controllers}
 
     def axis_values(c: str, a: str):
         if c == WEIGHT_CONTROLLER:
             return (values or {}).get(a, WEIGHT_GAPS.get(a, ()))
         if c not in HOVER_CONTROLLERS and AXES[a].estimator:
-            return ()   # the DFBC's maps fly with perfect sensing only (see the module's docstring)
+            return ()   # the track maps fly with perfect sensing only (see the module's docstring)
         return (values or {}).get(a, AXES[a].values)
 
     todo = [(c, a, v) for c in controllers for a in axes for v in axis_values(c, a)]

@@ -6,6 +6,7 @@ Pure (no rclpy).
 """
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -150,13 +151,15 @@ def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]],
 
 def track_start_states(seeds: int, p) -> np.ndarray:
     """(seeds, 16) hover states at the track's first corner (seed 0 exactly there, the others
-    within DFBC_START_SPREAD of it), heading 0 as the graph's track flights start."""
+    within DFBC_START_SPREAD of it), with the plan's start heading (dfbc.yaml: 0, as the graph's
+    track flights start)."""
     from quad_model import hover_state
 
-    start = np.asarray(_track().waypoints[0], dtype=float)
+    traj = _track()
+    start = np.asarray(traj.waypoints[0], dtype=float)
     offsets = np.random.default_rng(SEED).uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
     offsets[0] = 0.0
-    return np.array([hover_state(p, start + o, 0.0) for o in offsets])
+    return np.array([hover_state(p, start + o, float(traj.yaws[0])) for o in offsets])
 
 
 def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
@@ -253,7 +256,9 @@ def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray)
     return res, planned, st, spec
 
 
+@functools.lru_cache(maxsize=1)
 def _track():
+    """The DFBC's minimum-snap plan of the track (dfbc.yaml), planned once per process."""
     from dfbc_indi.controller import DfbcSetup
     from dfbc_indi.min_snap import plan_track
 
@@ -305,19 +310,14 @@ def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int) 
     DFBC_START_SPREAD of it); success: flown to the end without a crash and never farther than
     dfbc.yaml's lost_track_error from the reference."""
     from dfbc_indi.controller import ROTOR_LIMITS
-    from quad_model import hover_state, load_params
+    from quad_model import load_params
 
     alpha = DFBC_CONTROLLERS[controller]
-    traj = _track()
     p = load_params()
     lim = p.limits(ROTOR_LIMITS)
     plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, lim) for a, v in keys for _ in range(seeds)]
     B = len(plants)
-    rng = np.random.default_rng(SEED)
-    start = np.asarray(traj.waypoints[0], dtype=float)
-    offsets = rng.uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
-    offsets[0] = 0.0
-    x0 = np.array([hover_state(p, start + offsets[b % seeds], float(traj.yaws[0])) for b in range(B)])
+    x0 = np.tile(track_start_states(seeds, p), (len(keys), 1))
     t0 = time.perf_counter()
     res, planned, st, spec = _dfbc_flights(plants, [alpha] * B, x0)
     wall = round((time.perf_counter() - t0) / len(keys), 2)
@@ -369,12 +369,11 @@ def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float]) -> lis
     from dfbc_indi.controller import ROTOR_LIMITS
     from quad_model import hover_state, load_params
 
-    traj = _track()
     p = load_params()
     lim = p.limits(ROTOR_LIMITS)
     plants = [BatchPlant.from_overrides(with_side_weight(a, v), p, lim) for a, v in keys for _ in alphas]
     every = [float(al) for _ in keys for al in alphas]
-    x0 = np.tile(hover_state(p, traj.waypoints[0], float(traj.yaws[0])), (len(plants), 1))
+    x0 = np.tile(track_start_states(1, p), (len(plants), 1))
     t0 = time.perf_counter()
     res, planned, st, spec = _dfbc_flights(plants, every, x0)
     wall = round((time.perf_counter() - t0) / len(keys), 2)

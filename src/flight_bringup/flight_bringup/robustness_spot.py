@@ -30,7 +30,7 @@ def _close(key: str, a: float | None, b: float | None) -> bool:
 
 def spot_check(controller: str, axis: str, value: float, out: Path) -> dict:
     """One point of a map flown through the ROS 2 graph (the same gap as scenario overrides,
-    default sensor noise, one process per arrangement default) and in the batch simulator (or
+    default sensor noise, the default process arrangement) and in the batch simulator (or
     the estimator loop) from the graph's start -> both verdicts and figures, and whether they
     agree (``spot_agree``)."""
     if controller in HOVER_CONTROLLERS:
@@ -84,9 +84,9 @@ def _spot_hover(controller: str, axis: str, value: float, out: Path) -> dict:
     # the target (one that starts on it passes even if the controller never commands)
     first = hover_states(1, policy.adaptive)[0]
     x0 = hover_state(p, first[0:3], float(first[8]))[None]
-    target = load_scenario("hover_point").controller["targets"][0]
+    target = np.array(load_scenario("hover_point").controller["targets"][0], dtype=float)
     s = load_scenario("hover_point", {**a.overrides(value), "duration": duration, "controller": {"model": model},
-                                      "start": {"position": [float(t + d) for t, d in zip(target, first[0:3])],
+                                      "start": {"position": [float(v) for v in target + first[0:3]],
                                                 "yaw": float(first[8])}})
     if a.estimator:
         res = fly_estimated(policy, x0, [s.raw], duration, CRASH_RULES, seed=SEED)
@@ -98,7 +98,6 @@ def _spot_hover(controller: str, axis: str, value: float, out: Path) -> dict:
         batch = {"success": bool(m.success[0]), "crashed": bool(m.crashed[0]), "final_error_m": float(m.final_pos_err[0])}
     run = run_scenario(s, out, _fresh(out, f"{controller}_{axis}_{value:g}"), progress=False)
     fl = read_flight(run.bag, only={"truth"})
-    target = np.array(s.controller["targets"][0])
     x = fl.truth.v[:, None, :].copy()
     x[:, 0, 0:3] -= target
     crashed = np.array([bool(run.summary["crashed"])])
