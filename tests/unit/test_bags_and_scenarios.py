@@ -166,3 +166,56 @@ def test_a_model_that_does_not_fit_the_scenario_is_refused(tmp_path):
     assert s.adaptive and "moment_estimator" in s.nodes
     assert s.node_parameters()["gcnet_controller"]["rotor_limits"] == "waypoint"
     assert not load_scenario(_scenario(tmp_path, GOOD)).adaptive
+
+
+def test_reading_fields_in_place_equals_rosbags_deserialization(tmp_path):
+    """flight_analysis.cdr_fields against rosbags on every decoded type, both byte orders, with the
+    odd messages a bag can hold: an EKF state before its first pose, a NaN quaternion, a rotor
+    message without the rotor names, signed and unsigned commands."""
+    from flight_analysis.bag_reader import TYPESTORE
+    from flight_ros import cdr
+    from quad_model import guard
+
+    bag = tmp_path / "bag"
+    w = SegmentedBagWriter(bag)
+    names = [topics.GROUND_TRUTH, topics.STATE, topics.IMU, topics.ROTOR_SPEEDS, topics.ROTOR_CMD,
+             topics.MOMENT_EXT, topics.TARGET, topics.REFERENCE, topics.EVENTS]
+    for ns_ in ("", "/be"):   # the same messages big-endian, in a namespace
+        for name in names:
+            w.add_topic(f"{ns_}/{name}", topics.TYPES[name])
+    rng = np.random.default_rng(3)
+    key = guard.new_key()
+    for k in range(12):
+        ns = 2_000_000 * k + 7
+        x = rng.standard_normal(16)
+        msgs = {topics.GROUND_TRUTH: ros_io.odom_msg(ns, x, twist_body=False),
+                topics.STATE: ros_io.uninitialised_odometry(ros_io.to_stamp(ns)) if k < 2
+                else ros_io.odom_msg(ns, x, twist_body=True),
+                topics.IMU: ros_io.imu_msg(ns, x[:3], x[3:6]),
+                topics.ROTOR_SPEEDS: ros_io.rotor_msg(ns, 6000 + 100 * x[12:16]),
+                topics.ROTOR_CMD: ros_io.rotor_msg(ns, 6000 + 100 * x[:4]),
+                topics.MOMENT_EXT: ros_io.vector_msg(ns, x[:3]),
+                topics.TARGET: ros_io.pose_msg(ns, x[:3], np.array([0.0, 0.0, 0.0, 1.0])),
+                topics.REFERENCE: ros_io.odom_msg(ns, x, twist_body=False),
+                topics.EVENTS: ros_io.event_msg("tick", ns * 1e-9, k=k)}
+        if k == 4:
+            msgs[topics.ROTOR_SPEEDS].name = ["a", "b", "c", "d"]
+        if k == 5:
+            msgs[topics.GROUND_TRUTH].pose.pose.orientation.w = float("nan")
+        if k % 2:
+            msgs[topics.ROTOR_CMD].header.frame_id = guard.tag(bytes.fromhex(key), ns, msgs[topics.ROTOR_CMD].velocity)
+        for name, msg in msgs.items():
+            raw = cdr.serialize(msg)   # what the graph's nodes send
+            w.write(f"/{name}", ns, raw)
+            be = TYPESTORE.serialize_cdr(deserialize(raw, topics.TYPES[name]), topics.TYPES[name], little_endian=False)
+            w.write(f"/be/{name}", ns, bytes(be))
+    w.close()
+    fast, ref = read_flight(bag), read_flight(bag, rosbags_decode=True)
+    assert fast.counts == ref.counts and fast.events == ref.events and len(fast.events) == 24
+    for field in ("truth", "state", "imu", "rotors", "cmd", "moment_ext", "target", "reference"):
+        a, b = getattr(fast, field), getattr(ref, field)
+        assert a is not None and len(a) == len(b) > 0, field
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_allclose(a.v, b.v, rtol=0, atol=1e-12, equal_nan=True, err_msg=field)
+    assert len(fast.state) == 20 and len(fast.cmd) == 12            # signed only, both orders
+    assert np.isnan(fast.rotors.v[8:10]).all() and np.isnan(fast.truth.v[10:12, 6:9]).all()

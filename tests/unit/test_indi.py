@@ -1,13 +1,11 @@
 """INDI tracker (dfbc_indi.indi) and the DFBC in the batch simulator with perfect sensing."""
 import numpy as np
 import pytest
-from scipy import signal
 
 from quad_model import BatchSimulator
 from quad_model.trim import hover_command, hover_state
 
 from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
-from dfbc_indi.filters import ButterworthLowPass
 from dfbc_indi.indi import S_PITCH, S_ROLL, S_YAW, IndiGains, IndiTracker, ReferencePoint, TrackerConfigError
 from dfbc_indi.sweep import SweepSpec, fly
 
@@ -18,17 +16,6 @@ SPEC = SweepSpec.from_mapping(SETUP.raw.get("sweep"))
 @pytest.fixture(scope="module")
 def plan():
     return SETUP.plan()
-
-
-def test_filter_matches_scipy_sosfilt():
-    rng = np.random.default_rng(1)
-    x = rng.standard_normal((400, 3)) + 5.0
-    f = ButterworthLowPass(3, 30.0, 0.002)
-    y = np.array([f.step(row) for row in x])
-    zi = signal.sosfilt_zi(f.sos)[:, :, None] * x[0][None, None, :]
-    np.testing.assert_allclose(y, signal.sosfilt(f.sos, x, axis=0, zi=zi)[0], atol=1e-12)
-    with pytest.raises(ValueError, match="Nyquist|must lie"):
-        ButterworthLowPass(3, 300.0, 0.002)
 
 
 def test_gains_are_validated():

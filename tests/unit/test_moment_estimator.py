@@ -1,12 +1,10 @@
 """Moment-mismatch estimator (SPEC section 4): convergence, zero mismatch, causality, offline version."""
 import numpy as np
 import pytest
-from scipy import signal
 
 from quad_model.frames import body_velocity
 from state_estimator import ConfigError, InputRejected
-from state_estimator.moment_estimator import (ButterworthLowPass, MomentEstimator, MomentEstimatorConfig,
-                                              offline_moment_estimate)
+from state_estimator.moment_estimator import MomentEstimator, MomentEstimatorConfig, offline_moment_estimate
 from state_estimator.synthetic_flight import figure_eight, fly, hover_at, synthesize_imu
 
 M_EXT = np.array([0.03, -0.02, 0.005])   # N m, inside the adaptive training box
@@ -56,25 +54,6 @@ def test_zero_mismatch_in_dynamic_flight_stays_near_zero(params):
     # the filter lags products of signals (w^2, Omega x I Omega) a little: low, not zero
     assert np.all(np.sqrt(np.mean(m[s] ** 2, axis=0)) <= 2e-3)
     assert np.abs(m[s]).max() <= 6e-3
-
-
-def test_lowpass_matches_scipy_and_is_causal():
-    cfg = MomentEstimatorConfig.load()
-    lp = ButterworthLowPass(cfg.cutoff_hz, cfg.rate_hz, cfg.filter_order, 2)
-    x = np.random.default_rng(0).standard_normal((400, 2)) + 3.0
-    y = np.array([lp.step(xi) for xi in x])
-    zi = signal.sosfilt_zi(lp.sos)[:, :, None] * x[0][None, None, :]
-    ref, _ = signal.sosfilt(lp.sos, x, axis=0, zi=zi)
-    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12)
-    # an impulse at sample 100 gives nothing before it, then the 8 Hz response
-    lp = ButterworthLowPass(cfg.cutoff_hz, cfg.rate_hz, cfg.filter_order, 1)
-    imp = np.zeros((300, 1))
-    imp[100] = 1.0
-    out = np.array([lp.step(v) for v in imp])[:, 0]
-    assert np.all(out[:100] == 0.0) and out[100] > 0.0
-    # unit DC gain; a constant start passes without transient
-    lp.reset()
-    assert np.allclose([lp.step(np.array([2.5]))[0] for _ in range(5)], 2.5, atol=1e-12)
 
 
 def test_estimator_is_causal(params, step_flight):

@@ -28,9 +28,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from quad_model.dynamics import rotation_entries
+from quad_model.filters import ButterworthLowPass
 from quad_model.params import BebopParams, RotorLimits
-
-from .filters import ButterworthLowPass
 
 # rotor sign patterns of the moments (SPEC section 1): 1 FL, 2 FR, 3 BR, 4 BL
 S_ROLL = np.array([1.0, -1.0, -1.0, 1.0])
@@ -194,7 +193,7 @@ class IndiTracker:
     def reset(self) -> None:
         """Forget filter states and the previous step (e.g. after a failsafe)."""
         # gyro (3), specific force (3), rotor speeds (4): one filter, one cutoff
-        self._filter = ButterworthLowPass(10, self.g.filter_cutoff_hz, self.g.control_period, self.g.filter_order)
+        self._filter = ButterworthLowPass(10, self.g.filter_cutoff_hz, 1.0 / self.g.control_period, self.g.filter_order)
         self._prev: tuple[float, np.ndarray, np.ndarray] | None = None
 
     def step(self, t: float, m: Measurement, ref: ReferencePoint) -> TrackerOutput:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -23,6 +24,8 @@ from rosbags.typesys import Stores, get_typestore
 from quad_model import guard, topics
 from quad_model.frames import quat_to_euler, rotation_matrix
 from quad_model.units import rad_s_to_rpm
+
+from . import cdr_fields
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -79,64 +82,115 @@ def deserialize(raw: bytes, msgtype: str):
     return msg
 
 
-def _t(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
-def _odom(msg, twist_body: bool) -> list[float]:
-    p, o = msg.pose.pose.position, msg.pose.pose.orientation
-    euler = quat_to_euler(np.array([o.x, o.y, o.z, o.w]))
-    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
-    v = np.array([lin.x, lin.y, lin.z])
-    if twist_body:
-        v = rotation_matrix(euler) @ v
-    return [p.x, p.y, p.z, *v, *euler, ang.x, ang.y, ang.z]
-
-
-def _rotors(msg) -> list[float]:
-    names = list(msg.name)
-    if len(msg.velocity) != len(names) or not set(topics.ROTOR_JOINTS) <= set(names):
-        return [float("nan")] * 4  # a malformed message, recorded as it came (the nodes refused it)
-    idx = [names.index(j) for j in topics.ROTOR_JOINTS]
-    return list(rad_s_to_rpm(np.asarray(msg.velocity, dtype=float)[idx]))
-
-
-_DECODERS = {
-    topics.GROUND_TRUTH: ("truth", lambda m: _odom(m, twist_body=False)),
-    topics.STATE: ("state", lambda m: _odom(m, twist_body=True)),
-    topics.IMU: ("imu", lambda m: [m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z,
-                                   m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z]),
-    topics.ROTOR_SPEEDS: ("rotors", _rotors),
-    topics.ROTOR_CMD: ("cmd", _rotors),
-    topics.MOMENT_EXT: ("moment_ext", lambda m: [m.vector.x, m.vector.y, m.vector.z]),
-    topics.TARGET: ("target", lambda m: [m.pose.position.x, m.pose.position.y, m.pose.position.z]),
-    topics.REFERENCE: ("reference", lambda m: _odom(m, twist_body=False)),
+# topic -> (Flight field, how a message's values become the field's row); messages of another
+# type than topics.TYPES names are counted, not decoded
+_FIELDS = {
+    topics.GROUND_TRUTH: ("truth", "odom_world"),
+    topics.STATE: ("state", "odom_body"),
+    topics.IMU: ("imu", "values"),
+    topics.ROTOR_SPEEDS: ("rotors", "rotors"),
+    topics.ROTOR_CMD: ("cmd", "rotors"),
+    topics.MOMENT_EXT: ("moment_ext", "values"),
+    topics.TARGET: ("target", "values"),
+    topics.REFERENCE: ("reference", "odom_world"),
 }
 
 
+def _message_fields(msg, msgtype: str):
+    """A deserialized message -> (stamp [s], frame_id bytes, values) as cdr_fields' decoders give them."""
+    h = msg.header
+    t = h.stamp.sec + h.stamp.nanosec * 1e-9
+    frame = h.frame_id.encode()
+    if msgtype == "nav_msgs/msg/Odometry":
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+        return t, frame, (p.x, p.y, p.z, o.x, o.y, o.z, o.w, float(msg.pose.covariance[0]),
+                               lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+    if msgtype == "sensor_msgs/msg/Imu":
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        return t, frame, (a.x, a.y, a.z, w.x, w.y, w.z)
+    if msgtype == "geometry_msgs/msg/Vector3Stamped":
+        return t, frame, (msg.vector.x, msg.vector.y, msg.vector.z)
+    if msgtype == "geometry_msgs/msg/PoseStamped":
+        p = msg.pose.position
+        return t, frame, (p.x, p.y, p.z)
+    return t, frame, (tuple(msg.name), tuple(float(v) for v in msg.velocity))   # JointState
+
+
+_NAN4 = (float("nan"),) * 4
+_SIGNED = guard.PREFIX.encode()
+
+
+def _rotor_row(names: tuple, velocity: tuple) -> tuple:
+    """(names, velocities [rad/s]) -> the 4 rotors' speeds [rad/s] in ROTOR_JOINTS order, NaN for a
+    malformed message (recorded as it came; the nodes refused it)."""
+    if len(velocity) != len(names) or not set(topics.ROTOR_JOINTS) <= set(names):
+        return _NAN4
+    return tuple(velocity[names.index(j)] for j in topics.ROTOR_JOINTS)
+
+
 def _take(flight: Flight, rows: dict[str, tuple[list, list]], topic: str, msgtype: str, raw: bytes,
-          only: set[str] | None) -> None:
+          only: set[str] | None, rosbags_decode: bool = False) -> None:
     """Count one message and, when it is one of the graph's topics asked for, decode it into rows."""
-    key = next((k for k in _DECODERS if topic == "/" + k or topic.endswith("/" + k)), None)
     flight.counts[topic] = flight.counts.get(topic, 0) + 1
-    is_event = topic.endswith(topics.EVENTS)
-    if not is_event and (key is None or (only is not None and _DECODERS[key][0] not in only)):
-        return
-    msg = deserialize(raw, msgtype)
-    if is_event:
+    if topic.endswith(topics.EVENTS):
         try:
-            flight.events.append(json.loads(msg.data))
+            data = cdr_fields.string(raw)
+        except (ValueError, struct.error, UnicodeDecodeError):
+            data = deserialize(raw, msgtype).data
+        try:
+            flight.events.append(json.loads(data))
         except json.JSONDecodeError:
-            flight.events.append({"event": "unparsed", "data": msg.data})
+            flight.events.append({"event": "unparsed", "data": data})
         return
-    attr, decode = _DECODERS[key]
-    if key == topics.STATE and msg.pose.covariance[0] < 0:
-        return  # "no estimate yet" (the EKF before its first pose)
-    if key == topics.ROTOR_CMD and not msg.header.frame_id.startswith(guard.PREFIX):
-        attr = "cmd_unsigned"  # not the run's controller's (a rogue's), unless no command is signed
+    key = _topic_key(topic)
+    if key is None or msgtype != topics.TYPES[key]:
+        return
+    attr, kind = _FIELDS[key]
+    if only is not None and attr not in only:
+        return
+    try:
+        if rosbags_decode:
+            raise ValueError("decode with rosbags")
+        t, frame, values = cdr_fields.DECODERS[msgtype](raw)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        t, frame, values = _message_fields(deserialize(raw, msgtype), msgtype)   # says what is wrong
+    if kind == "rotors":
+        values = _rotor_row(*values)
+        if key == topics.ROTOR_CMD and not frame.startswith(_SIGNED):
+            attr = "cmd_unsigned"  # not the run's controller's (a rogue's), unless no command is signed
+    elif kind != "values":
+        if key == topics.STATE and values[7] < 0:
+            return  # "no estimate yet" (the EKF before its first pose)
+        values = values[:7] + values[8:]
     ts, vs = rows.setdefault(attr, ([], []))
-    ts.append(_t(msg))
-    vs.append(decode(msg))
+    ts.append(t)
+    vs.append(values)
+
+
+def _topic_key(topic: str) -> str | None:
+    """The graph topic (in any namespace) a recorded topic is, or None."""
+    key = _KEYS.get(topic)
+    if key is None and topic not in _KEYS:
+        key = _KEYS[topic] = next((k for k in _FIELDS if topic == "/" + k or topic.endswith("/" + k)), None)
+    return key
+
+
+_KEYS: dict[str, str | None] = {}
+
+
+def _finish(attr: str, kind: str, v: np.ndarray) -> np.ndarray:
+    """Decoded rows -> the Flight field's values: odometry (p, q, v, w) -> (p, v_world, euler, w);
+    rotor speeds [rad/s] -> [rpm]."""
+    if kind == "rotors":
+        return rad_s_to_rpm(v)
+    if kind == "values":
+        return v
+    euler = quat_to_euler(v[:, 3:7])
+    vel = v[:, 7:10]
+    if kind == "odom_body":
+        vel = np.einsum("kij,kj->ki", rotation_matrix(euler), vel)
+    return np.concatenate([v[:, 0:3], vel, euler, v[:, 10:13]], axis=1)
 
 
 def _bag_info(path: Path) -> dict:
@@ -199,7 +253,8 @@ def _sqlite_messages(file: Path) -> Iterator[tuple[str, str, int, bytes]]:
         con.close()
 
 
-def _read_segments(path: Path, info: dict, flight: Flight, rows: dict, only: set[str] | None) -> None:
+def _read_segments(path: Path, info: dict, flight: Flight, rows: dict, only: set[str] | None,
+                   rosbags_decode: bool = False) -> None:
     """Read a damaged bag one segment at a time, each as far as it is intact; record the gaps."""
     files = {f["path"]: f for f in info.get("files") or []}
     recorded = sorted(t["topic_metadata"]["name"] for t in info.get("topics_with_message_count") or []
@@ -229,7 +284,7 @@ def _read_segments(path: Path, info: dict, flight: Flight, rows: dict, only: set
             except Exception:   # the file ends inside a record: EndOfFile, a short read, a bad length
                 reason = "truncated"
                 break
-            _take(flight, rows, topic, msgtype, raw, only)
+            _take(flight, rows, topic, msgtype, raw, only, rosbags_decode)
             n, last = n + 1, t_ns
         if reason is None and expected is not None and n < expected:
             reason = "truncated"   # ends cleanly at a record, short of what metadata.yaml counts
@@ -245,11 +300,13 @@ def _gap(topics_: list[str], from_ns: int, to_ns: int, lost: int | None, why: st
             "messages_lost": lost, "why": why}
 
 
-def read_flight(path: str | Path, only: set[str] | None = None) -> Flight:
+def read_flight(path: str | Path, only: set[str] | None = None, rosbags_decode: bool = False) -> Flight:
     """Decode the graph's topics of a bag (in any namespace) into a Flight.
 
     ``only``: the Flight fields to decode (e.g. {"truth", "cmd"}); events are always read.
-    Decoding is the cost of reading (~20 us a message), so analyses ask for what they use.
+    Decoding is most of the cost of reading, so analyses ask for what they use.
+    ``rosbags_decode``: deserialize every message with rosbags instead of reading its fields in
+    place (cdr_fields; ~5x faster): the reference that the fast way is tested against.
     """
     path = Path(path)
     if not (path / "metadata.yaml").is_file():
@@ -260,19 +317,20 @@ def read_flight(path: str | Path, only: set[str] | None = None) -> Flight:
         try:
             with Reader(path) as reader:
                 for conn, _, raw in reader.messages():
-                    _take(flight, rows, conn.topic, conn.msgtype, raw, only)
+                    _take(flight, rows, conn.topic, conn.msgtype, raw, only, rosbags_decode)
         except ReaderError:
             flight, rows = Flight(path), {}   # damaged after all (inside a file): read segment by segment
-            _read_segments(path, info, flight, rows, only)
+            _read_segments(path, info, flight, rows, only, rosbags_decode)
     else:
-        _read_segments(path, info, flight, rows, only)
+        _read_segments(path, info, flight, rows, only, rosbags_decode)
     unsigned = rows.pop("cmd_unsigned", None)
     if unsigned is not None:
         if "cmd" in rows:
             flight.counts["rotor_cmd (unsigned, not the controller's)"] = len(unsigned[0])
         else:  # a graph without command signing (nodes started by hand): every command is the controller's
             rows["cmd"] = unsigned
+    kinds = {**dict(_FIELDS.values()), "cmd_unsigned": "rotors"}
     for attr, (ts, vs) in rows.items():
         order = np.argsort(np.asarray(ts), kind="stable")
-        setattr(flight, attr, Series(np.asarray(ts)[order], np.asarray(vs, dtype=float)[order]))
+        setattr(flight, attr, Series(np.asarray(ts)[order], _finish(attr, kinds[attr], np.asarray(vs, dtype=float)[order])))
     return flight

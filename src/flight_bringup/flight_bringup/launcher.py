@@ -42,6 +42,8 @@ EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf
 CONTAINER = "flight_container"
 #: Fast DDS defaults of a run's processes (a 50 ms writer heartbeat: see the file)
 FASTDDS_PROFILES = Path(__file__).resolve().parent.parent / "config" / "fastdds_profiles.xml"
+# where Fast DDS looks for a default profile file: 2.x (Jazzy's 2.14) reads the first, 3.x the second
+FASTDDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
 class LaunchError(RuntimeError):
@@ -259,9 +261,14 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1",
            "RCUTILS_COLORIZED_OUTPUT": "0"}
-    env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
+    for var in FASTDDS_PROFILE_VARS:   # a user's own profile file wins
+        env.setdefault(var, str(FASTDDS_PROFILES))
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [sys.prefix, os.environ.get("AMENT_PREFIX_PATH", "")]))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # the launcher's own participant too: with Fast DDS's 3 s announcement period it found the
+    # graph's processes ~2.8 s late in about one start of three
+    for var in FASTDDS_PROFILE_VARS:
+        os.environ.setdefault(var, env[var])
     graph = _Graph(run_dir, env, dds_always=bool(s.isolated))
     proc_of = {n: p for p, ns in procs.items() for n in ns}
     ctx = Context()

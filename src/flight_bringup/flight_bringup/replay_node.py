@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 
@@ -93,8 +94,15 @@ class ReplayNode(FlightNode):
             self.count += 1
         self.reader.close()
         self.get_logger().info(f"replayed {self.count} messages from {self.bag}")
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
+        # a process that ends loses what its subscribers have not yet taken: stay until every
+        # reliable reader has acknowledged everything (a loaded subscriber can lag by seconds)
+        pubs = [*self.pubs.values(), *([self.clock_pub] if self.clock_pub else [])]
+        end = time.monotonic() + self.wait_timeout
+        while rclpy.ok() and not all(p.wait_for_all_acked(Duration(seconds=0)) for p in pubs):
+            if time.monotonic() > end:
+                self.get_logger().warning(f"subscribers had not acknowledged every message {self.wait_timeout:g} s "
+                                          f"after the last one; ending anyway")
+                break
             spinner.spin_once(0.05)
 
 

@@ -92,10 +92,11 @@ def estimator_lag(batch: int):
     order, cutoff, rate) applied to the ideal (B, 3) moment, once per control tick. The estimator
     filters gyro, rotor speeds and velocity and differentiates the filtered rates; its I dOmega/dt
     term is exactly the filtered moment, the model moments (quadratic in rotor speed) nearly."""
-    from state_estimator.moment_estimator import ButterworthLowPass, MomentEstimatorConfig
+    from quad_model.filters import ButterworthLowPass
+    from state_estimator.moment_estimator import MomentEstimatorConfig
 
     c = MomentEstimatorConfig.load()
-    lp = ButterworthLowPass(c.cutoff_hz, c.rate_hz, c.filter_order, 3 * batch)
+    lp = ButterworthLowPass(3 * batch, c.cutoff_hz, c.rate_hz, c.filter_order)
     return lambda m: lp.step(np.ravel(m)).reshape(np.shape(m))
 
 

@@ -1,11 +1,14 @@
-"""Frames: ZYX Euler rotation (body FRD -> world NED), Euler kinematics, quaternions.
+"""Frames: ZYX Euler rotation (body FRD -> world NED), Euler kinematics, quaternions (x, y, z, w).
 
-All functions broadcast over leading dimensions: ``euler`` has shape (..., 3) [rad].
+The array functions broadcast over leading dimensions: ``euler`` has shape (..., 3) [rad]; the
+``_one`` functions take one vehicle's floats. Closed forms, no scipy: every node imports this,
+and scipy.spatial alone costs ~0.5 s of each process's start-up.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 def rotation_matrix(euler: np.ndarray) -> np.ndarray:
@@ -36,27 +39,55 @@ def body_velocity(euler: np.ndarray, v_world: np.ndarray) -> np.ndarray:
 
 
 def euler_to_quat(euler: np.ndarray) -> np.ndarray:
-    """(..., 3) ZYX Euler [rad] -> (..., 4) unit quaternion (x, y, z, w), body to world."""
-    e = np.asarray(euler, dtype=float)
-    return Rotation.from_euler("ZYX", e[..., ::-1].reshape(-1, 3)).as_quat().reshape(e.shape[:-1] + (4,))
+    """(..., 3) ZYX Euler [rad] -> (..., 4) unit quaternion (x, y, z, w), body to world: the
+    product of the yaw, pitch and roll quaternions (as scipy's ``from_euler("ZYX")`` makes it)."""
+    phi, theta, psi = np.moveaxis(0.5 * np.asarray(euler, dtype=float), -1, 0)
+    cr, sr, cp, sp, cy, sy = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    return np.stack([sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy,
+                     cr * cp * cy + sr * sp * sy], axis=-1)
 
 
 def quat_to_euler(quat: np.ndarray) -> np.ndarray:
-    """(..., 4) quaternion (x, y, z, w) -> (..., 3) ZYX Euler (phi, theta, psi) [rad]; NaN where
-    the quaternion is not one (non-finite or zero: a corrupted message, recorded as it came)."""
-    q = np.asarray(quat, dtype=float).reshape(-1, 4)
-    ok = np.all(np.isfinite(q), axis=1) & (np.linalg.norm(np.nan_to_num(q), axis=1) > 0)
-    zyx = np.full((q.shape[0], 3), np.nan)
-    if ok.any():
-        zyx[ok] = Rotation.from_quat(q[ok]).as_euler("ZYX")
-    return zyx[:, ::-1].reshape(np.shape(quat)[:-1] + (3,))
+    """(..., 4) quaternion (x, y, z, w), normalized here -> (..., 3) ZYX Euler (phi, theta, psi)
+    [rad]; NaN where the quaternion is not one (non-finite or zero: a corrupted message, recorded
+    as it came)."""
+    q = np.asarray(quat, dtype=float)
+    norm = np.linalg.norm(np.nan_to_num(q), axis=-1)
+    ok = np.all(np.isfinite(q), axis=-1) & (norm > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x, y, z, w = np.moveaxis(q / np.where(ok, norm, np.nan)[..., None], -1, 0)
+        euler = np.stack([np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+                          np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
+                          np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))], axis=-1)
+    return euler
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(4,) x (4,) -> (4,) Hamilton product a * b, both (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz])
+
+
+def quat_exp(rotvec: np.ndarray) -> np.ndarray:
+    """(3,) rotation vector [rad] -> (4,) unit quaternion of that rotation."""
+    angle = math.sqrt(rotvec[0] ** 2 + rotvec[1] ** 2 + rotvec[2] ** 2)
+    if angle < 1e-8:
+        # second-order series: exact to rounding at this size
+        q = np.array([0.5 * rotvec[0], 0.5 * rotvec[1], 0.5 * rotvec[2], 1.0 - angle * angle / 8.0])
+        return q / np.linalg.norm(q)
+    s = math.sin(0.5 * angle) / angle
+    return np.array([s * rotvec[0], s * rotvec[1], s * rotvec[2], math.cos(0.5 * angle)])
 
 
 def euler_to_quat_one(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
     """One ZYX Euler triple [rad] -> quaternion (x, y, z, w), closed form on floats (no scipy):
-    the per-message path of the nodes, ~50x faster than a Rotation object."""
-    import math
-
+    the per-message path of the nodes."""
     cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
     cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
     cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
@@ -68,8 +99,6 @@ def euler_to_quat_one(phi: float, theta: float, psi: float) -> tuple[float, floa
 
 def quat_to_euler_one(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
     """One quaternion (x, y, z, w) -> ZYX Euler (phi, theta, psi) [rad], on floats."""
-    import math
-
     n = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / n, y / n, z / n, w / n
     phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))

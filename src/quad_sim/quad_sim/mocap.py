@@ -12,9 +12,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from quad_model.frames import euler_to_quat_one
+from quad_model.frames import euler_to_quat_one, quat_exp, quat_mul
 
 from .disturbances import ConfigError, _check_keys, _num
 
@@ -92,8 +91,7 @@ class MocapCore:
                 p = position + c.position_noise * self.rng.standard_normal(3)
                 q = np.array(euler_to_quat_one(*euler))
                 if c.attitude_noise > 0:
-                    noise = Rotation.from_rotvec(c.attitude_noise * self.rng.standard_normal(3))
-                    q = (Rotation.from_quat(q) * noise).as_quat()
+                    q = quat_mul(q, quat_exp(c.attitude_noise * self.rng.standard_normal(3)))
                 self._pending.append(MocapPose(t, p, q))
         out = []
         while self._pending and self._pending[0].stamp + c.latency <= t + 1e-9:

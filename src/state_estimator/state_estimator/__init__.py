@@ -2,9 +2,9 @@
 with thin rclpy nodes in ekf_node.py and moment_estimator_node.py (never imported here)."""
 from .config import ConfigError
 from .ekf import EkfConfig, EkfEstimate, EkfStats, InputRejected, MocapImuEkf
-from .moment_estimator import (ButterworthLowPass, MomentEstimator, MomentEstimatorConfig, MomentSample,
+from .moment_estimator import (MomentEstimator, MomentEstimatorConfig, MomentSample,
                                offline_moment_estimate)
 
 __all__ = ["ConfigError", "EkfConfig", "EkfEstimate", "EkfStats", "InputRejected", "MocapImuEkf",
-           "ButterworthLowPass", "MomentEstimator", "MomentEstimatorConfig", "MomentSample",
+           "MomentEstimator", "MomentEstimatorConfig", "MomentSample",
            "offline_moment_estimate"]

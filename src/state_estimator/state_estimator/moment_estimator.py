@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy import signal
 
 from quad_model import BebopParams, model_moments
 from quad_model.dynamics import body_moments
+from quad_model.filters import ButterworthLowPass, butter_lowpass_sos
 
 from .config import MOMENT_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
 from .ekf import InputRejected
@@ -61,46 +61,6 @@ class MomentEstimatorConfig:
         return dataclass_from_mapping(cls, data, str(path or "estimators.yaml"))
 
 
-class ButterworthLowPass:
-    """Causal Butterworth low-pass on (n_channels,) samples, one sample at a time.
-
-    Second-order sections in transposed direct form II, exactly as scipy.signal.sosfilt, with
-    the section states carried between calls. The first sample sets the states to the filter's
-    steady state for that input (``sosfilt_zi``), so a constant signal passes without a transient.
-    """
-
-    def __init__(self, cutoff_hz: float, rate_hz: float, order: int, n_channels: int):
-        self.sos = signal.butter(order, cutoff_hz, btype="low", fs=rate_hz, output="sos")
-        self.n_channels = n_channels
-        self._zi_unit = signal.sosfilt_zi(self.sos)          # (n_sections, 2)
-        # Python floats: iterating numpy rows would make numpy scalars at every sample
-        self._coefs = [(float(b0), float(b1), float(b2), float(a1), float(a2))
-                       for b0, b1, b2, _, a1, a2 in self.sos]
-        self._z: np.ndarray | None = None                    # (n_sections, 2, n_channels)
-
-    @property
-    def started(self) -> bool:
-        """True once a sample has been filtered since construction or reset."""
-        return self._z is not None
-
-    def reset(self) -> None:
-        """Forget the state: the next sample restarts the filter at its steady state."""
-        self._z = None
-
-    def step(self, x: np.ndarray) -> np.ndarray:
-        """(n_channels,) input -> (n_channels,) filtered output."""
-        x = np.asarray(x, dtype=float)
-        if self._z is None:
-            self._z = self._zi_unit[:, :, None] * x[None, None, :]
-        z = self._z
-        for i, (b0, b1, b2, a1, a2) in enumerate(self._coefs):
-            y = b0 * x + z[i, 0]
-            z[i, 0] = b1 * x - a1 * y + z[i, 1]
-            z[i, 1] = b2 * x - a2 * y
-            x = y
-        return x
-
-
 class MomentSample(NamedTuple):
     """One estimate: all (3,) [N m], body FRD."""
 
@@ -116,7 +76,7 @@ class MomentEstimator:
         self.params = params
         self.config = config
         self._inertia = params.inertia
-        self._lp = ButterworthLowPass(config.cutoff_hz, config.rate_hz, config.filter_order, 10)
+        self._lp = ButterworthLowPass(10, config.cutoff_hz, config.rate_hz, config.filter_order)
         self._dt_nominal = 1.0 / config.rate_hz
         self.irregular_steps = 0   # stamp steps off 1/rate by more than rate_tolerance
         self.resets = 0            # restarts after a stamp gap longer than reset_gap
@@ -203,7 +163,9 @@ def offline_moment_estimate(t: np.ndarray, gyro: np.ndarray, rpm: np.ndarray, v_
     if np.max(np.abs(dt - dt_med)) > 0.01 * dt_med:
         raise ValueError(f"offline moment estimate needs uniform sampling; steps range "
                          f"{dt.min():.6g}..{dt.max():.6g} s (resample first)")
-    sos = signal.butter(order, cutoff_hz, btype="low", fs=1.0 / dt_med, output="sos")
+    from scipy import signal   # offline only: scipy stays out of the nodes' start-up
+
+    sos = butter_lowpass_sos(order, cutoff_hz, 1.0 / dt_med)
     y = signal.sosfiltfilt(sos, x, axis=0)
     dy = np.gradient(y, t, axis=0)
     return MomentSample(*_moments(y, dy, params.inertia, params))

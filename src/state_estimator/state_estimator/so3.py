@@ -1,8 +1,8 @@
 """Rotation helpers of the EKF: unit quaternions (x, y, z, w), Hamilton product, body to world.
 
-The same (x, y, z, w) order as quad_model.frames, scipy and ROS messages. Written on small
-numpy arrays without scipy.Rotation, whose per-call overhead (~20 us) would dominate a
-500 Hz filter that re-propagates its history at every mocap pose.
+The same (x, y, z, w) order as quad_model.frames (which holds the product and the exponential),
+scipy and ROS messages. Written on small numpy arrays without scipy.Rotation, whose per-call
+overhead (~20 us) would dominate a 500 Hz filter that re-propagates its history at every pose.
 """
 from __future__ import annotations
 
@@ -10,36 +10,19 @@ import math
 
 import numpy as np
 
+from quad_model.frames import quat_exp, quat_mul
+
+__all__ = ["skew", "quat_mul", "quat_conj", "quat_exp", "quat_log", "quat_to_rot", "rot_to_euler"]
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """(3,) vector -> (3, 3) matrix [v]x with [v]x a = v x a."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(4,) x (4,) -> (4,) Hamilton product a * b, both (x, y, z, w)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
-
-
 def quat_conj(q: np.ndarray) -> np.ndarray:
     """(4,) -> (4,) inverse of a unit quaternion."""
     return np.array([-q[0], -q[1], -q[2], q[3]])
-
-
-def quat_exp(rotvec: np.ndarray) -> np.ndarray:
-    """(3,) rotation vector [rad] -> (4,) unit quaternion of that rotation."""
-    angle = math.sqrt(rotvec[0] ** 2 + rotvec[1] ** 2 + rotvec[2] ** 2)
-    if angle < 1e-8:
-        # second-order series: exact to rounding at this size
-        q = np.array([0.5 * rotvec[0], 0.5 * rotvec[1], 0.5 * rotvec[2], 1.0 - angle * angle / 8.0])
-        return q / np.linalg.norm(q)
-    s = math.sin(0.5 * angle) / angle
-    return np.array([s * rotvec[0], s * rotvec[1], s * rotvec[2], math.cos(0.5 * angle)])
 
 
 def quat_log(q: np.ndarray) -> np.ndarray:
