@@ -25,9 +25,10 @@ $(VENV)/.train: requirements-train.txt $(VENV)/.core
 demo: $(VENV)/.core
 	$(BIN)/flight-experiment run headline --fresh --out bags --reports out/reports
 
-# the suite runs on every core (pytest-xdist), then the tests that judge wall-clock timing alone
+# the suite runs on every core (pytest-xdist, a module per worker at a time), then the tests that judge
+# wall-clock timing alone
 test: $(VENV)/.train
-	$(BIN)/python -m pytest tests -n auto -m "not exclusive"
+	$(BIN)/python -m pytest tests -n auto --dist loadscope -m "not exclusive"
 	$(BIN)/python -m pytest tests -m exclusive
 
 bench: $(VENV)/.train

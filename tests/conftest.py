@@ -50,3 +50,38 @@ def constant_model():
     """constant_model(path, u_const, variant, task, lim) -> GcnetPolicy of a valid model file
     that commands u_const on every rotor whatever its input."""
     return _constant_model
+
+
+# The modules with the longest tests (~10-30 s each on 2 cores), started first so that no worker
+# is left with one of them at the end while the other idles. make test runs pytest-xdist with
+# --dist loadscope: a module's tests run on one worker, so that its module-scoped fixtures (a
+# 20 s flight, a dataset) are made once, not once per worker. (Finer --dist loadgroup did not
+# group anything with pytest 9.2 and pytest-xdist 3.8 here.)
+SLOW_FIRST = (
+    "tests/graph/test_flight_graph.py",
+    "tests/faults/test_fault_matrix.py",
+    "tests/e2e/test_colcon_build.py",
+    "tests/graph/test_replay_and_recorder.py",
+    "tests/graph/test_parallel_experiments.py",
+    "tests/unit/test_newcomer.py",
+    "tests/unit/test_gaps.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slowest modules first (see SLOW_FIRST)."""
+    def rank(item) -> int:
+        return next((i for i, p in enumerate(SLOW_FIRST) if item.nodeid.startswith(p)), len(SLOW_FIRST))
+
+    items.sort(key=rank)   # stable: collection order within a rank
+
+
+@pytest.fixture
+def ros_domain():
+    """A ROS domain id of its own for a test that starts nodes by hand, held (as the launcher holds
+    one per run) so that no flight of another worker or sweep lands in it."""
+    from flight_bringup.launcher import DomainLease
+
+    lease = DomainLease()
+    yield lease.domain
+    lease.release()

@@ -6,7 +6,6 @@ initial match.
 """
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -59,8 +58,8 @@ def _wait(executor, cond, timeout: float, what: str, procs) -> None:
 
 
 @pytest.mark.timeout(180)
-def test_estimator_nodes(tmp_path, monkeypatch):
-    domain = random.SystemRandom().randint(20, 220)
+def test_estimator_nodes(tmp_path, monkeypatch, ros_domain):
+    domain = ros_domain
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = dict(os.environ)

@@ -24,8 +24,8 @@ BIN = Path(sys.executable).parent
 
 
 @pytest.fixture
-def domain():
-    return 200 + os.getpid() % 20
+def domain(ros_domain):
+    return ros_domain
 
 
 def test_nan_state_triggers_the_failsafe(domain):

@@ -11,8 +11,8 @@ BIN = Path(sys.executable).parent
 
 @pytest.mark.parametrize("exe, bad, valid", [("plant", "duraton", "duration"), ("recorder", "bag_path", "bag"),
                                              ("ekf_node", "mocap_delay", "mocap_apply_delay")])
-def test_unknown_parameter_is_refused_with_the_valid_ones(tmp_path, exe, bad, valid):
-    env = {**os.environ, "ROS_DOMAIN_ID": str(200 + os.getpid() % 20), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+def test_unknown_parameter_is_refused_with_the_valid_ones(tmp_path, exe, bad, valid, ros_domain):
+    env = {**os.environ, "ROS_DOMAIN_ID": str(ros_domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     r = subprocess.run([BIN / exe, "--ros-args", "-p", f"{bad}:=1"], capture_output=True, text=True, timeout=60,
                        cwd=tmp_path, env=env)
     assert r.returncode == 2

@@ -41,10 +41,10 @@ def _wait_graph(domain: int, counts: dict[str, tuple[int, int]], timeout: float 
         rclpy.try_shutdown(context=ctx)
 
 
-def test_replay_reproduces_the_recorded_estimator_output(tmp_path):
+def test_replay_reproduces_the_recorded_estimator_output(tmp_path, ros_domain):
     res = run_scenario(load_scenario("track_dfbc", {"duration": 2.0}), tmp_path, "flight", progress=False)
     recorded = read_flight(res.bag)
-    domain = 231 - os.getpid() % 10
+    domain = ros_domain
     env = _env(domain)
     out = tmp_path / "replayed"
     rec = subprocess.Popen([BIN / "recorder", "--ros-args", "-p", f"bag:={out}", "-p", "use_sim_time:=true",

@@ -1,12 +1,10 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS defaults of every process of a run (the launcher points FASTRTPS_DEFAULT_PROFILES_FILE,
+<!-- Fast DDS default profile of every process of a run (the launcher points FASTRTPS_DEFAULT_PROFILES_FILE,
      which Jazzy's Fast DDS 2.14 reads, and FASTDDS_DEFAULT_PROFILES_FILE, Fast DDS 3's name, here).
-     Participants announce themselves every 250 ms instead of 3 s: with localhost-only discovery
-     two processes missed each other's first announcements in about one start of three, and
-     found each other only ~3.2 s later. A reliable writer repairs a lost sample only after its
-     next heartbeat, and a reliable reader holds every later sample back until then: with the
-     default 3 s heartbeat a node that joins mid-flight (a respawned one) can sit seconds on a
-     stream. 50 ms bounds that. -->
+     Participants announce themselves every 250 ms instead of every 3 s: with localhost-only
+     discovery two processes missed each other's first announcements in about one start of three
+     and found each other only ~3 s later (measured with the profile: 10 of 10 within 0.5 s). A
+     respawned node met the same delay: it had matched the plant, the plant had not yet matched it. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="flight_participant" is_default_profile="true">
     <rtps>
@@ -20,12 +18,4 @@
       </builtin>
     </rtps>
   </participant>
-  <data_writer profile_name="flight_writer" is_default_profile="true">
-    <times>
-      <heartbeatPeriod>
-        <sec>0</sec>
-        <nanosec>50000000</nanosec>
-      </heartbeatPeriod>
-    </times>
-  </data_writer>
 </profiles>

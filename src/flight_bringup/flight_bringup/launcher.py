@@ -44,6 +44,7 @@ CONTAINER = "flight_container"
 FASTDDS_PROFILES = Path(__file__).resolve().parent.parent / "config" / "fastdds_profiles.xml"
 # where Fast DDS looks for a default profile file: 2.x (Jazzy's 2.14) reads the first, 3.x the second
 FASTDDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+_USER_PROFILES = {var: os.environ.get(var) for var in FASTDDS_PROFILE_VARS}   # before we set ours
 
 
 class LaunchError(RuntimeError):
@@ -262,11 +263,10 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1",
            "RCUTILS_COLORIZED_OUTPUT": "0"}
     for var in FASTDDS_PROFILE_VARS:   # a user's own profile file wins
-        env.setdefault(var, str(FASTDDS_PROFILES))
+        env[var] = _USER_PROFILES.get(var) or str(FASTDDS_PROFILES)
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [sys.prefix, os.environ.get("AMENT_PREFIX_PATH", "")]))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    # the launcher's own participant too: with Fast DDS's 3 s announcement period it found the
-    # graph's processes ~2.8 s late in about one start of three
+    # the launcher's own participant too (it takes the file at its first participant)
     for var in FASTDDS_PROFILE_VARS:
         os.environ.setdefault(var, env[var])
     graph = _Graph(run_dir, env, dds_always=bool(s.isolated))

@@ -178,6 +178,8 @@ class PlantNode(FlightNode):
         self._acks: set[int] = set()
         self._watch_dds = None
         self._waiting_for: set[str] = set()   # respawning nodes a lockstep plant waits for
+        self._dead_endpoints: dict[str, dict] = {}   # their endpoints at the start (_endpoints)
+        self._endpoints_at_start: dict[str, dict] = {}
         self.started = not self.wait_for_start
         # timing of the tick in flight: its stamp and when it went out (perf_counter s)
         self._tick_ns = -1
@@ -198,6 +200,7 @@ class PlantNode(FlightNode):
         self.pub_rotors = pub(JointState, topics.ROTOR_SPEEDS)
         self.pub_truth = pub(msgs.Odometry, topics.GROUND_TRUTH)
         self.pub_pose = pub(msgs.PoseStamped, topics.MOCAP_POSE) if self.mocap else None
+        self._graph_topics = [self.resolve_topic_name(t) for t in topics.TYPES]
         self.declare_event_publisher()
         self.stream_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, timed=False)
         self.stream_subscription(Empty, topics.START, self._on_start, LATCHED_QOS, timed=False)
@@ -225,9 +228,31 @@ class PlantNode(FlightNode):
         ev = msgs.json_event(msg) or {}
         kind = ev.get("event")
         if kind == "node_died" and ev.get("policy") == "respawn":
-            self._waiting_for.add(str(ev.get("node")))
+            node = str(ev.get("node"))
+            self._waiting_for.add(node)
+            # as the graph was at the start: by now the dead node's endpoints may be gone already
+            self._dead_endpoints.setdefault(node, self._endpoints_at_start.get(node, {}))
         elif kind == "respawned":
             self._waiting_for.discard(str(ev.get("node")))
+
+    def _endpoints(self) -> dict[str, dict[tuple[str, str], set[bytes]]]:
+        """{node: {("sub" | "pub", topic): GIDs}} of the endpoints on the graph's topics, as this
+        plant's participant (the container's, when composed) sees them."""
+        out: dict[str, dict[tuple[str, str], set[bytes]]] = {}
+        for kind, info in (("sub", self.get_subscriptions_info_by_topic), ("pub", self.get_publishers_info_by_topic)):
+            for topic in self._graph_topics:
+                for i in info(topic):
+                    out.setdefault(i.node_name, {}).setdefault((kind, topic), set()).add(bytes(i.endpoint_gid))
+        return out
+
+    def _reconnected(self) -> bool:
+        """True once each respawned node has, as seen from here, a new endpoint for every one its
+        dead predecessor had. The node announces itself back when IT has matched its publishers;
+        this side may not have discovered it yet (seen: a respawned EKF that had the imu stream,
+        while its state/odom reached no one here for the rest of the flight)."""
+        now = self._endpoints() if self._dead_endpoints else {}
+        return all(now.get(node, {}).get(key, set()) - gids
+                   for node, old in self._dead_endpoints.items() for key, gids in old.items())
 
     def _refuse(self, why: str, msg: JointState, ns: int) -> None:
         self.refused[why] += 1
@@ -319,11 +344,13 @@ class PlantNode(FlightNode):
         self.get_logger().warning(f"waiting at t = {ns * 1e-9:.3f} s for {', '.join(sorted(self._waiting_for))} "
                                   f"to come back")
         t_end = time.monotonic() + 60.0
-        while self._waiting_for and rclpy.ok() and time.monotonic() < t_end:
+        while (self._waiting_for or not self._reconnected()) and rclpy.ok() and time.monotonic() < t_end:
             spinner.spin_once(0.01)
-        if self._waiting_for:
-            self.get_logger().error(f"{', '.join(sorted(self._waiting_for))} not back within 60 s; flying on")
+        if self._waiting_for or not self._reconnected():
+            late = sorted(self._waiting_for | set(self._dead_endpoints))
+            self.get_logger().error(f"{', '.join(late)} not back within 60 s; flying on")
             self._waiting_for.clear()
+        self._dead_endpoints.clear()
 
     def _hold(self, spinner, index: int, ns: int) -> None:
         """Wait (serving callbacks) until the launcher has applied process fault ``index``."""
@@ -390,6 +417,7 @@ class PlantNode(FlightNode):
         """Fly: the process's driving loop (``spinner.spin_once`` lets every callback run)."""
         while rclpy.ok() and not self.started:
             spinner.spin_once(0.05)
+        self._endpoints_at_start = self._endpoints()
         self.event("start", 0.0, lockstep=self.lockstep, w_min=self.lim.w_min, w_max=self.lim.w_max,
                    control_rate=1e9 / self.tick_ns)
         n_ticks = int(round(self.duration * 1e9 / self.tick_ns))
