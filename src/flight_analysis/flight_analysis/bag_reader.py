@@ -179,7 +179,7 @@ def _topic_key(topic: str) -> str | None:
 _KEYS: dict[str, str | None] = {}
 
 
-def _finish(attr: str, kind: str, v: np.ndarray) -> np.ndarray:
+def _finish(kind: str, v: np.ndarray) -> np.ndarray:
     """Decoded rows -> the Flight field's values: odometry (p, q, v, w) -> (p, v_world, euler, w);
     rotor speeds [rad/s] -> [rpm]."""
     if kind == "rotors":
@@ -306,7 +306,7 @@ def read_flight(path: str | Path, only: set[str] | None = None, rosbags_decode: 
     ``only``: the Flight fields to decode (e.g. {"truth", "cmd"}); events are always read.
     Decoding is most of the cost of reading, so analyses ask for what they use.
     ``rosbags_decode``: deserialize every message with rosbags instead of reading its fields in
-    place (cdr_fields; ~5x faster): the reference that the fast way is tested against.
+    place (cdr_fields; a whole bag reads ~2x faster that way): the reference the fast way is tested against.
     """
     path = Path(path)
     if not (path / "metadata.yaml").is_file():
@@ -332,5 +332,6 @@ def read_flight(path: str | Path, only: set[str] | None = None, rosbags_decode: 
     kinds = {**dict(_FIELDS.values()), "cmd_unsigned": "rotors"}
     for attr, (ts, vs) in rows.items():
         order = np.argsort(np.asarray(ts), kind="stable")
-        setattr(flight, attr, Series(np.asarray(ts)[order], _finish(attr, kinds[attr], np.asarray(vs, dtype=float)[order])))
+        values = _finish(kinds[attr], np.asarray(vs, dtype=float)[order])
+        setattr(flight, attr, Series(np.asarray(ts)[order], values))
     return flight

@@ -13,6 +13,7 @@ from __future__ import annotations
 import struct
 from typing import Callable
 
+
 class _Layout:
     """Precompiled structs for one byte order."""
 
@@ -72,22 +73,23 @@ def imu(raw: bytes) -> tuple[float, bytes, tuple[float, ...]]:
     return t, frame, L.d3.unpack_from(raw, pos + 25 * 8) + L.d3.unpack_from(raw, pos + 13 * 8)
 
 
-def vector3_stamped(raw: bytes) -> tuple[float, bytes, tuple[float, ...]]:
-    """geometry_msgs/Vector3Stamped -> vector (3)."""
+def _first_vector(raw: bytes, size: int, what: str) -> tuple[float, bytes, tuple[float, ...]]:
+    """The 3 doubles after the header of a message whose body after it is ``size`` doubles."""
     L, t, frame, pos = _header(raw)
     pos = _align(pos, 8)
-    if pos + 3 * 8 > len(raw):
-        raise ValueError("Vector3Stamped too short")
+    if pos + size * 8 > len(raw):
+        raise ValueError(f"{what} too short")
     return t, frame, L.d3.unpack_from(raw, pos)
+
+
+def vector3_stamped(raw: bytes) -> tuple[float, bytes, tuple[float, ...]]:
+    """geometry_msgs/Vector3Stamped -> vector (3)."""
+    return _first_vector(raw, 3, "Vector3Stamped")
 
 
 def pose_stamped(raw: bytes) -> tuple[float, bytes, tuple[float, ...]]:
     """geometry_msgs/PoseStamped -> position (3)."""
-    L, t, frame, pos = _header(raw)
-    pos = _align(pos, 8)
-    if pos + 7 * 8 > len(raw):
-        raise ValueError("PoseStamped too short")
-    return t, frame, L.d3.unpack_from(raw, pos)
+    return _first_vector(raw, 7, "PoseStamped")
 
 
 def joint_state(raw: bytes) -> tuple[float, bytes, tuple[tuple[str, ...], tuple[float, ...]]]:
