@@ -17,32 +17,24 @@ import sys
 import warnings
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import onnx
-import onnxruntime as ort
-import torch
 
 from gcnet_controller.policy import FORMAT_VERSION, OUTPUT_NAMES, GcnetPolicy
 
-from .network import GcNet
 from .scenario_info import scenario_info
-from .train import load_best
+
+if TYPE_CHECKING:
+    from .network import GcNet
+
+# torch, onnx and onnxruntime are imported where they are used: `gcnet-export --help` answers
+# without them (~4 s)
 
 OPSET = 17
 INPUT_NAME = "x"
 OUTPUT_NAME = "u"
 PARITY_TOL = 1e-5
-
-
-class _Exportable(torch.nn.Module):
-    """GcNet.forward as the traced graph (normalization included)."""
-
-    def __init__(self, net: GcNet):
-        super().__init__()
-        self.net = net
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
 
 
 def build_metadata(rec: dict) -> dict[str, str]:
@@ -88,13 +80,25 @@ def build_metadata(rec: dict) -> dict[str, str]:
 
 def to_onnx_bytes(net: GcNet) -> bytes:
     """Serialized ONNX graph of a GcNet with a dynamic batch axis."""
+    import torch
+
+    class Exportable(torch.nn.Module):
+        """GcNet.forward as the traced graph (normalization included)."""
+
+        def __init__(self, inner: GcNet):
+            super().__init__()
+            self.net = inner
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return self.net(x)
+
     net = net.eval()
     buf = io.BytesIO()
     dummy = torch.zeros(1, net.n_inputs)
     with warnings.catch_warnings():
         # the legacy exporter is chosen on purpose (no onnxscript, weights inside; FINDINGS)
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(_Exportable(net), (dummy,), buf, dynamo=False, opset_version=OPSET,
+        torch.onnx.export(Exportable(net), (dummy,), buf, dynamo=False, opset_version=OPSET,
                           input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
                           dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}})
     return buf.getvalue()
@@ -110,6 +114,9 @@ def parity_inputs(net: GcNet, n: int = 10_000, seed: int = 0) -> np.ndarray:
 
 def parity_error(net: GcNet, onnx_path: str | os.PathLike, n: int = 10_000, seed: int = 0) -> float:
     """Max |u_onnxruntime - u_torch| over n random inputs."""
+    import onnxruntime as ort
+    import torch
+
     x = parity_inputs(net, n, seed)
     with torch.no_grad():
         u_torch = net(torch.from_numpy(x)).numpy()
@@ -125,6 +132,10 @@ def export_onnx(run: str | os.PathLike, out_path: str | os.PathLike,
     The file is written atomically, then loaded back through GcnetPolicy (so the shipped file is
     proven loadable) and checked against torch on 10,000 random inputs (max error <= 1e-5).
     """
+    import onnx
+
+    from .train import load_best
+
     net, rec = load_best(run)
     model = onnx.load_from_string(to_onnx_bytes(net))
     meta = build_metadata(rec)

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from .evaluate import unsolved_text
-from .train import LOSS_CURVE, RESULT, load_best
+from .train_config import LOSS_CURVE, RESULT
 
 PAPER_MSE = 3e-4
 SOURCE_TEXT = {
@@ -61,6 +61,8 @@ def plot_size_curve(points: list[tuple[int, float]], path: Path, title: str) -> 
 def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
                sweep: list[Path], commands: list[str], notes: str = "") -> Path:
     """Ship one model; returns the card path."""
+    from .train import load_best   # torch: not needed for --help
+
     _, rec = load_best(run)
     onnx_src = run / f"{rec['scenario']}.onnx"
     if not onnx_src.is_file():

@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from .train import TrainConfig, load_training_data, train
+from .train_config import TrainConfig
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from .train import load_training_data, train   # torch: after the arguments are read
     config = TrainConfig(epochs=args.epochs, max_minutes=args.max_minutes,
                          batch_size=args.batch_size, lr=args.lr, lr_patience=args.lr_patience,
                          early_stop_patience=args.early_stop, seed=args.seed,
