@@ -148,3 +148,16 @@ def test_shipped_model_loads_and_hovers(params, name):
     if task == "hover":
         # resting at the target, the optimal command is the hover command
         np.testing.assert_allclose(u, hover_command(params, lim), atol=0.03)
+
+
+def test_the_per_tick_path_equals_the_batch_call_and_refuses_the_same():
+    p = GcnetPolicy.load("src/gcnet_controller/gcnet_controller/models/hover_adaptive.onnx")
+    xs = np.random.default_rng(0).standard_normal((50, p.n_inputs))
+    xs[:, 12:16] = 7000.0 + 100.0 * xs[:, 12:16]
+    for x in xs:
+        np.testing.assert_array_equal(p.one(x), p(x))
+    for bad in (np.nan, np.inf, 1e300):   # 1e300 overflows float32: refused as non-finite
+        x = xs[0].copy()
+        x[3] = bad
+        with pytest.raises(ValueError, match=r"non-finite policy input in \['vx'\]"):
+            p.one(x)

@@ -125,7 +125,7 @@ class GcnetNode(LockstepController):
         if change.index is not None:
             self._announce_target(ns, lap=change.lap)
         net_in = self.tracker.network_input(x)
-        u = self.policy(np.concatenate([net_in, m]) if self.policy.adaptive else net_in)
+        u = self.policy.one(np.concatenate([net_in, m]) if self.policy.adaptive else net_in)
         self._clear_failsafe(ns)
         self._publish(ns, self.policy.limits.to_rpm(u))
 

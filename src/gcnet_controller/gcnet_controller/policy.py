@@ -75,6 +75,7 @@ class GcnetPolicy:
     metadata: dict
     _input: str = ""
     _output: str = ""
+    _one: np.ndarray | None = None   # (1, n_inputs) float32 buffer of ``one``
 
     @classmethod
     def load(cls, path: str | os.PathLike, expect_variant: str | None = None,
@@ -184,3 +185,19 @@ class GcnetPolicy:
         if not np.all(np.isfinite(u)):
             raise ValueError(f"{self.path}: model produced a non-finite command")
         return u[0] if single else u
+
+    def one(self, x: np.ndarray) -> np.ndarray:
+        """(n_inputs,) raw state -> (4,) command in [0, 1]: ``__call__`` for one vehicle, the
+        controller node's per-tick path, with ~40 us less overhead (one input buffer, refilled;
+        the finiteness checks on sums: a sum is finite only when every term is)."""
+        buf = self._one
+        if buf is None:
+            buf = self._one = np.empty((1, self.n_inputs), dtype=np.float32)
+        with np.errstate(over="ignore"):
+            buf[0] = x
+        if not math.isfinite(float(buf.sum())):
+            return self(x)   # raises, naming the inputs
+        u = self.session.run([self._output], {self._input: buf})[0][0]
+        if not math.isfinite(float(u.sum())):
+            raise ValueError(f"{self.path}: model produced a non-finite command")
+        return u
