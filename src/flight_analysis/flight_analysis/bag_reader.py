@@ -149,12 +149,13 @@ def _take(flight: Flight, rows: dict[str, tuple[list, list]], topic: str, msgtyp
     attr, kind = _FIELDS[key]
     if only is not None and attr not in only:
         return
-    try:
-        if rosbags_decode:
-            raise ValueError("decode with rosbags")
-        t, frame, values = cdr_fields.DECODERS[msgtype](raw)
-    except (ValueError, struct.error, UnicodeDecodeError):
-        t, frame, values = _message_fields(deserialize(raw, msgtype), msgtype)   # says what is wrong
+    fields = None
+    if not rosbags_decode:
+        try:
+            fields = cdr_fields.DECODERS[msgtype](raw)
+        except (ValueError, struct.error, UnicodeDecodeError):
+            pass   # not what the type's layout says: rosbags' deserializer names what is wrong
+    t, frame, values = fields or _message_fields(deserialize(raw, msgtype), msgtype)
     if kind == "rotors":
         values = _rotor_row(*values)
         if key == topics.ROTOR_CMD and not frame.startswith(_SIGNED):

@@ -40,7 +40,7 @@ EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf
                "moment_estimator": "moment_estimator", "gcnet_controller": "gcnet_controller",
                "dfbc_indi": "dfbc_indi", "recorder": "recorder", "rogue_commander": "rogue_commander"}
 CONTAINER = "flight_container"
-#: Fast DDS defaults of a run's processes (a 50 ms writer heartbeat: see the file)
+#: Fast DDS defaults of a run's processes (participant announcements every 250 ms: see the file)
 FASTDDS_PROFILES = Path(__file__).resolve().parent.parent / "config" / "fastdds_profiles.xml"
 # where Fast DDS looks for a default profile file: 2.x (Jazzy's 2.14) reads the first, 3.x the second
 FASTDDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")

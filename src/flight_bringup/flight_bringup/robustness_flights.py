@@ -286,10 +286,8 @@ def _dfbc_judge(res, planned: np.ndarray, alphas: list[float], u_max, spec) -> d
     at_top = (res.u >= np.reshape(u_max, (1, -1, 1)) - 1e-3) & flown[:, :, None]   # (K, B, 4)
     sat_any = ((res.u <= 1e-3) | at_top) & flown[:, :, None]
     frac = at_top.sum(axis=0) / np.maximum(flown.sum(axis=0), 1)[:, None]          # (B, 4)
-    longest = np.zeros((B, 4))
-    for b in range(B):
-        for r in range(4):
-            longest[b, r] = _longest_run(at_top[:, b, r]) * float(np.median(np.diff(t)))
+    step = float(np.median(np.diff(t)))
+    longest = np.array([[_longest_run(at_top[:, b, r]) * step for r in range(4)] for b in range(B)])
     lost = ~crashed & (max_err > spec.lost_track_error)
     return {"crashed": crashed, "crash_time": np.where(crashed, res.crash_time, np.nan),
             "crash_reason": np.where(crashed, res.crash_reason, ""), "lost": lost, "ok": ~crashed & ~lost,

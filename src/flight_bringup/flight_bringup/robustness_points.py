@@ -14,12 +14,16 @@ def point_path(out: Path, controller: str, axis: str, value: float) -> Path:
     return out / controller / axis / f"{value:g}.json"
 
 
-def save_point(out: Path, r: dict) -> None:
-    path = point_path(out, r["controller"], r["axis"], r["value"])
+def write_json(path: Path, r: dict) -> None:
+    """``r`` to ``path`` (folders made), whole or not at all: an interrupted sweep resumes."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(r, indent=1))
-    tmp.replace(path)   # a point is on disk whole or not at all
+    tmp.replace(path)
+
+
+def save_point(out: Path, r: dict) -> None:
+    write_json(point_path(out, r["controller"], r["axis"], r["value"]), r)
 
 
 def load_points(out: Path) -> list[dict]:

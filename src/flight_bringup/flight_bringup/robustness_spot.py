@@ -10,7 +10,7 @@ import numpy as np
 
 from quad_sim.gaps import AXES, BatchPlant
 
-from .robustness_points import load_points, tolerated
+from .robustness_points import load_points, tolerated, write_json
 from .robustness_flights import (CONTROLLERS, DFBC_CONTROLLERS, HOVER_CONTROLLERS, SEED, TRACK_CONTROLLERS,
                                  TRACK_DURATION, TRACK_LAPS, WINDOW, _track, estimator_lag, fly_dfbc_points,
                                  fly_track_points, hover_states, hover_verdicts)
@@ -204,9 +204,7 @@ def spot_sweep(out: Path, controllers: list[str], axes: list[str], progress=prin
         else:
             r = spot_check(c, a, v, out / "spot_bags")
             r["role"] = role
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.with_suffix(".tmp").write_text(json.dumps(r, indent=1))
-            path.with_suffix(".tmp").replace(path)
+            write_json(path, r)
         done.append(r)
         progress(f"[{i + 1}/{len(todo)}] spot {c:15s} {AXES[a].describe(v):32s} {role:4s}  batch "
                  f"{'ok' if r['batch']['success'] else 'FAIL'}  graph {'ok' if r['graph']['success'] else 'FAIL'}  "

@@ -188,7 +188,7 @@ class GcnetPolicy:
 
     def one(self, x: np.ndarray) -> np.ndarray:
         """(n_inputs,) raw state -> (4,) command in [0, 1]: ``__call__`` for one vehicle, the
-        controller node's per-tick path, with ~40 us less overhead (one input buffer, refilled;
+        controller node's per-tick path, ~12 us (a quarter) cheaper (one input buffer, refilled;
         the finiteness checks on sums: a sum is finite only when every term is)."""
         buf = self._one
         if buf is None:

@@ -16,7 +16,6 @@ import os
 import sys
 import warnings
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import numpy as np
