@@ -84,3 +84,26 @@ def test_bus_routes_local_topics_fifo_and_serializes_once_for_raw_subscribers():
     assert [k for k, _ in got] == ["obj", "raw", "obj", "raw"] and got[0][1] is first
     back = deserialize_message(got[3][1], JointState)
     assert m.stamp_ns(back.header.stamp) == 4 and m.rotors_from_msg(back) == pytest.approx(np.full(4, 8000.0))
+
+
+def test_a_respawned_node_is_told_how_many_subscribers_each_of_its_streams_has():
+    """The EKF apart (a kill fault), the rest composed: its state/odom goes to the controller and
+    the recorder in the container, two DDS readers; as separate processes, to each subscriber."""
+    from flight_bringup.launcher import _remote_subscribers, processes
+    from flight_bringup.scenario import load_scenario
+    from flight_ros.params import format_counts, parse_counts
+
+    s = load_scenario("hover_point", {"faults": [{"kind": "kill", "node": "ekf", "at": 1.0}],
+                                      "on_death": {"ekf": "respawn"}})
+    for compose, want in (("all", {"/state/odom": 2}), ("separate", {"/state/odom": 2})):
+        procs = processes(s, compose)
+        proc_of = {n: p for p, ns in procs.items() for n in ns}
+        assert _remote_subscribers(s, proc_of, proc_of["ekf"]) == want
+        assert parse_counts(format_counts(want)) == want
+    adaptive = load_scenario("hover_square_adaptive_roll", {"faults": [{"kind": "kill", "node": "ekf", "at": 1.0}]})
+    procs = processes(adaptive, "all")
+    proc_of = {n: p for p, ns in procs.items() for n in ns}
+    assert _remote_subscribers(adaptive, proc_of, "ekf") == {"/state/odom": 3}   # + the moment estimator
+    assert parse_counts("") == {}
+    with pytest.raises(ValueError, match="not topic=count"):
+        parse_counts("/state/odom=two")

@@ -73,6 +73,13 @@ def _consumers(s: Scenario) -> dict[str, tuple[str, list[str]]]:
     return {topic: (pub, subs[topic]) for topic, pub in s.publishers().items()}
 
 
+def _remote_subscribers(s: Scenario, proc_of: dict[str, str], proc: str) -> dict[str, int]:
+    """"/topic" -> how many subscribers in other processes each stream that process ``proc``
+    publishes has (a node subscribes its own DDS reader: one each, the recorder included)."""
+    return {"/" + topic: sum(proc_of[n] != proc for n in [*subs, "recorder"])
+            for topic, (pub, subs) in _consumers(s).items() if proc_of[pub] == proc}
+
+
 def _recorded_topics(s: Scenario) -> list[str]:
     """Every topic this graph publishes (the recorder waits for each to have its publisher)."""
     names = [topics.CLOCK, topics.EVENTS, topics.GROUND_TRUTH, *_consumers(s)]
@@ -228,6 +235,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Empty
 
+    from flight_ros.params import format_counts
     from flight_ros.qos import LATCHED_QOS
 
     s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
@@ -299,7 +307,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
             return compose != "separate" and proc in ("container", "recorder")
 
         def restart(proc: str, extra_args: list[str]) -> None:
-            graph.start(proc, procs[proc], params_file, composed(proc), tuple(extra_args))
+            expect = format_counts(_remote_subscribers(s, proc_of, proc))
+            graph.start(proc, procs[proc], params_file, composed(proc),
+                        (*extra_args, "-p", f"expect_subscribers:={expect}"))
 
         faults = FaultRunner(node, graph, s, proc_of, restart, ready)
         for proc in sorted(procs, key=lambda p: "recorder" not in procs[p]):

@@ -6,10 +6,11 @@ DDS otherwise; wall time spent in its callbacks summed per tick (``tick_timer.su
 ``timing`` event on flight/events when the plant ends the flight); a warning limiter; the
 ``flight/ready`` announcement the launcher waits for; and events on flight/events.
 
-Two parameters every FlightNode takes (``BASE_PARAMETERS``), both set by the launcher: ``faults``
+Parameters every FlightNode takes (``BASE_PARAMETERS``), set by the launcher: ``faults``
 (the drop / corrupt faults of the topics this node publishes, applied at the source, see
-``flight_ros.faults``) and ``start_after`` (a respawned node: it subscribes its streams
-volatile, without their transient-local history, and ignores inputs stamped before it).
+``flight_ros.faults``) and ``start_after`` (a respawned node: it ignores inputs stamped before
+it); a third, ``expect_subscribers``, tells a respawned node how many subscribers its streams
+must have matched before it says it is ready.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from typing import Any, Callable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
 from quad_model import topics
@@ -27,7 +28,7 @@ from . import intra
 from .cdr import serialize
 from .faults import TopicFaults, decode
 from .messages import end_event, event_msg, stamp_ns
-from .params import Param, declare_table, help_text
+from .params import Param, declare_table, help_text, parse_counts
 from .qos import LATCHED_QOS, STREAM_QOS
 from .timing import TickTimer
 
@@ -116,6 +117,8 @@ class FlightNode(Node):
     BASE_PARAMETERS = {
         "faults": Param("", "drop / corrupt faults of this node's topics (JSON; set by the launcher)"),
         "start_after": Param(0.0, "s (sim), ignore inputs stamped before this (a respawned node; 0: none)"),
+        "expect_subscribers": Param("", "topic=n,...: a respawned node is ready once each of these streams has "
+                                        "n subscribers matched (set by the launcher; default 1 each)"),
     }
     PUBLISHES: tuple[str, ...] = ()
     SUBSCRIBES: tuple[str, ...] = ()
@@ -138,6 +141,9 @@ class FlightNode(Node):
         self.params = declare_table(self, {**self.parameter_table(), **self.BASE_PARAMETERS})
         self._topic_faults = decode(self.params.pop("faults"))
         self._start_after_ns = round(self.params.pop("start_after") * 1e9)
+        self._expect_subscribers = parse_counts(self.params.pop("expect_subscribers"))
+        self._stream_inputs: set[str] = set()   # a respawned node's input streams ...
+        self._heard: set[str] = set()           # ... and those a message has come on
         self.bus = intra.current_bus()
         self.tick_timer = TickTimer()
         self._warn_counts: dict[str, int] = {}
@@ -165,15 +171,15 @@ class FlightNode(Node):
 
         Inside a container a topic with a publisher in the same process is served from it alone
         (intra-process); ``intra=False`` subscribes over DDS whatever the process holds."""
-        if self._start_after_ns > 0 and qos.durability == DurabilityPolicy.TRANSIENT_LOCAL:
-            # a respawned node takes the streams from now on: their 2 s of history would come first,
-            # and a reliable reader holds back every new message until the old ones are in
-            qos = QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
-                             durability=DurabilityPolicy.VOLATILE)
         if self._start_after_ns > 0 and not raw:
-            key, first, inner0 = _message_key(msg_type), self._start_after_ns, callback
+            # a respawned node: the stream's transient-local history (2 s) comes first and is
+            # skipped here, but its arrival proves the link (announce_ready waits for it)
+            key, first, inner0, heard = _message_key(msg_type), self._start_after_ns, callback, self._heard
+            if qos is STREAM_QOS:
+                self._stream_inputs.add(self.resolve_topic_name(topic))
 
-            def callback(msg, _inner=inner0, _key=key, _first=first):
+            def callback(msg, _inner=inner0, _key=key, _first=first, _topic=self.resolve_topic_name(topic)):
+                heard.add(_topic)
                 k = _key(msg)
                 if k is None or k >= _first:
                     _inner(msg)
@@ -238,9 +244,17 @@ class FlightNode(Node):
         publisher (local ones are matched by construction). The launcher starts a flight only
         when every node has said so: with every subscription matched, every publisher-subscriber
         pair is (the launcher's own view of the graph can be seconds ahead of what two other
-        processes have discovered of each other). A respawned node (``start_after``) also waits
-        until each of its streams has a subscriber: its peers are running already, and what it
-        publishes before they see it would come late."""
+        processes have discovered of each other). A respawned node (``start_after``) comes into
+        a running graph, where discovery is not enough: it waits until
+
+        - a message (of the transient-local history) has come on each of its input streams: a
+          link from a long-running publisher to a new subscriber sometimes stays silent for
+          ~3 s after both sides report the match (seen: a respawned EKF that got no imu and no
+          pose for the rest of the flight, with the plant flying on and the controller failing
+          safe on every tick);
+        - each of its streams has its subscribers matched (``expect_subscribers``, else one): a
+          reliable publisher sends only to those it has matched (seen: a respawned EKF matched
+          to the recorder but not yet to the controller)."""
         pub = self.create_publisher(String, topics.READY, LATCHED_QOS)
         skip = {self.resolve_topic_name(t) for t in exclude} | {"/parameter_events"}
         state: dict[str, Any] = {}
@@ -250,7 +264,8 @@ class FlightNode(Node):
                 return
             subs = [s for s in self.subscriptions if s.topic_name not in skip]
             outs = self._streams_out if self._start_after_ns > 0 else []
-            if all(s.get_publisher_count() >= 1 for s in subs) and all(p.subscribers() >= 1 for p in outs):
+            if (all(s.get_publisher_count() >= 1 for s in subs) and self._stream_inputs <= self._heard
+                    and all(p.subscribers() >= self._expect_subscribers.get(p.topic, 1) for p in outs)):
                 pub.publish(String(data=self.get_name()))
                 self.destroy_timer(state["timer"])
 

@@ -58,6 +58,22 @@ def table_from_params_file(path: str | Path, section: str) -> dict[str, Param]:
     return {k: Param(v, comments.get(k, "")) for k, v in values.items()}
 
 
+def parse_counts(text: str) -> dict[str, int]:
+    """"/state/odom=2,/imu=1" -> {"/state/odom": 2, "/imu": 1} (``format_counts``'s inverse)."""
+    out = {}
+    for item in filter(None, (i.strip() for i in text.split(","))):
+        topic, sep, n = item.rpartition("=")
+        if not sep or not n.isdigit():
+            raise ValueError(f"expect_subscribers: {item!r} is not topic=count")
+        out[topic] = int(n)
+    return out
+
+
+def format_counts(counts: dict[str, int]) -> str:
+    """{"/state/odom": 2} -> "/state/odom=2" (a parameter value, ``parse_counts``'s inverse)."""
+    return ",".join(f"{t}={n}" for t, n in sorted(counts.items()))
+
+
 def help_text(prog: str, summary: str, table: dict[str, Param], publishes: tuple[str, ...] = (),
               subscribes: tuple[str, ...] = ()) -> str:
     """--help of a node executable: what it does, its topics and its parameters with defaults."""

@@ -85,6 +85,15 @@ def mocap_config(params: dict) -> MocapConfig:
 SPIN_MARGIN = 0.0003
 
 
+def _gids_by_key(endpoints: dict[str, dict[tuple[str, str], set[bytes]]]) -> dict[tuple[str, str], set[bytes]]:
+    """{node: {key: GIDs}} (``PlantNode._endpoints``) -> {key: GIDs of every node}."""
+    out: dict[tuple[str, str], set[bytes]] = {}
+    for by_key in endpoints.values():
+        for key, gids in by_key.items():
+            out.setdefault(key, set()).update(gids)
+    return out
+
+
 class PlantNode(FlightNode):
     PARAMETERS = {
         "params_file": Param("", "Bebop parameter YAML; empty: quad_model's bebop.yaml"),
@@ -180,6 +189,7 @@ class PlantNode(FlightNode):
         self._waiting_for: set[str] = set()   # respawning nodes a lockstep plant waits for
         self._dead_endpoints: dict[str, dict] = {}   # their endpoints at the start (_endpoints)
         self._endpoints_at_start: dict[str, dict] = {}
+        self._known_gids: dict[tuple[str, str], set[bytes]] = {}   # every endpoint seen at the last (re)start
         self.started = not self.wait_for_start
         # timing of the tick in flight: its stamp and when it went out (perf_counter s)
         self._tick_ns = -1
@@ -247,12 +257,17 @@ class PlantNode(FlightNode):
 
     def _reconnected(self) -> bool:
         """True once each respawned node has, as seen from here, a new endpoint for every one its
-        dead predecessor had. The node announces itself back when IT has matched its publishers;
-        this side may not have discovered it yet (seen: a respawned EKF that had the imu stream,
-        while its state/odom reached no one here for the rest of the flight)."""
-        now = self._endpoints() if self._dead_endpoints else {}
-        return all(now.get(node, {}).get(key, set()) - gids
-                   for node, old in self._dead_endpoints.items() for key, gids in old.items())
+        dead predecessor had. The node announces itself back when IT has matched its peers; this
+        side may not have discovered it yet (seen: a respawned EKF that had the imu stream, while
+        its state/odom reached no one here for the rest of the flight). An endpoint counts as new
+        by its GID, whatever node name it shows: the name comes with the participant's
+        ros_discovery_info, which can lag the endpoints by a heartbeat period (~3 s)."""
+        wanted: dict[tuple[str, str], int] = {}
+        for old in self._dead_endpoints.values():
+            for key, gids in old.items():
+                wanted[key] = wanted.get(key, 0) + len(gids)
+        now = _gids_by_key(self._endpoints()) if wanted else {}
+        return all(len(now.get(key, set()) - self._known_gids.get(key, set())) >= n for key, n in wanted.items())
 
     def _refuse(self, why: str, msg: JointState, ns: int) -> None:
         self.refused[why] += 1
@@ -351,6 +366,7 @@ class PlantNode(FlightNode):
             self.get_logger().error(f"{', '.join(late)} not back within 60 s; flying on")
             self._waiting_for.clear()
         self._dead_endpoints.clear()
+        self._known_gids = _gids_by_key(self._endpoints())   # the next respawn must bring newer ones
 
     def _hold(self, spinner, index: int, ns: int) -> None:
         """Wait (serving callbacks) until the launcher has applied process fault ``index``."""
@@ -418,6 +434,7 @@ class PlantNode(FlightNode):
         while rclpy.ok() and not self.started:
             spinner.spin_once(0.05)
         self._endpoints_at_start = self._endpoints()
+        self._known_gids = _gids_by_key(self._endpoints_at_start)
         self.event("start", 0.0, lockstep=self.lockstep, w_min=self.lim.w_min, w_max=self.lim.w_max,
                    control_rate=1e9 / self.tick_ns)
         n_ticks = int(round(self.duration * 1e9 / self.tick_ns))
