@@ -83,9 +83,11 @@ def main() -> None:
     ap.add_argument("--scenario", default="hover_square_adaptive_roll",
                     help="lockstep scenario; the default runs every node (adaptive: with the moment estimator)")
     ap.add_argument("--arrangements", default="separate,chain,all")
-    ap.add_argument("--free-duration", type=float, default=20.0, help="sim seconds of each free-running flight")
+    ap.add_argument("--free-duration", type=float, default=20.0, help="sim seconds of each free-running flight (0: skip them)")
     ap.add_argument("--free", default="track_gcnet,track_dfbc", help="free-running scenarios ('' to skip)")
     args = ap.parse_args()
+    if args.duration <= 0 or args.free_duration < 0:
+        ap.error("--duration must be positive and --free-duration not negative")
     with tempfile.TemporaryDirectory() as out:
         runs = [lockstep(args.scenario, args.duration, a, out) for a in args.arrangements.split(",") if a]
         print(f"== lockstep, {args.scenario}, {args.duration:g} sim s at 500 Hz (real-time factor: plant's clock "
@@ -104,7 +106,8 @@ def main() -> None:
             comp = ", ".join(f"{n} {c['p50_ms']:.3f}" for n, c in r["compute"].items() if c.get("p50_ms") is not None)
             print(f"  {r['arrangement']}: CPU s per process (with children and start-up) over {r['flying']:.1f} s of "
                   f"flight: {cpu}; compute p50 per tick [ms]: {comp}")
-        free = [free_running(sc, args.free_duration, out, f"free_{sc}") for sc in args.free.split(",") if sc]
+        free = [free_running(sc, args.free_duration, out, f"free_{sc}") for sc in args.free.split(",")
+                if sc and args.free_duration > 0]
         if free:
             print(f"== free-running against the wall clock, composed, {args.free_duration:g} sim s "
                   f"(deadline: one control period, 2 ms)")

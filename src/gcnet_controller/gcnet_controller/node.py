@@ -16,6 +16,7 @@ case) and says so (``degraded``, ``degraded_cleared`` when the estimate is back)
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -33,6 +34,8 @@ from quad_model.frames import euler_to_quat
 from .models import model_path
 from .policy import GcnetPolicy, ModelError
 from .targets import TargetTracker
+
+_NO_MOMENT = np.zeros(3)   # M_ext of a nominal model's tick (never written to)
 
 
 class GcnetNode(LockstepController):
@@ -114,8 +117,8 @@ class GcnetNode(LockstepController):
             return
         entry = self.join.get(ns)
         x = np.concatenate([entry["state"], entry["rotors"]])
-        m = entry.get("moment", np.zeros(3))
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(m))):
+        m = entry.get("moment", _NO_MOMENT)
+        if not math.isfinite(float(x.sum()) + float(m.sum())):   # finite only when every entry is
             self._failsafe(ns, "non-finite state, rotor speeds or moment estimate")
             return
         if self.t0_ns is None:

@@ -75,7 +75,9 @@ class GcnetPolicy:
     metadata: dict
     _input: str = ""
     _output: str = ""
-    _one: np.ndarray | None = None   # (1, n_inputs) float32 buffer of ``one``
+    _one: np.ndarray | None = None   # (1, n_inputs) float32 input buffer of ``one``
+    _out: np.ndarray | None = None   # (1, 4) float32 output buffer of ``one``
+    _io: object = None               # their onnxruntime IOBinding
 
     @classmethod
     def load(cls, path: str | os.PathLike, expect_variant: str | None = None,
@@ -188,16 +190,30 @@ class GcnetPolicy:
 
     def one(self, x: np.ndarray) -> np.ndarray:
         """(n_inputs,) raw state -> (4,) command in [0, 1]: ``__call__`` for one vehicle, the
-        controller node's per-tick path, ~12 us (a quarter) cheaper (one input buffer, refilled;
-        the finiteness checks on sums: a sum is finite only when every term is)."""
-        buf = self._one
-        if buf is None:
-            buf = self._one = np.empty((1, self.n_inputs), dtype=np.float32)
-        with np.errstate(over="ignore"):
-            buf[0] = x
-        if not math.isfinite(float(buf.sum())):
-            return self(x)   # raises, naming the inputs
-        u = self.session.run([self._output], {self._input: buf})[0][0]
+        controller node's per-tick path, ~20 us cheaper: its input and output buffers stay bound
+        to the session (onnxruntime's IOBinding, no tensors made per call), and the checks are
+        on sums (a sum is finite only when every term is). The command returned is that output
+        buffer: read it before the next call."""
+        io = self._io
+        if io is None:
+            io = self._bind()
+        # every entry inside float32's range (3.4e38; min and max carry a NaN through): the cast
+        # below can neither overflow nor warn; anything else goes the slow way and is named
+        if not (-3e38 < float(x.min()) and float(x.max()) < 3e38):
+            return self(x)
+        self._one[0] = x
+        self.session.run_with_iobinding(io)
+        u = self._out[0]
         if not math.isfinite(float(u.sum())):
             raise ValueError(f"{self.path}: model produced a non-finite command")
         return u
+
+    def _bind(self):
+        self._one = np.zeros((1, self.n_inputs), dtype=np.float32)
+        self._out = np.zeros((1, 4), dtype=np.float32)
+        io = self.session.io_binding()
+        # OrtValues over the numpy buffers (CPU: the same memory, no copy either way)
+        io.bind_ortvalue_input(self._input, ort.OrtValue.ortvalue_from_numpy(self._one))
+        io.bind_ortvalue_output(self._output, ort.OrtValue.ortvalue_from_numpy(self._out))
+        self._io = io
+        return io

@@ -78,6 +78,10 @@ class TargetTracker:
         """World state (16,) -> state in the current target frame (16,)."""
         out = np.array(x[:16], dtype=float)
         yaw = self.frame_yaw
+        if yaw == 0.0:   # timed mode, and gates met head-on: the frame is the world's, shifted
+            out[0:3] -= self.target
+            out[8] = math.remainder(x[8], 2.0 * math.pi)
+            return out
         c, s = math.cos(yaw), math.sin(yaw)
         rz_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> frame
         out[0:3] = rz_t @ (x[0:3] - self.target)

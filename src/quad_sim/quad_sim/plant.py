@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_model.crash import CRASH_NONE, CrashMonitor, CrashRules
-from quad_model.single import body_velocity_one, rk4_step_one, specific_force_one
+from quad_model.kernels import rk4_stepper
+from quad_model.single import body_velocity_one, specific_force_one
 from quad_model.params import BebopParams, RotorLimits
 from quad_model.state import NX
 
@@ -49,6 +50,8 @@ class PlantCore:
         self.params = self.dist_cfg.plant_params(params)
         self.force_scale = self.dist_cfg.force_scale(params)
         self.dist = DisturbanceState(self.dist_cfg)
+        # compiled from the same equations where a C compiler is at hand, bit for bit the Python step
+        self._rk4, self.dynamics_impl = rk4_stepper(self.params, limits)
         self.u_max = self.dist_cfg.u_max(limits)
         self._delayed: deque = deque()   # commands not yet acting (cmd_delay_ticks)
         self.dt = physics_dt
@@ -81,7 +84,7 @@ class PlantCore:
         x = self.x.tolist()
         for _ in range(self.substeps):
             self.m_ext = self.dist.moment(body_velocity_one(x)[0], self.dt)
-            x = rk4_step_one(x, u, self.params, self.limits, self.m_ext.tolist(), self.force_scale, self.dt)
+            x = self._rk4(x, u, self.m_ext.tolist(), self.force_scale, self.dt)
         # crashes are judged once a tick (2 ms at 500 Hz): fine for ground, arena and tilt
         reason = self.crash.check_one(x, self.tick_period)
         if reason:

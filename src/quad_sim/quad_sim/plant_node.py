@@ -225,7 +225,8 @@ class PlantNode(FlightNode):
                                                   clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.announce_ready()
         mode = "lockstep" if self.lockstep else "free-running (wall clock)"
-        self.get_logger().info(f"plant up: {mode} at {control_rate:g} Hz for {self.duration:g} s; waiting for "
+        self.get_logger().info(f"plant up: {mode} at {control_rate:g} Hz for {self.duration:g} s, dynamics "
+                               f"{self.core.dynamics_impl}; waiting for "
                                f"{'the flight/start signal' if self.wait_for_start else 'rotor_cmd'}")
 
     def _on_start(self, _msg: Empty) -> None:

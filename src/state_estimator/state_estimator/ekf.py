@@ -38,6 +38,14 @@ NX_ERROR = 15
 _I3 = np.eye(3)
 _I15 = np.eye(NX_ERROR)
 _MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])   # error-state entries a pose measures: dp, dtheta
+_MEAS_IX = np.ix_(_MEAS_IDX, _MEAS_IDX)
+# the entries of the transition matrix that depend on the step (row-major flat indices, in the
+# order _propagate lists their values): dp/dv, dtheta/dbg, dv/dtheta, dv/dba, dtheta/dtheta
+_F_VARIABLE = np.array([r * NX_ERROR + c for r, c in
+                        [(0, 3), (1, 4), (2, 5), (6, 12), (7, 13), (8, 14)]
+                        + [(r, c) for r in (3, 4, 5) for c in (6, 7, 8)]
+                        + [(r, c) for r in (3, 4, 5) for c in (9, 10, 11)]
+                        + [(r, c) for r in (6, 7, 8) for c in (6, 7, 8)]])
 
 
 class InputRejected(ValueError):
@@ -114,14 +122,15 @@ class EkfEstimate:
     accel_bias: np.ndarray       # m/s^2
     gyro_bias: np.ndarray        # rad/s
     covariance: np.ndarray = field(repr=False)  # (15, 15) of (dp, dv, dtheta_body, db_a, db_g)
+    rotation: np.ndarray = field(repr=False)    # (3, 3) body to world, of ``quaternion``
 
     def pose_covariance(self) -> np.ndarray:
         """(6, 6) covariance of (position, attitude error about the body axes)."""
-        return self.covariance[np.ix_(_MEAS_IDX, _MEAS_IDX)].copy()
+        return self.covariance[_MEAS_IX]
 
     def twist_covariance(self, gyro_noise_var: float) -> np.ndarray:
         """(6, 6) covariance of (body velocity, body rates); ``gyro_noise_var`` per sample [rad^2/s^2]."""
-        R = quat_to_rot(self.quaternion)
+        R = self.rotation
         out = np.zeros((6, 6))
         out[:3, :3] = R.T @ self.covariance[3:6, 3:6] @ R
         out[3:, 3:] = self.covariance[12:15, 12:15] + gyro_noise_var * _I3
@@ -159,6 +168,7 @@ class MocapImuEkf:
                                         np.full(3, c.mocap_attitude_std ** 2), np.full(3, c.init_accel_bias_std ** 2),
                                         np.full(3, c.init_gyro_bias_std ** 2)])
         self._F = _I15.copy()   # transition matrix workspace: only its dt-dependent blocks change
+        self._Q = np.diag(self._q_diag)   # process noise per second (diagonal)
         self.reset()
 
     def reset(self) -> None:
@@ -331,20 +341,21 @@ class MocapImuEkf:
                        vx + awx * dt, vy + awy * dt, vz + awz * dt,
                        nx_ * nn, ny_ * nn, nz_ * nn, nw_ * nn, bax, bay, baz, bgx, bgy, bgz])
         F = self._F
-        F[0, 3] = F[1, 4] = F[2, 5] = dt
-        F[6, 12] = F[7, 13] = F[8, 14] = -dt
         m = -dt
-        # d(dv)/d(dtheta) = -R [a]x dt
-        F[3:6, 6:9] = ((m * (r01 * az - r02 * ay), m * (r02 * ax - r00 * az), m * (r00 * ay - r01 * ax)),
-                       (m * (r11 * az - r12 * ay), m * (r12 * ax - r10 * az), m * (r10 * ay - r11 * ax)),
-                       (m * (r21 * az - r22 * ay), m * (r22 * ax - r20 * az), m * (r20 * ay - r21 * ax)))
-        F[3:6, 9:12] = ((m * r00, m * r01, m * r02), (m * r10, m * r11, m * r12), (m * r20, m * r21, m * r22))
-        # d(dtheta)/d(dtheta) = Exp(-om dt) = R(dq)^T
-        F[6:9, 6:9] = ((1 - 2 * (dy_ * dy_ + dz_ * dz_), 2 * (dx_ * dy_ + dz_ * dw_), 2 * (dx_ * dz_ - dy_ * dw_)),
-                       (2 * (dx_ * dy_ - dz_ * dw_), 1 - 2 * (dx_ * dx_ + dz_ * dz_), 2 * (dy_ * dz_ + dx_ * dw_)),
-                       (2 * (dx_ * dz_ + dy_ * dw_), 2 * (dy_ * dz_ - dx_ * dw_), 1 - 2 * (dx_ * dx_ + dy_ * dy_)))
+        F.put(_F_VARIABLE, (
+            dt, dt, dt, m, m, m,
+            # d(dv)/d(dtheta) = -R [a]x dt
+            m * (r01 * az - r02 * ay), m * (r02 * ax - r00 * az), m * (r00 * ay - r01 * ax),
+            m * (r11 * az - r12 * ay), m * (r12 * ax - r10 * az), m * (r10 * ay - r11 * ax),
+            m * (r21 * az - r22 * ay), m * (r22 * ax - r20 * az), m * (r20 * ay - r21 * ax),
+            # d(dv)/d(db_a) = -R dt
+            m * r00, m * r01, m * r02, m * r10, m * r11, m * r12, m * r20, m * r21, m * r22,
+            # d(dtheta)/d(dtheta) = Exp(-om dt) = R(dq)^T
+            1 - 2 * (dy_ * dy_ + dz_ * dz_), 2 * (dx_ * dy_ + dz_ * dw_), 2 * (dx_ * dz_ - dy_ * dw_),
+            2 * (dx_ * dy_ - dz_ * dw_), 1 - 2 * (dx_ * dx_ + dz_ * dz_), 2 * (dy_ * dz_ + dx_ * dw_),
+            2 * (dx_ * dz_ + dy_ * dw_), 2 * (dy_ * dz_ - dx_ * dw_), 1 - 2 * (dx_ * dx_ + dy_ * dy_)))
         Pn = F @ P @ F.T
-        Pn.flat[::NX_ERROR + 1] += self._q_diag * dt
+        Pn += self._Q * dt   # one dense add of a diagonal: cheaper than indexing the diagonal
         return xn, Pn
 
     def _update(self, x: np.ndarray, P: np.ndarray, pos: np.ndarray, quat: np.ndarray):
@@ -379,7 +390,7 @@ class MocapImuEkf:
     def _estimate(self, e: _Entry) -> EkfEstimate:
         x = e.x
         R = quat_to_rot(x[6:10])
-        return EkfEstimate(stamp=e.t, position=x[0:3].copy(), velocity_world=x[3:6].copy(),
-                           velocity_body=R.T @ x[3:6], quaternion=x[6:10].copy(), euler=rot_to_euler(R),
-                           body_rates=e.w - x[13:16], accel_bias=x[10:13].copy(), gyro_bias=x[13:16].copy(),
-                           covariance=e.P.copy())
+        # views, not copies: a stored state and covariance are replaced, never changed in place
+        return EkfEstimate(stamp=e.t, position=x[0:3], velocity_world=x[3:6], velocity_body=R.T @ x[3:6],
+                           quaternion=x[6:10], euler=rot_to_euler(R), body_rates=e.w - x[13:16],
+                           accel_bias=x[10:13], gyro_bias=x[13:16], covariance=e.P, rotation=R)

@@ -24,7 +24,6 @@ from quad_model import load_params, topics
 
 from .config import EKF_SECTION, default_config_path
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
-from .so3 import quat_to_rot
 
 NODE_NAME = "ekf"
 
@@ -47,6 +46,7 @@ class EkfNode(FlightNode):
         self._odom = Odometry()
         self._odom.header.frame_id = topics.WORLD_FRAME
         self._odom.child_frame_id = topics.BODY_FRAME
+        self._T = np.eye(6)   # pose covariance body -> world axes, its attitude block refilled each tick
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose)
         self.report_timing_on_end()
@@ -104,9 +104,8 @@ class EkfNode(FlightNode):
         tl, ta = m.twist.twist.linear, m.twist.twist.angular
         tl.x, tl.y, tl.z = est.velocity_body.tolist()
         ta.x, ta.y, ta.z = est.body_rates.tolist()
-        R = quat_to_rot(est.quaternion)
-        T = np.eye(6)
-        T[3:, 3:] = R  # attitude error about the body axes -> about the world axes (REP-103 pose covariance)
+        T = self._T
+        T[3:, 3:] = est.rotation  # attitude error about the body axes -> about the world axes (REP-103)
         m.pose.covariance[:] = (T @ est.pose_covariance() @ T.T).ravel()
         gyro_var = self.config.gyro_noise_density ** 2 / self._last_dt
         m.twist.covariance[:] = est.twist_covariance(gyro_var).ravel()
