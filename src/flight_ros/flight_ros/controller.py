@@ -18,6 +18,7 @@ is waited for, not overruled. With a ``command_key`` (set by the launcher) every
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Iterable
 
@@ -93,7 +94,7 @@ class LockstepController(FlightNode):
                 self._publish(ns, self.hover_cmd_rpm)
             return
         x = state_from_odom(msg)
-        if np.all(np.isfinite(x)):
+        if math.isfinite(float(x.sum())):   # finite only when every entry is
             # also for a tick already answered (late): the estimator is alive, the next tick waits for it
             self.last_state_ns = max(self.last_state_ns, ns)
         if not self.join.add(ns, "state", x):

@@ -37,6 +37,7 @@ the wall clock (free-running), and the plant's own compute time per tick.
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -291,7 +292,7 @@ class PlantNode(FlightNode):
         if self._key and not guard.verify(self._key, ns, msg.velocity, msg.header.frame_id):
             self._refuse("foreign", msg, ns)
             return
-        if not np.all(np.isfinite(w)):
+        if not math.isfinite(float(w.sum())):   # finite only when every speed is
             self.bad_cmds += 1
             self.warn("cmd_nonfinite", "rejected non-finite rotor_cmd; holding the last command")
             return
@@ -382,21 +383,22 @@ class PlantNode(FlightNode):
     def _publish_tick(self) -> None:
         ns = self.core.tick_index * self.tick_ns
         r = self.core.readings()
-        clock = self._m_clock
-        msgs.set_time(clock.clock, ns)
-        self.pub_clock.publish(clock)
-        if self.core.tick_index % 50 == 0:
-            self.pub_progress.publish(Clock(clock=msgs.to_stamp(ns)))
         if self.mocap is not None:
             # released before the tick's imu so the estimator has it in hand (see the EKF's apply rule)
             for pose in self.mocap.tick(r.t, r.truth[0:3], r.truth[6:9]):
                 self.pub_pose.publish(msgs.pose_msg(int(round(pose.stamp * 1e9)), pose.position, pose.quaternion))
         self._tick_ns = ns
         self._tick_sent = time.perf_counter()
-        # what the estimators and controllers wait for first; the ground truth (recorder only)
-        # goes out while they compute (each DDS publish costs ~0.2-0.3 ms between processes)
+        # what the estimators and controllers wait for first; the clock and the ground truth (the
+        # recorder's) go out while they compute: each DDS publish costs ~0.1-0.3 ms between
+        # processes, and no node of the tick chain reads /clock (they go by the messages' stamps)
         self.pub_imu.publish(msgs.imu_msg(ns, r.accel, r.gyro, self._m_imu))
         self.pub_rotors.publish(msgs.rotor_msg(ns, r.rotors, self._m_rotors))
+        clock = self._m_clock
+        msgs.set_time(clock.clock, ns)
+        self.pub_clock.publish(clock)
+        if self.core.tick_index % 50 == 0:
+            self.pub_progress.publish(Clock(clock=msgs.to_stamp(ns)))
         self.pub_truth.publish(msgs.odom_msg(ns, r.truth, twist_body=False, out=self._m_truth))
 
     def _await_command(self, spinner, ns: int, deadline: float, timeout_is_error: bool) -> None:
