@@ -66,3 +66,17 @@ def test_malformed_yaml_and_missing_file(tmp_path):
 def test_unknown_limits_name(params):
     with pytest.raises(ParameterError, match="'race'"):
         params.limits("race")
+
+
+def test_a_config_file_is_found_in_an_installed_prefix_or_named_with_every_place_looked(tmp_path, monkeypatch):
+    from quad_model.config_files import find_config
+
+    installed = tmp_path / "prefix" / "share" / "some_pkg" / "config" / "some.yaml"
+    installed.parent.mkdir(parents=True)
+    installed.write_text("a: 1\n")
+    fake_module = tmp_path / "src" / "some_pkg" / "module.py"   # no config/ beside its package
+    monkeypatch.setenv("AMENT_PREFIX_PATH", f"{tmp_path / 'nowhere'}:{tmp_path / 'prefix'}")
+    assert find_config("some_pkg", "some.yaml", str(fake_module), ParameterError) == installed
+    monkeypatch.setenv("AMENT_PREFIX_PATH", "")
+    with pytest.raises(ParameterError, match=r"some.yaml not found; looked in .*share/some_pkg/config/some.yaml"):
+        find_config("some_pkg", "some.yaml", str(fake_module), ParameterError)

@@ -39,6 +39,8 @@ import scipy.sparse.linalg as spla
 import yaml
 from scipy.optimize import minimize
 
+from quad_model.config_files import find_config
+
 
 class PlanningError(ValueError):
     """A planning request is malformed or its solution violates a constraint (message says which)."""
@@ -487,18 +489,7 @@ def load_config(path: str | Path | None = None) -> dict:
 
 def default_config_path() -> Path:
     """config/dfbc.yaml in the source tree, else in an installed share/dfbc_indi/config."""
-    import os
-    import sys
-
-    candidates = [Path(__file__).resolve().parent.parent / "config" / "dfbc.yaml",
-                  Path(sys.prefix) / "share" / "dfbc_indi" / "config" / "dfbc.yaml"]
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / "share" / "dfbc_indi" / "config" / "dfbc.yaml")
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise PlanningError(f"dfbc.yaml not found; looked in {[str(c) for c in candidates]}")
+    return find_config("dfbc_indi", "dfbc.yaml", __file__, PlanningError)
 
 
 def track_from_config(cfg: dict, source: str = "<config>") -> TrackSpec:

@@ -9,7 +9,6 @@ import ast
 import math
 import operator
 import os
-import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 import yaml
 
 from quad_model import BebopParams, load_params
+from quad_model.config_files import find_config
 from quad_model.params import RotorLimits
 from quad_model.state import M_EXT_NAMES, NX, NX_ADAPTIVE, STATE_NAMES
 
@@ -111,15 +111,7 @@ def _eval(node: ast.AST) -> float:
 
 def default_scenarios_path() -> Path:
     """Where scenarios.yaml is: the source tree, else an installed share/gcnet_training/config."""
-    candidates = [Path(__file__).resolve().parent.parent / "config" / SCENARIOS_FILE_NAME,
-                  Path(sys.prefix) / "share" / "gcnet_training" / "config" / SCENARIOS_FILE_NAME]
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / "share" / "gcnet_training" / "config" / SCENARIOS_FILE_NAME)
-    for path in candidates:
-        if path.is_file():
-            return path
-    raise ScenarioError(f"{SCENARIOS_FILE_NAME} not found; looked in {[str(c) for c in candidates]}")
+    return find_config("gcnet_training", SCENARIOS_FILE_NAME, __file__, ScenarioError)
 
 
 def read_scenarios_file(path: str | os.PathLike | None = None) -> tuple[dict, str]:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from dataclasses import dataclass, fields
 from functools import lru_cache
 from pathlib import Path
@@ -15,6 +14,8 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 import yaml
+
+from .config_files import find_config
 
 PARAMS_FILE_NAME = "bebop.yaml"
 
@@ -91,15 +92,7 @@ _POSITIVE_KEYS = ("gravity", "kx", "ky", "kw", "kz", "kh", "Ix", "Iy", "Iz", "kp
 
 def default_params_path() -> Path:
     """Where bebop.yaml is: the source tree, else an installed share/quad_model/config."""
-    candidates = [Path(__file__).resolve().parent.parent / "config" / PARAMS_FILE_NAME,
-                  Path(sys.prefix) / "share" / "quad_model" / "config" / PARAMS_FILE_NAME]
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / "share" / "quad_model" / "config" / PARAMS_FILE_NAME)
-    for path in candidates:
-        if path.is_file():
-            return path
-    raise ParameterError(f"{PARAMS_FILE_NAME} not found; looked in {[str(c) for c in candidates]}")
+    return find_config("quad_model", PARAMS_FILE_NAME, __file__, ParameterError)
 
 
 def _number(raw: Any, key: str, source: str) -> float:

@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from dataclasses import fields
 from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
+
+from quad_model.config_files import find_config
 
 CONFIG_FILE_NAME = "estimators.yaml"
 EKF_SECTION = "ekf"
@@ -25,15 +26,7 @@ class ConfigError(ValueError):
 
 def default_config_path() -> Path:
     """Where estimators.yaml is: the source tree, else an installed share/state_estimator/config."""
-    candidates = [Path(__file__).resolve().parent.parent / "config" / CONFIG_FILE_NAME,
-                  Path(sys.prefix) / "share" / "state_estimator" / "config" / CONFIG_FILE_NAME]
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / "share" / "state_estimator" / "config" / CONFIG_FILE_NAME)
-    for path in candidates:
-        if path.is_file():
-            return path
-    raise ConfigError(f"{CONFIG_FILE_NAME} not found; looked in {[str(c) for c in candidates]}")
+    return find_config("state_estimator", CONFIG_FILE_NAME, __file__, ConfigError)
 
 
 def node_parameters(section: str, path: str | os.PathLike | None = None) -> dict[str, Any]:
