@@ -27,7 +27,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from flight_ros.container import node_main
 from flight_ros.controller import LockstepController
-from flight_ros.messages import odom_msg, rotors_from_msg, stamp_ns
+from flight_ros.messages import odom_msg, stamp_ns
 from flight_ros.params import Param
 from quad_model import topics
 
@@ -110,13 +110,8 @@ class DfbcNode(LockstepController):
             self._sensor_tick(ns)
 
     def _on_rotors(self, msg: JointState) -> None:
-        ns = stamp_ns(msg.header.stamp)
-        try:
-            w = rotors_from_msg(msg)
-        except ValueError as exc:
-            self.warn("rotors_malformed", f"rejected rotor_speeds: {exc}")
-            return
-        if self.join.add(ns, "rotors", w):
+        ns = self._add_rotors(msg)
+        if ns is not None:
             self._sensor_tick(ns)
 
     def _sensor_tick(self, ns: int) -> None:

@@ -31,7 +31,7 @@ from quad_model import guard, load_params, topics
 from quad_model.trim import hover_rpm
 
 from .join import StampJoin
-from .messages import odom_initialised, rotor_msg, stamp_ns, state_from_odom
+from .messages import odom_initialised, rotor_msg, rotors_from_msg, stamp_ns, state_from_odom
 from .node import FlightNode
 from .params import Param
 
@@ -100,6 +100,17 @@ class LockstepController(FlightNode):
         if not self.join.add(ns, "state", x):
             return
         self._try(ns)
+
+    def _add_rotors(self, msg: JointState) -> int | None:
+        """Join a rotor_speeds message's (4,) rpm to its tick -> its stamp [ns]; None for a malformed
+        message (warned) or a tick already answered."""
+        ns = stamp_ns(msg.header.stamp)
+        try:
+            w = rotors_from_msg(msg)
+        except ValueError as exc:
+            self.warn("rotors_malformed", f"rejected rotor_speeds: {exc}")
+            return None
+        return ns if self.join.add(ns, "rotors", w) else None
 
     def _watchdog(self) -> None:
         """Answer the oldest waiting tick with the failsafe once it has waited input_timeout (not

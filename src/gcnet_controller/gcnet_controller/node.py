@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 
 from flight_ros.container import node_main
 from flight_ros.controller import LockstepController
-from flight_ros.messages import pose_msg, rotors_from_msg, stamp_ns
+from flight_ros.messages import pose_msg, stamp_ns
 from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS
 from quad_model import topics
@@ -81,13 +81,8 @@ class GcnetNode(LockstepController):
 
     # -- inputs: keyed by stamp so that a tick is computed once all of its inputs are in hand
     def _on_rotors(self, msg: JointState) -> None:
-        ns = stamp_ns(msg.header.stamp)
-        try:
-            w = rotors_from_msg(msg)
-        except ValueError as exc:
-            self.warn("rotors_malformed", f"rejected rotor_speeds: {exc}")
-            return
-        if not self.join.add(ns, "rotors", w):
+        ns = self._add_rotors(msg)
+        if ns is None:
             return
         if "moment" in self.join.kinds and self._stale("moment", ns, self.last_moment_ns, self.stale_after):
             # the moment estimate is an extra input: without it, fly on it as zero (the nominal case)
