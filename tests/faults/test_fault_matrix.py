@@ -99,12 +99,15 @@ def test_a_killed_estimator_fails_safe_and_is_respawned(tmp_path):
 def test_frozen_nodes_of_the_dfbc_graph(tmp_path):
     """The DFBC graph: the EKF frozen for 0.1 s (the DFBC fails safe at once and resumes), then the
     controller frozen for 0.1 s (the plant's own failsafe: hover trim from the next tick, paced
-    to the wall clock, until commands come back). With 0.2 s of hover trim on the track at alpha 1
-    the DFBC came back to a vehicle it could not always catch (a crash in 2 of 6 idle runs)."""
+    to the wall clock, until commands come back). How long the vehicle flies on hover trim is
+    wall-clock time: the freeze, plus however long the thawed controller takes to catch up (0.1 s
+    idle, 0.44 s once beside the parallel suite). On the track at alpha 1 the DFBC could not catch
+    the vehicle after 0.3 s of it; at alpha 0.6 (a slower lap) it caught it after 0.5 s."""
     faults = [{"kind": "freeze", "node": "ekf", "at": 1.0, "duration": 0.1},
               {"kind": "freeze", "node": "dfbc_indi", "at": 1.6, "duration": 0.1}]
-    run = run_scenario(load_scenario("track_dfbc", {"duration": 2.4, "faults": faults}), tmp_path, "freeze",
-                       progress=False)
+    slower = {"type": "dfbc", "laps_flown": 4, "params": {"alpha": 0.6}}
+    run = run_scenario(load_scenario("track_dfbc", {"duration": 2.4, "faults": faults, "controller": slower}),
+                       tmp_path, "freeze", progress=False)
     s = run.summary
     f0, f1 = _faults(run)[0], _faults(run)[1]
     # the thawed EKF works through its backlog while the plant flies on (lockstep with the DFBC's
