@@ -4,7 +4,8 @@ A 500 Hz plant spends ~70 us of every tick in two RK4 steps on Python floats. He
 ``dynamics.rhs_components`` is run once on tracing symbols (``_Sym``) that record each
 arithmetic operation and elementary function in the order Python evaluates them; the record
 becomes a C function, the RK4 combination is written around it as ``single.rk4_step_one``
-writes it, and the C compiler builds a shared library, loaded with ctypes (one step: ~2 us).
+writes it, and the C compiler builds a shared library, loaded with ctypes (one step: ~4 us
+with the call, against ~36 us).
 
 The result is the Python path's, bit for bit: the same operations in the same order, IEEE
 doubles without contraction into fused multiply-adds (``-ffp-contract=off``), and the same libm
