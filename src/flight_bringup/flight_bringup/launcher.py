@@ -248,7 +248,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     run_dir.mkdir(parents=True, exist_ok=True)
     params = s.node_parameters()
     params["recorder"].update(topics=_recorded_topics(s), bag=str(bag.resolve()), storage=(s.raw.get("record") or {}).get("storage", "mcap"),
-                              segment_seconds=float((s.raw.get("record") or {}).get("segment_seconds", 1.0)))
+                              segment_seconds=float((s.raw.get("record") or {}).get("segment_seconds", 1.0)),
+                              # every node but the plant reports its compute time once it has seen the end
+                              expect_timing=",".join([n for n in s.nodes if n != "plant"] + ["recorder"]))
     key = guard.new_key()
     params["plant"]["command_key"] = key
     params[s.controller_node]["command_key"] = key

@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from flight_ros.container import node_main
-from flight_ros.messages import end_event, stamp_ns
+from flight_ros.messages import end_event, json_event, stamp_ns
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos, qos_for
@@ -36,6 +36,8 @@ from .bag_writer import STORAGES
 # a batch goes to the writer when it holds this many messages or is this old [s]
 BATCH_MESSAGES = 512
 BATCH_SECONDS = 0.05
+#: s of quiet that end a bag once every expected node has reported its timing
+TIMING_QUIET = 0.05
 
 
 def msg_class(msgtype: str):
@@ -51,6 +53,8 @@ class RecorderNode(FlightNode):
         "topics": Param(list(topics.TYPES), "topics to record"),
         "segment_seconds": Param(1.0, "s of wall time per closed segment file; 0: one indexed file at the end"),
         "drain_seconds": Param(0.5, "s without messages after the plant's end event before finishing"),
+        "expect_timing": Param("", "comma-separated nodes whose timing events, once all in, end the drain "
+                                   "after TIMING_QUIET s (set by the launcher); empty: drain_seconds"),
         "stop_on_end": Param(True, "finish after the plant's end event (false: run until Ctrl-C)"),
     }
     PUBLISHES = (topics.EVENTS,)
@@ -64,6 +68,8 @@ class RecorderNode(FlightNode):
         storage = P["storage"]
         names = list(P["topics"])
         self.drain = P["drain_seconds"]
+        self.expect_timing = {n.strip() for n in P["expect_timing"].split(",") if n.strip()}
+        self.timing_seen: set[str] = set()
         self.stop_on_end = P["stop_on_end"]
         unknown = [n for n in names if n not in topics.TYPES]
         if unknown:
@@ -128,13 +134,25 @@ class RecorderNode(FlightNode):
     def _on_event(self, msg: String) -> None:
         if self.end_seen_at is None and end_event(msg) is not None:
             self.end_seen_at = time.monotonic()
+        elif '"timing"' in msg.data:
+            ev = json_event(msg) or {}
+            if ev.get("event") == "timing":
+                self.timing_seen.add(str(ev.get("node")))
 
     def done(self) -> bool:
         # called on every turn of the process's loop: a quiet stream's last batch goes out once old
-        if time.monotonic() - self._batch_at >= BATCH_SECONDS:
+        now = time.monotonic()
+        if now - self._batch_at >= BATCH_SECONDS:
             self._flush()
-        # after the end event, finish once the streams have been quiet for drain seconds
-        return self.end_seen_at is not None and time.monotonic() - self.last_msg_at > self.drain
+        if self.end_seen_at is None:
+            return False
+        # after the end event: each node reports its timing once it has seen the end, after its last
+        # message; once every expected report is in, a short quiet spell ends the bag, else (a node
+        # gone, or none expected) the streams' drain seconds do
+        quiet = now - self.last_msg_at
+        if self.expect_timing and self.expect_timing <= self.timing_seen:
+            return quiet > TIMING_QUIET
+        return quiet > self.drain
 
     def close(self) -> None:
         self._flush()

@@ -18,6 +18,7 @@ import time
 from typing import Any, Callable
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
@@ -48,6 +49,10 @@ class StreamPublisher:
     def subscribers(self) -> int:
         """DDS subscribers matched now (those in other processes, and any DDS one here)."""
         return self._pub.get_subscription_count()
+
+    def acked(self) -> bool:
+        """True when every matched reliable DDS subscriber has acknowledged all that was published."""
+        return self._pub.wait_for_all_acked(Duration(seconds=0))
 
     def publish(self, msg) -> None:
         if self._bus is not None:

@@ -508,11 +508,12 @@ class PlantNode(FlightNode):
             f"end ({end_reason}) at t = {self.core.t:.3f} s, {rtf or 0:.2f}x real time; command latency p50 "
             f"{lat['p50_ms']} ms, p99 {lat['p99_ms']} ms, max {lat['max_ms']} ms; {self.deadline_misses} missed "
             f"deadlines, {self.timeouts} command timeouts")
-        # let the latched events reach late subscribers (the recorder) before the process ends
+        # let the events reach every subscriber (the recorder) before the process ends: until each
+        # has acknowledged them, 0.3 s at most (one that never does: a dead node not yet timed out)
         t_end = time.monotonic() + 0.3
         try:
-            while time.monotonic() < t_end:
-                spinner.spin_once(0.05)
+            while time.monotonic() < t_end and not self._pub_event.acked():
+                spinner.spin_once(0.01)
         except KeyboardInterrupt:
             pass
 
