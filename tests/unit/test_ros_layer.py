@@ -98,12 +98,14 @@ def test_a_respawned_node_is_told_how_many_subscribers_each_of_its_streams_has()
     for compose, want in (("all", {"/state/odom": 2}), ("separate", {"/state/odom": 2})):
         procs = processes(s, compose)
         proc_of = {n: p for p, ns in procs.items() for n in ns}
-        assert _remote_subscribers(s, proc_of, proc_of["ekf"]) == want
+        assert {"/" + t: len(r) for t, (pub, r) in _remote_subscribers(s, proc_of).items()
+                if proc_of[pub] == proc_of["ekf"]} == want
         assert parse_counts(format_counts(want)) == want
     adaptive = load_scenario("hover_square_adaptive_roll", {"faults": [{"kind": "kill", "node": "ekf", "at": 1.0}]})
     procs = processes(adaptive, "all")
     proc_of = {n: p for p, ns in procs.items() for n in ns}
-    assert _remote_subscribers(adaptive, proc_of, "ekf") == {"/state/odom": 3}   # + the moment estimator
+    pub, remote = _remote_subscribers(adaptive, proc_of)["state/odom"]
+    assert pub == "ekf" and sorted(remote) == ["gcnet_controller", "moment_estimator", "recorder"]
     assert parse_counts("") == {}
     with pytest.raises(ValueError, match="not topic=count"):
         parse_counts("/state/odom=two")

@@ -73,11 +73,12 @@ def _consumers(s: Scenario) -> dict[str, tuple[str, list[str]]]:
     return {topic: (pub, subs[topic]) for topic, pub in s.publishers().items()}
 
 
-def _remote_subscribers(s: Scenario, proc_of: dict[str, str], proc: str) -> dict[str, int]:
-    """"/topic" -> how many subscribers in other processes each stream that process ``proc``
-    publishes has (a node subscribes its own DDS reader: one each, the recorder included)."""
-    return {"/" + topic: sum(proc_of[n] != proc for n in [*subs, "recorder"])
-            for topic, (pub, subs) in _consumers(s).items() if proc_of[pub] == proc}
+def _remote_subscribers(s: Scenario, proc_of: dict[str, str]) -> dict[str, tuple[str, list[str]]]:
+    """topic -> (publisher node, its subscribers in other processes, the recorder included): the
+    ones DDS must match (each node subscribes its own reader; those in the publisher's container
+    are served intra-process)."""
+    return {topic: (pub, [n for n in [*subs, "recorder"] if proc_of[n] != proc_of[pub]])
+            for topic, (pub, subs) in _consumers(s).items()}
 
 
 def _recorded_topics(s: Scenario) -> list[str]:
@@ -309,7 +310,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
             return compose != "separate" and proc in ("container", "recorder")
 
         def restart(proc: str, extra_args: list[str]) -> None:
-            expect = format_counts(_remote_subscribers(s, proc_of, proc))
+            expect = format_counts({"/" + topic: len(remote) for topic, (pub, remote)
+                                    in _remote_subscribers(s, proc_of).items() if proc_of[pub] == proc})
             graph.start(proc, procs[proc], params_file, composed(proc),
                         (*extra_args, "-p", f"expect_subscribers:={expect}"))
 
@@ -387,7 +389,7 @@ def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], t
     from here, every stream has its publisher and each subscriber in another process than its
     publisher (subscribers in the publisher's own container are served intra-process), and each
     of the launcher's ``own`` publishers (its fault events) reaches the recorder."""
-    table = _consumers(s)
+    table = _remote_subscribers(s, proc_of)
     deadline = time.monotonic() + timeout
     missing: list[str] = []
     while time.monotonic() < deadline:
@@ -397,9 +399,8 @@ def _wait_matched(node, executor, graph: _Graph, s: Scenario, ready: set[str], t
             raise LaunchError(f"process {n!r} died (exit code {rc}) while the graph started; log {graph.logs[n]}:\n"
                               f"{graph.tail(n)}")
         missing = []
-        for topic, (pub, subs) in table.items():
+        for topic, (pub, remote) in table.items():
             name = "/" + topic
-            remote = [n for n in [*subs, "recorder"] if proc_of[n] != proc_of[pub]]
             n_pub, n_sub = node.count_publishers(name), node.count_subscribers(name)
             if n_pub < 1:
                 missing.append(f"{name}: no publisher (expected {pub})")

@@ -176,14 +176,15 @@ class FlightNode(Node):
 
         Inside a container a topic with a publisher in the same process is served from it alone
         (intra-process); ``intra=False`` subscribes over DDS whatever the process holds."""
+        resolved = self.resolve_topic_name(topic)
         if self._start_after_ns > 0 and not raw:
             # a respawned node: the stream's transient-local history (2 s) comes first and is
             # skipped here, but its arrival proves the link (announce_ready waits for it)
             key, first, inner0, heard = _message_key(msg_type), self._start_after_ns, callback, self._heard
             if qos is STREAM_QOS:
-                self._stream_inputs.add(self.resolve_topic_name(topic))
+                self._stream_inputs.add(resolved)
 
-            def callback(msg, _inner=inner0, _key=key, _first=first, _topic=self.resolve_topic_name(topic)):
+            def callback(msg, _inner=inner0, _key=key, _first=first, _topic=resolved):
                 heard.add(_topic)
                 k = _key(msg)
                 if k is None or k >= _first:
@@ -198,8 +199,6 @@ class FlightNode(Node):
                 t0 = _now()
                 _inner(msg)
                 _add(_key(msg), _now() - t0)
-
-        resolved = self.resolve_topic_name(topic)
 
         def make_dds() -> None:
             self.create_subscription(msg_type, topic, callback, qos, raw=raw)

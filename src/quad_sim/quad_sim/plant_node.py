@@ -361,9 +361,9 @@ class PlantNode(FlightNode):
         self.get_logger().warning(f"waiting at t = {ns * 1e-9:.3f} s for {', '.join(sorted(self._waiting_for))} "
                                   f"to come back")
         t_end = time.monotonic() + 60.0
-        while (self._waiting_for or not self._reconnected()) and rclpy.ok() and time.monotonic() < t_end:
+        while not (back := not self._waiting_for and self._reconnected()) and rclpy.ok() and time.monotonic() < t_end:
             spinner.spin_once(0.01)
-        if self._waiting_for or not self._reconnected():
+        if not back:
             late = sorted(self._waiting_for | set(self._dead_endpoints))
             self.get_logger().error(f"{', '.join(late)} not back within 60 s; flying on")
             self._waiting_for.clear()
