@@ -58,3 +58,42 @@ def test_fast_cdr_decodes_to_the_same_message(msg):
                PoseStamped: "geometry_msgs/msg/PoseStamped", Vector3Stamped: "geometry_msgs/msg/Vector3Stamped",
                Clock: "rosgraph_msgs/msg/Clock"}[type(msg)]
     TYPESTORE.deserialize_cdr(data, msgtype)  # rosbags' strict reader takes it too
+
+
+def _same_fields(view, msg) -> bool:
+    """A decoded view reads as the message: every field, by name, down to the numbers."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return all(_same_fields(getattr(view, f), getattr(msg, f)) for f in msg.get_fields_and_field_types())
+    if isinstance(msg, str):
+        return view == msg
+    if hasattr(msg, "__len__"):
+        return len(view) == len(msg) and all(_same_fields(x, y) for x, y in zip(view, msg))
+    return view == msg
+
+
+@pytest.mark.parametrize("msg", [s for s in _samples() if cdr.deserializer(type(s)) is not None],
+                         ids=lambda x: type(x).__name__)
+def test_fast_decode_reads_as_the_message(msg):
+    decode = cdr.deserializer(type(msg))
+    for data in (cdr.serialize(msg), serialize_message(msg)):  # ours, and rclpy's own (padded) bytes
+        view = decode(data)
+        assert _same_fields(view, msg)
+        assert type(view).__name__ == type(msg).__name__
+
+
+@pytest.mark.parametrize("msg", [m.imu_msg(5, np.ones(3), np.ones(3)), m.odom_msg(5, np.ones(12), True),
+                                 m.rotor_msg(5, np.ones(4)), m.vector_msg(5, np.ones(3))],
+                         ids=lambda x: type(x).__name__)
+def test_bytes_that_do_not_decode_raise_an_error_naming_the_type(msg):
+    decode = cdr.deserializer(type(msg))
+    data = cdr.serialize(msg)
+    for bad in (data[: len(data) // 2], data[:14], data[:4] + b"\xff" * (len(data) - 4)):
+        with pytest.raises(cdr.MalformedMessage, match=type(msg).__name__):
+            decode(bad)
+    # another encapsulation (here a corrupt one) goes to rclpy's deserializer, whose error is named too
+    with pytest.raises(cdr.MalformedMessage, match=type(msg).__name__):
+        decode(b"\x00\x07\x00\x00" + data[4:20])
+
+
+def test_only_the_stream_types_have_a_fast_decoder():
+    assert cdr.deserializer(Clock) is None

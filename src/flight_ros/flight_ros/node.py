@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from quad_model import topics
 
 from . import intra
-from .cdr import serialize
+from .cdr import MalformedMessage, deserializer, serialize
 from .faults import TopicFaults, decode
 from .messages import end_event, event_msg, stamp_ns
 from .params import Param, declare_table, help_text, parse_counts
@@ -175,7 +175,10 @@ class FlightNode(Node):
         """Subscribe ``callback``; its wall time counts to the tick of the message's stamp.
 
         Inside a container a topic with a publisher in the same process is served from it alone
-        (intra-process); ``intra=False`` subscribes over DDS whatever the process holds."""
+        (intra-process); ``intra=False`` subscribes over DDS whatever the process holds. The
+        callback gets the publisher's message (intra-process) or, over DDS, for the stream
+        types a read-only view with the same fields (``flight_ros.cdr.deserializer``); either
+        way it reads the message and copies what it keeps."""
         resolved = self.resolve_topic_name(topic)
         if self._start_after_ns > 0 and not raw:
             # a respawned node: the stream's transient-local history (2 s) comes first and is
@@ -200,8 +203,24 @@ class FlightNode(Node):
                 _inner(msg)
                 _add(_key(msg), _now() - t0)
 
+        decode = None if raw else deserializer(msg_type)
+
         def make_dds() -> None:
-            self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+            if decode is None:
+                self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+                return
+
+            # the stream types come as CDR and are read into views (flight_ros.cdr): a tenth of
+            # the cost of rclpy building the message (62 us for an Odometry)
+            def on_bytes(data: bytes, _inner=callback, _decode=decode) -> None:
+                try:
+                    msg = _decode(data)
+                except MalformedMessage as exc:
+                    self.warn(f"malformed:{resolved}", f"dropped a message on {resolved}: {exc}")
+                    return
+                _inner(msg)
+
+            self.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
 
         if self.bus is None or not intra:
             make_dds()
