@@ -96,4 +96,6 @@ def test_bytes_that_do_not_decode_raise_an_error_naming_the_type(msg):
 
 
 def test_only_the_stream_types_have_a_fast_decoder():
-    assert cdr.deserializer(Clock) is None
+    from std_msgs.msg import String
+
+    assert cdr.deserializer(String) is None

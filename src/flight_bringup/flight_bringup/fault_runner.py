@@ -22,10 +22,14 @@ import threading
 import time
 
 from flight_ros.faults import process_actions
+from flight_ros.messages import end_event
 
 from .scenario import Scenario
 
 MAX_RESPAWNS = 3
+#: s a recorder that exited 0 is given for the plant's end event to come here before its exit
+#: counts as a death (it finishes on that event, and may be done before the plant's process is)
+FINISH_GRACE = 2.0
 #: s, the period of a starvation duty cycle (the node runs ``share`` of each)
 STARVE_PERIOD = 0.02
 
@@ -82,6 +86,8 @@ class FaultRunner:
         self.coming_back: dict[str, tuple[float, float]] = {}   # respawning process -> (sim s, monotonic s)
         self.starvers: dict[str, _Starver] = {}
         self.applied: list[dict] = []
+        self.ended = False               # the plant's end event has come
+        self._exited_at: dict[str, float] = {}   # a recorder's process that exited 0 -> when that was seen
         self.pub_ack = node.create_publisher(String, topics.FAULT_ACK, LATCHED_QOS)
         self.pub_event = node.create_publisher(String, topics.EVENTS, LATCHED_QOS)
         node.create_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS)
@@ -95,6 +101,8 @@ class FaultRunner:
         self.pub_event.publish(self._String(data=json.dumps({"event": kind, "t": round(t, 6), **fields})))
 
     def _on_event(self, msg) -> None:
+        if '"end"' in msg.data and end_event(msg) is not None:
+            self.ended = True
         if '"fault_due"' not in msg.data:
             return
         ev = json.loads(msg.data)
@@ -134,6 +142,8 @@ class FaultRunner:
         for proc, rc in self.graph.dead(except_=ignore):
             if proc in self.gone:
                 continue
+            if rc == 0 and self._recorder_finished(proc):
+                continue
             nodes = [n for n, pr in self.proc_of.items() if pr == proc]
             policy = self.s.on_death.get(nodes[0], "end") if len(nodes) == 1 else "end"
             if proc == "rogue_commander":
@@ -158,6 +168,18 @@ class FaultRunner:
                 del self.coming_back[proc]
                 self.event("respawned", max(t, self.sim_t), node=proc, respawn=self.respawns[proc],
                            outage_wall_s=round(time.monotonic() - since, 3))
+
+    def _recorder_finished(self, proc: str) -> bool:
+        """True while a recorder's process that exited 0 may have finished its bag after the
+        plant's end event (it can be done before the plant's process is): once the end event is
+        in here, for good; until then for FINISH_GRACE s, the time that event may take to come."""
+        if any(n != "recorder" for n, pr in self.proc_of.items() if pr == proc):
+            return False
+        if self.ended:
+            self.gone.add(proc)
+            return True
+        since = self._exited_at.setdefault(proc, time.monotonic())
+        return time.monotonic() - since < FINISH_GRACE
 
     def close(self) -> None:
         for st in self.starvers.values():

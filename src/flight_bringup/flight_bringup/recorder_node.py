@@ -1,6 +1,7 @@
 """``recorder``: writes every topic of the run to a rosbag2 bag (MCAP by default).
 
-Messages are taken raw (serialized CDR, never deserialized), stamped with the sim time of the
+Messages are taken raw (serialized CDR, never deserialized; from DDS all that have come every
+5 ms, in their order of arrival, not one wake-up each), stamped with the sim time of the
 latest /clock, and sent in batches to a writer process (``bag_sink``), so that writing runs on
 another core and never on the tick's path. Nothing is dropped: when the writer falls behind, the
 pipe fills and the recorder waits. The figures (messages, batches, the largest batch) go to the
@@ -88,11 +89,12 @@ class RecorderNode(FlightNode):
         self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
         self._fault_logged = False
         for (resolved, msgtype, _), name in zip(entries, names):
+            stream = name != topics.EVENTS
             self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), qos_for(name), raw=True,
-                                     intra=name != topics.EVENTS)
+                                     intra=stream, batched=stream)
         # the bag's receive times: sim time, from /clock whether or not /clock is recorded
         # (timed: its stamps give the recorder's work a tick to count to)
-        self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS)
+        self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS, batched=True)
         if self.stop_on_end:
             self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False, intra=False)
         self.report_timing_on_end()

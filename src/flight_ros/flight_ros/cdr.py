@@ -155,6 +155,7 @@ OdometryView = namedtuple("Odometry", "header child_frame_id pose twist")
 PoseStampedView = namedtuple("PoseStamped", "header pose")
 Vector3StampedView = namedtuple("Vector3Stamped", "header vector")
 JointStateView = namedtuple("JointState", "header name position velocity effort")
+ClockView = namedtuple("Clock", "clock")
 
 _U32_AT = _U32.unpack_from
 _TIME_AT = _TIME.unpack_from
@@ -183,6 +184,10 @@ def _align(at: int, n: int) -> int:
 def _header_at(data: bytes) -> tuple[HeaderView, int]:
     frame, at = _string_at(data, 12)
     return HeaderView(TimeView(*_TIME_AT(data, 4)), frame), at
+
+
+def _read_clock(data: bytes) -> ClockView:
+    return ClockView(TimeView(*_TIME_AT(data, 4)))
 
 
 def _read_imu(data: bytes) -> ImuView:
@@ -261,9 +266,10 @@ def _read_joint_state(data: bytes) -> JointStateView:
 def _decoders() -> dict[type, Callable[[bytes], Any]]:
     from geometry_msgs.msg import PoseStamped, Vector3Stamped
     from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu, JointState
 
-    return {Imu: _read_imu, Odometry: _read_odometry, PoseStamped: _read_pose_stamped,
+    return {Clock: _read_clock, Imu: _read_imu, Odometry: _read_odometry, PoseStamped: _read_pose_stamped,
             Vector3Stamped: _read_vector3_stamped, JointState: _read_joint_state}
 
 

@@ -33,6 +33,10 @@ from .params import Param, declare_table, help_text, parse_counts
 from .qos import LATCHED_QOS, STREAM_QOS
 from .timing import TickTimer
 
+#: s between two takes of a node's batched subscriptions (``stream_subscription(batched=True)``):
+#: a recorder's 2 s of stream history hold 400 of them
+BATCH_PERIOD = 0.005
+
 
 class StreamPublisher:
     """Publish to local subscribers (intra-process) and, when any is matched, to DDS ones."""
@@ -155,6 +159,8 @@ class FlightNode(Node):
         self._pub_event: StreamPublisher | None = None
         self._streams_out: list[StreamPublisher] = []
         self._timing_reported = False
+        self._batched: list = []   # subscriptions taken by _take_batched, not by the executor
+        self._batch_timer = None
 
     # -- streams
     def stream_publisher(self, msg_type, topic: str, qos: QoSProfile = STREAM_QOS,
@@ -171,14 +177,18 @@ class FlightNode(Node):
 
     def stream_subscription(self, msg_type, topic: str, callback: Callable[[Any], None],
                             qos: QoSProfile = STREAM_QOS, raw: bool = False, timed: bool = True,
-                            intra: bool = True) -> None:
+                            intra: bool = True, batched: bool = False) -> None:
         """Subscribe ``callback``; its wall time counts to the tick of the message's stamp.
 
         Inside a container a topic with a publisher in the same process is served from it alone
         (intra-process); ``intra=False`` subscribes over DDS whatever the process holds. The
         callback gets the publisher's message (intra-process) or, over DDS, for the stream
         types a read-only view with the same fields (``flight_ros.cdr.deserializer``); either
-        way it reads the message and copies what it keeps."""
+        way it reads the message and copies what it keeps.
+
+        ``batched``: over DDS, the messages are taken every BATCH_PERIOD s, all that have come, in
+        the order they arrived, instead of one executor wake-up each (~40 us of a process's CPU
+        a message). For a subscriber off the tick's path that takes many (the recorder)."""
         resolved = self.resolve_topic_name(topic)
         if self._start_after_ns > 0 and not raw:
             # a respawned node: the stream's transient-local history (2 s) comes first and is
@@ -206,8 +216,9 @@ class FlightNode(Node):
         decode = None if raw else deserializer(msg_type)
 
         def make_dds() -> None:
+            create = self._create_batched if batched else self.create_subscription
             if decode is None:
-                self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+                create(msg_type, topic, callback, qos, raw=raw)
                 return
 
             # the stream types come as CDR and are read into views (flight_ros.cdr): a tenth of
@@ -220,12 +231,41 @@ class FlightNode(Node):
                     return
                 _inner(msg)
 
-            self.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
+            create(msg_type, topic, on_bytes, qos, raw=True)
 
         if self.bus is None or not intra:
             make_dds()
         else:
             self.bus.request_subscription(resolved, callback, raw, make_dds)
+
+    def _create_batched(self, msg_type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
+                        raw: bool) -> None:
+        sub = self.create_subscription(msg_type, topic, callback, qos, raw=raw)
+        # out of the executor's sight (nodes are built before they are added to one): taken by
+        # _take_batched; it still is this node's subscription in the graph, destroyed with it
+        self._subscriptions.remove(sub)
+        self._batched.append(sub)
+        if self._batch_timer is None:
+            self._batch_timer = self.create_timer(BATCH_PERIOD, self._take_batched,
+                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _take_batched(self) -> None:
+        """Take every message waiting on the batched subscriptions; run their callbacks in the
+        order the messages arrived (the recorder stamps each with the /clock received before it)."""
+        got = []
+        for sub in self._batched:
+            take, msg_type, raw = sub.handle.take_message, sub.msg_type, sub.raw
+            while (r := take(msg_type, raw)) is not None:
+                got.append((r[1]["received_timestamp"], len(got), sub.callback, r[0]))
+        got.sort()
+        for _, _, callback, msg in got:
+            callback(msg)
+
+    def destroy_node(self) -> None:
+        for sub in self._batched:
+            sub.destroy()
+        self._batched.clear()
+        super().destroy_node()
 
     # -- events, warnings, readiness
     def event(self, kind: str, t: float, **fields: Any) -> None:
@@ -285,7 +325,7 @@ class FlightNode(Node):
         def check() -> None:
             if self.bus is not None and not self.bus.finalized:
                 return
-            subs = [s for s in self.subscriptions if s.topic_name not in skip]
+            subs = [s for s in (*self.subscriptions, *self._batched) if s.topic_name not in skip]
             outs = self._streams_out if self._start_after_ns > 0 else []
             if (all(s.get_publisher_count() >= 1 for s in subs) and self._stream_inputs <= self._heard
                     and all(p.subscribers() >= self._expect_subscribers.get(p.topic, 1) for p in outs)):
