@@ -19,19 +19,20 @@ import shutil
 import sqlite3
 import time
 from dataclasses import dataclass, field
-from io import StringIO
 from pathlib import Path
+
+import yaml
 
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
-from ruamel.yaml import YAML
 
 STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # what a full disk, a read-only directory or a file-size limit raises (sqlite3 storage: its own errors)
 STORAGE_ERRORS = (OSError, sqlite3.Error)
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)   # PyYAML is built with libyaml here
 
 
 class BagWriteError(OSError):
@@ -230,12 +231,12 @@ class SegmentedBagWriter:
             "custom_data": dict(self.custom_data) or None,
             "ros_distro": "jazzy",
         }
-        yaml = YAML(typ="safe")
-        yaml.default_flow_style = False
-        buf = StringIO()
-        yaml.dump({"rosbag2_bagfile_information": info}, buf)
+        # libyaml's emitter: ruamel's pure-Python one took half the writer process's time at
+        # every segment close (and grows with the segments listed)
+        text = yaml.dump({"rosbag2_bagfile_information": info}, Dumper=_DUMPER, default_flow_style=False,
+                         sort_keys=False)
         tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(buf.getvalue())
+        tmp.write_text(text)
         tmp.replace(self.path / "metadata.yaml")
         self.published = len(segs)
 

@@ -19,6 +19,7 @@ line naming the bag, the problem and the closed segments kept, and the recorder 
 from __future__ import annotations
 
 import importlib
+import struct
 import time
 
 from rosgraph_msgs.msg import Clock
@@ -33,6 +34,8 @@ from quad_model import topics
 
 from .bag_sink import BagSink
 from .bag_writer import STORAGES
+
+_CLOCK_TIME = struct.Struct("<iI")   # rosgraph_msgs/Clock in CDR: int32 sec, uint32 nanosec
 
 # a batch goes to the writer when it holds this many messages or is this old [s]
 BATCH_MESSAGES = 512
@@ -90,11 +93,15 @@ class RecorderNode(FlightNode):
         self._fault_logged = False
         for (resolved, msgtype, _), name in zip(entries, names):
             stream = name != topics.EVENTS
-            self.stream_subscription(msg_class(msgtype), name, self._writer_for(resolved), qos_for(name), raw=True,
+            write = self._writer_for(resolved)
+            if name == topics.CLOCK:
+                write = self._clock_writer(write)
+            self.stream_subscription(msg_class(msgtype), name, write, qos_for(name), raw=True,
                                      intra=stream, batched=stream)
         # the bag's receive times: sim time, from /clock whether or not /clock is recorded
         # (timed: its stamps give the recorder's work a tick to count to)
-        self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS, batched=True)
+        if topics.CLOCK not in names:
+            self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS, batched=True)
         if self.stop_on_end:
             self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False, intra=False)
         self.report_timing_on_end()
@@ -103,6 +110,16 @@ class RecorderNode(FlightNode):
 
     def _on_clock(self, msg: Clock) -> None:
         self.now_ns = stamp_ns(msg.clock)
+
+    def _clock_writer(self, write):
+        """The recorded /clock's writer, which also keeps the receive time (one subscription, not two)."""
+        read_time = _CLOCK_TIME.unpack_from
+
+        def write_clock(data: bytes) -> None:
+            sec, nanosec = read_time(data, 4)   # after the 4-byte CDR encapsulation header
+            self.now_ns = sec * 1_000_000_000 + nanosec
+            write(data)
+        return write_clock
 
     def _writer_for(self, topic: str):
         batch = self._batch

@@ -14,6 +14,7 @@ must have matched before it says it is ready.
 """
 from __future__ import annotations
 
+import struct
 import time
 from typing import Any, Callable
 
@@ -109,9 +110,20 @@ def _no_key(_msg) -> None:
     return None
 
 
-def _message_key(msg_type):
-    """The stamp [ns] of a message of this type: its header's, its clock's, or none."""
+_STAMP_AT = struct.Struct("<iI").unpack_from
+
+
+def _raw_stamp_key(data: bytes) -> int:
+    sec, nanosec = _STAMP_AT(data, 4)   # the first field, after the 4-byte CDR encapsulation header
+    return sec * 1_000_000_000 + nanosec
+
+
+def _message_key(msg_type, raw: bool = False):
+    """The stamp [ns] of a message of this type: its header's, its clock's, or none; ``raw``:
+    read from its CDR bytes, where a header or clock that is the first field starts."""
     fields = msg_type.get_fields_and_field_types()
+    if raw:
+        return _raw_stamp_key if next(iter(fields), None) in ("header", "clock") else _no_key
     return _header_key if "header" in fields else _clock_key if "clock" in fields else _no_key
 
 
@@ -204,7 +216,7 @@ class FlightNode(Node):
                     _inner(msg)
 
         if timed:
-            key = _no_key if raw else _message_key(msg_type)
+            key = _message_key(msg_type, raw)
             timer = self.tick_timer
             inner = callback
 
