@@ -1,5 +1,7 @@
-"""The pure parts of the ROS layer: stamp join, per-tick timing, intra-process routing."""
+"""The ROS layer: stamp join, per-tick timing, intra-process routing (pure), and batched DDS
+subscriptions (one node pair in this process)."""
 import itertools
+import time
 
 import numpy as np
 import pytest
@@ -109,3 +111,61 @@ def test_a_respawned_node_is_told_how_many_subscribers_each_of_its_streams_has()
     assert parse_counts("") == {}
     with pytest.raises(ValueError, match="not topic=count"):
         parse_counts("/state/odom=two")
+
+
+def test_batched_subscriptions_take_every_message_in_the_order_it_came(ros_domain):
+    """A batched stream subscription (the recorder's) is taken every few ms, not by the executor:
+    every message of every topic arrives once, in publish order across topics, as a view of
+    the stream type (or bytes when raw); the node shows its subscriptions in the graph."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
+
+    from flight_ros.node import FlightNode
+    from flight_ros.qos import STREAM_QOS
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        got: list = []
+        sub_node = FlightNode("batched_test", context=ctx)
+        sub_node.stream_subscription(Imu, "/imu_b", lambda v: got.append(("imu", m.stamp_ns(v.header.stamp))),
+                                     batched=True)
+        sub_node.stream_subscription(Clock, "/clock_b", lambda b: got.append(("clock", b)), raw=True, batched=True)
+        pub_node = Node("batched_pub", context=ctx)
+        pub_imu = pub_node.create_publisher(Imu, "/imu_b", STREAM_QOS)
+        pub_clock = pub_node.create_publisher(Clock, "/clock_b", STREAM_QOS)
+        ex = EventsExecutor(context=ctx)
+        ex.add_node(sub_node)
+        ex.add_node(pub_node)
+        deadline = time.monotonic() + 10.0
+        while (pub_imu.get_subscription_count() < 1 or pub_clock.get_subscription_count() < 1
+               or sub_node.count_publishers("/imu_b") < 1):
+            assert time.monotonic() < deadline, "the batched subscriptions never matched"
+            ex.spin_once(0.01)
+        sent = []
+        for k in range(40):
+            if k % 3:
+                pub_imu.publish(m.imu_msg(k, np.zeros(3), np.ones(3)))
+                sent.append(("imu", k))
+            else:
+                clock = Clock(clock=m.to_stamp(k))
+                pub_clock.publish(clock)
+                sent.append(("clock", k))
+            time.sleep(0.0005)   # distinct receive times: their order is the publish order
+        while len(got) < len(sent) and time.monotonic() < deadline:
+            ex.spin_once(0.01)
+        t_end = time.monotonic() + 0.1   # and no duplicates come after
+        while time.monotonic() < t_end:
+            ex.spin_once(0.01)
+        decoded = [(kind, v if kind == "imu" else m.stamp_ns(deserialize_message(v, Clock).clock)) for kind, v in got]
+        assert decoded == sent
+        assert pub_imu.get_subscription_count() == 1   # the graph sees it as the node's subscription
+        ex.shutdown()
+        sub_node.destroy_node()
+        pub_node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
