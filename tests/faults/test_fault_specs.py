@@ -1,5 +1,6 @@
 """The pure parts of fault handling: scenario entries, topic faults at the source, the stamp join's
-watchdog target, signed commands, and the fault summary read from events."""
+watchdog target, signed commands, the fault summary read from events, and which process exits
+count as deaths."""
 import math
 
 import numpy as np
@@ -117,3 +118,50 @@ def test_fault_summary_attributes_each_failsafe_to_the_latest_fault():
     assert f2["failsafe_after_periods"] == 1 and f2["recovered_t"] is None and f2["label"] == "kill ekf (SIGKILL)"
     assert s["refused_cmds"]["foreign"] == 500
     assert fault_summary([{"event": "start", "t": 0.0}]) is None
+
+
+class _FakeNode:
+    """What a FaultRunner asks of the launcher's node: publishers that swallow, subscriptions."""
+
+    def create_publisher(self, *_args, **_kwargs):
+        return type("Pub", (), {"publish": lambda self, msg: None})()
+
+    def create_subscription(self, *_args, **_kwargs):
+        return None
+
+
+class _RecorderDoneGraph:
+    """A launcher graph whose recorder process has exited 0 (it finished its bag)."""
+
+    procs: dict = {}
+    logs = {"recorder": None}
+
+    def dead(self, except_=()):
+        return [("recorder", 0)]
+
+    def tail(self, _proc):
+        return ""
+
+
+def test_a_recorder_done_before_the_plant_has_exited_is_not_a_death():
+    """The recorder finishes on the plant's end event and can be done before the plant's process
+    is: that exit is no death; an exit 0 without an end event becomes one after the grace."""
+    import json
+    import time
+
+    from std_msgs.msg import String
+
+    from flight_bringup.fault_runner import FINISH_GRACE, FaultRunner, NodeDied
+
+    s = load_scenario("hover_point")
+    proc_of = {"plant": "plant", "recorder": "recorder"}
+    runner = FaultRunner(_FakeNode(), _RecorderDoneGraph(), s, proc_of, None, set())
+    runner.check_deaths(ignore=("plant",))   # within the grace: the end event may still be on its way
+    runner._on_event(String(data=json.dumps({"event": "end", "t": 1.0, "reason": "duration"})))
+    runner.check_deaths(ignore=("plant",))
+    assert "recorder" in runner.gone
+    early = FaultRunner(_FakeNode(), _RecorderDoneGraph(), s, proc_of, None, set())
+    early.check_deaths(ignore=("plant",))
+    early._exited_at["recorder"] = time.monotonic() - FINISH_GRACE - 0.1
+    with pytest.raises(NodeDied, match="recorder"):
+        early.check_deaths(ignore=("plant",))

@@ -99,3 +99,9 @@ def test_only_the_stream_types_have_a_fast_decoder():
     from std_msgs.msg import String
 
     assert cdr.deserializer(String) is None
+
+
+@pytest.mark.parametrize("msg", list(_samples()), ids=lambda x: type(x).__name__)
+def test_the_stamp_is_read_from_the_bytes_alone(msg):
+    stamp = msg.clock if isinstance(msg, Clock) else msg.header.stamp
+    assert cdr.leading_stamp_ns(cdr.serialize(msg)) == m.stamp_ns(stamp)

@@ -101,7 +101,7 @@ class FaultRunner:
         self.pub_event.publish(self._String(data=json.dumps({"event": kind, "t": round(t, 6), **fields})))
 
     def _on_event(self, msg) -> None:
-        if '"end"' in msg.data and end_event(msg) is not None:
+        if end_event(msg) is not None:
             self.ended = True
         if '"fault_due"' not in msg.data:
             return

@@ -19,12 +19,12 @@ line naming the bag, the problem and the closed segments kept, and the recorder 
 from __future__ import annotations
 
 import importlib
-import struct
 import time
 
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
+from flight_ros.cdr import leading_stamp_ns
 from flight_ros.container import node_main
 from flight_ros.messages import end_event, json_event, stamp_ns
 from flight_ros.node import FlightNode
@@ -34,8 +34,6 @@ from quad_model import topics
 
 from .bag_sink import BagSink
 from .bag_writer import STORAGES
-
-_CLOCK_TIME = struct.Struct("<iI")   # rosgraph_msgs/Clock in CDR: int32 sec, uint32 nanosec
 
 # a batch goes to the writer when it holds this many messages or is this old [s]
 BATCH_MESSAGES = 512
@@ -113,11 +111,8 @@ class RecorderNode(FlightNode):
 
     def _clock_writer(self, write):
         """The recorded /clock's writer, which also keeps the receive time (one subscription, not two)."""
-        read_time = _CLOCK_TIME.unpack_from
-
         def write_clock(data: bytes) -> None:
-            sec, nanosec = read_time(data, 4)   # after the 4-byte CDR encapsulation header
-            self.now_ns = sec * 1_000_000_000 + nanosec
+            self.now_ns = leading_stamp_ns(data)
             write(data)
         return write_clock
 

@@ -186,6 +186,13 @@ def _header_at(data: bytes) -> tuple[HeaderView, int]:
     return HeaderView(TimeView(*_TIME_AT(data, 4)), frame), at
 
 
+def leading_stamp_ns(data: bytes) -> int:
+    """The stamp [ns] of a message whose first field is a Time or a Header (a Clock, every stamped
+    type), read from its CDR bytes without decoding the rest."""
+    sec, nanosec = _TIME_AT(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 def _read_clock(data: bytes) -> ClockView:
     return ClockView(TimeView(*_TIME_AT(data, 4)))
 
@@ -234,15 +241,16 @@ def _float64_seq_at(data: bytes, at: int) -> tuple[tuple, int]:
     return struct.unpack_from(f"<{n}d", data, at), at + 8 * n
 
 
-# the last name sequence decoded, as [its bytes from the count on, the names]: rotor names repeat,
+# the last name sequence decoded, as (its bytes from the count on, the names): rotor names repeat,
 # and a CDR sequence of strings is prefix-free, so equal leading bytes are equal names
-_LAST_NAMES: list = [b"", ()]
+_last_names: tuple[bytes, tuple] = (b"", ())
 
 
 def _read_joint_state(data: bytes) -> JointStateView:
+    global _last_names
     h, at = _header_at(data)
     at = _align(at, 4)
-    encoded, names = _LAST_NAMES
+    encoded, names = _last_names
     if encoded and data.startswith(encoded, at):
         at += len(encoded)
     else:
@@ -256,7 +264,7 @@ def _read_joint_state(data: bytes) -> JointStateView:
             name, at = _string_at(data, _align(at, 4))
             decoded.append(name)
         names = tuple(decoded)
-        _LAST_NAMES[:] = [data[start:at], names]
+        _last_names = (data[start:at], names)
     position, at = _float64_seq_at(data, at)
     velocity, at = _float64_seq_at(data, at)
     effort, at = _float64_seq_at(data, at)

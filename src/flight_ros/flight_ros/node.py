@@ -14,7 +14,6 @@ must have matched before it says it is ready.
 """
 from __future__ import annotations
 
-import struct
 import time
 from typing import Any, Callable
 
@@ -27,7 +26,7 @@ from std_msgs.msg import String
 from quad_model import topics
 
 from . import intra
-from .cdr import MalformedMessage, deserializer, serialize
+from .cdr import MalformedMessage, deserializer, leading_stamp_ns, serialize
 from .faults import TopicFaults, decode
 from .messages import end_event, event_msg, stamp_ns
 from .params import Param, declare_table, help_text, parse_counts
@@ -110,20 +109,12 @@ def _no_key(_msg) -> None:
     return None
 
 
-_STAMP_AT = struct.Struct("<iI").unpack_from
-
-
-def _raw_stamp_key(data: bytes) -> int:
-    sec, nanosec = _STAMP_AT(data, 4)   # the first field, after the 4-byte CDR encapsulation header
-    return sec * 1_000_000_000 + nanosec
-
-
 def _message_key(msg_type, raw: bool = False):
     """The stamp [ns] of a message of this type: its header's, its clock's, or none; ``raw``:
     read from its CDR bytes, where a header or clock that is the first field starts."""
     fields = msg_type.get_fields_and_field_types()
     if raw:
-        return _raw_stamp_key if next(iter(fields), None) in ("header", "clock") else _no_key
+        return leading_stamp_ns if next(iter(fields), None) in ("header", "clock") else _no_key
     return _header_key if "header" in fields else _clock_key if "clock" in fields else _no_key
 
 
@@ -199,8 +190,9 @@ class FlightNode(Node):
         way it reads the message and copies what it keeps.
 
         ``batched``: over DDS, the messages are taken every BATCH_PERIOD s, all that have come, in
-        the order they arrived, instead of one executor wake-up each (~40 us of a process's CPU
-        a message). For a subscriber off the tick's path that takes many (the recorder)."""
+        the order they arrived, instead of one executor wake-up each. For a subscriber off the
+        tick's path that takes many (the recorder's process: 24 % of a core instead of 34 % in
+        the separate graph)."""
         resolved = self.resolve_topic_name(topic)
         if self._start_after_ns > 0 and not raw:
             # a respawned node: the stream's transient-local history (2 s) comes first and is
