@@ -12,11 +12,16 @@ against the wall clock and prints the command latency (p50 / p99 / max), missed 
 failsafes and whether it crashed.
 
 Figures only; never pass/fail (the machines are noisy: compare within one run).
+``--rounds N`` flies the arrangements N times in turn and prints each arrangement's median (and its
+ratio to separate's median): on a machine whose speed drifts, single flights compare poorly.
+
 Run: .venv/bin/python bench/bench_graph.py [--duration 10] [--free-duration 20] [--arrangements all,separate]
+     [--rounds 3]
 """
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import threading
 import time
@@ -46,12 +51,12 @@ def _cpu_monitor(cpu: dict[str, float], stop: threading.Event):
     return monitor
 
 
-def lockstep(scenario: str, duration: float, arrangement: str, out: str) -> dict:
+def lockstep(scenario: str, duration: float, arrangement: str, out: str, round_: int = 0) -> dict:
     s = load_scenario(scenario, {"duration": duration})
     cpu: dict[str, float] = {}
     stop = threading.Event()
-    res = run_scenario(s, out, f"lockstep_{arrangement}", on_started=_cpu_monitor(cpu, stop), progress=False,
-                       compose=arrangement)
+    res = run_scenario(s, out, f"lockstep_{arrangement}_{round_}", on_started=_cpu_monitor(cpu, stop),
+                       progress=False, compose=arrangement)
     stop.set()
     f = read_flight(res.bag)
     end = f.event("end")
@@ -61,7 +66,7 @@ def lockstep(scenario: str, duration: float, arrangement: str, out: str) -> dict
     sm = res.summary
     lost = {"imu": ticks - len(f.imu), "ground_truth": ticks - len(f.truth), "rotor_cmd": ticks - len(f.cmd)}
     flying = sm["sim_time_s"] / sm["real_time_factor"]
-    return {"arrangement": arrangement, "rtf": sm["real_time_factor"], "wall": res.wall_s, "flying": flying,
+    return {"arrangement": arrangement, "round": round_, "rtf": sm["real_time_factor"], "wall": res.wall_s, "flying": flying,
             "cpu": cpu, "lost": lost, "timeouts": sm["cmd_timeouts"],
             "latency": sm["timing"]["cmd_latency_ms"], "misses": sm["timing"]["deadline_misses"],
             "compute": sm["timing"]["compute_per_tick_ms"]}
@@ -85,23 +90,37 @@ def main() -> None:
     ap.add_argument("--arrangements", default="separate,chain,all")
     ap.add_argument("--free-duration", type=float, default=20.0, help="sim seconds of each free-running flight (0: skip them)")
     ap.add_argument("--free", default="track_gcnet,track_dfbc", help="free-running scenarios ('' to skip)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="fly the arrangements this many times, in turn, and compare their medians (the machine's "
+                         "speed drifts between flights)")
     args = ap.parse_args()
-    if args.duration <= 0 or args.free_duration < 0:
-        ap.error("--duration must be positive and --free-duration not negative")
+    if args.duration <= 0 or args.free_duration < 0 or args.rounds < 1:
+        ap.error("--duration and --rounds must be positive and --free-duration not negative")
+    arrangements = [a for a in args.arrangements.split(",") if a]
     with tempfile.TemporaryDirectory() as out:
-        runs = [lockstep(args.scenario, args.duration, a, out) for a in args.arrangements.split(",") if a]
+        runs = [lockstep(args.scenario, args.duration, a, out, k) for k in range(args.rounds) for a in arrangements]
         print(f"== lockstep, {args.scenario}, {args.duration:g} sim s at 500 Hz (real-time factor: plant's clock "
               f"while flying)")
-        base = next((r["rtf"] for r in runs if r["arrangement"] == "separate"), None)
+        median = {a: statistics.median(r["rtf"] for r in runs if r["arrangement"] == a) for a in arrangements}
+        base = median.get("separate")
         print(f"{'arrangement':12s} {'x real time':>11s} {'vs separate':>11s} {'wall [s]':>9s} {'lat p50/p99/max [ms]':>22s}"
               f" {'>T':>5s} {'timeouts':>8s}  lost (imu, truth, cmd)")
         for r in runs:
             lat = r["latency"]
-            ratio = f"{r['rtf'] / base:.2f}x" if base else "-"
-            print(f"{r['arrangement']:12s} {r['rtf']:11.3f} {ratio:>11s} {r['wall']:9.1f} "
+            # within a round: the flights next to each other, as alike in the machine's speed as can be
+            same = next((q["rtf"] for q in runs if q["arrangement"] == "separate" and q["round"] == r["round"]), None)
+            ratio = f"{r['rtf'] / same:.2f}x" if same else "-"
+            name = r["arrangement"] + (f" #{r['round'] + 1}" if args.rounds > 1 else "")
+            print(f"{name:12s} {r['rtf']:11.3f} {ratio:>11s} {r['wall']:9.1f} "
                   f"{lat['p50_ms']:6.3f}/{lat['p99_ms']:6.3f}/{lat['max_ms']:7.3f} {r['misses']:5d} {r['timeouts']:8d}  "
                   f"{r['lost']['imu']}, {r['lost']['ground_truth']}, {r['lost']['rotor_cmd']}")
-        for r in runs:
+        if args.rounds > 1:
+            for a in arrangements:
+                rtfs = [r["rtf"] for r in runs if r["arrangement"] == a]
+                ratio = f", {median[a] / base:.2f}x separate's" if base and a != "separate" else ""
+                print(f"  {a}: median {median[a]:.3f}x real time over {args.rounds} rounds (min {min(rtfs):.3f}, "
+                      f"max {max(rtfs):.3f}){ratio}")
+        for r in runs if args.rounds == 1 else []:
             cpu = ", ".join(f"{n} {c:.1f}" for n, c in sorted(r["cpu"].items(), key=lambda kv: -kv[1]))
             comp = ", ".join(f"{n} {c['p50_ms']:.3f}" for n, c in r["compute"].items() if c.get("p50_ms") is not None)
             print(f"  {r['arrangement']}: CPU s per process (with children and start-up) over {r['flying']:.1f} s of "
