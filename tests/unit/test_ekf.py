@@ -22,19 +22,36 @@ def flight(params):
     return fl, imu, mocap, holes
 
 
-def run_ekf(config, imu, mocap, arrival=None):
-    """Feed imu samples and poses interleaved by arrival time; -> (filter, list of estimates or None)."""
+def run_ekf(config, imu, mocap, arrival=None, ahead=None):
+    """Feed imu samples and poses interleaved by arrival time; -> (filter, list of estimates or None).
+
+    ``ahead(k)``: how many ``prepare`` steps to offer after imu sample k (None: never; a count
+    larger than the work left stops at the first False)."""
     ekf = MocapImuEkf(config)
     arrival = mocap.arrival if arrival is None else arrival
     order = np.argsort(arrival, kind="stable")
     j, out = 0, []
+    ekf.steps_ahead = 0
     for k, tk in enumerate(imu.t):
         while j < order.size and arrival[order[j]] <= tk:
             i = order[j]
             ekf.add_pose(mocap.stamp[i], mocap.position[i], mocap.quaternion[i])
             j += 1
         out.append(ekf.add_imu(tk, imu.specific_force[k], imu.gyro[k]))
+        for _ in range(ahead(k) if ahead else 0):
+            if not ekf.prepare():
+                break
+            ekf.steps_ahead += 1
     return ekf, out
+
+
+def assert_same_outputs(a_out, b_out):
+    assert [e is None for e in a_out] == [e is None for e in b_out]
+    for a, b in zip(a_out, b_out):
+        if a is not None:
+            assert np.array_equal(a.position, b.position) and np.array_equal(a.quaternion, b.quaternion)
+            assert np.array_equal(a.velocity_world, b.velocity_world) and np.array_equal(a.covariance, b.covariance)
+            assert np.array_equal(a.accel_bias, b.accel_bias) and np.array_equal(a.gyro_bias, b.gyro_bias)
 
 
 def errors(fl, imu, out):
@@ -130,12 +147,36 @@ def test_output_independent_of_arrival_order(flight, nominal, params):
     # any arrival in [s, s + delay) is before the apply tick; several poses then queue in random order
     arrival = mocap.stamp + rng.uniform(0.0, 0.999 * cfg.mocap_apply_delay, mocap.stamp.size)
     _, shuffled = run_ekf(cfg, sub_imu, mocap, arrival)
-    reference = nominal[1][:n]
-    assert [e is None for e in shuffled] == [e is None for e in reference]
-    for a, b in zip(shuffled, reference):
-        if a is not None:
-            assert np.array_equal(a.position, b.position) and np.array_equal(a.quaternion, b.quaternion)
-            assert np.array_equal(a.velocity_world, b.velocity_world) and np.array_equal(a.covariance, b.covariance)
+    assert_same_outputs(shuffled, nominal[1][:n])
+
+
+@pytest.mark.parametrize("pattern", ["all", "one", "random"])
+def test_work_done_ahead_changes_no_output(flight, nominal, params, pattern):
+    """Poses applied ahead by prepare() between samples (all the work, one step a sample, or a
+    random number of steps) give the filter's outputs bit for bit, for in-order and shuffled
+    arrivals and through a mocap dropout; the apply ticks are then left with little to do."""
+    fl, imu, mocap, holes = flight
+    cfg = EkfConfig.load(params.gravity)
+    n = 1500
+    sub = type(imu)(t=imu.t[:n], specific_force=imu.specific_force[:n], gyro=imu.gyro[:n], rpm=imu.rpm[:n],
+                    index=imu.index[:n])
+    rng = np.random.default_rng({"all": 1, "one": 2, "random": 3}[pattern])
+    ahead = {"all": lambda k: 100, "one": lambda k: 1, "random": lambda k: int(rng.integers(0, 4))}[pattern]
+    ekf, out = run_ekf(cfg, sub, mocap, ahead=ahead)
+    plain, plain_out = run_ekf(cfg, sub, mocap)
+    assert_same_outputs(out, plain_out)
+    assert ekf.stats == plain.stats and ekf.stats.poses_applied > 100
+    # work went ahead: with every step taken, the ~10 re-propagated samples and the update of each pose
+    assert ekf.steps_ahead > (8 if pattern == "all" else 3.5) * ekf.stats.poses_applied
+    arrival = mocap.stamp + np.random.default_rng(4).uniform(0.0, 0.999 * cfg.mocap_apply_delay, mocap.stamp.size)
+    assert_same_outputs(run_ekf(cfg, sub, mocap, arrival, ahead=ahead)[1], run_ekf(cfg, sub, mocap, arrival)[1])
+    t_drop = int(np.searchsorted(imu.t, DROPOUT[1] + 0.3))
+    long = type(imu)(t=imu.t[:t_drop], specific_force=imu.specific_force[:t_drop], gyro=imu.gyro[:t_drop],
+                     rpm=imu.rpm[:t_drop], index=imu.index[:t_drop])
+    a_ekf, a_out = run_ekf(cfg, long, holes, ahead=ahead)
+    b_ekf, b_out = run_ekf(cfg, long, holes)
+    assert_same_outputs(a_out, b_out)
+    assert a_ekf.stats == b_ekf.stats
 
 
 def test_late_pose_is_dropped_and_counted(flight, params):

@@ -169,3 +169,72 @@ def test_batched_subscriptions_take_every_message_in_the_order_it_came(ros_domai
         pub_node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_work_ahead_runs_while_the_process_would_wait_and_yields_to_messages(ros_domain):
+    """The spinner runs a node's work ahead one step a turn, only in turns that would wait (never
+    in a poll, spin_once(0)), serves a message that comes between two steps before the next
+    step, and counts the steps' time to the node's tick."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import Imu
+
+    from flight_ros.container import Spinner
+    from flight_ros.node import FlightNode
+    from flight_ros.qos import STREAM_QOS
+
+    log: list = []
+
+    class Ahead(FlightNode):
+        left = 0
+
+        def _ahead_step(self) -> bool:
+            if not self.left:
+                return False
+            self.left -= 1
+            log.append("step")
+            time.sleep(0.001)
+            return True
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        node = Ahead("ahead_test", context=ctx)
+        node.stream_subscription(Imu, "/imu_w", lambda v: log.append("imu"))
+        pub_node = Node("ahead_pub", context=ctx)
+        pub = pub_node.create_publisher(Imu, "/imu_w", STREAM_QOS)
+        ex = EventsExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(pub_node)
+        assert node.has_work_ahead() and not FlightNode("plain_test", context=ctx).has_work_ahead()
+        spinner = Spinner(ex, None, [node.work_ahead])
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "never matched"
+            spinner.spin_once(0.01)
+        node.left = 5
+        for _ in range(3):
+            spinner.spin_once(0.0)
+        assert log == []                      # a poll does no work ahead
+        spinner.spin_once(0.05)
+        spinner.spin_once(0.05)
+        assert log == ["step", "step"]        # one step a turn that would wait
+        pub.publish(m.imu_msg(2_000_000, np.zeros(3), np.ones(3)))
+        time.sleep(0.2)                       # it is in the reader now, waiting
+        spinner.spin_once(0.05)
+        assert log == ["step"] * 3 + ["imu"]  # one more step, then the message, before the next step
+        t_end = time.monotonic() + 5.0
+        while node.left and time.monotonic() < t_end:
+            spinner.spin_once(0.05)
+        assert log.count("step") == 5 and node.left == 0
+        t0 = time.monotonic()
+        spinner.spin_once(0.05)               # nothing left: the turn waits again
+        assert time.monotonic() - t0 > 0.03
+        assert node.tick_timer.total_s >= 0.005   # five steps of >= 1 ms, counted as compute
+        ex.shutdown()
+        node.destroy_node()
+        pub_node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

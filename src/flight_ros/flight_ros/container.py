@@ -28,6 +28,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from . import intra
+from .node import FlightNode
 
 ENTRY_POINT_GROUP = "flight_ros.nodes"
 # serve DDS (timers, services, topics from other processes) at least this often [s] while the
@@ -37,11 +38,15 @@ DDS_SERVICE_PERIOD = 0.02
 
 class Spinner:
     """What a driving node calls to let the process's callbacks run: ``spin_once(timeout)``
-    runs queued intra-process deliveries, or else waits up to ``timeout`` s for DDS work."""
+    runs queued intra-process deliveries, or else waits up to ``timeout`` s for DDS work. Before
+    it would wait, it runs one step of the nodes' work ahead (``FlightNode.work_ahead``) instead,
+    and only polls: the wait comes once no node has a step left."""
 
-    def __init__(self, executor, bus: intra.IntraProcessBus | None):
+    def __init__(self, executor, bus: intra.IntraProcessBus | None,
+                 work_ahead: Sequence[Callable[[], bool]] = ()):
         self.executor = executor
         self.bus = bus
+        self.work_ahead = tuple(work_ahead)
         self._last_dds = time.monotonic()
         #: set by SIGINT/SIGTERM; the next spin_once raises KeyboardInterrupt (never inside a callback)
         self.stop_requested = False
@@ -63,6 +68,11 @@ class Spinner:
             if now - self._last_dds < DDS_SERVICE_PERIOD:
                 return
             timeout_sec = 0.0
+        elif timeout_sec > 0.0:
+            for step in self.work_ahead:
+                if step():
+                    timeout_sec = 0.0   # serve whatever came meanwhile; the next turn takes the next step
+                    break
         self.executor.spin_once(timeout_sec=max(0.0, timeout_sec))
         self._last_dds = time.monotonic()
         if self.bus is not None:
@@ -115,7 +125,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     # passes, which otherwise stall a tick by 5-20 ms now and then
     gc.collect()
     gc.freeze()
-    spinner = Spinner(executor, bus)
+    spinner = Spinner(executor, bus, [n.work_ahead for n in nodes if isinstance(n, FlightNode) and n.has_work_ahead()])
     # SIGTERM ends the process as Ctrl-C does, so that launchers can stop it cleanly
     signal.signal(signal.SIGINT, spinner.request_stop)
     signal.signal(signal.SIGTERM, spinner.request_stop)

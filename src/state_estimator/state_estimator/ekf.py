@@ -149,6 +149,19 @@ class _Entry:
         self.P: np.ndarray | None = None
 
 
+class _Ahead:
+    """A pending pose applied ahead of its apply tick: the state just after it at its capture stamp
+    s (x, P), and the states of the samples after ``base`` (the last sample at or before s)
+    re-propagated from there so far (``states``, in order; the last one at t_last)."""
+
+    __slots__ = ("s", "base", "x", "P", "states", "t_last", "x_last", "P_last")
+
+    def __init__(self, s: float, base: _Entry, x: np.ndarray, P: np.ndarray):
+        self.s, self.base, self.x, self.P = s, base, x, P
+        self.states: list[tuple[np.ndarray, np.ndarray]] = []
+        self.t_last, self.x_last, self.P_last = s, x, P
+
+
 class MocapImuEkf:
     """Latency-compensating error-state EKF. Feed ``add_imu`` at the imu rate and ``add_pose`` as
     poses arrive (any order); ``add_imu`` returns the estimate at that imu stamp once initialized."""
@@ -176,6 +189,7 @@ class MocapImuEkf:
         self._hist: list[_Entry] = []
         self._pending: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._anchor: tuple[float, np.ndarray, np.ndarray] | None = None  # last update (s, x, P)
+        self._ahead: _Ahead | None = None   # the earliest pending pose, applied ahead (prepare)
         self._initialized = False
 
     @property
@@ -276,38 +290,100 @@ class MocapImuEkf:
 
     def _apply_pose(self, s: float, pos: np.ndarray, quat: np.ndarray) -> None:
         hist = self._hist
+        ahead, self._ahead = self._ahead, None
         if s < hist[0].t:
             self.stats.poses_stale += 1
             return
+        j = self._base_index(ahead) if ahead is not None and ahead.s == s else -1
+        if j >= 0:
+            # worked out ahead (prepare): only the samples that came since are left to propagate
+            while self._ahead_step(ahead, j):
+                pass
+            states = ahead.states
+        else:
+            j = len(hist) - 1
+            while hist[j].t > s:
+                j -= 1
+            ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
+            while self._ahead_step(ahead, j):
+                pass
+            states = ahead.states
+        for e, (x, P) in zip(hist[j + 1:], states):
+            e.x, e.P = x, P
+        if j == len(hist) - 1:
+            # s is the newest stamp itself: the state there is the updated one
+            hist[j].x, hist[j].P = ahead.x, ahead.P
+        self._initialized = True
+        self.stats.poses_applied += 1
+        self._anchor = (s, ahead.x, ahead.P)
+
+    def _updated_at(self, s: float, pos: np.ndarray, quat: np.ndarray, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """The state and covariance at s just after the pose there; hist[j] is the last sample at or
+        before s. Changes nothing (the first pose initializes: the state is the pose)."""
+        hist = self._hist
+        if not self._initialized:
+            return np.concatenate([pos, np.zeros(3), quat, np.zeros(6)]), np.diag(self._p0_diag)
+        a = self._anchor
+        if a is not None and a[0] >= hist[j].t:
+            # an earlier update inside this same interval: start from it, not from before it
+            t0, x, P = a
+        else:
+            t0, x, P = hist[j].t, hist[j].x, hist[j].P
+        if s > t0:
+            nxt = hist[j + 1]
+            x, P = self._propagate(x, P, nxt.f_mid, nxt.w_mid, s - t0)
+        return self._update(x, P, pos, quat)
+
+    def _base_index(self, ahead: "_Ahead") -> int:
+        """Where the sample the pose of ``ahead`` starts from is in the history now (-1: gone)."""
+        hist = self._hist
+        j = len(hist) - 1
+        while j >= 0 and hist[j] is not ahead.base:
+            j -= 1
+        return j
+
+    def _ahead_step(self, ahead: "_Ahead", j: int) -> bool:
+        """Re-propagate the next sample after hist[j] not yet covered by ``ahead``; False when none is left."""
+        hist = self._hist
+        k = j + 1 + len(ahead.states)
+        if k >= len(hist):
+            return False
+        e = hist[k]
+        x, P = self._propagate(ahead.x_last, ahead.P_last, e.f_mid, e.w_mid, e.t - ahead.t_last)
+        ahead.states.append((x, P))
+        ahead.t_last, ahead.x_last, ahead.P_last = e.t, x, P
+        return True
+
+    def prepare(self) -> bool:
+        """Do one step of the work the earliest pending pose will need when it falls due; -> True
+        when a step was done (call again), False when there is nothing to do now.
+
+        With latency compensation, a pose is applied at its capture stamp s and the stored inputs
+        after s are propagated again up to the newest sample: at the pose's apply tick that is ~10
+        propagations (20 ms of 500 Hz samples) on top of the tick's one. Called while the
+        process would otherwise wait (``FlightNode.idle``), this applies the pose ahead on a
+        copy of the states after s, one sample per call, and its apply tick only installs the
+        result. The operations are the same, in the same order, so every output is bit for bit
+        what it is without ``prepare`` (tests/unit/test_ekf.py); an earlier pose arriving, a
+        reset or a pose applied first make the work ahead void, and it is started again.
+        """
+        if not self.config.compensate_latency or not self._pending or not self._hist:
+            return False
+        s = min(self._pending)
+        hist = self._hist
+        ahead = self._ahead
+        if ahead is not None and ahead.s == s:
+            j = self._base_index(ahead)
+            if j >= 0:
+                return self._ahead_step(ahead, j)
+        if not hist[0].t <= s <= hist[-1].t:
+            return False    # stale (counted when due), or its sample has not come yet
         j = len(hist) - 1
         while hist[j].t > s:
             j -= 1
-        if not self._initialized:
-            x = np.concatenate([pos, np.zeros(3), quat, np.zeros(6)])
-            P = np.diag(self._p0_diag)
-            self._initialized = True
-        else:
-            a = self._anchor
-            if a is not None and a[0] >= hist[j].t:
-                # an earlier update inside this same interval: start from it, not from before it
-                t0, x, P = a
-            else:
-                t0, x, P = hist[j].t, hist[j].x, hist[j].P
-            if s > t0:
-                nxt = hist[j + 1]
-                x, P = self._propagate(x, P, nxt.f_mid, nxt.w_mid, s - t0)
-            x, P = self._update(x, P, pos, quat)
-        self.stats.poses_applied += 1
-        self._anchor = (s, x, P)
-        # re-propagate the stored inputs from s up to the newest sample
-        t0 = s
-        for e in hist[j + 1:]:
-            x, P = self._propagate(x, P, e.f_mid, e.w_mid, e.t - t0)
-            e.x, e.P = x, P
-            t0 = e.t
-        if j == len(hist) - 1:
-            # s is the newest stamp itself: the state there is the updated one
-            hist[j].x, hist[j].P = x, P
+        pos, quat = self._pending[s]
+        self._ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
+        return True
 
     def _propagate(self, x: np.ndarray, P: np.ndarray, f: np.ndarray, w: np.ndarray, dt: float):
         """(16,), (15, 15), mean inputs over dt [s] -> state and covariance dt later.

@@ -95,6 +95,11 @@ class EkfNode(FlightNode):
             self.get_logger().info(f"EKF initialized; first state/odom at t = {t:.4f} s")
         self._pub.publish(self._odometry(msg, est))
 
+    def _ahead_step(self) -> bool:
+        # the next pose's update and re-propagation, one sample at a time, while the process would
+        # wait: its apply tick then installs the result (MocapImuEkf.prepare; outputs unchanged)
+        return self.ekf.prepare()
+
     def _odometry(self, imu: Imu, est: EkfEstimate) -> Odometry:
         m = self._odom  # refilled each tick (flight_ros.messages: building costs more than sending)
         set_stamp(m.header, stamp_ns(imu.header.stamp))   # exactly the imu stamp, not a float round trip
