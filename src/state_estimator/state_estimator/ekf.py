@@ -295,20 +295,12 @@ class MocapImuEkf:
             self.stats.poses_stale += 1
             return
         j = self._base_index(ahead) if ahead is not None and ahead.s == s else -1
-        if j >= 0:
-            # worked out ahead (prepare): only the samples that came since are left to propagate
-            while self._ahead_step(ahead, j):
-                pass
-            states = ahead.states
-        else:
-            j = len(hist) - 1
-            while hist[j].t > s:
-                j -= 1
+        if j < 0:   # nothing worked out ahead (prepare): all of it now
+            j = self._index_at(s)
             ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
-            while self._ahead_step(ahead, j):
-                pass
-            states = ahead.states
-        for e, (x, P) in zip(hist[j + 1:], states):
+        while self._ahead_step(ahead, j):   # the samples not re-propagated yet: all, or those since prepare
+            pass
+        for e, (x, P) in zip(hist[j + 1:], ahead.states):
             e.x, e.P = x, P
         if j == len(hist) - 1:
             # s is the newest stamp itself: the state there is the updated one
@@ -333,6 +325,14 @@ class MocapImuEkf:
             nxt = hist[j + 1]
             x, P = self._propagate(x, P, nxt.f_mid, nxt.w_mid, s - t0)
         return self._update(x, P, pos, quat)
+
+    def _index_at(self, s: float) -> int:
+        """The index of the last sample at or before s (the history holds one)."""
+        hist = self._hist
+        j = len(hist) - 1
+        while hist[j].t > s:
+            j -= 1
+        return j
 
     def _base_index(self, ahead: "_Ahead") -> int:
         """Where the sample the pose of ``ahead`` starts from is in the history now (-1: gone)."""
@@ -361,7 +361,7 @@ class MocapImuEkf:
         With latency compensation, a pose is applied at its capture stamp s and the stored inputs
         after s are propagated again up to the newest sample: at the pose's apply tick that is ~10
         propagations (20 ms of 500 Hz samples) on top of the tick's one. Called while the
-        process would otherwise wait (``FlightNode.idle``), this applies the pose ahead on a
+        process would otherwise wait (``FlightNode.work_ahead``), this applies the pose ahead on a
         copy of the states after s, one sample per call, and its apply tick only installs the
         result. The operations are the same, in the same order, so every output is bit for bit
         what it is without ``prepare`` (tests/unit/test_ekf.py); an earlier pose arriving, a
@@ -378,9 +378,7 @@ class MocapImuEkf:
                 return self._ahead_step(ahead, j)
         if not hist[0].t <= s <= hist[-1].t:
             return False    # stale (counted when due), or its sample has not come yet
-        j = len(hist) - 1
-        while hist[j].t > s:
-            j -= 1
+        j = self._index_at(s)
         pos, quat = self._pending[s]
         self._ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
         return True
