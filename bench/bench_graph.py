@@ -11,7 +11,9 @@ Part 2 (free-running, composed): flies the G&CNet and the DFBC for --free-durati
 against the wall clock and prints the command latency (p50 / p99 / max), missed deadlines,
 failsafes and whether it crashed.
 
-Figures only; never pass/fail (the machines are noisy: compare within one run).
+Figures only; never pass/fail (the machines are noisy: compare within one run). Before and after
+the flights it prints the host's speed at this kind of work (``host_speed``: the EKF alone on one
+core), so that figures of different days can be told apart from changes of the code.
 ``--rounds N`` flies the arrangements N times in turn and prints each arrangement's median (and its
 ratio to separate's median): on a machine whose speed drifts, single flights compare poorly.
 
@@ -26,6 +28,7 @@ import tempfile
 import threading
 import time
 
+import numpy as np
 import psutil
 
 from flight_analysis.bag_reader import read_flight
@@ -49,6 +52,34 @@ def _cpu_monitor(cpu: dict[str, float], stop: threading.Event):
                 time.sleep(0.2)
         threading.Thread(target=sample, daemon=True).start()
     return monitor
+
+
+def host_speed(repeats: int = 3) -> float:
+    """One core's speed at the graph's kind of work [imu samples/s]: the EKF alone (Python floats and
+    small numpy arrays, as in every node's tick) over 1 s of a synthetic flight with 120 Hz
+    poses, best of ``repeats`` passes (~0.1 s each). The machines here drift by up to a third
+    within a day; this says how fast the host was while the figures were taken."""
+    from quad_model import load_params
+    from state_estimator import EkfConfig, MocapImuEkf
+    from state_estimator.synthetic_flight import figure_eight, fly, synthesize_imu, synthesize_mocap
+
+    p = load_params()
+    fl = fly(p, figure_eight(), 1.0)
+    rng = np.random.default_rng(0)
+    imu, mocap = synthesize_imu(fl, p, rng), synthesize_mocap(fl, rng, latency=0.01)
+    order = np.argsort(mocap.arrival, kind="stable")
+    best = 0.0
+    for _ in range(repeats):
+        ekf, j = MocapImuEkf(EkfConfig.load(p.gravity)), 0
+        t0 = time.perf_counter()
+        for k, tk in enumerate(imu.t):
+            while j < order.size and mocap.arrival[order[j]] <= tk:
+                i = order[j]
+                ekf.add_pose(mocap.stamp[i], mocap.position[i], mocap.quaternion[i])
+                j += 1
+            ekf.add_imu(tk, imu.specific_force[k], imu.gyro[k])
+        best = max(best, imu.t.size / (time.perf_counter() - t0))
+    return best
 
 
 def lockstep(scenario: str, duration: float, arrangement: str, out: str, round_: int = 0) -> dict:
@@ -97,6 +128,7 @@ def main() -> None:
     if args.duration <= 0 or args.free_duration < 0 or args.rounds < 1:
         ap.error("--duration and --rounds must be positive and --free-duration not negative")
     arrangements = [a for a in args.arrangements.split(",") if a]
+    speed_before = host_speed()
     with tempfile.TemporaryDirectory() as out:
         runs = [lockstep(args.scenario, args.duration, a, out, k) for k in range(args.rounds) for a in arrangements]
         print(f"== lockstep, {args.scenario}, {args.duration:g} sim s at 500 Hz (real-time factor: plant's clock "
@@ -137,6 +169,8 @@ def main() -> None:
                 print(f"{r['scenario']:14s} {r['rtf']:8.3f} {lat['p50_ms']:6.3f}/{lat['p99_ms']:6.3f}/{lat['max_ms']:7.3f} "
                       f"{r['misses']:7d} {late['p99_ms'] or 0:13.3f} {r['failsafes']:9d}  "
                       f"{'CRASH (' + r['crash'] + ')' if r['crashed'] else 'no crash'} after {r['ticks']} ticks")
+    print(f"== host speed (the EKF alone, one core): {speed_before:,.0f} imu samples/s before the flights, "
+          f"{host_speed():,.0f} after")
 
 
 if __name__ == "__main__":
