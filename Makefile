@@ -26,10 +26,10 @@ demo: $(VENV)/.core
 	$(BIN)/flight-experiment run headline --fresh --out bags --reports out/reports
 
 # the suite runs on every core (pytest-xdist, a module per worker at a time), then the tests that judge
-# wall-clock timing alone
+# wall-clock timing alone (collected from the files that mark some: collecting all takes ~8 s)
 test: $(VENV)/.train
 	$(BIN)/python -m pytest tests -n auto --dist loadscope -m "not exclusive"
-	$(BIN)/python -m pytest tests -m exclusive
+	$(BIN)/python -m pytest $$(grep -rl "mark.exclusive" tests) -m exclusive
 
 bench: $(VENV)/.train
 	for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
