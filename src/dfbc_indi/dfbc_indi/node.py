@@ -143,8 +143,9 @@ class DfbcNode(LockstepController):
                        planned_lap_times=[round(t + v, 6) for v in self.lap_times.tolist()])
         self._lap_events(t)
         self._clear_failsafe(ns)
-        self.pub_ref.publish(self._reference_msg(ns, ref))
         self._publish(ns, out.w_cmd)
+        # after the command: over DDS the plant has it while the reference (for the bag) goes out
+        self.pub_ref.publish(self._reference_msg(ns, ref))
 
     def _lap_events(self, t: float) -> None:
         rel = t - self.ctrl.t0
