@@ -190,7 +190,7 @@ def test_work_ahead_runs_while_the_process_would_wait_and_yields_to_messages(ros
     class Ahead(FlightNode):
         left = 0
 
-        def _ahead_step(self) -> bool:
+        def _work_ahead_step(self) -> bool:
             if not self.left:
                 return False
             self.left -= 1
@@ -208,7 +208,9 @@ def test_work_ahead_runs_while_the_process_would_wait_and_yields_to_messages(ros
         ex = EventsExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(pub_node)
-        assert node.has_work_ahead() and not FlightNode("plain_test", context=ctx).has_work_ahead()
+        plain = FlightNode("plain_test", context=ctx)
+        assert node.has_work_ahead() and not plain.has_work_ahead()
+        plain.destroy_node()
         spinner = Spinner(ex, None, [node.work_ahead])
         deadline = time.monotonic() + 10.0
         while pub.get_subscription_count() < 1:

@@ -348,19 +348,20 @@ class FlightNode(Node):
         return False
 
     # -- work ahead
-    def _ahead_step(self) -> bool:
+    def _work_ahead_step(self) -> bool:
         """Override: one bounded step (tens of us) of work that a later input will need, done now;
         -> True when a step was done. It must not change what the node will output."""
         return False
 
     def has_work_ahead(self) -> bool:
-        return type(self)._ahead_step is not FlightNode._ahead_step
+        """True when the node's class overrides ``_work_ahead_step``."""
+        return type(self)._work_ahead_step is not FlightNode._work_ahead_step
 
     def work_ahead(self) -> bool:
         """One step of the node's work ahead, run by the spinner while the process would otherwise
         wait for messages (never inside a callback); its time counts to the tick in progress."""
         t0 = time.perf_counter()
-        if not self._ahead_step():
+        if not self._work_ahead_step():
             return False
         self.tick_timer.add(None, time.perf_counter() - t0)
         return True

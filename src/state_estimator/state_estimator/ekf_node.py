@@ -95,7 +95,7 @@ class EkfNode(FlightNode):
             self.get_logger().info(f"EKF initialized; first state/odom at t = {t:.4f} s")
         self._pub.publish(self._odometry(msg, est))
 
-    def _ahead_step(self) -> bool:
+    def _work_ahead_step(self) -> bool:
         # the next pose's update and re-propagation, one sample at a time, while the process would
         # wait: its apply tick then installs the result (MocapImuEkf.prepare; outputs unchanged)
         return self.ekf.prepare()
