@@ -152,14 +152,13 @@ class _Entry:
 class _Ahead:
     """A pending pose applied ahead of its apply tick: the state just after it at its capture stamp
     s (x, P), and the states of the samples after ``base`` (the last sample at or before s)
-    re-propagated from there so far (``states``, in order; the last one at t_last)."""
+    re-propagated from there so far (``states``, in order)."""
 
-    __slots__ = ("s", "base", "x", "P", "states", "t_last", "x_last", "P_last")
+    __slots__ = ("s", "base", "x", "P", "states")
 
     def __init__(self, s: float, base: _Entry, x: np.ndarray, P: np.ndarray):
         self.s, self.base, self.x, self.P = s, base, x, P
         self.states: list[tuple[np.ndarray, np.ndarray]] = []
-        self.t_last, self.x_last, self.P_last = s, x, P
 
 
 class MocapImuEkf:
@@ -348,10 +347,10 @@ class MocapImuEkf:
         k = j + 1 + len(ahead.states)
         if k >= len(hist):
             return False
+        # from the last sample covered, or from the update at s
+        (x, P), t0 = (ahead.states[-1], hist[k - 1].t) if ahead.states else ((ahead.x, ahead.P), ahead.s)
         e = hist[k]
-        x, P = self._propagate(ahead.x_last, ahead.P_last, e.f_mid, e.w_mid, e.t - ahead.t_last)
-        ahead.states.append((x, P))
-        ahead.t_last, ahead.x_last, ahead.P_last = e.t, x, P
+        ahead.states.append(self._propagate(x, P, e.f_mid, e.w_mid, e.t - t0))
         return True
 
     def prepare(self) -> bool:
