@@ -61,23 +61,17 @@ def host_speed(repeats: int = 3) -> float:
     within a day; this says how fast the host was while the figures were taken."""
     from quad_model import load_params
     from state_estimator import EkfConfig, MocapImuEkf
-    from state_estimator.synthetic_flight import figure_eight, fly, synthesize_imu, synthesize_mocap
+    from state_estimator.synthetic_flight import feed_ekf, figure_eight, fly, synthesize_imu, synthesize_mocap
 
     p = load_params()
     fl = fly(p, figure_eight(), 1.0)
     rng = np.random.default_rng(0)
     imu, mocap = synthesize_imu(fl, p, rng), synthesize_mocap(fl, rng, latency=0.01)
-    order = np.argsort(mocap.arrival, kind="stable")
     best = 0.0
     for _ in range(repeats):
-        ekf, j = MocapImuEkf(EkfConfig.load(p.gravity)), 0
+        ekf = MocapImuEkf(EkfConfig.load(p.gravity))
         t0 = time.perf_counter()
-        for k, tk in enumerate(imu.t):
-            while j < order.size and mocap.arrival[order[j]] <= tk:
-                i = order[j]
-                ekf.add_pose(mocap.stamp[i], mocap.position[i], mocap.quaternion[i])
-                j += 1
-            ekf.add_imu(tk, imu.specific_force[k], imu.gyro[k])
+        feed_ekf(ekf, imu, mocap)
         best = max(best, imu.t.size / (time.perf_counter() - t0))
     return best
 

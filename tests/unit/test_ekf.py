@@ -4,7 +4,7 @@ import pytest
 
 from quad_model.frames import rotation_matrix
 from state_estimator import ConfigError, EkfConfig, InputRejected, MocapImuEkf
-from state_estimator.synthetic_flight import (attitude_error, figure_eight, fly, synthesize_imu,
+from state_estimator.synthetic_flight import (attitude_error, feed_ekf, figure_eight, fly, synthesize_imu,
                                               synthesize_mocap)
 
 SETTLE = 1.0            # s: the filter starts from v = 0 and zero biases
@@ -28,21 +28,15 @@ def run_ekf(config, imu, mocap, arrival=None, ahead=None):
     ``ahead(k)``: how many ``prepare`` steps to offer after imu sample k (None: never; a count
     larger than the work left stops at the first False)."""
     ekf = MocapImuEkf(config)
-    arrival = mocap.arrival if arrival is None else arrival
-    order = np.argsort(arrival, kind="stable")
-    j, out = 0, []
     ekf.steps_ahead = 0
-    for k, tk in enumerate(imu.t):
-        while j < order.size and arrival[order[j]] <= tk:
-            i = order[j]
-            ekf.add_pose(mocap.stamp[i], mocap.position[i], mocap.quaternion[i])
-            j += 1
-        out.append(ekf.add_imu(tk, imu.specific_force[k], imu.gyro[k]))
-        for _ in range(ahead(k) if ahead else 0):
+
+    def offer(k):
+        for _ in range(ahead(k)):
             if not ekf.prepare():
                 break
             ekf.steps_ahead += 1
-    return ekf, out
+
+    return ekf, feed_ekf(ekf, imu, mocap, arrival, offer if ahead else None)
 
 
 def assert_same_outputs(a_out, b_out):

@@ -178,6 +178,25 @@ def synthesize_mocap(flight: Flight, rng: np.random.Generator, rate: float = 120
     return MocapPoses(stamp=t, arrival=t + latency, position=pos, quaternion=quat)
 
 
+def feed_ekf(ekf, imu: ImuSamples, mocap: MocapPoses, arrival: np.ndarray | None = None,
+             after_sample: Callable[[int], None] | None = None) -> list:
+    """Feed a ``MocapImuEkf`` the imu samples and the poses interleaved by arrival time [s] (the
+    poses' own by default; a pose arriving at a sample's stamp comes first) -> its estimate, or
+    None, at each imu sample. ``after_sample(k)`` runs after sample k went in."""
+    arrival = mocap.arrival if arrival is None else arrival
+    order = np.argsort(arrival, kind="stable")
+    j, out = 0, []
+    for k, tk in enumerate(imu.t):
+        while j < order.size and arrival[order[j]] <= tk:
+            i = order[j]
+            ekf.add_pose(mocap.stamp[i], mocap.position[i], mocap.quaternion[i])
+            j += 1
+        out.append(ekf.add_imu(tk, imu.specific_force[k], imu.gyro[k]))
+        if after_sample is not None:
+            after_sample(k)
+    return out
+
+
 def attitude_error(euler_est: np.ndarray, euler_true: np.ndarray) -> np.ndarray:
     """(N, 3), (N, 3) ZYX Euler [rad] -> (N,) angle [rad] of the rotation between them."""
     Re, Rt = rotation_matrix(euler_est), rotation_matrix(euler_true)
