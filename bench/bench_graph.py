@@ -7,9 +7,9 @@ moment estimator and the recorder, default noise) once per process arrangement -
 ratios to ``separate``, CPU seconds per process, command latency, messages lost (recorded vs published)
 and command timeouts.
 
-Part 2 (free-running, composed): flies the G&CNet and the DFBC for --free-duration sim seconds
-against the wall clock and prints the command latency (p50 / p99 / max), missed deadlines,
-failsafes and whether it crashed.
+Part 2 (free-running, composed unless --free-compose says otherwise): flies the G&CNet and the
+DFBC for --free-duration sim seconds against the wall clock and prints the command latency (p50 /
+p99 / max, late commands included), missed deadlines, failsafes and whether it crashed.
 
 Figures only; never pass/fail (the machines are noisy: compare within one run). Before and after
 the flights it prints the host's speed at this kind of work (``host_speed``: the EKF alone on one
@@ -18,7 +18,7 @@ core), so that figures of different days can be told apart from changes of the c
 ratio to separate's median): on a machine whose speed drifts, single flights compare poorly.
 
 Run: .venv/bin/python bench/bench_graph.py [--duration 10] [--free-duration 20] [--arrangements all,separate]
-     [--rounds 3]
+     [--rounds 3] [--free-compose separate]
 """
 from __future__ import annotations
 
@@ -97,9 +97,9 @@ def lockstep(scenario: str, duration: float, arrangement: str, out: str, round_:
             "compute": sm["timing"]["compute_per_tick_ms"]}
 
 
-def free_running(scenario: str, duration: float, out: str, name: str) -> dict:
+def free_running(scenario: str, duration: float, out: str, name: str, arrangement: str = "all") -> dict:
     s = load_scenario(scenario, {"duration": duration, "lockstep": False})
-    res = run_scenario(s, out, name, progress=False)
+    res = run_scenario(s, out, name, progress=False, compose=arrangement)
     sm = res.summary
     return {"scenario": scenario, "rtf": sm["real_time_factor"], "latency": sm["timing"]["cmd_latency_ms"],
             "misses": sm["timing"]["deadline_misses"], "lateness": sm["timing"]["tick_lateness_ms"],
@@ -115,6 +115,7 @@ def main() -> None:
     ap.add_argument("--arrangements", default="separate,chain,all")
     ap.add_argument("--free-duration", type=float, default=20.0, help="sim seconds of each free-running flight (0: skip them)")
     ap.add_argument("--free", default="track_gcnet,track_dfbc", help="free-running scenarios ('' to skip)")
+    ap.add_argument("--free-compose", default="all", help="process arrangement of the free-running flights")
     ap.add_argument("--rounds", type=int, default=1,
                     help="fly the arrangements this many times, in turn, and compare their medians (the machine's "
                          "speed drifts between flights)")
@@ -151,10 +152,10 @@ def main() -> None:
             comp = ", ".join(f"{n} {c['p50_ms']:.3f}" for n, c in r["compute"].items() if c.get("p50_ms") is not None)
             print(f"  {r['arrangement']}: CPU s per process (with children and start-up) over {r['flying']:.1f} s of "
                   f"flight: {cpu}; compute p50 per tick [ms]: {comp}")
-        free = [free_running(sc, args.free_duration, out, f"free_{sc}") for sc in args.free.split(",")
-                if sc and args.free_duration > 0]
+        free = [free_running(sc, args.free_duration, out, f"free_{sc}", args.free_compose)
+                for sc in args.free.split(",") if sc and args.free_duration > 0]
         if free:
-            print(f"== free-running against the wall clock, composed, {args.free_duration:g} sim s "
+            print(f"== free-running against the wall clock, {args.free_compose}, {args.free_duration:g} sim s "
                   f"(deadline: one control period, 2 ms)")
             print(f"{'scenario':14s} {'sim/wall':>8s} {'lat p50/p99/max [ms]':>22s} {'missed':>7s} {'late p99 [ms]':>13s}"
                   f" {'failsafes':>9s}  result")

@@ -18,11 +18,12 @@ def test_free_running_flight_keeps_the_wall_clock_and_reports_its_deadlines(tmp_
     ticks = read_flight(res.bag).event("end")["ticks"]
     assert ticks == 5000
     lat, late = tm["cmd_latency_ms"], tm["tick_lateness_ms"]
-    # a latency sample for every tick whose command came while the tick was current
+    # a latency sample for every tick whose command came, in time or late
     assert 0.9 * ticks <= lat["n"] <= ticks
+    assert tm["ticks"] == ticks
     assert 0 < lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
     assert lat["p50_ms"] < 2.0                       # typically within one control period
-    # every tick without an on-time command is a missed deadline; never more than the ticks
+    # every tick without a command is a missed deadline, and so is every late one; never more than the ticks
     assert ticks - lat["n"] <= tm["deadline_misses"] <= ticks
     assert late["n"] == ticks and late["p50_ms"] <= late["p99_ms"] <= late["max_ms"]
     nodes = set(tm["compute_per_tick_ms"])

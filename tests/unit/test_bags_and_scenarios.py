@@ -7,7 +7,7 @@ from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import Reader
 
 from flight_analysis.bag_reader import deserialize, read_flight
-from flight_analysis.summary import energy, summarize_bag
+from flight_analysis.summary import energy, format_summary, summarize_bag
 from flight_bringup.bag_writer import SegmentedBagWriter
 from flight_bringup.scenario import ScenarioError, load_scenario
 from quad_model import topics
@@ -70,6 +70,25 @@ def test_summary_energy_of_a_constant_command(tmp_path):
     assert energy(np.array([0.0]), np.zeros((1, 4))) == 0.0
     f = read_flight(bag)
     assert f.rotor_limits() == (5000.0, 10000.0)
+
+
+@pytest.mark.parametrize("misses, hint", [(3, False), (100, True)])
+def test_summary_reports_missed_deadlines_of_all_ticks_and_says_when_the_graph_fell_behind(tmp_path, misses, hint):
+    bag = tmp_path / "bag"
+    w = SegmentedBagWriter(bag)
+    w.add_topic("/rotor_cmd", topics.TYPES[topics.ROTOR_CMD])
+    w.add_topic("/flight/events", topics.TYPES[topics.EVENTS])
+    w.write("/flight/events", 0, serialize_message(ros_io.event_msg("start", 0.0, w_min=5000.0, w_max=10000.0)))
+    _write_cmds(w, 501, 7500.0)
+    lat = {"n": 480, "p50_ms": 1.2, "p99_ms": 9.5, "max_ms": 20.0, "mean_ms": 1.5}
+    w.write("/flight/events", 10**9, serialize_message(ros_io.event_msg(
+        "end", 1.0, reason="duration", ticks=500, lockstep=False, cmd_latency=lat, deadline_misses=misses)))
+    w.close()
+    s = summarize_bag(bag)
+    assert s["timing"]["ticks"] == 500 and s["timing"]["mode"] == "free-running"
+    text = format_summary(s)
+    assert f"{misses} of 500 ticks past one control period" in text
+    assert ("did not keep up with the wall clock" in text) == hint
 
 
 def _scenario(tmp_path, text):

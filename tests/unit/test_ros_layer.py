@@ -10,7 +10,7 @@ from rclpy.serialization import deserialize_message
 from flight_ros import messages as m
 from flight_ros.intra import IntraProcessBus
 from flight_ros.join import StampJoin
-from flight_ros.timing import TickTimer, stats_ms
+from flight_ros.timing import CommandLatency, TickTimer, stats_ms
 from sensor_msgs.msg import JointState
 
 
@@ -49,6 +49,19 @@ def test_tick_timer_sums_callbacks_per_tick():
     s = t.summary()
     assert s["n"] == 3 and s["max_ms"] == pytest.approx(6.0) and s["total_s"] == pytest.approx(0.011)
     assert stats_ms([])["p50_ms"] is None
+
+
+def test_command_latency_counts_late_answers_once_and_forgets_old_ticks():
+    lat = CommandLatency(window=3)
+    for k in range(4):
+        lat.sent(k, 10.0 + 0.002 * k)
+    assert lat.answer(1, 10.0035) == pytest.approx(0.0015)   # in time
+    assert lat.answer(2, 10.0090) == pytest.approx(0.0050)   # 2.5 periods late: still its true latency
+    assert lat.answer(2, 10.0100) is None                    # a repeat
+    assert lat.answer(0, 10.0100) is None                    # beyond the window (3 ticks): forgotten
+    assert lat.answer(9, 10.0100) is None                    # never sent
+    s = lat.hist.stats()
+    assert s["n"] == 2 and s["max_ms"] == pytest.approx(5.0)
 
 
 def test_timing_histogram_reads_quantiles_within_a_bin_in_constant_memory():

@@ -108,7 +108,8 @@ def timing(flight: Flight) -> dict:
     if "compute" in end:
         compute = {"plant": end["compute"], **compute}
     return {"mode": "lockstep" if end.get("lockstep", True) else "free-running",
-            "cmd_latency_ms": end.get("cmd_latency"), "deadline_misses": end.get("deadline_misses"),
+            "ticks": end.get("ticks"), "cmd_latency_ms": end.get("cmd_latency"),
+            "deadline_misses": end.get("deadline_misses"),
             "tick_lateness_ms": end.get("tick_lateness"), "compute_per_tick_ms": compute}
 
 
@@ -122,7 +123,14 @@ def format_summary(summary: dict) -> str:
     lat = tm.get("cmd_latency_ms") or {}
     if lat.get("n"):
         lines.append(f"{tm['mode']}: command latency p50 {lat['p50_ms']:.3f} / p99 {lat['p99_ms']:.3f} / max "
-                     f"{lat['max_ms']:.3f} ms, {tm.get('deadline_misses')} of {lat['n']} ticks past one control period")
+                     f"{lat['max_ms']:.3f} ms, {tm.get('deadline_misses')} of {tm.get('ticks') or lat['n']} ticks "
+                     "past one control period")
+        ticks, misses = tm.get("ticks") or 0, tm.get("deadline_misses") or 0
+        if tm["mode"] == "free-running" and misses > 0.05 * ticks:
+            # the usual cause: too few cores for the arrangement (separate processes pay ~15 DDS
+            # deliveries a tick), and a graph that falls behind the wall clock never catches up
+            lines.append(f"free-running: the graph did not keep up with the wall clock ({100 * misses / ticks:.0f}% "
+                         "of ticks missed their deadline); fly it composed (--compose all) or in lockstep")
     if "energy" in summary:
         lines.append(f"energy E = int ||u||^2 dt over the whole flight: {summary['energy']:.3f}; saturated "
                      f"commands (all rotors, whole flight): {100 * summary['saturated_fraction']:.1f}%")

@@ -8,6 +8,7 @@ read from it to within one bin (1 %).
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -65,6 +66,36 @@ def stats_ms(samples) -> dict:
     p50, p99 = np.percentile(a, [50.0, 99.0])
     return {"n": int(a.size), "p50_ms": round(1e3 * float(p50), 4), "p99_ms": round(1e3 * float(p99), 4),
             "max_ms": round(1e3 * float(a.max()), 4), "mean_ms": round(1e3 * float(a.mean()), 4)}
+
+
+class CommandLatency:
+    """Latency from each tick's publish to the first command stamped for it [s], late ones included.
+
+    ``sent(ns, t)`` when tick ns goes out at perf_counter time t [s]; ``answer(ns, t)`` when a command
+    stamped ns arrives at t: the first answer of a tick among the last ``window`` sent adds t - sent
+    to ``hist`` and is returned; a repeat, or a tick not sent or forgotten, returns None. A command
+    that comes after its deadline counts with its true latency, so p99 and the missed deadlines
+    describe the same commands (counting only the answers that came in time would hide the late
+    ones from the percentiles)."""
+
+    def __init__(self, window: int = 500) -> None:
+        self.hist = TimingHistogram()
+        self.window = window
+        self._sent: dict[int, float] = {}
+        self._order: deque[int] = deque()
+
+    def sent(self, ns: int, t: float) -> None:
+        self._sent[ns] = t
+        self._order.append(ns)
+        if len(self._order) > self.window:
+            self._sent.pop(self._order.popleft(), None)
+
+    def answer(self, ns: int, t: float) -> float | None:
+        t0 = self._sent.pop(ns, None)
+        if t0 is None:
+            return None
+        self.hist.add(t - t0)
+        return t - t0
 
 
 class TickTimer:

@@ -31,9 +31,10 @@ next tick, from a launcher's ``node_died`` event with policy respawn until that 
 ``respawned`` (the simulation waits for the graph; see flight_bringup.fault_runner).
 
 Timing, in both modes (the ``end`` event and the run's summary carry it): the latency from a
-tick's publish to the arrival of its rotor_cmd (p50, p99, max), missed deadlines (commands that
-came more than one period after their tick, or never), how late ticks were published against
-the wall clock (free-running), and the plant's own compute time per tick.
+tick's publish to the arrival of its rotor_cmd (p50, p99, max; a command that came after its
+deadline counts with its true latency, ticks of the initial hold not at all), missed deadlines
+(commands that came more than one period after their tick, or never), how late ticks were
+published against the wall clock (free-running), and the plant's own compute time per tick.
 """
 from __future__ import annotations
 
@@ -51,7 +52,7 @@ from flight_ros.container import node_main
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS, STREAM_QOS
-from flight_ros.timing import TickTimer, TimingHistogram, stats_ms
+from flight_ros.timing import CommandLatency, TickTimer, TimingHistogram, stats_ms
 from quad_model import guard, load_params, topics
 from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
@@ -195,7 +196,8 @@ class PlantNode(FlightNode):
         # timing of the tick in flight: its stamp and when it went out (perf_counter s)
         self._tick_ns = -1
         self._tick_sent = 0.0
-        self.latency = TimingHistogram()    # s, tick publish -> its rotor_cmd
+        self._tick_latency: float | None = None   # s, of the tick in flight's command, once in
+        self.latency = CommandLatency()     # s, tick publish -> its rotor_cmd
         self.lateness = TimingHistogram()   # s, tick publish - its wall-clock due time (free-running)
         self.deadline_misses = 0
         self.compute = TickTimer()
@@ -302,11 +304,14 @@ class PlantNode(FlightNode):
             self._last_cmd_wall = time.perf_counter()
             self.event("commander_back", max(self._tick_ns, 0) * 1e-9, stamp=ns * 1e-9)
             self.get_logger().info(f"rotor_cmd back (stamped {ns * 1e-9:.3f} s)")
+        # a genuine answer counts with its latency whether it is in time, late but still used
+        # (free-running: the tick before), or too late and refused
+        lat = self.latency.answer(ns, time.perf_counter())
         if ns != self._tick_ns and (self.lockstep or ns != self._tick_ns - self.tick_ns or ns <= self.cmd_ns):
             self._refuse("out_of_tick", msg, ns)
             return
         if ns == self._tick_ns:
-            self.latency.add(time.perf_counter() - self._tick_sent)
+            self._tick_latency = lat
         self.u = self.lim.to_u(w)
         self.cmd_ns = ns
         self._last_cmd_wall = time.perf_counter()
@@ -389,6 +394,7 @@ class PlantNode(FlightNode):
                 self.pub_pose.publish(msgs.pose_msg(int(round(pose.stamp * 1e9)), pose.position, pose.quaternion))
         self._tick_ns = ns
         self._tick_sent = time.perf_counter()
+        self._tick_latency = None
         # what the estimators and controllers wait for first; the clock and the ground truth (the
         # recorder's) go out while they compute: each DDS publish costs ~0.1-0.3 ms between
         # processes, and no node of the tick chain reads /clock (they go by the messages' stamps)
@@ -470,8 +476,10 @@ class PlantNode(FlightNode):
                 self._publish_tick()
                 if not self.lockstep:
                     self.lateness.add(self._tick_sent - (wall0 + k * period))
-                self.compute.add(ns, time.perf_counter() - t0)
                 holding = self.lockstep and ns * 1e-9 < self.init_hold
+                if not holding:   # the initial hold steps on without waiting for commands
+                    self.latency.sent(ns, self._tick_sent)
+                self.compute.add(ns, time.perf_counter() - t0)
                 if holding:
                     spinner.spin_once(0.0)
                 elif paced:
@@ -480,8 +488,7 @@ class PlantNode(FlightNode):
                     self._await_command(spinner, ns, time.perf_counter() + self.cmd_timeout, True)
                 else:
                     self._await_command(spinner, ns, wall0 + (k + 1) * period, False)
-                if not holding and (self.cmd_ns < ns or self.latency and self.cmd_ns == ns
-                                    and self.latency.last > period):
+                if not holding and (self.cmd_ns < ns or (self._tick_latency or 0.0) > period):
                     self.deadline_misses += 1
                 t0 = time.perf_counter()
                 crashed = self.core.step(self.trim if holding or self.commander_lost else self.u)
@@ -501,9 +508,9 @@ class PlantNode(FlightNode):
                    rejected_cmds=self.bad_cmds, foreign_cmds=self.refused["foreign"],
                    out_of_tick_cmds=self.refused["out_of_tick"], wall_s=round(wall, 3),
                    real_time_factor=round(rtf, 3) if rtf else None, lockstep=self.lockstep,
-                   cmd_latency=stats_ms(self.latency), deadline_misses=self.deadline_misses,
+                   cmd_latency=stats_ms(self.latency.hist), deadline_misses=self.deadline_misses,
                    tick_lateness=stats_ms(self.lateness), compute=self.compute.summary())
-        lat = stats_ms(self.latency)
+        lat = stats_ms(self.latency.hist)
         self.get_logger().info(
             f"end ({end_reason}) at t = {self.core.t:.3f} s, {rtf or 0:.2f}x real time; command latency p50 "
             f"{lat['p50_ms']} ms, p99 {lat['p99_ms']} ms, max {lat['max_ms']} ms; {self.deadline_misses} missed "
