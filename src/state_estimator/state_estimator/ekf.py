@@ -31,21 +31,12 @@ from typing import Any
 import numpy as np
 
 from .config import EKF_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
+from .propagation import propagator
 from .so3 import quat_conj, quat_exp, quat_log, quat_mul, quat_to_rot, rot_to_euler
 
-NX_NOMINAL = 16
-NX_ERROR = 15
 _I3 = np.eye(3)
-_I15 = np.eye(NX_ERROR)
 _MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])   # error-state entries a pose measures: dp, dtheta
 _MEAS_IX = np.ix_(_MEAS_IDX, _MEAS_IDX)
-# the entries of the transition matrix that depend on the step (row-major flat indices, in the
-# order _propagate lists their values): dp/dv, dtheta/dbg, dv/dtheta, dv/dba, dtheta/dtheta
-_F_VARIABLE = np.array([r * NX_ERROR + c for r, c in
-                        [(0, 3), (1, 4), (2, 5), (6, 12), (7, 13), (8, 14)]
-                        + [(r, c) for r in (3, 4, 5) for c in (6, 7, 8)]
-                        + [(r, c) for r in (3, 4, 5) for c in (9, 10, 11)]
-                        + [(r, c) for r in (6, 7, 8) for c in (6, 7, 8)]])
 
 
 class InputRejected(ValueError):
@@ -165,11 +156,12 @@ class MocapImuEkf:
     """Latency-compensating error-state EKF. Feed ``add_imu`` at the imu rate and ``add_pose`` as
     poses arrive (any order); ``add_imu`` returns the estimate at that imu stamp once initialized."""
 
-    def __init__(self, config: EkfConfig):
+    def __init__(self, config: EkfConfig, compiled: bool | None = None):
+        """``compiled``: the prediction step in C (None: where a C compiler is at hand, unless
+        FLIGHT_COMPILED=0) or in numpy (False); the results are the same (state_estimator.propagation)."""
         self.config = config
         self.stats = EkfStats()
         c = config
-        self._g = np.array([0.0, 0.0, c.gravity])
         self._q_diag = np.concatenate([np.zeros(3), np.full(3, c.accel_noise_density ** 2),
                                        np.full(3, c.gyro_noise_density ** 2),
                                        np.full(3, c.accel_bias_random_walk ** 2),
@@ -179,8 +171,9 @@ class MocapImuEkf:
         self._p0_diag = np.concatenate([np.full(3, c.mocap_position_std ** 2), np.full(3, c.init_velocity_std ** 2),
                                         np.full(3, c.mocap_attitude_std ** 2), np.full(3, c.init_accel_bias_std ** 2),
                                         np.full(3, c.init_gyro_bias_std ** 2)])
-        self._F = _I15.copy()   # transition matrix workspace: only its dt-dependent blocks change
-        self._Q = np.diag(self._q_diag)   # process noise per second (diagonal)
+        # the prediction over one imu interval: ~1,700 a second (500 Hz and the history re-propagated
+        # at every pose)
+        self._propagate, self.propagation_impl = propagator(c.gravity, np.diag(self._q_diag), compiled)
         self.reset()
 
     def reset(self) -> None:
@@ -381,55 +374,6 @@ class MocapImuEkf:
         pos, quat = self._pending[s]
         self._ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
         return True
-
-    def _propagate(self, x: np.ndarray, P: np.ndarray, f: np.ndarray, w: np.ndarray, dt: float):
-        """(16,), (15, 15), mean inputs over dt [s] -> state and covariance dt later.
-
-        Written on Python floats: this runs ~1,700 times a second (500 Hz plus the history
-        re-propagated at every pose), and small-array numpy calls cost more than the math.
-        """
-        px, py, pz, vx, vy, vz, qx, qy, qz, qw, bax, bay, baz, bgx, bgy, bgz = x.tolist()
-        fx, fy, fz = f.tolist()
-        wx, wy, wz = w.tolist()
-        ax, ay, az = fx - bax, fy - bay, fz - baz
-        # R(q), body to world
-        r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
-        r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
-        r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
-        awx = r00 * ax + r01 * ay + r02 * az
-        awy = r10 * ax + r11 * ay + r12 * az
-        awz = r20 * ax + r21 * ay + r22 * az + self._g[2]
-        h = 0.5 * dt * dt
-        # q <- q Exp(om dt)
-        ox, oy, oz = (wx - bgx) * dt, (wy - bgy) * dt, (wz - bgz) * dt
-        ang = math.sqrt(ox * ox + oy * oy + oz * oz)
-        sc = 0.5 - ang * ang / 48.0 if ang < 1e-4 else math.sin(0.5 * ang) / ang
-        dx_, dy_, dz_, dw_ = sc * ox, sc * oy, sc * oz, math.cos(0.5 * ang)
-        nx_ = qw * dx_ + qx * dw_ + qy * dz_ - qz * dy_
-        ny_ = qw * dy_ - qx * dz_ + qy * dw_ + qz * dx_
-        nz_ = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw_
-        nw_ = qw * dw_ - qx * dx_ - qy * dy_ - qz * dz_
-        nn = 1.0 / math.sqrt(nx_ * nx_ + ny_ * ny_ + nz_ * nz_ + nw_ * nw_)
-        xn = np.array([px + vx * dt + h * awx, py + vy * dt + h * awy, pz + vz * dt + h * awz,
-                       vx + awx * dt, vy + awy * dt, vz + awz * dt,
-                       nx_ * nn, ny_ * nn, nz_ * nn, nw_ * nn, bax, bay, baz, bgx, bgy, bgz])
-        F = self._F
-        m = -dt
-        F.put(_F_VARIABLE, (
-            dt, dt, dt, m, m, m,
-            # d(dv)/d(dtheta) = -R [a]x dt
-            m * (r01 * az - r02 * ay), m * (r02 * ax - r00 * az), m * (r00 * ay - r01 * ax),
-            m * (r11 * az - r12 * ay), m * (r12 * ax - r10 * az), m * (r10 * ay - r11 * ax),
-            m * (r21 * az - r22 * ay), m * (r22 * ax - r20 * az), m * (r20 * ay - r21 * ax),
-            # d(dv)/d(db_a) = -R dt
-            m * r00, m * r01, m * r02, m * r10, m * r11, m * r12, m * r20, m * r21, m * r22,
-            # d(dtheta)/d(dtheta) = Exp(-om dt) = R(dq)^T
-            1 - 2 * (dy_ * dy_ + dz_ * dz_), 2 * (dx_ * dy_ + dz_ * dw_), 2 * (dx_ * dz_ - dy_ * dw_),
-            2 * (dx_ * dy_ - dz_ * dw_), 1 - 2 * (dx_ * dx_ + dz_ * dz_), 2 * (dy_ * dz_ + dx_ * dw_),
-            2 * (dx_ * dz_ + dy_ * dw_), 2 * (dy_ * dz_ - dx_ * dw_), 1 - 2 * (dx_ * dx_ + dy_ * dy_)))
-        Pn = F @ P @ F.T
-        Pn += self._Q * dt   # one dense add of a diagonal: cheaper than indexing the diagonal
-        return xn, Pn
 
     def _update(self, x: np.ndarray, P: np.ndarray, pos: np.ndarray, quat: np.ndarray):
         """Pose update: residual of position and of attitude (body-frame rotation vector)."""

@@ -1,0 +1,191 @@
+"""The EKF's prediction over one imu interval, written once, run compiled or in numpy.
+
+``propagate_components`` is the one statement of the step's math: the nominal state (16) and
+the step-dependent entries of the error-state transition matrix F (15 x 15, ``F_VARIABLE``) from
+the state, the mean specific force and gyro over the interval, its length and gravity. It runs
+on Python floats, and once on ``quad_model.kernels``' tracing symbols, which turn it into C.
+
+The covariance is P' = F P F^T + Q dt with every sum taken in one fixed order (over k = 0..14,
+each product rounded, then added: no fused multiply-adds), in C as loops and in numpy as an
+``add.accumulate`` along k; so the compiled step and the numpy step give the same bits. (numpy's
+``F @ P`` goes to BLAS, whose order of summation depends on the CPU's kernel: fast, but neither
+of the two.)
+
+``propagator(gz, q)`` -> (step, what it is): ``step(x, P, f, w, dt) -> (x', P')``, compiled
+where a C compiler is at hand (~5 us a step with the call; FLIGHT_COMPILED=0 turns it off),
+else in numpy (~60 us: the same results, slower).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+from types import SimpleNamespace
+from typing import Callable, Sequence
+
+import numpy as np
+
+from quad_model.kernels import Tape, Sym, build, c_call, c_operand
+
+NX_NOMINAL = 16
+NX_ERROR = 15
+# the entries of the transition matrix that depend on the step (row-major flat indices, in the
+# order propagate_components lists their values): dp/dv, dtheta/dbg, dv/dtheta, dv/dba, dtheta/dtheta
+F_VARIABLE = np.array([r * NX_ERROR + c for r, c in
+                       [(0, 3), (1, 4), (2, 5), (6, 12), (7, 13), (8, 14)]
+                       + [(r, c) for r in (3, 4, 5) for c in (6, 7, 8)]
+                       + [(r, c) for r in (3, 4, 5) for c in (9, 10, 11)]
+                       + [(r, c) for r in (6, 7, 8) for c in (6, 7, 8)]])
+#: below this rotation angle [rad] sin(a/2)/a is its series (the division would lose digits)
+SMALL_ANGLE = 1e-4
+
+
+def _sinc_half(a: float) -> float:
+    """sin(a/2) / a, and its series near 0 (also written in C in ``c_source``: keep the two alike)."""
+    return 0.5 - a * a / 48.0 if a < SMALL_ANGLE else math.sin(0.5 * a) / a
+
+
+FLOAT_OPS = SimpleNamespace(sqrt=math.sqrt, cos=math.cos, sinc_half=_sinc_half)
+
+
+def propagate_components(x: Sequence, f: Sequence, w: Sequence, dt, gz, ops=FLOAT_OPS) -> tuple[list, list]:
+    """State x (16), mean specific force f (3) FRD [m/s^2] and gyro w (3) [rad/s] over dt [s],
+    gravity gz [m/s^2] -> (the state dt later (16), F's step-dependent entries in F_VARIABLE order).
+
+    a = R (f - b_a) + g e_z, q <- q Exp((w - b_g) dt); the attitude error is about the body axes."""
+    px, py, pz, vx, vy, vz, qx, qy, qz, qw, bax, bay, baz, bgx, bgy, bgz = x
+    fx, fy, fz = f
+    wx, wy, wz = w
+    ax, ay, az = fx - bax, fy - bay, fz - baz
+    # R(q), body to world
+    r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
+    r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
+    r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
+    awx = r00 * ax + r01 * ay + r02 * az
+    awy = r10 * ax + r11 * ay + r12 * az
+    awz = r20 * ax + r21 * ay + r22 * az + gz
+    h = 0.5 * dt * dt
+    # q <- q Exp(om dt)
+    ox, oy, oz = (wx - bgx) * dt, (wy - bgy) * dt, (wz - bgz) * dt
+    ang = ops.sqrt(ox * ox + oy * oy + oz * oz)
+    sc = ops.sinc_half(ang)
+    dx_, dy_, dz_, dw_ = sc * ox, sc * oy, sc * oz, ops.cos(0.5 * ang)
+    nx_ = qw * dx_ + qx * dw_ + qy * dz_ - qz * dy_
+    ny_ = qw * dy_ - qx * dz_ + qy * dw_ + qz * dx_
+    nz_ = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw_
+    nw_ = qw * dw_ - qx * dx_ - qy * dy_ - qz * dz_
+    nn = 1.0 / ops.sqrt(nx_ * nx_ + ny_ * ny_ + nz_ * nz_ + nw_ * nw_)
+    xn = [px + vx * dt + h * awx, py + vy * dt + h * awy, pz + vz * dt + h * awz,
+          vx + awx * dt, vy + awy * dt, vz + awz * dt,
+          nx_ * nn, ny_ * nn, nz_ * nn, nw_ * nn, bax, bay, baz, bgx, bgy, bgz]
+    m = -dt
+    fv = [dt, dt, dt, m, m, m,
+          # d(dv)/d(dtheta) = -R [a]x dt
+          m * (r01 * az - r02 * ay), m * (r02 * ax - r00 * az), m * (r00 * ay - r01 * ax),
+          m * (r11 * az - r12 * ay), m * (r12 * ax - r10 * az), m * (r10 * ay - r11 * ax),
+          m * (r21 * az - r22 * ay), m * (r22 * ax - r20 * az), m * (r20 * ay - r21 * ax),
+          # d(dv)/d(db_a) = -R dt
+          m * r00, m * r01, m * r02, m * r10, m * r11, m * r12, m * r20, m * r21, m * r22,
+          # d(dtheta)/d(dtheta) = Exp(-om dt) = R(dq)^T
+          1 - 2 * (dy_ * dy_ + dz_ * dz_), 2 * (dx_ * dy_ + dz_ * dw_), 2 * (dx_ * dz_ - dy_ * dw_),
+          2 * (dx_ * dy_ - dz_ * dw_), 1 - 2 * (dx_ * dx_ + dz_ * dz_), 2 * (dy_ * dz_ + dx_ * dw_),
+          2 * (dx_ * dz_ + dy_ * dw_), 2 * (dy_ * dz_ - dx_ * dw_), 1 - 2 * (dx_ * dx_ + dy_ * dy_)]
+    return xn, fv
+
+
+_accumulate = np.add.accumulate
+
+
+def covariance_step(F: np.ndarray, P: np.ndarray, Q: np.ndarray, dt: float) -> np.ndarray:
+    """F P F^T + Q dt, (15, 15) each, every sum over k in order 0..14 (the compiled loops' order)."""
+    A = _accumulate(F[:, :, None] * P[None, :, :], axis=1)[:, -1, :]
+    return _accumulate(A[:, :, None] * F.T[None, :, :], axis=1)[:, -1, :] + Q * dt
+
+
+class NumpyPropagator:
+    """``step(x, P, f, w, dt)`` on Python floats and numpy: x (16,), P (15, 15), f, w (3,)."""
+
+    def __init__(self, gz: float, q: np.ndarray):
+        self.gz, self.Q = float(gz), np.array(q, dtype=float)
+        self.F = np.eye(NX_ERROR)   # workspace: only the step-dependent entries change
+
+    def __call__(self, x: np.ndarray, P: np.ndarray, f: np.ndarray, w: np.ndarray, dt: float):
+        xn, fv = propagate_components(x.tolist(), f.tolist(), w.tolist(), dt, self.gz)
+        self.F.put(F_VARIABLE, fv)
+        return np.array(xn), covariance_step(self.F, P, self.Q, dt)
+
+
+def c_source() -> str:
+    """The C source of ``ekf_propagate``: the traced ``propagate_components`` and the covariance loops."""
+    tape = Tape()
+    sym = lambda expr: Sym(tape, expr)  # noqa: E731 (inputs: named, not recorded)
+    ops = SimpleNamespace(sqrt=c_call("sqrt"), cos=c_call("cos"), sinc_half=c_call("sinc_half"))
+    xn, fv = propagate_components([sym(f"x[{i}]") for i in range(NX_NOMINAL)], [sym(f"f[{i}]") for i in range(3)],
+                                  [sym(f"w[{i}]") for i in range(3)], sym("dt"), sym("gz"), ops)
+    body = "\n".join(tape.lines)
+    outs = "\n".join([f"  xn[{i}] = {c_operand(v)};" for i, v in enumerate(xn)]
+                     + [f"  F[{int(k)}] = {c_operand(v)};" for k, v in zip(F_VARIABLE, fv)])
+    n = NX_ERROR
+    return f"""/* generated by state_estimator.propagation from propagate_components: do not edit */
+#include <math.h>
+
+static double sinc_half(double a) {{ return a < {SMALL_ANGLE!r} ? 0.5 - a * a / 48.0 : sin(0.5 * a) / a; }}
+
+/* F: the transition matrix, kept between calls (only its step-dependent entries are written) */
+void ekf_propagate(const double* x, const double* P, const double* f, const double* w, double dt, double gz,
+                   const double* Q, double* F, double* xn, double* Pn) {{
+  double A[{n * n}];
+  int i, j, k;
+{body}
+{outs}
+  for (i = 0; i < {n}; ++i)
+    for (j = 0; j < {n}; ++j) {{
+      double acc = F[i * {n}] * P[j];
+      for (k = 1; k < {n}; ++k) acc = acc + F[i * {n} + k] * P[k * {n} + j];
+      A[i * {n} + j] = acc;
+    }}
+  for (i = 0; i < {n}; ++i)
+    for (j = 0; j < {n}; ++j) {{
+      double acc = A[i * {n}] * F[j * {n}];
+      for (k = 1; k < {n}; ++k) acc = acc + A[i * {n} + k] * F[j * {n} + k];
+      Pn[i * {n} + j] = acc + Q[i * {n} + j] * dt;
+    }}
+}}
+"""
+
+
+class CompiledPropagator:
+    """``NumpyPropagator``'s step in C (the same bits). Inputs are copied into buffers whose
+    addresses are taken once: reading an array's address costs more (~1.7 us) than the copy."""
+
+    def __init__(self, lib, gz: float, q: np.ndarray):
+        fn = ctypes.CDLL(str(lib)).ekf_propagate
+        vp = ctypes.c_void_p
+        fn.argtypes = [vp, vp, vp, vp, ctypes.c_double, ctypes.c_double, vp, vp, vp, vp]
+        fn.restype = None
+        self._fn, self.gz = fn, float(gz)
+        n = NX_ERROR
+        self._x, self._f, self._w, self._xn = np.empty(NX_NOMINAL), np.empty(3), np.empty(3), np.empty(NX_NOMINAL)
+        self._P, self._Pn = np.empty((n, n)), np.empty((n, n))
+        self._Q, self._F = np.array(q, dtype=float, order="C"), np.eye(n)
+        self._addr = [a.ctypes.data for a in (self._x, self._P, self._f, self._w, self._Q, self._F, self._xn, self._Pn)]
+
+    def __call__(self, x: np.ndarray, P: np.ndarray, f: np.ndarray, w: np.ndarray, dt: float):
+        self._x[:], self._P[:], self._f[:], self._w[:] = x, P, f, w
+        ax, aP, af, aw, aQ, aF, axn, aPn = self._addr
+        self._fn(ax, aP, af, aw, dt, self.gz, aQ, aF, axn, aPn)
+        return self._xn.copy(), self._Pn.copy()
+
+
+def propagator(gz: float, q: np.ndarray, compiled: bool | None = None) -> tuple[Callable, str]:
+    """-> (step(x, P, f, w, dt) -> (x', P'), what it is) for gravity gz [m/s^2] and process noise
+    q (15, 15) per second: compiled C where a compiler is at hand (``compiled`` None: unless
+    FLIGHT_COMPILED=0; False: numpy), else numpy, with the same results."""
+    if compiled is None:
+        compiled = os.environ.get("FLIGHT_COMPILED", "1") != "0"
+    if not compiled:
+        return NumpyPropagator(gz, q), "numpy (not compiled)"
+    try:
+        return CompiledPropagator(build(c_source(), name="ekf_propagate"), gz, q), "compiled C"
+    except (OSError, RuntimeError) as exc:
+        return NumpyPropagator(gz, q), f"numpy ({str(exc).splitlines()[0]})"
