@@ -128,7 +128,7 @@ def format_summary(summary: dict) -> str:
         ticks, misses = tm.get("ticks") or 0, tm.get("deadline_misses") or 0
         if tm["mode"] == "free-running" and misses > 0.05 * ticks:
             # the usual cause: too few cores for the arrangement (separate processes pay ~15 DDS
-            # deliveries a tick), and a graph that falls behind the wall clock never catches up
+            # deliveries a tick); the vehicle then flies on stale commands, and may crash of it
             lines.append(f"free-running: the graph did not keep up with the wall clock ({100 * misses / ticks:.0f}% "
                          "of ticks missed their deadline); fly it composed (--compose all) or in lockstep")
     if "energy" in summary:
