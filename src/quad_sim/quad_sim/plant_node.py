@@ -310,7 +310,7 @@ class PlantNode(FlightNode):
         if ns != self._tick_ns and (self.lockstep or ns != self._tick_ns - self.tick_ns or ns <= self.cmd_ns):
             self._refuse("out_of_tick", msg, ns)
             return
-        if ns == self._tick_ns:
+        if ns == self._tick_ns and lat is not None:   # (a repeat keeps the first answer's)
             self._tick_latency = lat
         self.u = self.lim.to_u(w)
         self.cmd_ns = ns
