@@ -12,7 +12,7 @@ each product rounded, then added: no fused multiply-adds), in C as loops and in 
 of the two.)
 
 ``propagator(gz, q)`` -> (step, what it is): ``step(x, P, f, w, dt) -> (x', P')``, compiled
-where a C compiler is at hand (~5 us a step with the call; FLIGHT_COMPILED=0 turns it off),
+where a C compiler is at hand (~6 us a step with the call; FLIGHT_COMPILED=0 turns it off),
 else in numpy (~60 us: the same results, slower).
 """
 from __future__ import annotations
