@@ -187,13 +187,18 @@ class CompiledRk4:
         return self._out[:]
 
 
+def compiling_enabled() -> bool:
+    """False when the environment says FLIGHT_COMPILED=0: every kernel then runs its Python twin."""
+    return os.environ.get("FLIGHT_COMPILED", "1") != "0"
+
+
 def rk4_stepper(p: BebopParams, lim: RotorLimits) -> tuple[Callable[..., list[float]], str]:
     """-> (step(x, u, m_ext, force_scale, dt), what it is): the compiled step where a C compiler
     is at hand (and FLIGHT_COMPILED is not 0), else ``rk4_step_one`` with p and lim bound."""
     def python(x, u, m_ext, force_scale, dt):
         return rk4_step_one(x, u, p, lim, m_ext, force_scale, dt)
 
-    if os.environ.get("FLIGHT_COMPILED", "1") == "0":
+    if not compiling_enabled():
         return python, "Python (FLIGHT_COMPILED=0)"
     try:
         return CompiledRk4(build(c_source()), p, lim), "compiled C"

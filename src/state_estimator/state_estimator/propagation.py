@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 from types import SimpleNamespace
 from typing import Callable, Sequence
 
 import numpy as np
 
-from quad_model.kernels import Tape, Sym, build, c_call, c_operand
+from quad_model.kernels import Sym, Tape, build, c_call, c_operand, compiling_enabled
 
 NX_NOMINAL = 16
 NX_ERROR = 15
@@ -182,7 +181,7 @@ def propagator(gz: float, q: np.ndarray, compiled: bool | None = None) -> tuple[
     q (15, 15) per second: compiled C where a compiler is at hand (``compiled`` None: unless
     FLIGHT_COMPILED=0; False: numpy), else numpy, with the same results."""
     if compiled is None:
-        compiled = os.environ.get("FLIGHT_COMPILED", "1") != "0"
+        compiled = compiling_enabled()
     if not compiled:
         return NumpyPropagator(gz, q), "numpy (not compiled)"
     try:
