@@ -55,10 +55,12 @@ def _cpu_monitor(cpu: dict[str, float], stop: threading.Event):
 
 
 def host_speed(repeats: int = 3) -> float:
-    """One core's speed at the graph's kind of work [imu samples/s]: the EKF alone (Python floats and
-    small numpy arrays, as in every node's tick) over 1 s of a synthetic flight with 120 Hz
-    poses, best of ``repeats`` passes (~0.1 s each). The machines here drift by up to a third
-    within a day; this says how fast the host was while the figures were taken."""
+    """One core's speed at the graph's kind of work [imu samples/s]: the EKF alone (its compiled
+    prediction amid Python floats and small numpy arrays, as in every node's tick) over 1 s of a
+    synthetic flight with 120 Hz poses, best of ``repeats`` passes (~0.1 s each). The machines
+    here drift by up to a third within a day; this says how fast the host was while the figures
+    were taken. (Figures from before 2026-12-18's compiled prediction ran it in Python: ~2/3 of
+    today's on the same host.)"""
     from quad_model import load_params
     from state_estimator import EkfConfig, MocapImuEkf
     from state_estimator.synthetic_flight import feed_ekf, figure_eight, fly, synthesize_imu, synthesize_mocap
