@@ -30,9 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from . import outputs as out
 from .config import EKF_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
 from .propagation import propagator
-from .so3 import quat_conj, quat_exp, quat_log, quat_mul, quat_to_rot, rot_to_euler
+from .so3 import quat_conj, quat_exp, quat_log, quat_mul
 
 _I3 = np.eye(3)
 _MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])   # error-state entries a pose measures: dp, dtheta
@@ -114,18 +115,21 @@ class EkfEstimate:
     gyro_bias: np.ndarray        # rad/s
     covariance: np.ndarray = field(repr=False)  # (15, 15) of (dp, dv, dtheta_body, db_a, db_g)
     rotation: np.ndarray = field(repr=False)    # (3, 3) body to world, of ``quaternion``
+    outputs: np.ndarray = field(repr=False)     # (N_OUT,) the vector of state_estimator.outputs behind them
 
     def pose_covariance(self) -> np.ndarray:
         """(6, 6) covariance of (position, attitude error about the body axes)."""
         return self.covariance[_MEAS_IX]
 
+    def pose_covariance_world(self) -> np.ndarray:
+        """(6, 6) covariance of (position, attitude error about the world axes), as Odometry carries it."""
+        return self.outputs[out.POSE_COVARIANCE].reshape(6, 6)
+
     def twist_covariance(self, gyro_noise_var: float) -> np.ndarray:
         """(6, 6) covariance of (body velocity, body rates); ``gyro_noise_var`` per sample [rad^2/s^2]."""
-        R = self.rotation
-        out = np.zeros((6, 6))
-        out[:3, :3] = R.T @ self.covariance[3:6, 3:6] @ R
-        out[3:, 3:] = self.covariance[12:15, 12:15] + gyro_noise_var * _I3
-        return out
+        cov = self.outputs[out.TWIST_COVARIANCE].reshape(6, 6).copy()
+        cov[3:, 3:] += gyro_noise_var * _I3
+        return cov
 
 
 class _Entry:
@@ -157,8 +161,9 @@ class MocapImuEkf:
     poses arrive (any order); ``add_imu`` returns the estimate at that imu stamp once initialized."""
 
     def __init__(self, config: EkfConfig, compiled: bool | None = None):
-        """``compiled``: the prediction step in C (None: where a C compiler is at hand, unless
-        FLIGHT_COMPILED=0) or in numpy (False); the results are the same (state_estimator.propagation)."""
+        """``compiled``: the prediction step and the outputs in C (None: where a C compiler is at hand,
+        unless FLIGHT_COMPILED=0) or in numpy and Python floats (False); the results are the same
+        (state_estimator.propagation, state_estimator.outputs)."""
         self.config = config
         self.stats = EkfStats()
         c = config
@@ -174,6 +179,7 @@ class MocapImuEkf:
         # the prediction over one imu interval: ~1,700 a second (500 Hz and the history re-propagated
         # at every pose)
         self._propagate, self.propagation_impl = propagator(c.gravity, np.diag(self._q_diag), compiled)
+        self._outputs, self.outputs_impl = out.outputs_kernel(compiled)
         self.reset()
 
     def reset(self) -> None:
@@ -406,8 +412,7 @@ class MocapImuEkf:
 
     def _estimate(self, e: _Entry) -> EkfEstimate:
         x = e.x
-        R = quat_to_rot(x[6:10])
+        o = self._outputs(x, e.P, e.w)
         # views, not copies: a stored state and covariance are replaced, never changed in place
-        return EkfEstimate(stamp=e.t, position=x[0:3], velocity_world=x[3:6], velocity_body=R.T @ x[3:6],
-                           quaternion=x[6:10], euler=rot_to_euler(R), body_rates=e.w - x[13:16],
-                           accel_bias=x[10:13], gyro_bias=x[13:16], covariance=e.P, rotation=R)
+        return EkfEstimate(e.t, x[0:3], x[3:6], o[out.VELOCITY_BODY], x[6:10], o[out.EULER], o[out.BODY_RATES],
+                           x[10:13], x[13:16], e.P, o[out.ROTATION].reshape(3, 3), o)

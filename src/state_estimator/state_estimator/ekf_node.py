@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
@@ -24,6 +23,7 @@ from quad_model import load_params, topics
 
 from .config import EKF_SECTION, default_config_path
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
+from .outputs import POSE_COVARIANCE, TWIST_COVARIANCE
 
 NODE_NAME = "ekf"
 
@@ -46,7 +46,6 @@ class EkfNode(FlightNode):
         self._odom = Odometry()
         self._odom.header.frame_id = topics.WORLD_FRAME
         self._odom.child_frame_id = topics.BODY_FRAME
-        self._T = np.eye(6)   # pose covariance body -> world axes, its attitude block refilled each tick
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose)
         self.report_timing_on_end()
@@ -54,7 +53,8 @@ class EkfNode(FlightNode):
         self._last_dt = 1.0 / 500.0
         self._initialized_logged = False
         self.get_logger().info(f"EKF up: apply delay {self.config.mocap_apply_delay} s, latency compensation "
-                               f"{self.config.compensate_latency}, prediction {self.ekf.propagation_impl}; waiting for "
+                               f"{self.config.compensate_latency}, prediction {self.ekf.propagation_impl}, outputs "
+                               f"{self.ekf.outputs_impl}; waiting for "
                                f"{topics.IMU} and {topics.MOCAP_POSE}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -110,11 +110,14 @@ class EkfNode(FlightNode):
         tl, ta = m.twist.twist.linear, m.twist.twist.angular
         tl.x, tl.y, tl.z = est.velocity_body.tolist()
         ta.x, ta.y, ta.z = est.body_rates.tolist()
-        T = self._T
-        T[3:, 3:] = est.rotation  # attitude error about the body axes -> about the world axes (REP-103)
-        m.pose.covariance[:] = (T @ est.pose_covariance() @ T.T).ravel()
+        o = est.outputs   # (state_estimator.outputs) the attitude error about the world axes (REP-103)
+        m.pose.covariance[:] = o[POSE_COVARIANCE]
+        tc = m.twist.covariance
+        tc[:] = o[TWIST_COVARIANCE]
         gyro_var = self.config.gyro_noise_density ** 2 / self._last_dt
-        m.twist.covariance[:] = est.twist_covariance(gyro_var).ravel()
+        tc[21] += gyro_var   # the rates' diagonal: est.twist_covariance(gyro_var)
+        tc[28] += gyro_var
+        tc[35] += gyro_var
         if not all_finite(*est.position.tolist(), *est.velocity_body.tolist()):
             # cannot happen with finite inputs; say so loudly rather than feed NaN to a controller
             self.get_logger().error(f"EKF produced a non-finite state at t = {est.stamp:.4f} s")
