@@ -108,3 +108,23 @@ def test_bad_input_rejected_and_gaps_handled(params, step_flight):
     assert est.resets == 1
     with pytest.raises(ConfigError, match="Nyquist"):
         MomentEstimatorConfig.load(cutoff_hz=300.0)
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_the_compiled_sample_is_the_python_sample_bit_for_bit(params, tmp_path, monkeypatch, order):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))    # built here, from scratch
+    config = MomentEstimatorConfig.load(filter_order=order)
+    compiled, python = MomentEstimator(params, config), MomentEstimator(params, config, compiled=False)
+    assert compiled.step_impl == "compiled C" and python.step_impl.startswith("Python")
+    rng = np.random.default_rng(7)
+    t = 0.0
+    for k in range(1500):
+        # regular steps, an irregular one and a gap that restarts the filter
+        t += {500: 0.0031, 1000: 1.0}.get(k, 0.002)
+        g, r, v = rng.normal(size=3), 5000.0 + 400.0 * rng.normal(size=4), rng.normal(size=3)
+        a, b = compiled.update(t, g, r, v), python.update(t, g, r, v)
+        assert all(np.array_equal(x, y) for x, y in zip(a, b)), k
+    assert compiled.resets == python.resets == 1 and compiled.irregular_steps == python.irregular_steps == 1
+    assert list(tmp_path.glob("gcnet_flight/kernels/moment_step_*.so"))
+    monkeypatch.setenv("FLIGHT_COMPILED", "0")
+    assert MomentEstimator(params, config).step_impl == "Python (not compiled)"

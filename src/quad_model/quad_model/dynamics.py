@@ -51,6 +51,16 @@ def body_moments(w: Sequence, w_dot: Sequence, vb: Sequence, r, p: BebopParams) 
             + p.kr2 * (-w_dot[0] + w_dot[1] - w_dot[2] + w_dot[3]) - p.krr * r]
 
 
+def rigid_body_moments(om: Sequence, dom: Sequence, p: BebopParams) -> list[Any]:
+    """Moments [N m] that body rates om (3,) [rad/s] changing at dom (3,) [rad/s^2] take:
+    I dom + om x I om (the inverse of rhs_components' angular acceleration, diagonal inertia)."""
+    P, Q, R = om
+    dP, dQ, dR = dom
+    return [p.Ix * dP + (p.Iz - p.Iy) * Q * R,
+            p.Iy * dQ + (p.Ix - p.Iz) * P * R,
+            p.Iz * dR + (p.Iy - p.Ix) * P * Q]
+
+
 def rhs_components(x: Sequence, u: Sequence, p: BebopParams, lim: RotorLimits,
                    m_ext: Sequence = (0.0, 0.0, 0.0), force_scale: Any = 1.0,
                    ops=NUMPY_OPS) -> list[Any]:

@@ -83,7 +83,14 @@ class ButterworthLowPass:
         # Python floats: iterating numpy rows would make numpy scalars at every sample
         self._coefs = [(float(b0), float(b1), float(b2), float(a1), float(a2))
                        for b0, b1, b2, _, a1, a2 in self.sos]
-        self._z: np.ndarray | None = None                       # (sections, 2, channels)
+        # (sections, 2, channels), one array for the filter's life (a compiled stepper holds its address)
+        self.state = np.zeros((len(self.sos), 2, channels))
+        self._z: np.ndarray | None = None                       # self.state once started
+
+    @property
+    def coefficients(self) -> list[tuple[float, float, float, float, float]]:
+        """(b0, b1, b2, a1, a2) of each section, in order."""
+        return list(self._coefs)
 
     @property
     def started(self) -> bool:
@@ -94,14 +101,18 @@ class ButterworthLowPass:
         """Forget the state; the next sample restarts the filter at its steady state."""
         self._z = None
 
+    def start(self, x: np.ndarray) -> np.ndarray:
+        """Set the state to the steady state of the constant input x (channels,) -> ``state``."""
+        self.state[:] = self._zi_unit[:, :, None] * x[None, None, :]
+        self._z = self.state
+        return self.state
+
     def step(self, x: np.ndarray) -> np.ndarray:
         """(channels,) sample -> (channels,) filtered sample (a new array)."""
         x = np.asarray(x, dtype=float)
         if x.shape != (self.channels,):
             raise ValueError(f"filter expects shape ({self.channels},), got {x.shape}")
-        if self._z is None:
-            self._z = self._zi_unit[:, :, None] * x[None, None, :]
-        z = self._z
+        z = self._z if self._z is not None else self.start(x)
         for i, (b0, b1, b2, a1, a2) in enumerate(self._coefs):
             y = b0 * x + z[i, 0]
             z[i, 0] = b1 * x - a1 * y + z[i, 1]

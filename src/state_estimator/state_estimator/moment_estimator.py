@@ -22,11 +22,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from quad_model import BebopParams, model_moments
-from quad_model.dynamics import body_moments
 from quad_model.filters import ButterworthLowPass, butter_lowpass_sos
 
 from .config import MOMENT_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
 from .ekf import InputRejected
+from .moment_kernel import moment_step
 
 OFFLINE_CUTOFF_HZ = 16.0   # SPEC section 4, offline analysis
 OFFLINE_ORDER = 2
@@ -72,11 +72,14 @@ class MomentSample(NamedTuple):
 class MomentEstimator:
     """Online M_ext estimate from gyro, rotor speeds and body velocity at the IMU rate."""
 
-    def __init__(self, params: BebopParams, config: MomentEstimatorConfig):
+    def __init__(self, params: BebopParams, config: MomentEstimatorConfig, compiled: bool | None = None):
+        """``compiled``: each sample in C (None: where a C compiler is at hand, unless
+        FLIGHT_COMPILED=0) or in numpy and floats (False); the same results (moment_kernel)."""
         self.params = params
         self.config = config
         self._inertia = params.inertia
         self._lp = ButterworthLowPass(10, config.cutoff_hz, config.rate_hz, config.filter_order)
+        self._step, self.step_impl = moment_step(self._lp, params, compiled)
         self._dt_nominal = 1.0 / config.rate_hz
         self.irregular_steps = 0   # stamp steps off 1/rate by more than rate_tolerance
         self.resets = 0            # restarts after a stamp gap longer than reset_gap
@@ -86,7 +89,6 @@ class MomentEstimator:
     def _reset_state(self) -> None:
         self._lp.reset()
         self._last_t: float | None = None
-        self._last_y: np.ndarray | None = None
 
     @property
     def last_stamp(self) -> float | None:
@@ -119,21 +121,10 @@ class MomentEstimator:
                 self._reset_state()
             elif abs(dt - self._dt_nominal) > self.config.rate_tolerance * self._dt_nominal:
                 self.irregular_steps += 1
-        y = self._lp.step(x)
-        if self._last_y is None:
-            dy = np.zeros(10)
-        else:
-            dy = (y - self._last_y) / (stamp - self._last_t)
-        self._last_t, self._last_y = stamp, y
-        # one sample on Python floats (the vectorized _moments costs ~4x more per call)
-        P, Q, R = y[0:3].tolist()
-        dP, dQ, dR = dy[0:3].tolist()
-        p = self.params
-        m_meas = np.array([p.Ix * dP + (p.Iz - p.Iy) * Q * R,
-                           p.Iy * dQ + (p.Ix - p.Iz) * P * R,
-                           p.Iz * dR + (p.Iy - p.Ix) * P * Q])
-        m_model = np.array(body_moments(y[3:7].tolist(), dy[3:7].tolist(), y[7:10].tolist(), R, p))
-        return MomentSample(m_meas - m_model, m_meas, m_model)
+        first = self._last_t is None
+        m_ext, m_meas, m_model = self._step(x, first, 0.0 if first else stamp - self._last_t)
+        self._last_t = stamp
+        return MomentSample(m_ext, m_meas, m_model)
 
 
 def _moments(y: np.ndarray, dy: np.ndarray, inertia: np.ndarray, params: BebopParams):

@@ -52,7 +52,8 @@ class MomentEstimatorNode(FlightNode):
         self.report_timing_on_end()
         self.announce_ready()
         self.get_logger().info(f"moment estimator up: order-{self.config.filter_order} Butterworth "
-                               f"{self.config.cutoff_hz} Hz at {self.config.rate_hz} Hz; waiting for "
+                               f"{self.config.cutoff_hz} Hz at {self.config.rate_hz} Hz, each sample "
+                               f"{self.estimator.step_impl}; waiting for "
                                f"{topics.IMU}, {topics.ROTOR_SPEEDS} and {topics.STATE} of each tick")
 
     def _on_imu(self, msg: Imu) -> None:
