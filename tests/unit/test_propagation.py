@@ -1,5 +1,6 @@
-"""The EKF's prediction step: compiled C and numpy give the same bits, the fallback works, and
-the step is the error-state propagation it claims to be (F against finite differences of the state)."""
+"""The EKF's prediction step: compiled C and numpy give the same values (the same bits but for
+the sign of an exact zero), one step or a chain of them; the fallback works; and the step is the
+error-state propagation it claims to be (F against finite differences of the state)."""
 import numpy as np
 import pytest
 
@@ -31,6 +32,15 @@ def test_the_compiled_step_is_the_numpy_step_bit_for_bit(tmp_path, monkeypatch):
             x, P, f, w, dt = _inputs(rng, scale)
             (xa, Pa), (xb, Pb) = compiled(x, P, f, w, dt), numpy_step(x, P, f, w, dt)
             assert np.array_equal(xa, xb) and np.array_equal(Pa, Pb)
+    # a chain of steps (a pose's re-propagation): each from the one before, as K single steps
+    f, w, dt = rng.normal(size=(40, 3)), rng.normal(scale=0.5, size=(40, 3)), rng.uniform(1e-4, 2e-3, 40)
+    for k in (1, 12, 40):   # 40: more than the compiled chain's first buffers hold
+        got, ref = compiled.chain(x, P, f[:k], w[:k], dt[:k]), numpy_step.chain(x, P, f[:k], w[:k], dt[:k])
+        xs, Ps = x, P
+        for (xa, Pa), (xb, Pb), i in zip(got, ref, range(k)):
+            xs, Ps = compiled(xs, Ps, f[i], w[i], float(dt[i]))
+            assert np.array_equal(xa, xb) and np.array_equal(Pa, Pb)
+            assert np.array_equal(xa, xs) and np.array_equal(Pa, Ps)
     assert list(tmp_path.glob("gcnet_flight/kernels/ekf_propagate_*.so"))
 
 

@@ -296,8 +296,7 @@ class MocapImuEkf:
         if j < 0:   # nothing worked out ahead (prepare): all of it now
             j = self._index_at(s)
             ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
-        while self._ahead_step(ahead, j):   # the samples not re-propagated yet: all, or those since prepare
-            pass
+        self._ahead_rest(ahead, j)   # the samples not re-propagated yet: all, or those since prepare
         for e, (x, P) in zip(hist[j + 1:], ahead.states):
             e.x, e.P = x, P
         if j == len(hist) - 1:
@@ -351,6 +350,20 @@ class MocapImuEkf:
         e = hist[k]
         ahead.states.append(self._propagate(x, P, e.f_mid, e.w_mid, e.t - t0))
         return True
+
+    def _ahead_rest(self, ahead: "_Ahead", j: int) -> None:
+        """Re-propagate every sample after hist[j] not yet covered by ``ahead``, in one chain (the
+        same steps as ``_ahead_step`` one by one)."""
+        hist = self._hist
+        k0 = j + 1 + len(ahead.states)
+        rest = hist[k0:]
+        if not rest:
+            return
+        (x, P), t0 = (ahead.states[-1], hist[k0 - 1].t) if ahead.states else ((ahead.x, ahead.P), ahead.s)
+        ts = [t0] + [e.t for e in rest]
+        dt = np.array([b - a for a, b in zip(ts, ts[1:])])
+        ahead.states.extend(self._propagate.chain(x, P, np.array([e.f_mid for e in rest]),
+                                                  np.array([e.w_mid for e in rest]), dt))
 
     def prepare(self) -> bool:
         """Do one step of the work the earliest pending pose will need when it falls due; -> True
