@@ -32,12 +32,11 @@ import numpy as np
 
 from . import outputs as out
 from .config import EKF_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
+from .pose_update import MEASURED, pose_updater
 from .propagation import propagator
-from .so3 import quat_conj, quat_exp, quat_log, quat_mul
 
 _I3 = np.eye(3)
-_MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])   # error-state entries a pose measures: dp, dtheta
-_MEAS_IX = np.ix_(_MEAS_IDX, _MEAS_IDX)
+_MEAS_IX = np.ix_(MEASURED, MEASURED)   # the error-state entries a pose measures: dp, dtheta
 
 
 class InputRejected(ValueError):
@@ -161,9 +160,9 @@ class MocapImuEkf:
     poses arrive (any order); ``add_imu`` returns the estimate at that imu stamp once initialized."""
 
     def __init__(self, config: EkfConfig, compiled: bool | None = None):
-        """``compiled``: the prediction step and the outputs in C (None: where a C compiler is at hand,
-        unless FLIGHT_COMPILED=0) or in numpy and Python floats (False); the results are the same
-        (state_estimator.propagation, state_estimator.outputs)."""
+        """``compiled``: the prediction step, the pose update and the outputs in C (None: where a C
+        compiler is at hand, unless FLIGHT_COMPILED=0) or in numpy and Python floats (False); the
+        results are the same (state_estimator.propagation, .pose_update, .outputs)."""
         self.config = config
         self.stats = EkfStats()
         c = config
@@ -171,8 +170,6 @@ class MocapImuEkf:
                                        np.full(3, c.gyro_noise_density ** 2),
                                        np.full(3, c.accel_bias_random_walk ** 2),
                                        np.full(3, c.gyro_bias_random_walk ** 2)])
-        self._r_meas = np.diag(np.concatenate([np.full(3, c.mocap_position_std ** 2),
-                                               np.full(3, c.mocap_attitude_std ** 2)]))
         self._p0_diag = np.concatenate([np.full(3, c.mocap_position_std ** 2), np.full(3, c.init_velocity_std ** 2),
                                         np.full(3, c.mocap_attitude_std ** 2), np.full(3, c.init_accel_bias_std ** 2),
                                         np.full(3, c.init_gyro_bias_std ** 2)])
@@ -180,6 +177,9 @@ class MocapImuEkf:
         # at every pose)
         self._propagate, self.propagation_impl = propagator(c.gravity, np.diag(self._q_diag), compiled)
         self._outputs, self.outputs_impl = out.outputs_kernel(compiled)
+        # a pose's variances (position, attitude) [m^2, rad^2]
+        r_diag = np.concatenate([np.full(3, c.mocap_position_std ** 2), np.full(3, c.mocap_attitude_std ** 2)])
+        self._pose_update, self.update_impl = pose_updater(r_diag, compiled)
         self.reset()
 
     def reset(self) -> None:
@@ -321,7 +321,7 @@ class MocapImuEkf:
         if s > t0:
             nxt = hist[j + 1]
             x, P = self._propagate(x, P, nxt.f_mid, nxt.w_mid, s - t0)
-        return self._update(x, P, pos, quat)
+        return self._pose_update(x, P, pos, quat)
 
     def _index_at(self, s: float) -> int:
         """The index of the last sample at or before s (the history holds one)."""
@@ -393,26 +393,6 @@ class MocapImuEkf:
         pos, quat = self._pending[s]
         self._ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
         return True
-
-    def _update(self, x: np.ndarray, P: np.ndarray, pos: np.ndarray, quat: np.ndarray):
-        """Pose update: residual of position and of attitude (body-frame rotation vector)."""
-        r = np.empty(6)
-        r[:3] = pos - x[0:3]
-        r[3:] = quat_log(quat_mul(quat_conj(x[6:10]), quat))
-        PHt = P[:, _MEAS_IDX]
-        S = PHt[_MEAS_IDX, :] + self._r_meas
-        K = np.linalg.solve(S, PHt.T).T
-        dx = K @ r
-        # P - K S K^T (= (I - KH) P), symmetrized below; with S > 0 this stays positive definite
-        Pn = P - K @ PHt.T
-        xn = x.copy()
-        xn[0:6] += dx[0:6]
-        qn = quat_mul(x[6:10], quat_exp(dx[6:9]))
-        xn[6:10] = qn / math.sqrt(float(qn @ qn))
-        xn[10:16] += dx[9:15]
-        # the reset of the attitude error into q turns its covariance by -dtheta/2: first order in
-        # a correction of ~1e-3 rad, below rounding of what matters here, so it is left out
-        return xn, 0.5 * (Pn + Pn.T)
 
     def _trim(self, now: float) -> None:
         keep_from = now - self.config.history_duration

@@ -53,8 +53,8 @@ class EkfNode(FlightNode):
         self._last_dt = 1.0 / 500.0
         self._initialized_logged = False
         self.get_logger().info(f"EKF up: apply delay {self.config.mocap_apply_delay} s, latency compensation "
-                               f"{self.config.compensate_latency}, prediction {self.ekf.propagation_impl}, outputs "
-                               f"{self.ekf.outputs_impl}; waiting for "
+                               f"{self.config.compensate_latency}, prediction {self.ekf.propagation_impl}, pose update "
+                               f"{self.ekf.update_impl}, outputs {self.ekf.outputs_impl}; waiting for "
                                f"{topics.IMU} and {topics.MOCAP_POSE}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
