@@ -1,13 +1,28 @@
 """The EKF's outputs kernel: compiled C and Python floats give the same bits, the states a
 controller reads are numpy's values from before the kernel, and the covariances are the
 rotated blocks they claim to be."""
+import math
+
 import numpy as np
 
 from state_estimator import outputs as o
 from state_estimator.ekf import EkfConfig, MocapImuEkf
-from state_estimator.so3 import quat_to_rot, rot_to_euler
 
 _MEAS = [0, 1, 2, 6, 7, 8]
+
+
+def quat_to_rot(q: np.ndarray) -> np.ndarray:
+    """The EKF's rotation matrix before the kernel, on numpy scalars: body to world of (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def rot_to_euler(R: np.ndarray) -> np.ndarray:
+    """The EKF's ZYX Euler angles before the kernel."""
+    return np.array([math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1.0, min(1.0, R[2, 0]))),
+                     math.atan2(R[1, 0], R[0, 0])])
 
 
 def _inputs(rng, gimbal: bool = False):

@@ -8,15 +8,22 @@ import pytest
 from quad_model.frames import quat_exp, quat_mul
 from state_estimator.ekf import EkfConfig, MocapImuEkf
 from state_estimator.pose_update import MEASURED, pose_updater
-from state_estimator.so3 import quat_conj, quat_log
 
 R_DIAG = [1e-6] * 3 + [1e-4] * 3
+
+
+def quat_log(q: np.ndarray) -> np.ndarray:
+    """(4,) unit quaternion -> (3,) rotation vector of the shorter rotation (numpy, as before the kernel)."""
+    q = -q if q[3] < 0.0 else q
+    vn = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2)
+    return 2.0 * q[:3] if vn < 1e-12 else (2.0 * math.atan2(vn, q[3]) / vn) * q[:3]
 
 
 def _numpy_update(x, P, pos, quat):
     """The textbook update with numpy: K = P H^T (H P H^T + R)^-1."""
     idx = list(MEASURED)
-    r = np.concatenate([pos - x[0:3], quat_log(quat_mul(quat_conj(x[6:10]), quat))])
+    conj = np.array([-x[6], -x[7], -x[8], x[9]])
+    r = np.concatenate([pos - x[0:3], quat_log(quat_mul(conj, quat))])
     pht = P[:, idx]
     K = np.linalg.solve(pht[idx, :] + np.diag(R_DIAG), pht.T).T
     dx = K @ r

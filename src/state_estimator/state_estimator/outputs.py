@@ -9,8 +9,8 @@ noise is added by whoever knows the sample interval). It runs on floats, and onc
 ``quad_model.kernels``' tracing symbols, which turn it into C; so both give the same bits.
 
 R, the body velocity, the Euler angles and the rates are the values numpy gave before this
-kernel (``so3.quat_to_rot`` and ``rot_to_euler``, ``R.T @ v``: the same operations in the same
-order), so the states a controller reads are unchanged. The covariance products now sum in
+kernel (the same operations in the same order; numpy's ``R.T @ v`` sums as written here), so the
+states a controller reads are unchanged (tests/unit/test_ekf_outputs.py). The covariance products now sum in
 the written order where numpy's ``T @ P @ T.T`` went to BLAS: they differ from before in the
 last bits, and they are only recorded.
 
@@ -41,7 +41,7 @@ N_OUT = 90
 
 
 def _clamp1(v: float) -> float:
-    """max(-1, min(1, v)), as ``so3.rot_to_euler`` clamps (also written in C in ``c_source``)."""
+    """max(-1, min(1, v)), the clamp of asin's argument (also written in C in ``c_source``)."""
     return max(-1.0, min(1.0, v))
 
 
@@ -52,7 +52,7 @@ def output_components(x: Sequence, P: Sequence, w: Sequence, ops=FLOAT_OPS) -> l
     """State x (16), covariance P (225, row-major, of dp, dv, dtheta_body, db_a, db_g), gyro
     w (3) [rad/s] -> the N_OUT outputs in the layout above."""
     qx, qy, qz, qw = x[6], x[7], x[8], x[9]
-    # as so3.quat_to_rot
+    # body to world of the unit quaternion (x, y, z, w)
     R = [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
          [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
          [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]]
@@ -139,7 +139,11 @@ class CompiledOutputs:
         return self._out.copy()
 
 
-def outputs_kernel(compiled: bool | None = None) -> tuple[Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray], str]:
+#: outputs(x (16,), P (15, 15), w (3,)) -> (N_OUT,)
+Outputs = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+def outputs_kernel(compiled: bool | None = None) -> tuple[Outputs, str]:
     """-> (outputs(x, P, w) -> (N_OUT,), what it is): compiled C where a compiler is at hand
     (``compiled`` None: unless FLIGHT_COMPILED=0; False: floats), else floats; the same results."""
     if compiled is None:
