@@ -13,7 +13,8 @@ p99 / max, late commands included), missed deadlines, failsafes and whether it c
 
 Figures only; never pass/fail (the machines are noisy: compare within one run). Before and after
 the flights it prints the host's speed at this kind of work (``host_speed``: the EKF alone on one
-core), so that figures of different days can be told apart from changes of the code.
+core; ``reference_speed``: a fixed workload that no change of this project moves), so that figures
+of different days can be told apart from changes of the code.
 ``--rounds N`` flies the arrangements N times in turn and prints each arrangement's median (and its
 ratio to separate's median): on a machine whose speed drifts, single flights compare poorly.
 
@@ -36,6 +37,30 @@ from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
 
+def reference_speed(repeats: int = 3) -> float:
+    """One core's speed at a fixed workload that no change of this project moves [k steps/s]:
+    Python float arithmetic, math calls and small numpy arrays (the mix of a node's tick), best of
+    ``repeats`` passes (~0.05 s each). Figures of different versions and days compare on it."""
+    import math
+
+    def work(n: int = 100_000) -> float:
+        x, acc = np.zeros(16), 0.0
+        for i in range(n):
+            a = i * 1e-4
+            acc += math.sin(a) * math.cos(a) + a * a
+            x[i % 16] = acc
+            if i % 8 == 0:
+                x = x * 0.5 + 0.25
+        return acc
+
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        work()
+        best = max(best, 100.0 / (time.perf_counter() - t0))
+    return best
+
+
 def _cpu_monitor(cpu: dict[str, float], stop: threading.Event):
     def monitor(procs):
         handles = {n: psutil.Process(p.pid) for n, p in procs.items()}
@@ -56,11 +81,12 @@ def _cpu_monitor(cpu: dict[str, float], stop: threading.Event):
 
 def host_speed(repeats: int = 3) -> float:
     """One core's speed at the graph's kind of work [imu samples/s]: the EKF alone (its compiled
-    prediction amid Python floats and small numpy arrays, as in every node's tick) over 1 s of a
+    steps amid Python floats and small numpy arrays, as in every node's tick) over 1 s of a
     synthetic flight with 120 Hz poses, best of ``repeats`` passes (~0.1 s each). The machines
     here drift by up to a third within a day; this says how fast the host was while the figures
-    were taken. (Figures from before 2026-12-18's compiled prediction ran it in Python: ~2/3 of
-    today's on the same host.)"""
+    were taken. It runs this project's EKF, so it rises with each EKF speed-up (on one host:
+    ~6,800 with the EKF in Python and numpy, ~10,500 with its prediction compiled, ~21,000 with
+    every step compiled): across versions, compare ``reference_speed``."""
     from quad_model import load_params
     from state_estimator import EkfConfig, MocapImuEkf
     from state_estimator.synthetic_flight import feed_ekf, figure_eight, fly, synthesize_imu, synthesize_mocap
@@ -125,7 +151,7 @@ def main() -> None:
     if args.duration <= 0 or args.free_duration < 0 or args.rounds < 1:
         ap.error("--duration and --rounds must be positive and --free-duration not negative")
     arrangements = [a for a in args.arrangements.split(",") if a]
-    speed_before = host_speed()
+    speed_before, ref_before = host_speed(), reference_speed()
     with tempfile.TemporaryDirectory() as out:
         runs = [lockstep(args.scenario, args.duration, a, out, k) for k in range(args.rounds) for a in arrangements]
         print(f"== lockstep, {args.scenario}, {args.duration:g} sim s at 500 Hz (real-time factor: plant's clock "
@@ -166,8 +192,9 @@ def main() -> None:
                 print(f"{r['scenario']:14s} {r['rtf']:8.3f} {lat['p50_ms']:6.3f}/{lat['p99_ms']:6.3f}/{lat['max_ms']:7.3f} "
                       f"{r['misses']:7d} {late['p99_ms'] or 0:13.3f} {r['failsafes']:9d}  "
                       f"{'CRASH (' + r['crash'] + ')' if r['crashed'] else 'no crash'} after {r['ticks']} ticks")
-    print(f"== host speed (the EKF alone, one core): {speed_before:,.0f} imu samples/s before the flights, "
-          f"{host_speed():,.0f} after")
+    print(f"== host speed, one core: the EKF alone {speed_before:,.0f} imu samples/s before the flights, "
+          f"{host_speed():,.0f} after; the fixed reference workload {ref_before:,.0f} k steps/s before, "
+          f"{reference_speed():,.0f} after (it compares across versions)")
 
 
 if __name__ == "__main__":
