@@ -73,6 +73,25 @@ def test_lockstep_streams_do_not_depend_on_the_process_arrangement(tmp_path):
 
 
 
+def test_compiled_kernels_fly_the_flight_of_their_python_twins(tmp_path, monkeypatch):
+    """The plant's RK4, the EKF's prediction, pose update and outputs and the moment estimator's
+    sample run compiled by default; with FLIGHT_COMPILED=0 every node runs their Python twins.
+    Both give the same ground truth, state/odom, moment_ext and rotor_cmd streams, bit for bit."""
+    s = load_scenario("hover_square_adaptive_roll", {"duration": 1.0})
+    compiled = run_scenario(s, tmp_path, "compiled", progress=False)
+    monkeypatch.setenv("FLIGHT_COMPILED", "0")
+    python = run_scenario(s, tmp_path, "python", progress=False)
+    logs = (tmp_path / "python.run" / "container.log").read_text()
+    assert "dynamics Python (FLIGHT_COMPILED=0)" in logs and "pose update floats (not compiled)" in logs
+    assert "each sample Python (not compiled)" in logs
+    a, b = read_flight(compiled.bag), read_flight(python.bag)
+    for stream in ("truth", "state", "moment_ext", "cmd"):
+        x, y = getattr(a, stream), getattr(b, stream)
+        assert len(x) == len(y) > 400, stream
+        np.testing.assert_array_equal(x.t, y.t)
+        np.testing.assert_array_equal(x.v, y.v)
+
+
 def test_graph_flight_equals_batch_simulation(tmp_path):
     """Perfect sensing, no disturbance: the graph and the batch simulator fly the same path."""
     require_model("hover_nominal")
