@@ -64,14 +64,28 @@ def quat_to_euler(quat: np.ndarray) -> np.ndarray:
     return euler
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(4,) x (4,) -> (4,) Hamilton product a * b, both (x, y, z, w)."""
+def quat_mul_one(a, b) -> list:
+    """Hamilton product a * b of two (x, y, z, w) quaternions given as 4 scalars each (floats, or
+    the kernels' tracing symbols) -> 4 scalars."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
+    return [aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz]
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(4,) x (4,) -> (4,) Hamilton product a * b, both (x, y, z, w)."""
+    return np.array(quat_mul_one(a, b))
+
+
+def quat_rotation_one(qx, qy, qz, qw) -> list[list]:
+    """Unit quaternion (x, y, z, w) as scalars (floats or tracing symbols) -> the 3 x 3 rotation
+    matrix (body to world) as rows of scalars."""
+    return [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+            [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+            [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]]
 
 
 def quat_exp(rotvec: np.ndarray) -> np.ndarray:

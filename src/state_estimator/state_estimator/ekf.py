@@ -35,7 +35,7 @@ from .config import EKF_SECTION, ConfigError, dataclass_from_mapping, node_param
 from .pose_update import MEASURED, pose_updater
 from .propagation import propagator
 
-_I3 = np.eye(3)
+_RATE_VARIANCES = tuple(6 * i + i for i in range(3, 6))   # the rates' diagonal in the flat 6 x 6 twist covariance
 _MEAS_IX = np.ix_(MEASURED, MEASURED)   # the error-state entries a pose measures: dp, dtheta
 
 
@@ -126,9 +126,10 @@ class EkfEstimate:
 
     def twist_covariance(self, gyro_noise_var: float) -> np.ndarray:
         """(6, 6) covariance of (body velocity, body rates); ``gyro_noise_var`` per sample [rad^2/s^2]."""
-        cov = self.outputs[out.TWIST_COVARIANCE].reshape(6, 6).copy()
-        cov[3:, 3:] += gyro_noise_var * _I3
-        return cov
+        cov = self.outputs[out.TWIST_COVARIANCE].copy()
+        for i in _RATE_VARIANCES:   # scalar adds: the node's per-tick path (fancy indexing costs ~3 us)
+            cov[i] += gyro_noise_var
+        return cov.reshape(6, 6)
 
 
 class _Entry:
@@ -296,7 +297,7 @@ class MocapImuEkf:
         if j < 0:   # nothing worked out ahead (prepare): all of it now
             j = self._index_at(s)
             ahead = _Ahead(s, hist[j], *self._updated_at(s, pos, quat, j))
-        self._ahead_rest(ahead, j)   # the samples not re-propagated yet: all, or those since prepare
+        self._ahead_more(ahead, j)   # the samples not re-propagated yet: all, or those since prepare
         for e, (x, P) in zip(hist[j + 1:], ahead.states):
             e.x, e.P = x, P
         if j == len(hist) - 1:
@@ -339,31 +340,21 @@ class MocapImuEkf:
             j -= 1
         return j
 
-    def _ahead_step(self, ahead: "_Ahead", j: int) -> bool:
-        """Re-propagate the next sample after hist[j] not yet covered by ``ahead``; False when none is left."""
-        hist = self._hist
-        k = j + 1 + len(ahead.states)
-        if k >= len(hist):
-            return False
-        # from the last sample covered, or from the update at s
-        (x, P), t0 = (ahead.states[-1], hist[k - 1].t) if ahead.states else ((ahead.x, ahead.P), ahead.s)
-        e = hist[k]
-        ahead.states.append(self._propagate(x, P, e.f_mid, e.w_mid, e.t - t0))
-        return True
-
-    def _ahead_rest(self, ahead: "_Ahead", j: int) -> None:
-        """Re-propagate every sample after hist[j] not yet covered by ``ahead``, in one chain (the
-        same steps as ``_ahead_step`` one by one)."""
+    def _ahead_more(self, ahead: "_Ahead", j: int, limit: int | None = None) -> bool:
+        """Re-propagate the samples after hist[j] not yet covered by ``ahead`` (at most ``limit``
+        of them), in one chain from the last one covered or from the update at s; False when none
+        is left."""
         hist = self._hist
         k0 = j + 1 + len(ahead.states)
-        rest = hist[k0:]
+        rest = hist[k0:] if limit is None else hist[k0:k0 + limit]
         if not rest:
-            return
+            return False
         (x, P), t0 = (ahead.states[-1], hist[k0 - 1].t) if ahead.states else ((ahead.x, ahead.P), ahead.s)
         ts = [t0] + [e.t for e in rest]
         dt = np.array([b - a for a, b in zip(ts, ts[1:])])
         ahead.states.extend(self._propagate.chain(x, P, np.array([e.f_mid for e in rest]),
                                                   np.array([e.w_mid for e in rest]), dt))
+        return True
 
     def prepare(self) -> bool:
         """Do one step of the work the earliest pending pose will need when it falls due; -> True
@@ -386,7 +377,7 @@ class MocapImuEkf:
         if ahead is not None and ahead.s == s:
             j = self._base_index(ahead)
             if j >= 0:
-                return self._ahead_step(ahead, j)
+                return self._ahead_more(ahead, j, limit=1)
         if not hist[0].t <= s <= hist[-1].t:
             return False    # stale (counted when due), or its sample has not come yet
         j = self._index_at(s)

@@ -23,7 +23,6 @@ from quad_model import load_params, topics
 
 from .config import EKF_SECTION, default_config_path
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
-from .outputs import POSE_COVARIANCE, TWIST_COVARIANCE
 
 NODE_NAME = "ekf"
 
@@ -110,14 +109,9 @@ class EkfNode(FlightNode):
         tl, ta = m.twist.twist.linear, m.twist.twist.angular
         tl.x, tl.y, tl.z = est.velocity_body.tolist()
         ta.x, ta.y, ta.z = est.body_rates.tolist()
-        o = est.outputs   # (state_estimator.outputs) the attitude error about the world axes (REP-103)
-        m.pose.covariance[:] = o[POSE_COVARIANCE]
-        tc = m.twist.covariance
-        tc[:] = o[TWIST_COVARIANCE]
-        gyro_var = self.config.gyro_noise_density ** 2 / self._last_dt
-        tc[21] += gyro_var   # the rates' diagonal: est.twist_covariance(gyro_var)
-        tc[28] += gyro_var
-        tc[35] += gyro_var
+        # the attitude error about the world axes (REP-103)
+        m.pose.covariance[:] = est.pose_covariance_world().ravel()
+        m.twist.covariance[:] = est.twist_covariance(self.config.gyro_noise_density ** 2 / self._last_dt).ravel()
         if not all_finite(*est.position.tolist(), *est.velocity_body.tolist()):
             # cannot happen with finite inputs; say so loudly rather than feed NaN to a controller
             self.get_logger().error(f"EKF produced a non-finite state at t = {est.stamp:.4f} s")

@@ -26,6 +26,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from quad_model.frames import quat_rotation_one
 from quad_model.kernels import Sym, Tape, build, c_call, c_operand, compiling_enabled
 
 from .propagation import NX_ERROR, NX_NOMINAL
@@ -51,11 +52,7 @@ FLOAT_OPS = SimpleNamespace(atan2=math.atan2, asin=math.asin, clamp1=_clamp1)
 def output_components(x: Sequence, P: Sequence, w: Sequence, ops=FLOAT_OPS) -> list:
     """State x (16), covariance P (225, row-major, of dp, dv, dtheta_body, db_a, db_g), gyro
     w (3) [rad/s] -> the N_OUT outputs in the layout above."""
-    qx, qy, qz, qw = x[6], x[7], x[8], x[9]
-    # body to world of the unit quaternion (x, y, z, w)
-    R = [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-         [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-         [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]]
+    R = quat_rotation_one(x[6], x[7], x[8], x[9])   # body to world
     v = x[3:6]
     vb = [R[0][j] * v[0] + R[1][j] * v[1] + R[2][j] * v[2] for j in range(3)]
     euler = [ops.atan2(R[2][1], R[2][2]), -ops.asin(ops.clamp1(R[2][0])), ops.atan2(R[1][0], R[0][0])]

@@ -20,6 +20,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from quad_model.frames import quat_mul_one
 from quad_model.kernels import Sym, Tape, build, c_call, c_operand, compiling_enabled
 
 from .propagation import NX_ERROR, NX_NOMINAL, SINC_HALF_C, sinc_half
@@ -43,16 +44,6 @@ FLOAT_OPS = SimpleNamespace(sqrt=math.sqrt, cos=math.cos, sinc_half=sinc_half, l
                             sign_of=_sign_of)
 
 
-def _quat_mul(a: Sequence, b: Sequence) -> list:
-    """Hamilton product a * b of (x, y, z, w) quaternions (as quad_model.frames.quat_mul)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return [aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz]
-
-
 def update_components(x: Sequence, P: Sequence, pos: Sequence, quat: Sequence, r_diag: Sequence,
                       ops=FLOAT_OPS) -> tuple[list, list]:
     """State x (16), covariance P (225, row-major), measured position pos (3) [m] and unit
@@ -60,7 +51,7 @@ def update_components(x: Sequence, P: Sequence, pos: Sequence, quat: Sequence, r
     n, m = NX_ERROR, len(MEASURED)
     q = x[6:10]
     # attitude residual: log(q^-1 quat), about the body axes
-    d = _quat_mul([-q[0], -q[1], -q[2], q[3]], quat)
+    d = quat_mul_one([-q[0], -q[1], -q[2], q[3]], quat)
     sg = ops.sign_of(d[3])
     lx, ly, lz, lw = sg * d[0], sg * d[1], sg * d[2], sg * d[3]
     fac = ops.log_factor(ops.sqrt(lx * lx + ly * ly + lz * lz), lw)
@@ -113,7 +104,7 @@ def update_components(x: Sequence, P: Sequence, pos: Sequence, quat: Sequence, r
     # the correction: position, velocity, biases added; the attitude error folded into q
     ang = ops.sqrt(dx[6] * dx[6] + dx[7] * dx[7] + dx[8] * dx[8])
     sc = ops.sinc_half(ang)
-    qn = _quat_mul(q, [sc * dx[6], sc * dx[7], sc * dx[8], ops.cos(0.5 * ang)])
+    qn = quat_mul_one(q, [sc * dx[6], sc * dx[7], sc * dx[8], ops.cos(0.5 * ang)])
     nn = ops.sqrt(qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3])
     xn = ([x[i] + dx[i] for i in range(6)] + [qn[0] / nn, qn[1] / nn, qn[2] / nn, qn[3] / nn]
           + [x[10 + i] + dx[9 + i] for i in range(6)])

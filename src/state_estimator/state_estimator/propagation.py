@@ -27,6 +27,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from quad_model.frames import quat_mul_one, quat_rotation_one
 from quad_model.kernels import Sym, Tape, build, c_call, c_operand, compiling_enabled
 
 NX_NOMINAL = 16
@@ -63,10 +64,7 @@ def propagate_components(x: Sequence, f: Sequence, w: Sequence, dt, gz, ops=FLOA
     fx, fy, fz = f
     wx, wy, wz = w
     ax, ay, az = fx - bax, fy - bay, fz - baz
-    # R(q), body to world
-    r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
-    r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
-    r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = quat_rotation_one(qx, qy, qz, qw)   # body to world
     awx = r00 * ax + r01 * ay + r02 * az
     awy = r10 * ax + r11 * ay + r12 * az
     awz = r20 * ax + r21 * ay + r22 * az + gz
@@ -76,10 +74,7 @@ def propagate_components(x: Sequence, f: Sequence, w: Sequence, dt, gz, ops=FLOA
     ang = ops.sqrt(ox * ox + oy * oy + oz * oz)
     sc = ops.sinc_half(ang)
     dx_, dy_, dz_, dw_ = sc * ox, sc * oy, sc * oz, ops.cos(0.5 * ang)
-    nx_ = qw * dx_ + qx * dw_ + qy * dz_ - qz * dy_
-    ny_ = qw * dy_ - qx * dz_ + qy * dw_ + qz * dx_
-    nz_ = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw_
-    nw_ = qw * dw_ - qx * dx_ - qy * dy_ - qz * dz_
+    nx_, ny_, nz_, nw_ = quat_mul_one((qx, qy, qz, qw), (dx_, dy_, dz_, dw_))
     nn = 1.0 / ops.sqrt(nx_ * nx_ + ny_ * ny_ + nz_ * nz_ + nw_ * nw_)
     xn = [px + vx * dt + h * awx, py + vy * dt + h * awy, pz + vz * dt + h * awz,
           vx + awx * dt, vy + awy * dt, vz + awz * dt,
