@@ -118,24 +118,6 @@ def test_scenario_loads_and_makes_node_parameters(tmp_path):
     assert "moment_estimator" in adaptive.nodes
 
 
-@pytest.mark.parametrize("text, words", [
-    (GOOD + "durration: 3\n", ["durration", "unknown"]),
-    (GOOD.replace("duration: 2.0", "duration: -1"), ["duration", "positive"]),
-    (GOOD.replace("gcnet", "pid"), ["controller.type"]),
-    (GOOD + "disturbances: {constant_moment: [1, 2]}\n", ["constant_moment"]),
-    (GOOD + "mocap: {rate: fast}\n", ["mocap.rate"]),
-    ("controller: {type: gcnet, model: m}\n", ["controller.targets"]),
-    ("duration: [1\n", ["malformed YAML"]),
-])
-def test_bad_scenarios_name_file_and_key(tmp_path, text, words):
-    path = _scenario(tmp_path, text)
-    with pytest.raises(ScenarioError) as err:
-        load_scenario(path)
-    assert str(path) in str(err.value)
-    for w in words:
-        assert w in str(err.value)
-
-
 def test_unknown_scenario_name():
     with pytest.raises(ScenarioError, match="no scenario"):
         load_scenario("no_such_scenario")

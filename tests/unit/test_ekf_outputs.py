@@ -46,7 +46,12 @@ def test_compiled_outputs_are_the_float_outputs_bit_for_bit_and_keep_numpys_stat
         assert a.shape == (o.N_OUT,) and np.array_equal(a, b)
         R = quat_to_rot(x[6:10])
         assert np.array_equal(a[o.ROTATION].reshape(3, 3), R)
-        assert np.array_equal(a[o.VELOCITY_BODY], R.T @ x[3:6])
+        v = x[3:6]
+        # the kernel sums R^T v in the written order; numpy's matmul does too on some CPUs, not on
+        # all (its SIMD paths vary by machine), so numpy is held to the last bits only
+        written = np.array([R[0, i] * v[0] + R[1, i] * v[1] + R[2, i] * v[2] for i in range(3)])
+        assert np.array_equal(a[o.VELOCITY_BODY], written)
+        np.testing.assert_allclose(a[o.VELOCITY_BODY], R.T @ v, rtol=0, atol=4e-16 * np.abs(v).sum())
         assert np.array_equal(a[o.EULER], rot_to_euler(R))
         assert np.array_equal(a[o.BODY_RATES], w - x[13:16])
         T = np.eye(6)

@@ -54,9 +54,9 @@ def test_plant_core_caps_commands_by_the_battery_and_delays_them():
     assert np.allclose(late[2:], free[:-2])                  # the same response, two ticks later
     capped = rotors(DisturbanceConfig.from_mapping({"battery_sag": 0.2}), [1.0] * 400)
     assert capped[-1] == pytest.approx(0.8 * lim.w_max, rel=1e-3)
-    with pytest.raises(ConfigError, match="battery_sag must lie in"):
+    with pytest.raises(ConfigError, match="disturbances.battery_sag: input should be less than 1"):
         DisturbanceConfig.from_mapping({"battery_sag": 1.5})
-    with pytest.raises(ConfigError, match="cmd_delay_ticks must be a non-negative integer"):
+    with pytest.raises(ConfigError, match="disturbances.cmd_delay_ticks: input should be a valid integer"):
         DisturbanceConfig.from_mapping({"cmd_delay_ticks": 1.5})
 
 
@@ -97,7 +97,7 @@ def test_estimator_axes_change_the_graph_s_mocap_latency_and_noise():
         for k in keys:
             assert loud[section][k] == pytest.approx(3.0 * base[section][k])
     assert loud["sensors"]["accel_bias"] == base["sensors"]["accel_bias"]   # biases are not noise
-    with pytest.raises(Exception, match="noise_scale: must be >= 0"):
+    with pytest.raises(Exception, match="noise_scale: input should be greater than or equal to 0"):
         load_scenario("hover_point", {"noise_scale": -1})
     with pytest.raises(ValueError, match="only disturbances act in the batch simulator"):
         BatchPlant.from_overrides(AXES["latency"].overrides(40), load_params(), load_params().limits("hover"))

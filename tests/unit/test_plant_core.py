@@ -72,7 +72,7 @@ def test_model_scale_and_bad_disturbances(params):
         DisturbanceConfig.from_mapping({"model_scale": {"kww": 1.0}}).plant_params(params)
     with pytest.raises(ConfigError, match="constant_moment"):
         DisturbanceConfig.from_mapping({"constant_moment": [1, 2]})
-    with pytest.raises(ConfigError, match="'wind'"):
+    with pytest.raises(ConfigError, match="disturbances.wind: unknown key"):
         DisturbanceConfig.from_mapping({"wind": 3})
     with pytest.raises(ConfigError, match="side_weight.mass"):
         DisturbanceConfig.from_mapping({"side_weight": {"mass": "heavy"}})
@@ -94,7 +94,7 @@ def test_mocap_rate_latency_dropouts():
 
 
 def test_mocap_config_errors():
-    with pytest.raises(ConfigError, match=r"dropouts\[0\]"):
+    with pytest.raises(ConfigError, match=r"mocap.dropouts: window 0: the end must come after the start"):
         MocapConfig.from_mapping({"dropouts": [[1.0, 0.5]]})
     with pytest.raises(ConfigError, match="rate"):
         MocapConfig.from_mapping({"rate": 0})

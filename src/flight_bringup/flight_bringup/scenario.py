@@ -1,8 +1,12 @@
 """Scenario files: the one definition of a flight (plant, sensors, disturbances, controller).
 
-A scenario is a YAML file in ``config/scenarios/`` (or any path). It is validated as a whole
-when loaded; every error names the file and the key. ``node_parameters()`` turns it into the
-ROS parameters of each node of the graph (written to a --params-file by the launcher).
+A scenario is a YAML file in ``config/scenarios/`` (or any path). It is validated as a whole when
+loaded, by one typed schema (:class:`ScenarioModel`: the plant's sections of quad_sim.settings plus
+the estimator, controller, recording and process keys below), before any process starts: unknown
+keys are refused with the closest valid name, nothing is coerced, every number is finite and in
+its range, node parameters are checked against the nodes' own tables, and every error is one line
+naming the file, the key path and the value. ``node_parameters()`` turns it into the ROS
+parameters of each node of the graph (written to a --params-file by the launcher).
 
     base: defaults                # optional: merged under this file (config/defaults.yaml)
     name: hover_square            # defaults to the file name
@@ -38,51 +42,120 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, Union
 
 import yaml
+from pydantic import Field
 
 from flight_ros.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
 from quad_model import topics
-from quad_sim.disturbances import ConfigError, DisturbanceConfig
-from quad_sim.mocap import MocapConfig
-from quad_sim.sensors import SensorConfig
+from quad_model.schema import SchemaError, Section, Vec3, closest, tag, validate
+from quad_sim.settings import MAX_DURATION, PlantSettings
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
-_TOP_KEYS = {"name", "description", "duration", "seed", "rotor_limits", "control_rate", "physics_rate",
-             "lockstep", "start", "crash", "disturbances", "sensors", "mocap", "estimator", "controller",
-             "record", "cmd_timeout", "track_offset", "compose", "faults", "on_death", "noise_scale"}
 #: what ``noise_scale`` multiplies: the noise standard deviations (not the biases) of each section
 NOISE_KEYS = {"sensors": ("accel_noise", "gyro_noise", "rotor_noise"), "mocap": ("position_noise", "attitude_noise_deg")}
 ARRANGEMENTS = ("all", "chain", "separate")
+#: node parameters the launcher sets itself: a scenario may not
+LAUNCHER_PARAMETERS = {"faults", "start_after", "expect_subscribers", "command_key", "rotor_limits", "model",
+                       "targets", "mode", "switch_period", "corners"}
 
 
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names the file and the key."""
+class ScenarioError(SchemaError):
+    """A scenario file is malformed; the message is one line naming the file and the key."""
+
+
+class Estimator(Section):
+    """Parameters of the estimator nodes over their defaults (state_estimator's estimators.yaml)."""
+
+    ekf: dict[str, Any] = Field({}, description="EKF parameters (see docs/nodes.md, ekf)")
+    moment: dict[str, Any] = Field({}, description="moment estimator parameters (docs/nodes.md, moment_estimator)")
+
+
+class GcnetControl(Section):
+    """The G&CNet controller."""
+
+    type: tag("gcnet") = Field(description="gcnet")
+    model: str = Field(min_length=1, description="a shipped model name or an .onnx path")
+    mode: Literal["timed", "gates"] | None = Field(None, description="timed: next target every switch_period; gates: "
+                                                                       "on reaching a gate (absent: the node's default)")
+    targets: Annotated[list[Vec3], Field(min_length=1, max_length=10000)] | Literal["track"] = Field(
+        description="m, NED waypoints [[x, y, z], ...], or 'track' for the track's corners")
+    switch_period: float | None = Field(None, gt=0.0, le=MAX_DURATION, description="s between targets (timed)")
+    params: dict[str, Any] = Field({}, description="more parameters of gcnet_controller (docs/nodes.md)")
+
+
+class DfbcControl(Section):
+    """The DFBC baseline (minimum-snap plan + INDI)."""
+
+    type: tag("dfbc") = Field(description="dfbc")
+    laps_flown: int | None = Field(None, ge=1, le=100, description="fly this many laps of the plan (sets the "
+                                                                    "duration when the scenario does not)")
+    params: dict[str, Any] = Field({}, description="more parameters of dfbc_indi (docs/nodes.md), e.g. alpha")
+
+
+class Record(Section):
+    """How the bag is written."""
+
+    storage: Literal["mcap", "sqlite3"] = Field("mcap", description="rosbag2 storage plugin")
+    segment_seconds: float = Field(1.0, ge=0.0, le=MAX_DURATION, description="s of wall time per closed segment "
+                                                                              "file; 0: one indexed file")
+
+
+class ScenarioModel(PlantSettings):
+    """A whole scenario file (after ``base`` and ``noise_scale`` are applied)."""
+
+    name: str | None = Field(None, min_length=1, description="run name prefix (default: the file name)")
+    description: str = Field("", description="one line for flight-run --list")
+    estimator: Estimator = Field(Estimator(), description="estimator parameters")
+    controller: Annotated[Union[GcnetControl, DfbcControl], Field(discriminator="type")] = Field(
+        description="the controller that flies")
+    record: Record = Field(Record(), description="the bag")
+    track_offset: Annotated[list[Vec3], Field(max_length=16)] = Field(
+        [], description="m, shifts of the track's corners [[dx, dy, dz], ...]")
+    compose: Literal["all", "chain", "separate"] = Field("all", description="process arrangement")
+    faults: list[dict[str, Any]] = Field([], description="faults flown on purpose (docs/scenarios.md, Faults)")
+    on_death: dict[str, str] = Field({}, description="node -> end | continue | respawn")
+
+
+class _NoiseScale(Section):
+    noise_scale: float = Field(1.0, ge=0.0, le=100.0, description="multiplies every noise std")
 
 
 @dataclass
 class Scenario:
-    """A validated scenario; ``raw`` keeps the mapping it came from (for the run's record)."""
+    """A validated scenario; ``raw`` keeps the mapping it came from (for the run's record),
+    ``model`` the typed sections."""
 
     name: str
     source: str
     raw: dict
-    duration: float
-    seed: int
-    rotor_limits: str
-    control_rate: float
-    physics_rate: float
-    lockstep: bool
-    start_position: list
-    start_yaw: float
+    model: ScenarioModel
     controller: dict
-    mocap_inline: bool
     adaptive: bool = False
-    compose: str = "all"
     faults: list[Fault] = field(default_factory=list)
     on_death: dict[str, str] = field(default_factory=dict)
+
+    duration = property(lambda self: self.model.duration)
+    seed = property(lambda self: self.model.seed)
+    rotor_limits = property(lambda self: self.model.rotor_limits)
+    control_rate = property(lambda self: self.model.control_rate)
+    physics_rate = property(lambda self: self.model.physics_rate)
+    lockstep = property(lambda self: self.model.lockstep)
+    start_yaw = property(lambda self: self.model.start.yaw)
+    mocap_inline = property(lambda self: self.model.mocap.inline)
+    compose = property(lambda self: self.model.compose)
+    record = property(lambda self: self.model.record)
+
+    @property
+    def start_position(self) -> list[float]:
+        """m, NED: the scenario's start, else the flight's first waypoint (hovering there)."""
+        if self.model.start.position is not None:
+            return list(self.model.start.position)
+        if self.controller["type"] == "gcnet":
+            return [float(v) for v in self.controller["targets"][0]]
+        return track_corners(self.model.track_offset)[0]
 
     @property
     def nodes(self) -> list[str]:
@@ -116,57 +189,39 @@ class Scenario:
 
     def node_parameters(self) -> dict[str, dict[str, Any]]:
         """ROS parameters per node name (nested mappings become dotted names in a params file)."""
-        r = self.raw
+        m = self.model
         # no node reads the ROS clock: each takes its time from the stamps of its inputs (the
         # recorder from the /clock messages it records), so no node subscribes /clock for it
-        dist = r.get("disturbances") or {}
-        dist_params: dict[str, Any] = {}
-        if "constant_moment" in dist:
-            dist_params["constant_moment"] = [float(v) for v in dist["constant_moment"]]
-        if "side_weight" in dist:
-            dist_params["side_weight_moment"] = [float(v) for v in dist["side_weight"].get("moment", [0, 0, 0])]
-            dist_params["side_weight_mass"] = float(dist["side_weight"].get("mass", 0.0))
-        if "forward_pitch" in dist:
-            dist_params["forward_pitch_gain"] = float(dist["forward_pitch"].get("gain", 0.0))
-            dist_params["forward_pitch_cutoff_hz"] = float(dist["forward_pitch"].get("cutoff_hz", 1.0))
-        if "battery_sag" in dist:
-            dist_params["battery_sag"] = float(dist["battery_sag"])
-        if "cmd_delay_ticks" in dist:
-            dist_params["cmd_delay_ticks"] = int(dist["cmd_delay_ticks"])
-        if dist.get("model_scale"):
-            dist_params["model_scale_keys"] = list(dist["model_scale"])
-            dist_params["model_scale_values"] = [float(v) for v in dist["model_scale"].values()]
-        mocap = {k: v for k, v in (r.get("mocap") or {}).items() if k != "inline"}
-        if "dropouts" in mocap:
-            mocap["dropouts"] = [float(v) for w in mocap["dropouts"] for v in w] or [0.0]
-        mocap = {k: (float(v) if isinstance(v, int) and not isinstance(v, bool) else v) for k, v in mocap.items()}
-        sensors = {k: ([float(x) for x in v] if isinstance(v, list) else float(v))
-                   for k, v in (r.get("sensors") or {}).items()}
+        d = m.disturbances
+        dist = {"constant_moment": list(d.constant_moment), "side_weight_moment": list(d.side_weight.moment),
+                "side_weight_mass": d.side_weight.mass, "forward_pitch_gain": d.forward_pitch.gain,
+                "forward_pitch_cutoff_hz": d.forward_pitch.cutoff_hz, "battery_sag": d.battery_sag,
+                "cmd_delay_ticks": d.cmd_delay_ticks}
+        if d.model_scale:
+            dist["model_scale_keys"] = list(d.model_scale)
+            dist["model_scale_values"] = list(d.model_scale.values())
+        mocap = m.mocap.model_dump(exclude={"inline", "dropouts"})
+        mocap["dropouts"] = [v for w in m.mocap.dropouts for v in w] or [0.0]
         plant = {
-            "duration": self.duration, "seed": self.seed, "rotor_limits": self.rotor_limits,
-            "control_rate": self.control_rate, "physics_rate": self.physics_rate, "lockstep": self.lockstep,
-            "initial_position": [float(v) for v in self.start_position], "initial_yaw": self.start_yaw,
-            "mocap_inline": self.mocap_inline, "cmd_timeout": float(r.get("cmd_timeout", 1.0)),
-            "crash": {k: float(v) for k, v in (r.get("crash") or {}).items()},
-            "disturbances": dist_params, "sensors": sensors, "mocap": mocap,
+            "duration": m.duration, "seed": m.seed, "rotor_limits": m.rotor_limits,
+            "control_rate": m.control_rate, "physics_rate": m.physics_rate, "lockstep": m.lockstep,
+            "initial_position": self.start_position, "initial_yaw": m.start.yaw,
+            "mocap_inline": m.mocap.inline, "cmd_timeout": m.cmd_timeout, "crash": m.crash.model_dump(),
+            "disturbances": dist, "sensors": m.sensors.model_dump(), "mocap": mocap,
         }
-        est = r.get("estimator") or {}
-        params = {"plant": plant,
-                  "ekf": dict(est.get("ekf") or {}),
-                  "recorder": {}}
+        params = {"plant": plant, "ekf": dict(m.estimator.ekf), "recorder": {}}
         if not self.mocap_inline:
-            params["mock_optitrack"] = {"seed": self.seed, "mocap": mocap}
+            params["mock_optitrack"] = {"seed": m.seed, "mocap": mocap}
         if self.adaptive:
-            params["moment_estimator"] = dict(est.get("moment") or {})
+            params["moment_estimator"] = dict(m.estimator.moment)
         c = self.controller
-        ctrl = dict(c.get("params") or {})
+        ctrl = dict(c["params"])
         if c["type"] == "gcnet":
-            ctrl.update(model=str(c["model"]), mode=c.get("mode", "timed"), rotor_limits=self.rotor_limits,
-                        targets=[float(v) for t in c["targets"] for v in t],
-                        switch_period=float(c.get("switch_period", 4.0)))
-        elif r.get("track_offset"):  # the DFBC plans its own track: give it the shifted corners
-            ctrl["corners"] = [float(v) for corner in track_corners(r["track_offset"]) for v in corner]
-        params[CONTROLLERS[c["type"]]] = ctrl
+            ctrl.update(model=c["model"], rotor_limits=m.rotor_limits, targets=[v for t in c["targets"] for v in t])
+            ctrl.update({k: c[k] for k in ("mode", "switch_period") if c[k] is not None})
+        elif m.track_offset:  # the DFBC plans its own track: give it the shifted corners
+            ctrl["corners"] = [float(v) for corner in track_corners(m.track_offset) for v in corner]
+        params[self.controller_node] = ctrl
         pubs = self.publishers()
         for node in params:
             mine = [f for f in self.faults if f.kind in ("drop", "corrupt") and pubs[f.topic] == node]
@@ -193,44 +248,45 @@ def _fail(source: str, key: str, problem: str) -> ScenarioError:
     return ScenarioError(f"{source}: {key}: {problem}")
 
 
-def _number(d: dict, key: str, source: str, default: float, positive: bool = False) -> float:
-    v = d.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _fail(source, key, f"must be a finite number, got {v!r}")
-    if positive and v <= 0:
-        raise _fail(source, key, f"must be positive, got {v!r}")
-    return float(v)
-
-
 def resolve(name_or_path: str | Path) -> Path:
     """A scenario name (file in config/scenarios) or a path -> the file."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") and p.is_file():
-        return p
+    if p.suffix in (".yaml", ".yml"):
+        if p.is_file():
+            return p
+        if p.parent != Path("."):
+            raise ScenarioError(f"{p}: no such scenario file")
     candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
     if candidate.is_file():
         return candidate
     known = sorted(f.stem for f in SCENARIO_DIR.glob("*.yaml"))
-    raise ScenarioError(f"no scenario {str(name_or_path)!r}: not a YAML file, and not one of {known}")
+    raise ScenarioError(f"no scenario {str(name_or_path)!r}: not a YAML file, and not a scenario of {SCENARIO_DIR}; "
+                        f"{closest(str(name_or_path), known)}")
+
+
+def _read_yaml(path: Path, source: str) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{source}: malformed YAML: {' '.join(str(exc).split())}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{source}: cannot read: {exc}") from None
 
 
 def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Scenario:
     """Load and validate a scenario; ``overrides`` is deep-merged over it first."""
     path = resolve(name_or_path)
     source = str(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{source}: malformed YAML: {exc}") from None
+    raw = _read_yaml(path, source)
     if not isinstance(raw, dict):
-        raise ScenarioError(f"{source}: top level must be a mapping")
+        raise ScenarioError(f"{source}: (top level): must be a mapping of scenario keys, got {type(raw).__name__}")
     raw = _deep_merge(raw, overrides or {})
     base = raw.pop("base", None)
     if base is not None:
         base_path = SCENARIO_DIR.parent / f"{base}.yaml"
-        if not base_path.is_file():
-            raise _fail(source, "base", f"no base file {base_path}")
-        raw = _deep_merge(yaml.safe_load(base_path.read_text()) or {}, raw)
+        if not isinstance(base, str) or not base_path.is_file():
+            raise _fail(source, "base", f"no base file {base_path}, got {base!r}")
+        raw = _deep_merge(_read_yaml(base_path, str(base_path)) or {}, raw)
     return scenario_from_mapping(raw, source, default_name=path.stem)
 
 
@@ -244,14 +300,14 @@ def _check_model(c: dict, limits: str, source: str) -> bool:
 
     try:
         policy = GcnetPolicy.load(model_path(str(c["model"])))
-    except (ModelError, FileNotFoundError) as exc:
-        raise _fail(source, "controller.model", str(exc)) from None
+    except (ModelError, FileNotFoundError, OSError) as exc:
+        raise _fail(source, "controller.model", " ".join(str(exc).split())) from None
     plant = load_params().limits(limits)
     m = policy.limits
     if not (math.isclose(m.w_min, plant.w_min) and math.isclose(m.w_max, plant.w_max)):
         raise _fail(source, "controller.model", f"model {c['model']} commands {m.w_min:g}..{m.w_max:g} rpm, the plant "
                                                 f"of this scenario (rotor_limits: {limits}) {plant.w_min:g}..{plant.w_max:g} rpm")
-    mode = c.get("mode", "timed")
+    mode = c["mode"]
     want = "gates" if policy.task == "waypoint" else "timed"
     if mode != want:
         raise _fail(source, "controller.mode", f"model {c['model']} is a {policy.task} model, which flies mode {want}, "
@@ -271,80 +327,116 @@ def _scale_noise(raw: dict, source: str) -> dict:
     and is then dropped: the run's record holds the noise actually flown."""
     if "noise_scale" not in raw:
         return raw
-    k = _number(raw, "noise_scale", source, 1.0)
-    if k < 0:
-        raise _fail(source, "noise_scale", f"must be >= 0, got {k:g}")
+    k = validate(_NoiseScale, {"noise_scale": raw["noise_scale"]}, source, error=ScenarioError).noise_scale
     out = {key: v for key, v in raw.items() if key != "noise_scale"}
     for section, keys in NOISE_KEYS.items():
-        sec = dict(out.get(section) or {})
+        sec = out.get(section)
+        if not isinstance(sec, dict):
+            continue   # (the schema refuses it below)
+        sec = dict(sec)
         for key in keys:
-            if key in sec and isinstance(sec[key], (int, float)) and not isinstance(sec[key], bool):
+            if isinstance(sec.get(key), (int, float)) and not isinstance(sec[key], bool):
                 sec[key] = sec[key] * k
         out[section] = sec
     return out
 
 
-def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario") -> Scenario:
-    extra = sorted(set(raw) - _TOP_KEYS)
-    if extra:
-        raise _fail(source, ", ".join(extra), f"unknown key(s); allowed: {sorted(_TOP_KEYS)}")
-    raw = _scale_noise(raw, source)
-    for key, cls in (("disturbances", DisturbanceConfig), ("sensors", SensorConfig), ("mocap", MocapConfig)):
+def _node_table(node: str) -> dict:
+    """The parameter table of a node of the graph, from the node class itself (its one source)."""
+    from flight_ros.container import registered_nodes
+
+    cls = registered_nodes()[node].load()
+    return {**cls.parameter_table(), **cls.BASE_PARAMETERS}
+
+
+def _typed_like(value: Any, default: Any) -> str | None:
+    """Why ``value`` cannot be a parameter whose default is ``default`` (None: it can)."""
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else "must be true or false"
+    if isinstance(default, int):
+        return None if isinstance(value, int) and not isinstance(value, bool) else "must be an integer"
+    if isinstance(default, float):
+        return None if number(value) else "must be a finite number"
+    if isinstance(default, str):
+        return None if isinstance(value, str) else "must be a string"
+    if isinstance(default, list):
+        if not isinstance(value, list) or not value:
+            return "must be a non-empty list"
+        kind = default[0] if default else 0.0
+        bad = [v for v in value if _typed_like(v, kind) is not None]
+        return f"every entry {_typed_like(bad[0], kind)}" if bad else None
+    return None
+
+
+def check_node_parameters(values: dict[str, Any], node: str, key: str, source: str) -> None:
+    """Scenario-given parameters of ``node`` against its table: names, types, finite numbers."""
+    table = {k: p for k, p in _node_table(node).items() if k not in LAUNCHER_PARAMETERS}
+    for name, value in values.items():
+        where = f"{key}.{name}"
+        if name not in table:
+            raise _fail(source, where, f"not a parameter of {node}; {closest(str(name), sorted(table))}")
+        why = _typed_like(value, table[name].default)
+        if why:
+            raise _fail(source, where, f"{why}, got {value!r}")
+
+
+def _check_estimators(est: Estimator, adaptive: bool, source: str) -> None:
+    """The estimator sections as their nodes will take them (names, types, then the cores' ranges)."""
+    from quad_model import load_params
+    from state_estimator.config import ConfigError
+    from state_estimator.ekf import EkfConfig
+    from state_estimator.moment_estimator import MomentEstimatorConfig
+
+    check_node_parameters(est.ekf, "ekf", "estimator.ekf", source)
+    check_node_parameters(est.moment, "moment_estimator", "estimator.moment", source)
+    try:
+        EkfConfig.load(load_params().gravity, **est.ekf)
+    except ConfigError as exc:
+        raise _fail(source, "estimator.ekf", str(exc)) from None
+    if adaptive or est.moment:
         try:
-            cls.from_mapping(raw.get(key), key)
+            MomentEstimatorConfig.load(**est.moment)
         except ConfigError as exc:
-            raise ScenarioError(f"{source}: {exc}") from None
-    limits = raw.get("rotor_limits", "hover")
-    if limits not in ("hover", "waypoint"):
-        raise _fail(source, "rotor_limits", f"must be 'hover' or 'waypoint', got {limits!r}")
+            raise _fail(source, "estimator.moment", str(exc)) from None
+
+
+def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario") -> Scenario:
+    """A scenario mapping (``base`` already merged) -> the validated Scenario; raises ScenarioError."""
+    raw = _scale_noise(raw, source)
     c = raw.get("controller")
+    if c is None:
+        raise _fail(source, "controller", "required key missing")
     if not isinstance(c, dict) or c.get("type") not in CONTROLLERS:
-        raise _fail(source, "controller.type", f"must be one of {sorted(CONTROLLERS)}")
-    adaptive = False
-    if c["type"] == "gcnet":
-        for key in ("model", "targets"):
-            if key not in c:
-                raise _fail(source, f"controller.{key}", "is required for a gcnet controller")
-        if c["targets"] == "track":
-            c = {**c, "targets": track_corners(raw.get("track_offset"))}
-        t = c["targets"]
-        if not (isinstance(t, list) and t and all(isinstance(w, list) and len(w) == 3 for w in t)):
-            raise _fail(source, "controller.targets", "must be a list of [x, y, z] waypoints")
-        if c.get("mode", "timed") not in ("timed", "gates"):
-            raise _fail(source, "controller.mode", f"must be 'timed' or 'gates', got {c.get('mode')!r}")
-        adaptive = _check_model(c, limits, source)
-    if c["type"] == "dfbc" and "laps_flown" in c and "duration" not in raw:
+        got = c.get("type") if isinstance(c, dict) else c
+        raise _fail(source, "controller.type", f"must be one of {sorted(CONTROLLERS)}, got {got!r}")
+    if c["type"] == "dfbc" and "laps_flown" in c and "duration" not in raw and \
+            validate(DfbcControl, c, source, "controller", ScenarioError).laps_flown is not None:
         # fly exactly laps_flown laps of the time-scaled plan (+1 s to settle at the end)
         from dfbc_indi.controller import DfbcSetup
 
         track = DfbcSetup.load().track
-        alpha = float((c.get("params") or {}).get("alpha", 1.0))
-        raw = {**raw, "duration": float(c["laps_flown"]) * track.total_time / track.laps / alpha + 1.0}
-    start = raw.get("start") or {}
-    pos = start.get("position")
-    if pos is None:  # start hovering at the first waypoint of the flight
-        pos = c["targets"][0] if c["type"] == "gcnet" else track_corners(raw.get("track_offset"))[0]
-    if not (isinstance(pos, list) and len(pos) == 3 and all(isinstance(v, (int, float)) for v in pos)):
-        raise _fail(source, "start.position", f"must be [x, y, z], got {pos!r}")
-    mocap = raw.get("mocap") or {}
-    control_rate = _number(raw, "control_rate", source, 500.0, positive=True)
-    physics_rate = _number(raw, "physics_rate", source, 1000.0, positive=True)
-    ratio = physics_rate / control_rate
-    if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
-        raise _fail(source, "physics_rate", "must be an integer multiple of control_rate")
-    compose = raw.get("compose", "all")
-    if compose not in ARRANGEMENTS:
-        raise _fail(source, "compose", f"must be one of {list(ARRANGEMENTS)}, got {compose!r}")
-    seed = raw.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise _fail(source, "seed", f"must be a non-negative integer, got {seed!r}")
-    s = Scenario(
-        name=str(raw.get("name", default_name)), source=source, raw=raw,
-        duration=_number(raw, "duration", source, 10.0, positive=True), seed=seed,
-        rotor_limits=limits, control_rate=control_rate, physics_rate=physics_rate,
-        lockstep=bool(raw.get("lockstep", True)), start_position=[float(v) for v in pos],
-        start_yaw=_number(start, "yaw", source, 0.0), controller=c,
-        mocap_inline=bool(mocap.get("inline", True)), adaptive=adaptive, compose=compose)
+        alpha = (c.get("params") or {}).get("alpha", 1.0)
+        if isinstance(alpha, (int, float)) and not isinstance(alpha, bool) and alpha > 0:
+            raw = {**raw, "duration": float(c["laps_flown"]) * track.total_time / track.laps / alpha + 1.0}
+    model = validate(ScenarioModel, raw, source, error=ScenarioError)
+    ctrl = model.controller.model_dump()
+    node = CONTROLLERS[ctrl["type"]]
+    check_node_parameters(ctrl["params"], node, "controller.params", source)
+    adaptive = False
+    if ctrl["type"] == "gcnet":
+        if ctrl["targets"] == "track":
+            ctrl["targets"] = track_corners(model.track_offset)
+        if ctrl["mode"] is None:
+            ctrl["mode"] = _node_table(node)["mode"].default
+        adaptive = _check_model(ctrl, model.rotor_limits, source)
+    elif "alpha" in ctrl["params"] and not ctrl["params"]["alpha"] > 0:
+        raise _fail(source, "controller.params.alpha", f"must be positive, got {ctrl['params']['alpha']!r}")
+    _check_estimators(model.estimator, adaptive, source)
+    s = Scenario(name=model.name or default_name, source=source, raw=raw, model=model, controller=ctrl,
+                 adaptive=adaptive)
     try:
         s.faults = parse_faults(raw.get("faults"), s.duration, s.nodes, s.publishers())
         s.on_death = parse_on_death(raw.get("on_death"), s.nodes)

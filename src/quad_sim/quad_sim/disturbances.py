@@ -18,98 +18,101 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field, field_validator
 
 from quad_model.params import BebopParams, RotorLimits
+from quad_model.schema import SchemaError, Section, Vec3, closest, validate
 
 
-class ConfigError(ValueError):
-    """A scenario entry is malformed; the message names the key."""
+#: a malformed scenario entry (one line naming the file and the key)
+ConfigError = SchemaError
+
+#: the bebop.yaml coefficients ``model_scale`` may scale (not the limits, gravity or the mass)
+SCALABLE = tuple(sorted({f.name for f in dataclasses.fields(BebopParams)} - {"rotor_limits", "gravity", "mass"}))
 
 
-def _vec3(raw: Any, key: str) -> np.ndarray:
-    arr = np.asarray(raw, dtype=float) if isinstance(raw, (list, tuple)) else None
-    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{key} must be a list of 3 finite numbers, got {raw!r}")
-    return arr
+class SideWeight(Section):
+    """An added weight: its moment about the centre of mass and its mass."""
+
+    moment: Vec3 = Field([0.0, 0.0, 0.0], description="N m, body frame (FRD), of the weight about the centre; each within +-1")
+    mass: float = Field(0.0, ge=0.0, le=1.0, description="kg, of the weight (the paper's bumper weight: 0.04)")
 
 
-def _num(raw: Any, key: str, positive: bool = False) -> float:
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
-        raise ConfigError(f"{key} must be a finite number, got {raw!r}")
-    if positive and raw <= 0:
-        raise ConfigError(f"{key} must be positive, got {raw!r}")
-    return float(raw)
+class ForwardPitch(Section):
+    """Unmodeled pitch moment in forward flight, My = -gain vBx |vBx|, low-passed."""
+
+    gain: float = Field(0.0, ge=-1.0, le=1.0, description="N m s^2/m^2, pitch moment per squared forward speed")
+    cutoff_hz: float = Field(1.0, gt=0.0, le=100.0, description="Hz, first-order low-pass of that moment")
 
 
-def _check_keys(data: Any, key: str, allowed: set[str]) -> dict:
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{key} must be a mapping, got {type(data).__name__}")
-    extra = sorted(set(data) - allowed)
-    if extra:
-        raise ConfigError(f"{key}: unknown key(s) {', '.join(map(repr, extra))}; allowed: {sorted(allowed)}")
-    return data
+class Disturbances(Section):
+    """The reality gap: what the plant has that the controllers' model lacks (all optional)."""
+
+    constant_moment: Vec3 = Field([0.0, 0.0, 0.0], description="N m, body frame, always acting; each within +-1")
+    side_weight: SideWeight = Field(SideWeight(), description="an added weight")
+    forward_pitch: ForwardPitch = Field(ForwardPitch(), description="pitch moment in forward flight")
+    model_scale: dict[str, Annotated[float, Field(gt=0.0, le=10.0)]] = Field(
+        {}, description=f"factors in (0, 10] on bebop.yaml coefficients in the plant only; keys: {', '.join(SCALABLE)}")
+    battery_sag: float = Field(0.0, ge=0.0, lt=1.0, description="fraction of the model's w_max the rotors cannot reach")
+    cmd_delay_ticks: int = Field(0, ge=0, le=100, description="control ticks between a command and its action")
+
+    @field_validator("constant_moment", "side_weight", mode="after")
+    @classmethod
+    def _bounded(cls, v):
+        moment = v if isinstance(v, list) else v.moment
+        if any(abs(m) > 1.0 for m in moment):
+            raise ValueError("moments must lie within +-1 N m (the Bebop's own authority is ~0.1 N m)")
+        return v
+
+    @field_validator("model_scale", mode="after")
+    @classmethod
+    def _scalable(cls, v: dict[str, float]) -> dict[str, float]:
+        for k in v:
+            if k not in SCALABLE:
+                raise ValueError(f"{k!r} is not a scalable bebop.yaml coefficient; {closest(k, list(SCALABLE))}")
+        return v
+
+    def config(self) -> "DisturbanceConfig":
+        """The plant core's form of this section."""
+        return DisturbanceConfig(
+            constant_moment=np.array(self.constant_moment), weight_moment=np.array(self.side_weight.moment),
+            weight_mass=self.side_weight.mass, forward_pitch_gain=self.forward_pitch.gain,
+            forward_pitch_cutoff_hz=self.forward_pitch.cutoff_hz, model_scale=dict(self.model_scale),
+            battery_sag=self.battery_sag, cmd_delay_ticks=self.cmd_delay_ticks)
+
+
+#: the defaults of every disturbance (the plant node's parameters take theirs from here)
+NONE = Disturbances()
 
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """Validated disturbances; see the module docstring for the YAML form."""
+    """The plant core's disturbances (validated by :class:`Disturbances`)."""
 
     constant_moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
     weight_moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
     weight_mass: float = 0.0
     forward_pitch_gain: float = 0.0
-    forward_pitch_cutoff_hz: float = 1.0
+    forward_pitch_cutoff_hz: float = NONE.forward_pitch.cutoff_hz
     model_scale: dict = field(default_factory=dict)
     battery_sag: float = 0.0
     cmd_delay_ticks: int = 0
 
     @classmethod
-    def from_mapping(cls, data: Any, key: str = "disturbances") -> "DisturbanceConfig":
-        d = _check_keys(data, key, {"constant_moment", "side_weight", "forward_pitch", "model_scale",
-                                    "battery_sag", "cmd_delay_ticks"})
-        kw: dict[str, Any] = {}
-        if "constant_moment" in d:
-            kw["constant_moment"] = _vec3(d["constant_moment"], f"{key}.constant_moment")
-        if "side_weight" in d:
-            sw = _check_keys(d["side_weight"], f"{key}.side_weight", {"moment", "mass"})
-            kw["weight_moment"] = _vec3(sw.get("moment", [0, 0, 0]), f"{key}.side_weight.moment")
-            kw["weight_mass"] = _num(sw.get("mass", 0.0), f"{key}.side_weight.mass")
-            if kw["weight_mass"] < 0:
-                raise ConfigError(f"{key}.side_weight.mass must be >= 0")
-        if "forward_pitch" in d:
-            fp = _check_keys(d["forward_pitch"], f"{key}.forward_pitch", {"gain", "cutoff_hz"})
-            kw["forward_pitch_gain"] = _num(fp.get("gain", 0.0), f"{key}.forward_pitch.gain")
-            kw["forward_pitch_cutoff_hz"] = _num(fp.get("cutoff_hz", 1.0), f"{key}.forward_pitch.cutoff_hz", True)
-        if "model_scale" in d:
-            ms = d["model_scale"]
-            if not isinstance(ms, dict):
-                raise ConfigError(f"{key}.model_scale must map bebop.yaml keys to factors")
-            kw["model_scale"] = {str(k): _num(v, f"{key}.model_scale.{k}", True) for k, v in ms.items()}
-        if "battery_sag" in d:
-            kw["battery_sag"] = _num(d["battery_sag"], f"{key}.battery_sag")
-            if not 0.0 <= kw["battery_sag"] < 1.0:
-                raise ConfigError(f"{key}.battery_sag must lie in [0, 1), got {kw['battery_sag']}")
-        if "cmd_delay_ticks" in d:
-            n = d["cmd_delay_ticks"]
-            if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-                raise ConfigError(f"{key}.cmd_delay_ticks must be a non-negative integer, got {n!r}")
-            kw["cmd_delay_ticks"] = n
-        return cls(**kw)
+    def from_mapping(cls, data: Any, key: str = "disturbances", source: str = "scenario") -> "DisturbanceConfig":
+        """A scenario's ``disturbances`` mapping (None: none) -> the validated configuration."""
+        return validate(Disturbances, data, source, key).config()
 
     def plant_params(self, nominal: BebopParams) -> BebopParams:
         """The plant's own parameter set: the nominal one with model_scale factors applied."""
-        names = {f.name for f in dataclasses.fields(BebopParams)} - {"rotor_limits", "gravity", "mass"}
-        changes = {}
-        for k, s in self.model_scale.items():
-            if k not in names:
-                raise ConfigError(f"disturbances.model_scale: {k!r} is not a scalable bebop.yaml key; known: {sorted(names)}")
-            changes[k] = getattr(nominal, k) * s
-        return dataclasses.replace(nominal, **changes)
+        unknown = sorted(set(self.model_scale) - set(SCALABLE))
+        if unknown:
+            raise ConfigError(f"disturbances.model_scale: {unknown[0]!r} is not a scalable bebop.yaml key; "
+                              f"known: {', '.join(SCALABLE)}")
+        return dataclasses.replace(nominal, **{k: getattr(nominal, k) * s for k, s in self.model_scale.items()})
 
     def u_max(self, limits: RotorLimits) -> float:
         """The largest normalized command the rotors reach with the battery sag (1 without)."""

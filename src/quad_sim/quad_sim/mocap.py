@@ -9,52 +9,63 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
 from quad_model.frames import euler_to_quat_one, quat_exp, quat_mul
 
-from .disturbances import ConfigError, _check_keys, _num
+from pydantic import Field, field_validator
+
+from quad_model.schema import Section, validate
+
+
+class Mocap(Section):
+    """The motion-capture system: capture rate, latency, noise and lost captures."""
+
+    inline: bool = Field(True, description="publish the poses from the plant's process (false: a mock_optitrack node)")
+    rate: float = Field(120.0, gt=0.0, le=1000.0, description="Hz, capture rate")
+    latency: float = Field(0.01, ge=0.0, le=1.0, description="s, from capture to release")
+    position_noise: float = Field(0.0, ge=0.0, le=1.0, description="m, std per axis")
+    attitude_noise_deg: float = Field(0.0, ge=0.0, le=45.0, description="deg, std per axis")
+    dropouts: list[Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
+        [], description="s, [[t_start, t_end], ...] windows in which nothing is captured")
+    drop_probability: float = Field(0.0, ge=0.0, le=1.0, description="chance that a capture is lost")
+
+    @field_validator("dropouts", mode="after")
+    @classmethod
+    def _windows(cls, v: list[list[float]]) -> list[list[float]]:
+        for i, (t0, t1) in enumerate(v):
+            if t1 <= t0:
+                raise ValueError(f"window {i}: the end must come after the start")
+        return v
+
+    def config(self) -> "MocapConfig":
+        return MocapConfig(self.rate, self.latency, self.position_noise, math.radians(self.attitude_noise_deg),
+                           tuple((t0, t1) for t0, t1 in self.dropouts), self.drop_probability)
+
+
+#: the defaults of the mocap section (the nodes' parameters take theirs from here)
+DEFAULT = Mocap()
 
 
 @dataclass(frozen=True)
 class MocapConfig:
     """rate [Hz], latency [s], position noise [m] and attitude noise [rad] (std), dropout windows
-    [[t0, t1], ...] [s] in which nothing is captured, and a per-capture drop probability."""
+    [[t0, t1], ...] [s] in which nothing is captured, and a per-capture drop probability
+    (validated by :class:`Mocap`)."""
 
-    rate: float = 120.0
-    latency: float = 0.01
+    rate: float = DEFAULT.rate
+    latency: float = DEFAULT.latency
     position_noise: float = 0.0
     attitude_noise: float = 0.0
     dropouts: tuple = ()
     drop_probability: float = 0.0
 
     @classmethod
-    def from_mapping(cls, data: Any, key: str = "mocap") -> "MocapConfig":
-        d = _check_keys(data, key, {"rate", "latency", "position_noise", "attitude_noise_deg",
-                                    "dropouts", "drop_probability", "inline"})
-        kw: dict[str, Any] = {}
-        if "rate" in d:
-            kw["rate"] = _num(d["rate"], f"{key}.rate", positive=True)
-        for name in ("latency", "position_noise", "drop_probability"):
-            if name in d:
-                kw[name] = _num(d[name], f"{key}.{name}")
-                if kw[name] < 0:
-                    raise ConfigError(f"{key}.{name} must be >= 0")
-        if "attitude_noise_deg" in d:
-            kw["attitude_noise"] = math.radians(_num(d["attitude_noise_deg"], f"{key}.attitude_noise_deg"))
-        if "dropouts" in d:
-            windows = []
-            for i, w in enumerate(d["dropouts"] or []):
-                if not isinstance(w, (list, tuple)) or len(w) != 2:
-                    raise ConfigError(f"{key}.dropouts[{i}] must be [t_start, t_end], got {w!r}")
-                t0, t1 = (_num(v, f"{key}.dropouts[{i}]") for v in w)
-                if t1 <= t0:
-                    raise ConfigError(f"{key}.dropouts[{i}]: end must be after start")
-                windows.append((t0, t1))
-            kw["dropouts"] = tuple(windows)
-        return cls(**kw)
+    def from_mapping(cls, data: Any, key: str = "mocap", source: str = "scenario") -> "MocapConfig":
+        """A scenario's ``mocap`` mapping (None: the defaults) -> the validated configuration."""
+        return validate(Mocap, data, source, key).config()
 
 
 @dataclass

@@ -58,29 +58,33 @@ from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
 
 from .disturbances import ConfigError, DisturbanceConfig
+from .mocap import DEFAULT as MOCAP_DEFAULT
 from .mocap import MocapConfig, MocapCore
 from .plant import PlantCore
 from .sensors import SensorConfig
+from .settings import DEFAULTS as _D
+from .settings import HOVER_START
 
 
+_M = MOCAP_DEFAULT
 MOCAP_PARAMETERS = {
-    "mocap.rate": Param(120.0, "Hz, capture rate"),
-    "mocap.latency": Param(0.01, "s, capture to release"),
-    "mocap.position_noise": Param(0.0, "m, std per axis"),
-    "mocap.attitude_noise_deg": Param(0.0, "deg, std per axis"),
-    "mocap.drop_probability": Param(0.0, "chance that a capture is lost"),
+    "mocap.rate": Param(_M.rate, "Hz, capture rate"),
+    "mocap.latency": Param(_M.latency, "s, capture to release"),
+    "mocap.position_noise": Param(_M.position_noise, "m, std per axis"),
+    "mocap.attitude_noise_deg": Param(_M.attitude_noise_deg, "deg, std per axis"),
+    "mocap.drop_probability": Param(_M.drop_probability, "chance that a capture is lost"),
     "mocap.dropouts": Param([0.0], "s, flat [t_start, t_end, ...] windows without poses; [0.0]: none"),
 }
 
 
 def mocap_config(params: dict) -> MocapConfig:
-    """The mocap.* parameters -> the validated mocap configuration."""
+    """The mocap.* parameters -> the validated mocap configuration (quad_sim.mocap.Mocap)."""
     flat = list(params["mocap.dropouts"])
     if len(flat) % 2 == 1 and flat != [0.0]:
-        raise ConfigError("mocap.dropouts must hold pairs t_start, t_end")
+        raise ConfigError("parameter mocap.dropouts must hold pairs t_start, t_end")
     raw = {k.split(".", 1)[1]: params[k] for k in MOCAP_PARAMETERS if k != "mocap.dropouts"}
     raw["dropouts"] = [flat[i:i + 2] for i in range(0, len(flat) - 1, 2)]
-    return MocapConfig.from_mapping(raw)
+    return MocapConfig.from_mapping(raw, source="parameters")
 
 
 # free-running: the last part of the wait for a tick's wall-clock time is spent spinning [s]
@@ -99,35 +103,35 @@ def _gids_by_key(endpoints: dict[str, dict[tuple[str, str], set[bytes]]]) -> dic
 class PlantNode(FlightNode):
     PARAMETERS = {
         "params_file": Param("", "Bebop parameter YAML; empty: quad_model's bebop.yaml"),
-        "rotor_limits": Param("hover", "rotor speed limits of bebop.yaml: hover (5000..10000 rpm) or waypoint"),
-        "physics_rate": Param(1000.0, "Hz, RK4 integration rate (an integer multiple of control_rate)"),
-        "control_rate": Param(500.0, "Hz, sensor and command rate"),
-        "lockstep": Param(True, "wait for each tick's rotor_cmd (false: pace ticks to the wall clock)"),
-        "duration": Param(10.0, "s of sim time to fly"),
-        "cmd_timeout": Param(1.0, "s of wall time to wait for a tick's rotor_cmd in lockstep"),
+        "rotor_limits": Param(_D.rotor_limits, "rotor speed limits of bebop.yaml: hover (5000..10000 rpm) or waypoint"),
+        "physics_rate": Param(_D.physics_rate, "Hz, RK4 integration rate (an integer multiple of control_rate)"),
+        "control_rate": Param(_D.control_rate, "Hz, sensor and command rate"),
+        "lockstep": Param(_D.lockstep, "wait for each tick's rotor_cmd (false: pace ticks to the wall clock)"),
+        "duration": Param(_D.duration, "s of sim time to fly"),
+        "cmd_timeout": Param(_D.cmd_timeout, "s of wall time to wait for a tick's rotor_cmd in lockstep"),
         "init_hold": Param(0.0, "s, hold hover trim at the start without waiting for commands"),
         "wait_for_start": Param(True, "wait for the launcher's flight/start before the first tick"),
-        "seed": Param(0, "seed of the sensor noise and mocap"),
-        "initial_position": Param([0.0, 0.0, -1.5], "m, NED start position (hovering)"),
-        "initial_yaw": Param(0.0, "rad, start heading"),
-        "mocap_inline": Param(True, "publish optitrack/pose from this process (no mock_optitrack node)"),
+        "seed": Param(_D.seed, "seed of the sensor noise and mocap"),
+        "initial_position": Param(HOVER_START, "m, NED start position (hovering)"),
+        "initial_yaw": Param(_D.start.yaw, "rad, start heading"),
+        "mocap_inline": Param(_M.inline, "publish optitrack/pose from this process (no mock_optitrack node)"),
         **MOCAP_PARAMETERS,
-        "disturbances.constant_moment": Param([0.0, 0.0, 0.0], "N m, body frame"),
-        "disturbances.side_weight_moment": Param([0.0, 0.0, 0.0], "N m, body frame, of an added weight"),
-        "disturbances.side_weight_mass": Param(0.0, "kg, of the added weight"),
-        "disturbances.forward_pitch_gain": Param(0.0, "N m s/m, pitch moment per forward speed (low-passed)"),
-        "disturbances.forward_pitch_cutoff_hz": Param(1.0, "Hz, low-pass of that moment"),
+        "disturbances.constant_moment": Param(_D.disturbances.constant_moment, "N m, body frame"),
+        "disturbances.side_weight_moment": Param(_D.disturbances.side_weight.moment, "N m, body frame, of an added weight"),
+        "disturbances.side_weight_mass": Param(_D.disturbances.side_weight.mass, "kg, of the added weight"),
+        "disturbances.forward_pitch_gain": Param(_D.disturbances.forward_pitch.gain, "N m s^2/m^2, pitch moment per squared forward speed (low-passed)"),
+        "disturbances.forward_pitch_cutoff_hz": Param(_D.disturbances.forward_pitch.cutoff_hz, "Hz, low-pass of that moment"),
         "disturbances.model_scale_keys": Param([""], "bebop.yaml coefficients to scale in the plant only"),
         "disturbances.model_scale_values": Param([1.0], "their factors"),
-        "disturbances.battery_sag": Param(0.0, "fraction of the model's w_max the rotors cannot reach"),
-        "disturbances.cmd_delay_ticks": Param(0, "control ticks between a command and its action"),
-        "sensors.accel_noise": Param(0.0, "m/s^2, std per sample"),
-        "sensors.gyro_noise": Param(0.0, "rad/s, std per sample"),
-        "sensors.rotor_noise": Param(0.0, "rpm, std per sample"),
-        "sensors.accel_bias": Param([0.0, 0.0, 0.0], "m/s^2"),
-        "sensors.gyro_bias": Param([0.0, 0.0, 0.0], "rad/s"),
-        "crash.ground_z": Param(0.0, "m, NED height of the floor"),
-        "crash.arena_half_size": Param(5.0, "m, half side of the arena"),
+        "disturbances.battery_sag": Param(_D.disturbances.battery_sag, "fraction of the model's w_max the rotors cannot reach"),
+        "disturbances.cmd_delay_ticks": Param(_D.disturbances.cmd_delay_ticks, "control ticks between a command and its action"),
+        "sensors.accel_noise": Param(_D.sensors.accel_noise, "m/s^2, std per sample"),
+        "sensors.gyro_noise": Param(_D.sensors.gyro_noise, "rad/s, std per sample"),
+        "sensors.rotor_noise": Param(_D.sensors.rotor_noise, "rpm, std per sample"),
+        "sensors.accel_bias": Param(_D.sensors.accel_bias, "m/s^2"),
+        "sensors.gyro_bias": Param(_D.sensors.gyro_bias, "rad/s"),
+        "crash.ground_z": Param(_D.crash.ground_z, "m, NED height of the floor"),
+        "crash.arena_half_size": Param(_D.crash.arena_half_size, "m, half side of the arena"),
         "command_key": Param("", "hex key rotor_cmd must be signed with (set by the launcher); empty: "
                                  "commands from any publisher are obeyed"),
         "hold_at": Param([-1.0], "s, ticks before which to wait for the launcher's fault_ack; [-1.0]: none"),
@@ -145,7 +149,7 @@ class PlantNode(FlightNode):
         physics_rate, control_rate = P["physics_rate"], P["control_rate"]
         substeps = int(round(physics_rate / control_rate))
         if substeps < 1 or abs(substeps * control_rate - physics_rate) > 1e-6:
-            raise ConfigError("physics_rate must be an integer multiple of control_rate")
+            raise ConfigError("parameter physics_rate must be an integer multiple of control_rate")
         self.lockstep = P["lockstep"]
         self.duration = P["duration"]
         self.cmd_timeout = P["cmd_timeout"]
@@ -155,7 +159,7 @@ class PlantNode(FlightNode):
         scale_keys = list(P["disturbances.model_scale_keys"])
         scale_values = list(P["disturbances.model_scale_values"])
         if len(scale_keys) != len(scale_values):
-            raise ConfigError("disturbances.model_scale_keys and model_scale_values must have equal lengths")
+            raise ConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
         dist = DisturbanceConfig.from_mapping({
             "constant_moment": list(P["disturbances.constant_moment"]),
             "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
@@ -164,11 +168,11 @@ class PlantNode(FlightNode):
                               "cutoff_hz": P["disturbances.forward_pitch_cutoff_hz"]},
             "model_scale": {k: v for k, v in zip(scale_keys, scale_values) if k},
             "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
-        })
+        }, source="parameters")
         sensors = SensorConfig.from_mapping({
             "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
             "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
-            "gyro_bias": list(P["sensors.gyro_bias"])})
+            "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")
         crash = CrashRules(ground_z=P["crash.ground_z"], arena_half_size=P["crash.arena_half_size"])
         pos, yaw = list(P["initial_position"]), P["initial_yaw"]
         self.core = PlantCore(self.p, self.lim, hover_state(self.p, pos, yaw), 1.0 / physics_rate, substeps,

@@ -8,9 +8,10 @@ twist covariance (body velocity R^T P_vv R, body rates: the gyro-bias block; the
 noise is added by whoever knows the sample interval). It runs on floats, and once on
 ``quad_model.kernels``' tracing symbols, which turn it into C; so both give the same bits.
 
-R, the body velocity, the Euler angles and the rates are the values numpy gave before this
-kernel (the same operations in the same order; numpy's ``R.T @ v`` sums as written here), so the
-states a controller reads are unchanged (tests/unit/test_ekf_outputs.py). The covariance products now sum in
+R, the Euler angles and the rates are the values numpy gave before this kernel (the same
+operations in the same order); the body velocity sums R^T v in the written order, which numpy's
+``R.T @ v`` matches to the bit on some CPUs and to the last bits on others (its SIMD paths vary by
+machine; tests/unit/test_ekf_outputs.py). The covariance products now sum in
 the written order where numpy's ``T @ P @ T.T`` went to BLAS: they differ from before in the
 last bits, and they are only recorded.
 
