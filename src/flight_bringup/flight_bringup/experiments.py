@@ -20,8 +20,13 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Any
 
 import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import Field as PydField
+
+from quad_model.schema import Section, validate
 
 from .launcher import LaunchError, run_scenario
 from .scenario import SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
@@ -41,27 +46,71 @@ class FlightSpec:
     sweep_value: float | None = None
 
 
+class Sweep(Section):
+    """A flight repeated over a controller parameter until its first crash (or ``max``)."""
+
+    param: str = Field(min_length=1, description="the controller parameter swept (controller.params)")
+    start: float = Field(description="its first value")
+    step: float = Field(gt=0.0, description="the step between values")
+    max: float = Field(description="the last value at most")
+
+    @field_validator("max", mode="after")
+    @classmethod
+    def _order(cls, v: float, info: ValidationInfo) -> float:
+        start = info.data.get("start")
+        if start is not None and v < start:
+            raise ValueError(f"must be >= start ({start:g})")
+        return v
+
+
+class FlightEntry(Section):
+    """One flight of an experiment: a scenario and the keys it overrides."""
+
+    scenario: str = Field(min_length=1, description="a scenario name or YAML path")
+    set: dict[str, Any] = Field({}, description="scenario keys deep-merged over the scenario")
+    sweep: Sweep | None = Field(None, description="repeat over a controller parameter")
+
+
+class Experiment(Section):
+    """An experiment: its flights and what its report says of it."""
+
+    description: str = Field("", description="one line for the report and flight-experiment list")
+    gap: str | None = Field(None, description="the reality gap flown, as the report states it")
+    flights: Annotated[dict[str, FlightEntry], PydField(min_length=1)] = Field(description="flight name -> flight")
+
+
+class ExperimentsFile(BaseModel):
+    """experiments.yaml: ``experiments`` plus any top-level YAML anchors the file defines."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+    experiments: Annotated[dict[str, Experiment], PydField(min_length=1)]
+
+
 def load_experiments(path: Path = EXPERIMENTS_FILE) -> dict:
-    """The experiments mapping, validated: every flight names a scenario; sweeps are complete."""
+    """The experiments mapping, validated by the schema above, and every flight's scenario with its
+    overrides (a sweep's first and last values) by the scenario schema, before anything flies."""
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
-    exps = (data or {}).get("experiments")
-    if not isinstance(exps, dict) or not exps:
-        raise ScenarioError(f"{path}: key 'experiments' must map experiment names to their flights")
-    for name, exp in exps.items():
-        flights = (exp or {}).get("flights")
-        if not isinstance(flights, dict) or not flights:
-            raise ScenarioError(f"{path}: experiments.{name}.flights must map flight names to specs")
-        for fname, spec in flights.items():
-            key = f"experiments.{name}.flights.{fname}"
-            if not isinstance(spec, dict) or "scenario" not in spec:
-                raise ScenarioError(f"{path}: {key} needs a 'scenario'")
-            sw = spec.get("sweep")
-            if sw is not None and not all(k in sw for k in ("param", "start", "step", "max")):
-                raise ScenarioError(f"{path}: {key}.sweep needs param, start, step and max")
+        raise ScenarioError(f"{path}: malformed YAML: {' '.join(str(exc).split())}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    exps = validate(ExperimentsFile, data, str(path), error=ScenarioError).model_dump()["experiments"]
+    for name in exps:
+        for stream in experiment_flights(name, exps):
+            for f in {id(f): f for f in (stream[0], stream[-1])}.values():
+                try:
+                    load_scenario(f.scenario, flight_overrides(f))
+                except ScenarioError as exc:
+                    raise ScenarioError(f"{path}: experiments.{name}.flights.{f.name}: {exc}") from None
     return exps
+
+
+def flight_overrides(f: FlightSpec) -> dict:
+    """The scenario keys a flight overrides (its sweep value included)."""
+    if f.sweep_param is None:
+        return f.overrides
+    return _deep_merge(f.overrides, {"controller": {"params": {f.sweep_param: f.sweep_value}}})
 
 
 def sweep_values(sw: dict) -> list[float]:
@@ -87,10 +136,7 @@ def fly(f: FlightSpec, out: Path, progress: bool = True) -> dict:
     bag = flight_dir(out, f)
     # an interrupted flight is flown again from the start: no bag, no logs of the old attempt
     _forget(out, f)
-    overrides = f.overrides
-    if f.sweep_param is not None:
-        overrides = _deep_merge(overrides, {"controller": {"params": {f.sweep_param: f.sweep_value}}})
-    scenario = load_scenario(f.scenario, overrides)
+    scenario = load_scenario(f.scenario, flight_overrides(f))
     res = run_scenario(scenario, bag.parent, bag.name, progress=progress)
     return res.summary
 
@@ -106,7 +152,7 @@ def experiment_flights(name: str, exps: dict) -> list[list[FlightSpec]]:
     streams = []
     for fname, spec in exps[name]["flights"].items():
         base = dict(experiment=name, scenario=spec["scenario"], overrides=spec.get("set") or {})
-        if "sweep" not in spec:
+        if spec.get("sweep") is None:
             streams.append([FlightSpec(name=fname, **base)])
         else:
             sw = spec["sweep"]

@@ -21,44 +21,71 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+from quad_model.schema import Section, validate
+from quad_sim.settings import MAX_DURATION
 
 from .launcher import LaunchError, run_scenario
 from .scenario import SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
 
 RELIABILITY_FILE = SCENARIO_DIR.parent / "reliability.yaml"
-EXPECTATIONS = ("recover", "end", "continue", "unchanged")
 PERIOD = 0.002
 STREAMS = ("imu", "rotors", "truth", "state", "cmd")
 #: the soak's per-tick streams, as recorded topics
 SOAK_STREAMS = ("/clock", "/imu", "/rotor_speeds", "/ground_truth/odom", "/state/odom", "/moment_ext", "/rotor_cmd")
 
 
+class Case(Section):
+    """One case of the fault matrix: a scenario, its overrides (faults, on_death) and the outcome
+    it must have."""
+
+    scenario: str = Field(min_length=1, description="a scenario name or YAML path")
+    expect: Literal["recover", "end", "continue", "unchanged"] = Field(description="the defined outcome")
+    compare: str | None = Field(None, description="unchanged: the case whose lockstep streams it must equal")
+    set: dict[str, Any] = Field({}, description="scenario keys deep-merged over the scenario")
+
+
+class Soak(Section):
+    """The long flight of the soak."""
+
+    scenario: str = Field(min_length=1, description="a scenario name or YAML path")
+    duration: float = Field(gt=0.0, le=MAX_DURATION, description="s of sim time")
+    compose: Literal["all", "chain", "separate"] = Field("separate", description="process arrangement")
+    sample_s: float = Field(2.0, gt=0.0, le=600.0, description="s of wall time between memory samples")
+
+
+class MatrixFile(BaseModel):
+    """reliability.yaml: ``cases``, ``soak`` and any top-level YAML anchors."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+    cases: Annotated[dict[str, Case], Field(min_length=1)]
+    soak: Soak
+
+
 def load_matrix(path: Path = RELIABILITY_FILE) -> dict:
-    """{"cases": {name: spec}, "soak": spec}, validated (every case's scenario loads)."""
+    """{"cases": {name: spec}, "soak": spec}, validated by the schema above (every case's scenario
+    loads with its overrides, a compared case exists)."""
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
-    cases = data.get("cases")
-    if not isinstance(cases, dict) or not cases:
-        raise ScenarioError(f"{path}: key 'cases' must map case names to their flights")
+        raise ScenarioError(f"{path}: malformed YAML: {' '.join(str(exc).split())}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    m = validate(MatrixFile, data, str(path), error=ScenarioError)
+    cases = {name: c.model_dump() for name, c in m.cases.items()}
     for name, c in cases.items():
-        where = f"{path}: cases.{name}"
-        if not isinstance(c, dict) or "scenario" not in c:
-            raise ScenarioError(f"{where} needs a 'scenario'")
-        if c.get("expect") not in EXPECTATIONS:
-            raise ScenarioError(f"{where}.expect must be one of {list(EXPECTATIONS)}, got {c.get('expect')!r}")
-        if c["expect"] == "unchanged" and c.get("compare") not in cases:
-            raise ScenarioError(f"{where}.compare must name another case")
-        load_scenario(c["scenario"], c.get("set") or {})
-    soak = data.get("soak") or {}
-    for key in ("scenario", "duration"):
-        if key not in soak:
-            raise ScenarioError(f"{path}: soak.{key} is required")
-    return {"cases": cases, "soak": soak}
+        if c["expect"] == "unchanged" and c["compare"] not in cases:
+            raise ScenarioError(f"{path}: cases.{name}.compare: must name another case, got {c['compare']!r}")
+        try:
+            load_scenario(c["scenario"], c["set"])
+        except ScenarioError as exc:
+            raise ScenarioError(f"{path}: cases.{name}: {exc}") from None
+    return {"cases": cases, "soak": m.soak.model_dump()}
 
 
 def _summary(run_dir: Path) -> dict | None:
@@ -145,10 +172,10 @@ def fly_soak(spec: dict, out: Path) -> dict:
     shutil.rmtree(out / "soak", ignore_errors=True)
     shutil.rmtree(out / "soak.run", ignore_errors=True)
     (out / "soak.run").mkdir(parents=True)
-    sampler = MemorySampler(out / "soak.run" / "memory.csv", float(spec.get("sample_s", 2.0)))
+    sampler = MemorySampler(out / "soak.run" / "memory.csv", spec["sample_s"])
     s = load_scenario(spec["scenario"], {"duration": float(spec["duration"])})
     try:
-        res = run_scenario(s, out, "soak", compose=spec.get("compose", "separate"), on_started=sampler.start_with)
+        res = run_scenario(s, out, "soak", compose=spec["compose"], on_started=sampler.start_with)
     finally:
         sampler.stop_event.set()
         if sampler.is_alive():

@@ -115,10 +115,10 @@ def field_names(model: type[BaseModel], loc: tuple = ()) -> list[str]:
         if tagged:
             candidates = tagged
             continue
-        if "[" in str(part) or str(part).startswith("function-"):
-            continue
         field = next((m.model_fields[part] for m in candidates if part in m.model_fields), None)
-        candidates = list(_models_in(field.annotation)) if field is not None else []
+        if field is None:   # a mapping's key, a list's index, a union's branch: the same section
+            continue
+        candidates = list(_models_in(field.annotation))
         if not candidates:
             return []
     return sorted(candidates[0].model_fields) if len(candidates) == 1 else []
