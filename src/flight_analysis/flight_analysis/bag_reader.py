@@ -223,25 +223,56 @@ def _looks_damaged(path: Path, info: dict) -> bool:
     return False
 
 
-def _mcap_messages(file: Path) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, msgtype, log time ns, cdr) of an MCAP file in file order, up to where it is cut.
+#: what _mcap_messages yields for a chunk whose checksum does not match: (DAMAGED, "", start ns, end ns)
+DAMAGED = "<damaged chunk>"
+
+
+def _mcap_messages(file: Path) -> Iterator[tuple[str, str, int, bytes | int]]:
+    """(topic, msgtype, log time ns, cdr) of an MCAP file in file order, up to where it is cut; a
+    chunk whose CRC does not match what was written (flight_bringup.mcap_checksums) is skipped and
+    stands as (DAMAGED, "", its first, its last message time ns).
 
     Raises whatever the stream reader meets at a cut (EndOfFile, a short record): the caller
     keeps the messages yielded until then."""
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
+    from mcap.records import Channel, Chunk, Message, Schema
+    from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     with open(file, "rb") as f:
-        for rec in StreamReader(f).records:
-            if isinstance(rec, Message):
-                topic, msgtype = channels[rec.channel_id]
-                yield topic, msgtype, rec.log_time, rec.data
-            elif isinstance(rec, Channel):
-                channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
-            elif isinstance(rec, Schema):
-                schemas[rec.id] = rec.name
+        channels.update(_summary_channels(f))   # a damaged first chunk may hold the channel records
+        for outer in StreamReader(f, emit_chunks=True).records:
+            if isinstance(outer, Chunk):
+                try:
+                    records = breakup_chunk(outer, validate_crc=True)
+                except CRCValidationError:   # one damaged chunk: the file's later chunks still read
+                    yield DAMAGED, "", outer.message_start_time, outer.message_end_time
+                    continue
+            else:
+                records = [outer]
+            for rec in records:
+                if isinstance(rec, Message):
+                    topic, msgtype = channels[rec.channel_id]
+                    yield topic, msgtype, rec.log_time, rec.data
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+
+
+def _summary_channels(f) -> dict[int, tuple[str, str]]:
+    """channel id -> (topic, msgtype) from an MCAP file's summary section ({} where it has none:
+    a file cut short); leaves the file at its start."""
+    from mcap.reader import make_reader
+
+    try:
+        summary = make_reader(f).get_summary()
+        return {} if summary is None else {cid: (c.topic, summary.schemas[c.schema_id].name if c.schema_id in
+                                                 summary.schemas else "") for cid, c in summary.channels.items()}
+    except Exception:   # no (intact) summary: the stream's own channel records serve
+        return {}
+    finally:
+        f.seek(0)
 
 
 def _sqlite_messages(file: Path) -> Iterator[tuple[str, str, int, bytes]]:
@@ -257,6 +288,14 @@ def _sqlite_messages(file: Path) -> Iterator[tuple[str, str, int, bytes]]:
 def _read_segments(path: Path, info: dict, flight: Flight, rows: dict, only: set[str] | None,
                    rosbags_decode: bool = False) -> None:
     """Read a damaged bag one segment at a time, each as far as it is intact; record the gaps."""
+    for topic, msgtype, _, raw in segment_messages(path, info, flight.gaps):
+        _take(flight, rows, topic, msgtype, raw, only, rosbags_decode)
+
+
+def segment_messages(path: Path, info: dict, gaps: list[dict]) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, msgtype, t ns, cdr) of a bag read one segment at a time, each as far as it is
+    intact (missing segments, cut ends and chunks failing their checksum are skipped); appends one
+    gap per loss to ``gaps`` (see ``Flight.gaps``)."""
     files = {f["path"]: f for f in info.get("files") or []}
     recorded = sorted(t["topic_metadata"]["name"] for t in info.get("topics_with_message_count") or []
                       if t.get("message_count", 0) > 0)
@@ -268,13 +307,13 @@ def _read_segments(path: Path, info: dict, flight: Flight, rows: dict, only: set
         file = path / rel
         name = Path(rel).name
         if not file.is_file():
-            flight.gaps.append(_gap(recorded, start, end, expected, f"segment {name} missing"))
+            gaps.append(_gap(recorded, start, end, expected, f"segment {name} missing"))
             continue
-        n, last, reason = 0, None, None
+        n, last, reason, damaged = 0, None, None, False
         messages = _mcap_messages(file) if file.suffix == ".mcap" else _sqlite_messages(file)
         while True:
             # only what the file's reader raises marks the segment's end; a bad message (CDR)
-            # raises from _take as it would for an intact bag
+            # raises from the caller's decoding as it would for an intact bag
             try:
                 topic, msgtype, t_ns, raw = next(messages)
             except StopIteration:
@@ -285,14 +324,55 @@ def _read_segments(path: Path, info: dict, flight: Flight, rows: dict, only: set
             except Exception:   # the file ends inside a record: EndOfFile, a short read, a bad length
                 reason = "truncated"
                 break
-            _take(flight, rows, topic, msgtype, raw, only, rosbags_decode)
+            if topic == DAMAGED:   # raw: the chunk's last message time
+                gaps.append(_gap(recorded, t_ns, raw, None, f"segment {name}: a chunk damaged (checksum mismatch), "
+                                                            f"its messages skipped"))
+                damaged = True
+                continue
+            yield topic, msgtype, t_ns, raw
             n, last = n + 1, t_ns
-        if reason is None and expected is not None and n < expected:
+        if reason is None and expected is not None and n < expected and not damaged:
             reason = "truncated"   # ends cleanly at a record, short of what metadata.yaml counts
         if reason is not None:
             lost = None if expected is None else max(0, expected - n)
             why = f"segment {name} {reason} ({n} of {expected if expected is not None else '?'} messages intact)"
-            flight.gaps.append(_gap(recorded, last if last is not None else start, end, lost, why))
+            gaps.append(_gap(recorded, last if last is not None else start, end, lost, why))
+
+
+def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
+    """topic -> (msgtype, messages recorded) of a bag, from its metadata.yaml (ValueError naming a
+    bag that is not one)."""
+    path = Path(path)
+    if not (path / "metadata.yaml").is_file():
+        raise ValueError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
+    out = {}
+    for t in _bag_info(path).get("topics_with_message_count") or []:
+        meta = t.get("topic_metadata") or {}
+        out[meta.get("name", "")] = (meta.get("type", ""), int(t.get("message_count", 0)))
+    return out
+
+
+def raw_messages(path: str | Path, topics_: set[str], gaps: list[dict]) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, msgtype, t ns, cdr) of ``topics_`` of a bag in time order, read around damage: an
+    intact bag through rosbags; a damaged one (or one rosbags stops in) segment by segment, with
+    one gap per loss appended to ``gaps``. After rosbags stops in a damaged file, messages stamped
+    at or before the last one given are not given again."""
+    path = Path(path)
+    info = _bag_info(path)
+    last = -1
+    if not _looks_damaged(path, info):
+        try:
+            with Reader(path) as reader:
+                conns = [c for c in reader.connections if c.topic in topics_]
+                for conn, t_ns, raw in reader.messages(connections=conns):
+                    yield conn.topic, conn.msgtype, t_ns, raw
+                    last = t_ns
+            return
+        except (ReaderError, ValueError, KeyError, IndexError, EOFError, OSError):
+            pass   # damaged inside a file: on segment by segment from where rosbags stopped
+    for topic, msgtype, t_ns, raw in segment_messages(path, info, gaps):
+        if topic in topics_ and t_ns > last:
+            yield topic, msgtype, t_ns, raw
 
 
 def _gap(topics_: list[str], from_ns: int, to_ns: int, lost: int | None, why: str) -> dict:
@@ -319,8 +399,10 @@ def read_flight(path: str | Path, only: set[str] | None = None, rosbags_decode: 
             with Reader(path) as reader:
                 for conn, _, raw in reader.messages():
                     _take(flight, rows, conn.topic, conn.msgtype, raw, only, rosbags_decode)
-        except ReaderError:
-            flight, rows = Flight(path), {}   # damaged after all (inside a file): read segment by segment
+        except (ReaderError, ValueError, KeyError, IndexError, EOFError, OSError):
+            # (a bad message raises again below, from the same place, naming itself)
+            # damaged after all (inside a file: a checksum, a cut index): read segment by segment
+            flight, rows = Flight(path), {}
             _read_segments(path, info, flight, rows, only, rosbags_decode)
     else:
         _read_segments(path, info, flight, rows, only, rosbags_decode)

@@ -3,6 +3,10 @@
     flight-analysis summary BAG [BAG ...]
     flight-analysis report BAG [BAG ...] --out out/mine
     flight-analysis export BAG [--out DIR]        # one indexed MCAP file for Foxglove / PlotJuggler
+
+Exit status: 0 done; 1 a bag cannot be read (one line names it); 3 (summary) a bag is damaged
+(segments missing, cut short or failing their checksum: the summary's GAP lines say what was lost)
+or its flight ended early (``interrupted``): the figures printed cover only what the bag holds.
 """
 from __future__ import annotations
 
@@ -28,10 +32,12 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("bag")
     e.add_argument("--out", default=None, help="new bag directory (default out/<bag name>_mcap)")
     args = ap.parse_args(argv)
+    partial = False
     try:
         if args.cmd == "summary":
             for b in args.bags:
                 sm = summarize_bag(b)
+                partial |= bool(sm.get("gaps") or sm.get("interrupted"))
                 print(json.dumps(sm, indent=2) if args.json else format_summary(sm) + "\n")
         elif args.cmd == "export":
             from pathlib import Path
@@ -43,9 +49,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"layout: docs/foxglove_layout.json)")
         else:
             print(f"report: {report(args.bags, args.out, args.title)}")
-    except (FileNotFoundError, FileExistsError, ValueError) as exc:
-        print(f"flight-analysis: {exc}", file=sys.stderr)
+    except (FileNotFoundError, FileExistsError, ValueError, OSError) as exc:
+        print(f"flight-analysis: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
+    if partial:
+        print("flight-analysis: a bag above is damaged or its flight ended early (see its GAP / end lines)",
+              file=sys.stderr)
+        return 3
     return 0
 
 

@@ -25,8 +25,11 @@ import yaml
 
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
+
+from .mcap_checksums import checksum_chunks
 
 STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -193,6 +196,8 @@ class SegmentedBagWriter:
         plugin = STORAGES[self.storage][0]
         self._writer = Writer(self._tmp_dir(len(self._segments)), version=9, storage_plugin=plugin)
         self._writer.open()
+        if isinstance(self._writer.storage, McapWriter):
+            checksum_chunks(self._writer.storage)   # a flipped bit is then refused, not read as data
         self._conns = {}
         for topic in self.topics.values():
             self._add_connection(topic)

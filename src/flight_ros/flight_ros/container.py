@@ -147,7 +147,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         for n in nodes:
             _close(n)
         rclpy.try_shutdown()
-    return 0
+    # a node whose work did not go as planned (a replay of a damaged bag) says so in the status
+    return max([0, *(getattr(n, "exit_code", 0) for n in nodes)])
 
 
 def _close(node: Node) -> None:
