@@ -12,6 +12,14 @@ read-only directory, a file-size limit), after which it exits 1; the segments cl
 fault stay in the bag, readable. So a recorder refuses an unwritable bag at start and reports a
 fault later in one line (``BagSink.failed``), never with the writer's traceback.
 
+SIGINT or SIGTERM to the writer (or its parent's death, which sends SIGTERM: see
+``flight_bringup.lifetime``) ends the bag after STOP_GRACE_S more seconds of what the recorder
+sends, or at end of input if that comes first (a Ctrl-C to a terminal's process group reaches
+the recorder too, which then closes the pipe after its last batch: nothing is cut short); a
+stop before end of input is told as ``error: ... stopped by SIGTERM`` and exit 1. A writer
+killed outright (SIGKILL) leaves its open segment to ``BagSink.close``, which makes its whole
+chunks readable (``bag_writer.repair_open_segments``).
+
     python -m flight_bringup.bag_sink BAG_PATH STORAGE SEGMENT_SECONDS
 """
 from __future__ import annotations
@@ -26,10 +34,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from .lifetime import die_with_parent, run_fds
+
 _LEN = struct.Struct("<I")
 _F_SETPIPE_SZ = 1031        # Linux: a 1 MiB pipe holds ~0.5 s of a flight's messages
 _PIPE_SIZE = 1 << 20
 START_TIMEOUT_S = 30.0      # the writer process's start (an interpreter and rosbags: ~0.5 s)
+#: s a signalled writer goes on writing what comes before it closes the bag (see the module doc)
+STOP_GRACE_S = 1.0
 
 
 class BagSinkError(OSError):
@@ -48,9 +60,11 @@ class BagSink:
         if path.exists():
             raise FileExistsError(f"bag {path} exists already; not overwriting")
         self.path = path
+        # the writer dies with its recorder's process (SIGTERM: it closes the bag), and holds the
+        # run's descriptors (its domain lock) as every process of the run does
         self.proc = subprocess.Popen([sys.executable, "-m", "flight_bringup.bag_sink", str(path), storage,
                                       str(segment_seconds)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=None)
+                                     stderr=None, pass_fds=run_fds(), preexec_fn=die_with_parent(signal.SIGTERM))
         try:
             fcntl.fcntl(self.proc.stdin.fileno(), _F_SETPIPE_SZ, _PIPE_SIZE)
         except OSError:
@@ -74,9 +88,13 @@ class BagSink:
             self.failed = f"recorder: {line[len('error: '):]}"
         elif not line and not self.failed:
             rc = self.proc.poll()
-            self.failed = (f"recorder: cannot write bag {self.path}: the writer process ended (exit code {rc})"
-                           if rc is not None else f"recorder: cannot write bag {self.path}: the writer process "
-                           f"did not answer in {timeout} s")
+            if rc is None:
+                why = f"the writer process did not answer in {timeout} s"
+            elif rc < 0:
+                why = f"the writer process was killed by {_signame(-rc)}"
+            else:
+                why = f"the writer process ended (exit code {rc})"
+            self.failed = f"recorder: cannot write bag {self.path}: {why}"
         return line
 
     def _frame(self, obj) -> None:
@@ -116,7 +134,30 @@ class BagSink:
         if rc != 0 and not self.failed:
             self._answer(0.0)   # a fault while closing the last segment is told on stdout, like any other
         self.proc.stdout.close()
+        if rc != 0:
+            self.repair()
         return rc
+
+    def repair(self) -> None:
+        """After the writer died: its open segment's whole chunks become a closed segment."""
+        from .bag_writer import BagWriteError, repair_open_segments
+
+        try:
+            if repair_open_segments(self.path) and self.failed and "killed" in self.failed:
+                self.failed += "; the bag keeps what reached its file"
+        except (BagWriteError, ValueError) as exc:
+            self.failed = f"{self.failed}; {exc}" if self.failed else f"recorder: {exc}"
+
+
+def _signame(signum: int) -> str:
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+class _Stopped(Exception):
+    """The writer's stop grace (after SIGINT/SIGTERM) is over."""
 
 
 def _read_exact(f, n: int) -> bytes | None:
@@ -134,12 +175,27 @@ def main(argv: list[str] | None = None) -> int:
     if len(argv) != 3:
         print(__doc__, file=sys.stderr)
         return 2
-    # the recorder ends this process by closing the pipe, after its last message: a Ctrl-C
-    # reaching the whole process group must not cut the bag short
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the recorder ends this process by closing the pipe, after its last message: a SIGINT (a
+    # Ctrl-C reaching the whole process group) or SIGTERM (also our parent's death) ends the bag
+    # only after STOP_GRACE_S, or at that end of input if it comes first
+    stop = {"signal": None, "due": False, "reading": False}
+
+    def on_stop(signum, _frame) -> None:
+        if stop["signal"] is None:
+            stop["signal"] = _signame(signum)
+            signal.setitimer(signal.ITIMER_REAL, STOP_GRACE_S)
+
+    def on_grace_over(_signum, _frame) -> None:
+        stop["due"] = True
+        if stop["reading"]:   # waiting for input: stop now (between frames the loop checks)
+            raise _Stopped
+
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGTERM, on_stop)
+    signal.signal(signal.SIGALRM, on_grace_over)
     # a file-size limit (RLIMIT_FSIZE) must end the bag like a full disk (EFBIG), not kill us
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    from .bag_writer import BagWriteError, SegmentedBagWriter
+    from .bag_writer import BagWriteError, SegmentedBagWriter, kept_segments
 
     path, storage, segment_seconds = argv[0], argv[1], float(argv[2])
     stdin = os.fdopen(sys.stdin.fileno(), "rb", buffering=1 << 16)
@@ -147,10 +203,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             while True:
-                head = _read_exact(stdin, _LEN.size)
-                if head is None:
-                    break
-                body = _read_exact(stdin, _LEN.unpack(head)[0])
+                if stop["due"]:
+                    raise _Stopped
+                stop["reading"] = True
+                try:
+                    head = _read_exact(stdin, _LEN.size)
+                    body = None if head is None else _read_exact(stdin, _LEN.unpack(head)[0])
+                finally:
+                    stop["reading"] = False
                 if body is None:
                     break
                 frame = pickle.loads(body)
@@ -162,10 +222,18 @@ def main(argv: list[str] | None = None) -> int:
                     bag = SegmentedBagWriter(path, storage, segment_seconds)
                     for name, msgtype, qos in frame["topics"]:
                         bag.add_topic(name, msgtype, qos)
+                    bag.write_metadata()   # the topics listed from the start: a bag of a killed writer reads
                     _say("ok")
                 elif "custom_data" in frame:
                     bag.custom_data.update(frame["custom_data"])
+        except _Stopped:
+            if bag is not None:
+                bag.close()
+                _say(f"error: cannot write bag {path}: the writer process was stopped by {stop['signal']} "
+                     f"({kept_segments(bag.published)})")
+            return 1
         finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
             if bag is not None:
                 bag.close()   # whatever ended the loop; a no-op once a storage fault ended the bag
     except BagWriteError as exc:

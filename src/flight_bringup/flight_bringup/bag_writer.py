@@ -4,19 +4,31 @@ rosbags writes a storage file's index and the bag's metadata.yaml only on close,
 recorder would leave nothing readable. This writer closes a segment file every
 ``segment_seconds`` (wall) and rewrites metadata.yaml atomically to list every closed segment,
 the way ``ros2 bag record --max-bag-duration`` splits a bag. A Ctrl-C or SIGTERM closes the
-open segment too; a SIGKILL loses at most the open segment. Any rosbag2 reader (rosbags,
-ros2 bag) opens the result as one bag.
+open segment too. Any rosbag2 reader (rosbags, ros2 bag) opens the result as one bag.
+
+A killed writer used to lose its whole open segment (up to segment_seconds of wall time, several
+sim seconds at the graph's speed: the 2.66 s of issue 26): its file had no index and was not
+listed in metadata.yaml, so no reader found it, and rosbags keeps up to 1 MiB of it in memory.
+Now the open segment reaches its file in MCAP chunks at least every CHUNK_SECONDS (wall) or
+CHUNK_BYTES, and what a killed writer (a SIGKILL, its parent's death) leaves is made readable by
+``repair_open_segments``, which whoever survives it calls (the recorder's ``BagSink``, the
+launcher): the open segment's whole chunks become one more closed segment, so the bag reads with
+plain rosbags to the last chunk that reached the file.
 
 Storage faults (a full disk, a directory made read-only, a file-size limit) end the bag, not the
-process: the first OSError abandons the open segment, leaves metadata.yaml as it was (listing
-every segment closed before the fault, each still readable) and raises ``BagWriteError`` with
-one line naming the bag, the problem and the segments kept; every later write raises it again.
+process: the first OSError abandons the open segment (keeping its whole chunks where the file
+can still be cut and closed), leaves metadata.yaml listing every segment closed before the
+fault, each still readable, and raises ``BagWriteError`` with one line naming the bag, the
+problem and the segments kept; every later write raises it again. ``append_messages`` adds
+a closed segment to a finished bag (the launcher's ``end`` event of a run whose plant died).
 """
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import sqlite3
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,8 +37,8 @@ import yaml
 
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.rosbag2.storage_mcap import McapWriter
-from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 
 from .mcap_checksums import checksum_chunks
@@ -36,6 +48,13 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # what a full disk, a read-only directory or a file-size limit raises (sqlite3 storage: its own errors)
 STORAGE_ERRORS = (OSError, sqlite3.Error)
 _DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)   # PyYAML is built with libyaml here
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: the open segment's messages go to its file at least this often [wall s] and in chunks of at
+#: most this size [bytes]: a killed writer's bag reads to there (repair_open_segments)
+CHUNK_SECONDS = 0.1
+CHUNK_BYTES = 256 * 1024
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_OPEN_PREFIX = ".open_"
 
 
 class BagWriteError(OSError):
@@ -63,6 +82,8 @@ class _Segment:
     start_ns: int
     end_ns: int
     count: int
+    #: messages per topic (empty for the segments of a reopened bag: their totals are its base counts)
+    topics: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -93,6 +114,10 @@ class SegmentedBagWriter:
         self._seg_start = self._seg_end = None
         self._seg_count = 0
         self._opened_at = 0.0
+        self._synced_at = 0.0
+        #: per-topic messages of closed segments not in self._segments' own counts (a reopened bag's)
+        self._base_counts: dict[str, int] = {}
+        self._lazy_connections = False
         #: segments listed in the metadata.yaml on disk (what a reader finds)
         self.published = 0
         #: the one-line reason once a storage fault ended the bag; None while it is healthy
@@ -124,15 +149,40 @@ class SegmentedBagWriter:
         try:
             if self._writer is None:
                 self._open_segment()
-            self._writer.write(self._conns[topic], int(t_ns), data)
+            conn = self._conns.get(topic)
+            if conn is None:   # a reopened bag's new segment holds only the topics written to it
+                conn = self._add_connection(self.topics[topic])
+            self._writer.write(conn, int(t_ns), data)
         except STORAGE_ERRORS as exc:
             self._fail(exc)
         self.topics[topic].count += 1
         self._seg_count += 1
         self._seg_start = t_ns if self._seg_start is None else min(self._seg_start, t_ns)
         self._seg_end = t_ns if self._seg_end is None else max(self._seg_end, t_ns)
-        if 0 < self.segment_seconds <= time.monotonic() - self._opened_at:
+        now = time.monotonic()
+        if 0 < self.segment_seconds <= now - self._opened_at:
             self.flush()
+        elif now - self._synced_at >= CHUNK_SECONDS or self._pending_bytes() > CHUNK_BYTES:
+            self._sync(now)
+
+    def _pending_bytes(self) -> int:
+        storage = self._writer.storage
+        return storage.chunk.bio.tell() if isinstance(storage, McapWriter) else 0
+
+    def _sync(self, now: float) -> None:
+        """Put the open segment's messages in its file: close the pending MCAP chunk (or commit
+        the sqlite3 transaction), so that a killed writer leaves them readable (BagWriteError on a fault)."""
+        self._synced_at = now
+        storage = self._writer.storage
+        try:
+            if isinstance(storage, McapWriter):
+                if storage.chunk.bio.tell():
+                    storage.close_chunk()
+                storage.bio.flush()
+            else:
+                storage.conn.commit()
+        except STORAGE_ERRORS as exc:
+            self._fail(exc)
 
     def flush(self) -> None:
         """Close the open segment (if any) and publish it in metadata.yaml (BagWriteError on a fault)."""
@@ -147,6 +197,7 @@ class SegmentedBagWriter:
 
     def _close_segment(self) -> None:
         # self._writer stays set until its file is closed, so that a fault here aborts it
+        by_topic = self._open_counts()
         self._writer.close()
         self._writer = None
         index = len(self._segments)
@@ -155,8 +206,23 @@ class SegmentedBagWriter:
         tmp_dir = self._tmp_dir(index)
         (tmp_dir / f"{tmp_dir.name}{plugin_suffix}").replace(self.path / name)
         shutil.rmtree(tmp_dir, ignore_errors=True)
-        self._segments.append(_Segment(name, self._seg_start or 0, self._seg_end or 0, self._seg_count))
+        self._segments.append(_Segment(name, self._seg_start or 0, self._seg_end or 0, self._seg_count, by_topic))
         self._write_metadata()
+
+    def _open_counts(self) -> dict[str, int]:
+        """Messages per topic in the open segment."""
+        counts = self._writer.counts
+        return {c.topic: counts.get(c.id, 0) for c in self._writer.connections if counts.get(c.id, 0)}
+
+    def write_metadata(self) -> None:
+        """Rewrite metadata.yaml now (e.g. once the topics are added: a bag whose writer is killed
+        before its first segment closes still names them). BagWriteError on a fault."""
+        if self.failed:
+            raise BagWriteError(self.failed)
+        try:
+            self._write_metadata()
+        except STORAGE_ERRORS as exc:
+            self._fail(exc)
 
     def close(self) -> None:
         """Close the open segment; after a storage fault, nothing more to do (no error)."""
@@ -172,12 +238,18 @@ class SegmentedBagWriter:
                 writer.abort()    # closes its file without writing an index: nothing more to write
             except STORAGE_ERRORS:
                 pass
-        # the half-written segment is not in metadata.yaml; removing it gives some space back
-        shutil.rmtree(self._tmp_dir(len(self._segments)), ignore_errors=True)
         try:
             os.unlink(self.path / "metadata.yaml.tmp")
         except OSError:
             pass
+        if not at_start:
+            # the open segment's whole chunks stay, as one more closed segment if the storage still
+            # takes the few bytes that close it; else it goes (giving some space back)
+            try:
+                self._adopt_open_segments()
+            except STORAGE_ERRORS:
+                pass
+        shutil.rmtree(self._tmp_dir(len(self._segments)), ignore_errors=True)
         reason = getattr(exc, "strerror", None) or str(exc)
         self.failed = f"cannot write bag {self.path}: {reason}" + ("" if at_start else
                                                                     f" ({kept_segments(self.published)})")
@@ -190,7 +262,62 @@ class SegmentedBagWriter:
         return sum(t.count for t in self.topics.values())
 
     def _tmp_dir(self, index: int) -> Path:
-        return self.path / f".open_{index}"
+        return self.path / f"{_OPEN_PREFIX}{index}"
+
+    @classmethod
+    def reopen(cls, path: str | Path) -> "SegmentedBagWriter":
+        """A writer that goes on with a closed bag (one no process writes any more): its
+        metadata.yaml's segments and topics are kept, what is written goes to new segments."""
+        path = Path(path)
+        info = read_metadata(path)
+        self = cls.__new__(cls)
+        self.path, self.storage = path, info.get("storage_identifier", "mcap")
+        if self.storage not in STORAGES:
+            raise ValueError(f"bag {path}: unknown storage {self.storage!r}")
+        self.segment_seconds = 0.0
+        self.topics = {}
+        for entry in info.get("topics_with_message_count") or []:
+            meta = entry["topic_metadata"]
+            self.topics[meta["name"]] = _Topic(meta["name"], meta["type"],
+                                               parse_qos(meta.get("offered_qos_profiles") or []),
+                                               int(entry.get("message_count", 0)))
+        self.custom_data = dict(info.get("custom_data") or {})
+        files = {f["path"]: f for f in info.get("files") or []}
+        self._segments = []
+        for rel in info.get("relative_file_paths") or []:
+            f = files.get(rel, {})
+            start = int((f.get("starting_time") or {}).get("nanoseconds_since_epoch", 0))
+            self._segments.append(_Segment(rel, start, start + int((f.get("duration") or {}).get("nanoseconds", 0)),
+                                           int(f.get("message_count", 0))))
+        self._base_counts = {name: t.count for name, t in self.topics.items()}
+        self._lazy_connections = True   # an appended segment stays small: only its own topics' schemas
+        self._writer, self._conns = None, {}
+        self._seg_start = self._seg_end = None
+        self._seg_count = 0
+        self._opened_at = self._synced_at = 0.0
+        self.published = len(self._segments)
+        self.failed = None
+        return self
+
+    def _adopt_open_segments(self) -> list[str]:
+        """Publish the whole chunks of every open segment a writer left in the bag as closed
+        segments (see repair_open_segments); -> their file names."""
+        adopted = []
+        for tmp in sorted(self.path.glob(f"{_OPEN_PREFIX}*"), key=lambda d: _open_index(d.name)):
+            name = f"{self.path.name}_{len(self._segments)}{STORAGES[self.storage][1]}"
+            kept = _close_open_segment(tmp, self.path / name, self.storage)
+            shutil.rmtree(tmp, ignore_errors=True)
+            if kept is None:
+                continue
+            start, end, counts, types = kept
+            for topic in counts:   # a writer killed before its first segment closed had listed no topic
+                if topic not in self.topics and types.get(topic) in TYPESTORE.types:
+                    self.topics[topic] = _Topic(topic, types[topic], [])
+            counts = {t: n for t, n in counts.items() if t in self.topics}
+            self._segments.append(_Segment(name, start, end, sum(counts.values()), counts))
+            self._write_metadata()
+            adopted.append(name)
+        return adopted
 
     def _open_segment(self) -> None:
         plugin = STORAGES[self.storage][0]
@@ -199,22 +326,27 @@ class SegmentedBagWriter:
         if isinstance(self._writer.storage, McapWriter):
             checksum_chunks(self._writer.storage)   # a flipped bit is then refused, not read as data
         self._conns = {}
-        for topic in self.topics.values():
-            self._add_connection(topic)
+        if not self._lazy_connections:
+            for topic in self.topics.values():
+                self._add_connection(topic)
         self._seg_start = self._seg_end = None
         self._seg_count = 0
-        self._opened_at = time.monotonic()
+        self._opened_at = self._synced_at = time.monotonic()
 
-    def _add_connection(self, topic: _Topic) -> None:
-        self._conns[topic.name] = self._writer.add_connection(
+    def _add_connection(self, topic: _Topic):
+        conn = self._conns[topic.name] = self._writer.add_connection(
             topic.name, topic.msgtype, typestore=TYPESTORE, offered_qos_profiles=topic.qos)
+        return conn
 
     def _write_metadata(self) -> None:
         segs = self._segments
         start = min((s.start_ns for s in segs if s.count), default=0)
         end = max((s.end_ns for s in segs if s.count), default=0)
         # counts in metadata cover closed segments only: that is what a reader will find
-        closed = self._closed_counts()
+        closed = dict(self._base_counts)
+        for seg in segs:
+            for topic, n in seg.topics.items():
+                closed[topic] = closed.get(topic, 0) + n
         info = {
             "version": 9,
             "storage_identifier": self.storage,
@@ -245,10 +377,144 @@ class SegmentedBagWriter:
         tmp.replace(self.path / "metadata.yaml")
         self.published = len(segs)
 
-    def _closed_counts(self) -> dict[str, int]:
-        # per-topic totals minus what sits in the open segment
-        if self._writer is None:
-            return {t.name: t.count for t in self.topics.values()}
-        open_counts = self._writer.counts
-        by_topic = {c.topic: open_counts.get(c.id, 0) for c in self._writer.connections}
-        return {t.name: t.count - by_topic.get(t.name, 0) for t in self.topics.values()}
+
+def read_metadata(path: Path) -> dict:
+    """A bag's metadata.yaml (rosbag2_bagfile_information)."""
+    return yaml.load((Path(path) / "metadata.yaml").read_text(), Loader=_LOADER)["rosbag2_bagfile_information"]
+
+
+def _open_index(name: str) -> int:
+    try:
+        return int(name[len(_OPEN_PREFIX):])
+    except ValueError:
+        return 1 << 30
+
+
+def repair_open_segments(path: str | Path) -> list[str]:
+    """Make a bag whose writer was killed readable to its last whole chunk: each open segment
+    it left (``.open_N``) is cut after its last whole record, closed with an MCAP footer (a
+    sqlite3 one keeps its committed messages) and listed in metadata.yaml as one more segment.
+    Call it only once no process writes the bag. -> the segments added (none: nothing was open).
+    Raises BagWriteError (one line naming the bag) when the storage refuses even that."""
+    path = Path(path)
+    if not any(path.glob(f"{_OPEN_PREFIX}*")) or not (path / "metadata.yaml").is_file():
+        return []
+    bag = SegmentedBagWriter.reopen(path)
+    try:
+        return bag._adopt_open_segments()
+    except STORAGE_ERRORS as exc:
+        raise BagWriteError(f"cannot repair bag {path}: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+def append_messages(path: str | Path, messages: list[tuple[str, int, bytes]],
+                    types: dict[str, str] | None = None) -> str:
+    """Add (topic, t_ns, cdr) messages to a closed bag as one more segment (after
+    repair_open_segments: a segment left open comes first); ``types``: topic -> msgtype of
+    topics the bag may not list yet. -> the new segment's name.
+    Raises BagWriteError (one line) when the storage refuses it."""
+    path = Path(path)
+    repair_open_segments(path)
+    bag = SegmentedBagWriter.reopen(path)
+    for topic, msgtype in (types or {}).items():
+        bag.add_topic(topic, msgtype)
+    for topic, t_ns, data in messages:
+        bag.write(topic, t_ns, data)
+    bag.close()
+    if bag.failed:
+        raise BagWriteError(bag.failed)
+    return bag._segments[-1].path
+
+
+_REC = struct.Struct("<BQ")            # an MCAP record: opcode, length
+
+
+def _mcap_scan(data: bytes | memoryview, start: int, end: int, channels: dict[int, tuple[str, str]],
+               counts: dict[str, int], span: list[int], top: bool = True) -> int:
+    """Walk MCAP records from ``start``; count messages per topic (channels: id -> (topic, type);
+    schema names under negative ids), widen span [min, max] log time. -> the offset after the last
+    whole record (top level: before a cut one, or the DataEnd of a closed file)."""
+    pos = start
+    while pos + _REC.size <= end:
+        op, length = _REC.unpack_from(data, pos)
+        body, nxt = pos + _REC.size, pos + _REC.size + length
+        if nxt > end or op == 0x0F:    # cut short, or the data section's end
+            break
+        if op == 0x03:                 # schema: id u16, name string
+            sid, n = struct.unpack_from("<HI", data, body)
+            channels[-sid - 1] = ("", bytes(data[body + 6: body + 6 + n]).decode())
+        elif op == 0x04:               # channel: id u16, schema u16, topic string
+            cid, sid, n = struct.unpack_from("<HHI", data, body)
+            channels[cid] = (bytes(data[body + 8: body + 8 + n]).decode(), channels.get(-sid - 1, ("", ""))[1])
+        elif op == 0x05:               # message: channel u16, sequence u32, log time u64
+            cid, _, t = struct.unpack_from("<HIQ", data, body)
+            topic = channels.get(cid, ("", ""))[0]
+            counts[topic] = counts.get(topic, 0) + 1
+            span[0], span[1] = min(span[0], t), max(span[1], t)
+        elif op == 0x06 and top:       # chunk: start, end, size u64, crc u32, compression, records
+            (n,) = struct.unpack_from("<I", data, body + 28)
+            if bytes(data[body + 32: body + 32 + n]):
+                raise ValueError("compressed MCAP chunks are not repaired")
+            (size,) = struct.unpack_from("<Q", data, body + 32 + n)
+            records = body + 32 + n + 8
+            # a chunk is whole only with all its records: count into copies, keep them if so
+            c_channels, c_counts, c_span = dict(channels), dict(counts), list(span)
+            if records + size > nxt or _mcap_scan(data, records, records + size, c_channels, c_counts,
+                                                  c_span, top=False) != records + size:
+                break
+            channels.update(c_channels)
+            counts.update(c_counts)
+            span[:] = c_span
+        pos = nxt
+    return pos
+
+
+def _close_open_segment(tmp: Path, dest: Path, storage: str
+                        ) -> tuple[int, int, dict[str, int], dict[str, str]] | None:
+    """Close the segment file a writer left in ``tmp`` as ``dest`` -> (start_ns, end_ns, {topic:
+    messages}, {topic: msgtype}), or None when it holds no whole message."""
+    suffix = STORAGES[storage][1]
+    file = tmp / f"{tmp.name}{suffix}"
+    if not file.is_file():
+        return None
+    if storage == "sqlite3":
+        # sqlite rolls a killed writer's transaction back on open: what was committed stays
+        con = sqlite3.connect(f"file:{file}", uri=True)
+        try:
+            rows = con.execute("SELECT topics.name, COUNT(*), MIN(timestamp), MAX(timestamp), topics.type FROM "
+                               "messages JOIN topics ON messages.topic_id = topics.id GROUP BY topics.name").fetchall()
+            con.commit()
+        finally:
+            con.close()
+        if not rows:
+            return None
+        file.replace(dest)
+        return min(r[2] for r in rows), max(r[3] for r in rows), {r[0]: r[1] for r in rows}, {r[0]: r[4] for r in rows}
+    with open(file, "rb") as f:
+        data = f.read()
+    if len(data) < 8 or data[:8] != _MCAP_MAGIC:
+        return None
+    closed = data.endswith(_MCAP_MAGIC) and len(data) >= 8 + 37
+    limit = len(data)
+    while True:
+        counts: dict[str, int] = {}
+        channels: dict[int, tuple[str, str]] = {}
+        span = [2 ** 63 - 1, 0]
+        end = _mcap_scan(data, 8, limit, channels, counts, span)
+        if not counts:
+            return None
+        if closed:
+            break
+        # cut after the last whole record; a footer without summary, which readers take by a scan
+        tail = struct.pack("<BQI", 0x0F, 4, 0) + struct.pack("<BQQQI", 0x02, 20, 0, 0, 0) + _MCAP_MAGIC
+        try:
+            with open(file, "r+b") as f:
+                f.truncate(end)
+                f.seek(end)
+                f.write(tail)
+            break
+        except OSError as exc:
+            if exc.errno not in (errno.EFBIG, errno.ENOSPC):
+                raise
+            limit = end - 1    # no room for the footer: drop the last whole record, try again
+    file.replace(dest)
+    return span[0], span[1], counts, {topic: msgtype for cid, (topic, msgtype) in channels.items() if cid >= 0}

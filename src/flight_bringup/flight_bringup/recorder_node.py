@@ -12,9 +12,11 @@ SIGINT/SIGTERM.
 
 Storage faults: a bag that cannot be made (a read-only or full directory) is refused at start
 in one line ("recorder: cannot write bag PATH: Permission denied"), before the flight; a
-fault during the flight (disk full, directory made read-only) is logged once, as one error
-line naming the bag, the problem and the closed segments kept, and the recorder keeps running
-(dropping what it can no longer write) so that the flight itself is not disturbed.
+fault during the flight (disk full, directory made read-only, the writer process killed) is
+logged once, as one error line naming the bag, the problem and the closed segments kept, and
+published as a ``record_failed`` event (reason: that line) on flight/events, on which the
+launcher ends the run; the recorder keeps running (dropping what it can no longer write)
+until it is stopped.
 """
 from __future__ import annotations
 
@@ -147,6 +149,8 @@ class RecorderNode(FlightNode):
             self._fault_logged = True
             # the logger names the node already: "[recorder]: cannot write bag ..."
             self.get_logger().error(self.sink.failed.removeprefix("recorder: "))
+            # for the launcher, which ends the run on it (the bag cannot hold it any more)
+            self.event("record_failed", self.now_ns * 1e-9, reason=self.sink.failed.removeprefix("recorder: "))
 
     def _on_event(self, msg: String) -> None:
         if self.end_seen_at is None and end_event(msg) is not None:
