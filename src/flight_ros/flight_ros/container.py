@@ -11,6 +11,9 @@ graph is the same graph as one of separate processes, only without the process b
 One node may drive the process (a ``run(spinner)`` method: the plant, replay); the process ends
 when the driver returns and every node that can finish (``done()``: the recorder) has, or on
 SIGINT/SIGTERM. Either way each node is closed (a recorder closes its bag) before shutdown.
+A first SIGINT/SIGTERM interrupts the driver's flight (the plant publishes its ``end`` event,
+naming the signal) and then gives the process STOP_GRACE s to finish as it would have (the
+event reaches the recorder, which drains it into the bag); a second signal stops it at once.
 """
 from __future__ import annotations
 
@@ -34,13 +37,21 @@ ENTRY_POINT_GROUP = "flight_ros.nodes"
 # serve DDS (timers, services, topics from other processes) at least this often [s] while the
 # intra-process queue keeps the thread busy; one EventsExecutor.spin_once costs ~0.1 ms
 DDS_SERVICE_PERIOD = 0.02
+#: s an interrupted process gets to finish (its recorder to take the end event and drain)
+STOP_GRACE = 5.0
+#: s within which the same signal again counts as the first (see Spinner.request_stop)
+REPEAT_S = 0.5
 
 
 class Spinner:
     """What a driving node calls to let the process's callbacks run: ``spin_once(timeout)``
     runs queued intra-process deliveries, or else waits up to ``timeout`` s for DDS work. Before
     it would wait, it runs one step of the nodes' work ahead (``FlightNode.work_ahead``) instead,
-    and only polls: the wait comes once no node has a step left."""
+    and only polls: the wait comes once no node has a step left.
+
+    On SIGINT/SIGTERM (``request_stop``) the next spin_once raises KeyboardInterrupt, once: the
+    driver ends its flight there; later turns work as before until STOP_GRACE s have passed or a
+    second signal came, and from then on each raises again."""
 
     def __init__(self, executor, bus: intra.IntraProcessBus | None,
                  work_ahead: Sequence[Callable[[], bool]] = ()):
@@ -50,16 +61,41 @@ class Spinner:
         self._last_dds = time.monotonic()
         #: set by SIGINT/SIGTERM; the next spin_once raises KeyboardInterrupt (never inside a callback)
         self.stop_requested = False
+        #: the first stop's signal ("SIGTERM"), for the flight's end event
+        self.stop_signal: str | None = None
+        self._raised = False
+        self._hard_at: float | None = None   # monotonic s from which every turn raises
+        self._first: tuple[int | None, float] | None = None
 
-    def request_stop(self, *_args) -> None:
+    def request_stop(self, signum: int | None = None, _frame=None) -> None:
+        now = time.monotonic()
+        if self._first is not None:
+            # the same signal again within REPEAT_S is the same stop: a dying parent's kernel sends
+            # its death signal once for each of its threads that ends (rclpy's, DDS's)
+            if signum == self._first[0] and now - self._first[1] < REPEAT_S:
+                return
+            self._hard_at = 0.0   # a second signal: stop now
+        else:
+            self._first = (signum, now)
         self.stop_requested = True
+        if self.stop_signal is None:
+            self.stop_signal = signal.Signals(signum).name if signum else "stop"
+
+    def _check_stop(self) -> None:
+        if not self.stop_requested:
+            return
+        if not self._raised:
+            self._raised = True
+            if self._hard_at is None:
+                self._hard_at = time.monotonic() + STOP_GRACE
+            raise KeyboardInterrupt
+        if time.monotonic() >= self._hard_at:
+            raise KeyboardInterrupt
 
     def spin_once(self, timeout_sec: float = 0.0) -> None:
-        if self.stop_requested:
-            raise KeyboardInterrupt
+        self._check_stop()
         self._turn(timeout_sec)
-        if self.stop_requested:
-            raise KeyboardInterrupt
+        self._check_stop()
 
     def _turn(self, timeout_sec: float) -> None:
         if self.bus is not None and self.bus.queue:

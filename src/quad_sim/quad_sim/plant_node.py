@@ -504,8 +504,8 @@ class PlantNode(FlightNode):
                                position=[round(float(v), 4) for v in self.core.x[0:3]])
                     self.get_logger().error(f"crash ({self.core.crash_reason}) at t = {self.core.t:.3f} s")
                     break
-        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the flight ends here, and says so
-            end_reason = "interrupted"
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the flight ends here, and says so (and which)
+            end_reason = f"interrupted: {getattr(spinner, 'stop_signal', None) or 'stopped'} to the plant's process"
         wall = time.perf_counter() - wall0
         rtf = self.core.t / wall if wall > 0 else None
         self.event("end", self.core.t, reason=end_reason, ticks=self.core.tick_index, cmd_timeouts=self.timeouts,
