@@ -13,11 +13,12 @@ import numpy as np
 from . import plots
 from .bag_reader import Flight, read_flight
 from .metrics import energy_curve, gate_passes, hover_legs, lap_times, saturation
-from .summary import normalized_commands
+from .summary import ended_by_rule, normalized_commands
 
 
 def _flights(out: Path, experiment: str) -> dict[str, tuple[Flight, dict]]:
-    """Every recorded flight of an experiment that has a summary, by flight name (sorted)."""
+    """Every recorded flight of an experiment that ended by its scenario's rule, by flight name
+    (sorted): an interrupted flight (its summary says so) is no result and never in a report."""
     found = {}
     base = out / experiment
     if not base.is_dir():
@@ -26,7 +27,9 @@ def _flights(out: Path, experiment: str) -> dict[str, tuple[Flight, dict]]:
         summ = run / "summary.json"
         bag = run.with_suffix("")
         if summ.is_file() and bag.is_dir():
-            found[bag.name] = (read_flight(bag, only={"truth", "cmd"}), json.loads(summ.read_text()))
+            summary = json.loads(summ.read_text())
+            if ended_by_rule(summary):
+                found[bag.name] = (read_flight(bag, only={"truth", "cmd"}), summary)
     return found
 
 

@@ -1,5 +1,11 @@
 """The figures of one flight, from its bag: end, crash, energy, errors, timing, and what a damaged
-bag lost (gaps)."""
+bag lost (gaps).
+
+A flight ends by its scenario's own rule (``FINISHED_REASONS``: its duration flown, or a crash)
+or early; then ``interrupted`` says why (the plant's ``interrupted: ...`` end reason, the one
+the launcher appended, or what the launcher saw) and every figure covers the flight up to there.
+Only a flight that ended by its rule is a result (``ended_by_rule``): experiments fly the others again.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,6 +14,21 @@ import numpy as np
 
 from .fault_summary import fault_summary, format_faults
 from .bag_reader import Flight, read_flight
+
+#: the plant's end reasons of a flight that ended by its scenario's rule (laps are flown as a duration)
+FINISHED_REASONS = ("duration", "crash")
+NO_END = "missing (plant did not finish)"
+
+
+def ended_by_rule(summary: dict) -> bool:
+    """True for a flight that ended by its scenario's rule: a result, not an interrupted flight."""
+    return summary.get("end") in FINISHED_REASONS and not summary.get("interrupted")
+
+
+def mark_interrupted(summary: dict, reason: str) -> dict:
+    """Say in ``summary`` that its flight ended early, and why (reason without 'interrupted: ')."""
+    summary["interrupted"] = reason.removeprefix("interrupted: ")
+    return summary
 
 
 def energy(t: np.ndarray, u: np.ndarray) -> float:
@@ -58,7 +79,7 @@ def summarize_bag(path: str | Path) -> dict:
     end = flight.event("end") or {}
     crash = flight.event("crash")
     out: dict = {"bag": str(path), "messages": int(sum(flight.counts.values())),
-                 "sim_time_s": end.get("t"), "end": end.get("reason", "missing (plant did not finish)"),
+                 "sim_time_s": end.get("t"), "end": end.get("reason", NO_END),
                  "crashed": crash is not None, "crash_reason": crash.get("reason") if crash else None,
                  "cmd_timeouts": end.get("cmd_timeouts"), "real_time_factor": end.get("real_time_factor")}
     u = normalized_commands(flight)
@@ -81,6 +102,10 @@ def summarize_bag(path: str | Path) -> dict:
     if faults is not None:
         out["faults"] = faults
     out["timing"] = timing(flight)
+    reason = out["end"]
+    out["interrupted"] = (None if reason in FINISHED_REASONS else
+                          "no end event in the bag (the plant did not finish)" if reason == NO_END
+                          else reason.removeprefix("interrupted: "))
     out["gaps"] = [dict(g) for g in flight.gaps]
     if flight.gaps:
         out["gap_seconds"] = round(gap_seconds(flight.gaps), 6)
@@ -115,8 +140,10 @@ def timing(flight: Flight) -> dict:
 
 def format_summary(summary: dict) -> str:
     """Human-readable lines of a summary."""
+    end = (f"interrupted: {summary['interrupted']} (every figure below covers the flight up to there)"
+           if summary.get("interrupted") else summary["end"])
     lines = [f"bag: {summary['bag']}  ({summary['messages']} messages)",
-             f"flown: {summary.get('sim_time_s')} sim s, end: {summary['end']}"
+             f"flown: {summary.get('sim_time_s')} sim s, end: {end}"
              + (f", CRASH ({summary['crash_reason']})" if summary["crashed"] else ", no crash"),
              f"real-time factor: {summary.get('real_time_factor')}, command timeouts: {summary.get('cmd_timeouts')}"]
     tm = summary.get("timing") or {}

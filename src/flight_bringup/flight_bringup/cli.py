@@ -14,8 +14,20 @@ import yaml
 
 from flight_analysis.summary import format_summary
 
-from .launcher import LaunchError, run_scenario
+from .launcher import EXIT_BAD_INPUT, EXIT_CRASHED, EXIT_FINISHED, LaunchError, RunFailed, RunInterrupted, run_scenario
 from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, load_scenario
+
+EXIT_CODES = """exit status:
+  0    the flight ended by its scenario's rule (its duration flown) without a crash
+  1    the flight ended by its scenario's rule with a crash
+  2    bad input, refused before anything flew: the scenario or --set, the output directory, a
+       run name already taken
+  3    the run failed or ended early: a node's death (on_death: end), a process of the run
+       killed or stopped by a signal, the bag writer's death or a storage fault (full disk,
+       file-size limit, I/O error), the graph not coming up, the wall-time limit
+  130  flight-run itself got SIGINT (Ctrl-C); 143: SIGTERM (128 + the signal's number)
+an early end keeps the bag readable to its last written tick, with an end event saying
+"interrupted: <reason>", and the summary says so"""
 
 
 def _overrides(pairs: list[str]) -> dict:
@@ -29,7 +41,8 @@ def _overrides(pairs: list[str]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="flight-run", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="flight-run", description=__doc__.splitlines()[0], epilog=EXIT_CODES,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scenario", nargs="?", help=f"scenario name (in {SCENARIO_DIR}) or YAML path")
     ap.add_argument("--out", default="bags", help="directory for the bag and the run's logs")
     ap.add_argument("--name", default=None, help="run name (default: scenario name + time)")
@@ -45,20 +58,37 @@ def main(argv: list[str] | None = None) -> int:
         for f in sorted(SCENARIO_DIR.glob("*.yaml")):
             desc = (yaml.safe_load(f.read_text()) or {}).get("description", "")
             print(f"{f.stem:32s} {desc}")
-        return 0 if args.list else 2
+        return 0 if args.list else EXIT_BAD_INPUT
     try:
         scenario = load_scenario(args.scenario, _overrides(args.set))
-        result = run_scenario(scenario, args.out, args.name, compose=args.compose)
-    except (ScenarioError, LaunchError) as exc:
+    except ScenarioError as exc:
         print(f"flight-run: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"flight-run: interrupted; the graph is stopped and the bag under {args.out} stays readable",
-              file=sys.stderr)
-        return 130
-    print(json.dumps(result.summary, indent=2) if args.json else format_summary(result.summary))
-    print(f"logs and parameters: {result.run_dir}")
-    return 1 if result.summary["crashed"] else 0
+        return EXIT_BAD_INPUT
+
+    def show(result) -> None:
+        print(json.dumps(result.summary, indent=2) if args.json else format_summary(result.summary))
+        print(f"logs and parameters: {result.run_dir}")
+
+    try:
+        result = run_scenario(scenario, args.out, args.name, compose=args.compose)
+    except ScenarioError as exc:   # e.g. a model that does not fit the scenario, found at start
+        print(f"flight-run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RunFailed as exc:
+        show(exc.result)
+        print(f"flight-run: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except LaunchError as exc:
+        print(f"flight-run: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except RunInterrupted as exc:
+        if exc.result is not None:
+            show(exc.result)
+        where = f"; the bag {exc.result.bag} reads to its last tick" if exc.result is not None else ""
+        print(f"flight-run: interrupted by {exc}: the graph is stopped{where}", file=sys.stderr)
+        return exc.exit_code
+    show(result)
+    return EXIT_CRASHED if result.summary["crashed"] else EXIT_FINISHED
 
 
 if __name__ == "__main__":

@@ -6,9 +6,12 @@
     flight-experiment report all
     flight-experiment run all --jobs 2                  # two flights in the air at once (default: cores)
 
-Each flight is recorded to bags/<experiment>/<flight>; a flight whose summary exists is not
-flown again, so an interrupted run continues where it stopped. ``run`` ends with the
-experiment's report (flight_analysis.experiments).
+Each flight is recorded to bags/<experiment>/<flight>; a flight that ended by its scenario's own
+rule (its duration, or a crash: ``flight_analysis.summary.ended_by_rule``) is not flown again,
+so an interrupted run continues where it stopped. A flight that ended early (a node's death, a
+storage fault, a signal) is marked failed, never reported, and flown again by the next ``run``
+(which then exits 3 while any is left). ``run`` ends with the experiment's report
+(flight_analysis.experiments).
 """
 from __future__ import annotations
 
@@ -28,7 +31,9 @@ from pydantic import Field as PydField
 
 from quad_model.schema import Section, validate
 
-from .launcher import LaunchError, run_scenario
+from flight_analysis.summary import ended_by_rule
+
+from .launcher import EXIT_BAD_INPUT, EXIT_FAILED, LaunchError, RunFailed, RunInterrupted, run_scenario
 from .scenario import SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
 
 EXPERIMENTS_FILE = SCENARIO_DIR.parent / "experiments.yaml"
@@ -123,13 +128,26 @@ def flight_dir(out: Path, f: FlightSpec) -> Path:
 
 
 def _done(out: Path, f: FlightSpec) -> dict | None:
+    """The summary of the flight recorded earlier, if it ended by its scenario's rule (else None:
+    not flown, or ended early, which is flown again)."""
     # not with_suffix: a sweep flight's name (dfbc_alpha_0.70) has a dot of its own
     p = out / f.experiment / f"{f.name}.run" / "summary.json"
-    return json.loads(p.read_text()) if p.is_file() else None
+    try:
+        summary = json.loads(p.read_text()) if p.is_file() else None
+    except (OSError, ValueError):
+        return None   # half-written by a run that was stopped: flown again
+    return summary if summary is not None and ended_by_rule(summary) else None
+
+
+def failed(summary: dict) -> bool:
+    """A flight that ended early: its summary says why in ``interrupted``."""
+    return not ended_by_rule(summary)
 
 
 def fly(f: FlightSpec, out: Path, progress: bool = True) -> dict:
-    """Fly one flight unless its summary exists; returns the summary."""
+    """Fly one flight unless it was flown to its end before; returns the summary (of a failed
+    flight too: ``failed(summary)``, ``summary["interrupted"]`` says why). A signal to this
+    process (RunInterrupted) stops the flight and goes on up."""
     done = _done(out, f)
     if done is not None:
         return done
@@ -137,7 +155,10 @@ def fly(f: FlightSpec, out: Path, progress: bool = True) -> dict:
     # an interrupted flight is flown again from the start: no bag, no logs of the old attempt
     _forget(out, f)
     scenario = load_scenario(f.scenario, flight_overrides(f))
-    res = run_scenario(scenario, bag.parent, bag.name, progress=progress)
+    try:
+        res = run_scenario(scenario, bag.parent, bag.name, progress=progress)
+    except RunFailed as exc:
+        return exc.result.summary
     return res.summary
 
 
@@ -182,13 +203,24 @@ def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> d
     nxt = [0] * len(streams)
     stop = [None] * len(streams)
     done: dict[tuple[int, int], dict] = {}
+    failures: list[FlightSpec] = []
 
     def report(f: FlightSpec, s: dict, wall: float | None) -> None:
+        if failed(s):
+            print(f"   {f.experiment + '/' + f.name:40s} FAILED: interrupted: {s.get('interrupted')} (flown again by "
+                  "the next run)", flush=True)
+            return
         status = f"crash ({s['crash_reason']})" if s["crashed"] else "finished"
         print(f"   {f.experiment + '/' + f.name:40s} {status:18s} E(whole flight) = {s.get('energy', float('nan')):8.3f}  "
               f"{'(recorded earlier)' if wall is None else f'{wall:6.1f} s wall'}", flush=True)
 
     def settle(si: int, k: int, s: dict) -> None:
+        if failed(s):
+            # no result: a sweep cannot go on past it (the next run flies it again, and on from there)
+            failures.append(streams[si][k])
+            if stop[si] is None or k < stop[si]:
+                stop[si] = k
+            return
         done[(si, k)] = s
         if streams[si][k].sweep_param is not None and s["crashed"] and (stop[si] is None or k < stop[si]):
             stop[si] = k
@@ -239,10 +271,22 @@ def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> d
             if (si, k) not in done:
                 continue
             if stop[si] is not None and k > stop[si]:
-                _forget(out, f)  # flown ahead of the sweep's first crash: not part of the sweep
+                _forget(out, f)  # flown ahead of the sweep's first crash (or failure): not part of the sweep
                 continue
             results[f.experiment].append((f, done[(si, k)]))
+    if failures:
+        raise FlightsFailed(failures, results)
     return results
+
+
+class FlightsFailed(RuntimeError):
+    """Some flights ended early (``flights``); ``results``: those that did not, as run_experiments'."""
+
+    def __init__(self, flights: list[FlightSpec], results: dict):
+        names = ", ".join(f"{f.experiment}/{f.name}" for f in flights)
+        super().__init__(f"{len(flights)} flight(s) ended early and are not reported: {names}; run the same "
+                         "command to fly them again")
+        self.flights, self.results = flights, results
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -253,15 +297,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reports", default="out/reports",
                     help="where reports go (default out/reports; the committed ones: --reports reports)")
     ap.add_argument("--fresh", action="store_true", help="fly again even the flights recorded earlier")
+    ap.add_argument("--experiments", type=Path, default=EXPERIMENTS_FILE,
+                    help=f"the experiments file (default {EXPERIMENTS_FILE})")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                     help="flights in the air at once, each in its own processes and ROS domain "
                          "(default: the number of cores)")
     args = ap.parse_args(argv)
     try:
-        exps = load_experiments()
+        exps = load_experiments(args.experiments)
     except ScenarioError as exc:
         print(f"flight-experiment: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     if args.action == "list":
         for n, e in exps.items():
             print(f"{n:16s} {e.get('description', '')}")
@@ -276,22 +322,26 @@ def main(argv: list[str] | None = None) -> int:
     from flight_analysis.experiments import report_experiments
 
     t_all = time.monotonic()
+    unfinished: FlightsFailed | None = None
     try:
         if args.action == "run":
             if args.fresh:
                 for n in names:
                     shutil.rmtree(out / n, ignore_errors=True)
             t0 = time.monotonic()
-            run_experiments(names, exps, out, max(1, args.jobs))
+            try:
+                run_experiments(names, exps, out, max(1, args.jobs))
+            except FlightsFailed as exc:
+                unfinished = exc   # the report is made of the others; the exit status says so
             print(f"   flown in {time.monotonic() - t0:.0f} s wall ({max(1, args.jobs)} at a time)")
         path, rebuilt = report_experiments(names, exps, out, reports)
     except (LaunchError, ScenarioError) as exc:
         print(f"flight-experiment: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
+        return EXIT_FAILED
+    except KeyboardInterrupt as exc:
         print("flight-experiment: interrupted; finished flights are kept, run the same command to go on",
               file=sys.stderr)
-        return 130
+        return exc.exit_code if isinstance(exc, RunInterrupted) else 130
     for n in rebuilt:  # the tables rebuilt now, as the report shows them
         md = reports / f"{n}.md"
         print(f"\n{n} (rebuilt from {out / n}):\n" + "\n".join(line for line in md.read_text().splitlines()
@@ -301,6 +351,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nno bags under {out} for {', '.join(kept)}: their pages in {reports} (if any) are from an earlier report")
     print(f"\nreports: {path} and {reports}/<experiment>.md with the plots beside them "
           f"({time.monotonic() - t_all:.0f} s wall in all)")
+    if unfinished is not None:
+        print(f"flight-experiment: {unfinished}", file=sys.stderr)
+        return EXIT_FAILED
     return 0
 
 

@@ -87,6 +87,8 @@ class FaultRunner:
         self.starvers: dict[str, _Starver] = {}
         self.applied: list[dict] = []
         self.ended = False               # the plant's end event has come
+        #: the recorder's one line once its bag cannot be written any more (its record_failed event)
+        self.record_failed: str | None = None
         self._exited_at: dict[str, float] = {}   # a recorder's process that exited 0 -> when that was seen
         self.pub_ack = node.create_publisher(String, topics.FAULT_ACK, LATCHED_QOS)
         self.pub_event = node.create_publisher(String, topics.EVENTS, LATCHED_QOS)
@@ -103,6 +105,10 @@ class FaultRunner:
     def _on_event(self, msg) -> None:
         if end_event(msg) is not None:
             self.ended = True
+        if '"record_failed"' in msg.data and self.record_failed is None:
+            ev = json.loads(msg.data)
+            if ev.get("event") == "record_failed":
+                self.record_failed = str(ev.get("reason") or "the recorder cannot write its bag")
         if '"fault_due"' not in msg.data:
             return
         ev = json.loads(msg.data)
