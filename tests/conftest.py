@@ -60,6 +60,7 @@ def constant_model():
 SLOW_FIRST = (
     "tests/graph/test_flight_graph.py",
     "tests/faults/test_fault_matrix.py",
+    "tests/faults/test_launcher_signals.py",
     "tests/e2e/test_colcon_build.py",
     "tests/graph/test_replay_and_recorder.py",
     "tests/graph/test_parallel_experiments.py",
