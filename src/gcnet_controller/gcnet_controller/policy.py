@@ -1,6 +1,7 @@
-"""The runtime G&CNet policy: an ONNX model with its metadata, evaluated by onnxruntime.
+"""The runtime G&CNet policy: an ONNX model with its metadata, evaluated by onnxruntime or by
+the model's graph exported to C (``backend='c'``, see c_export and c_backend).
 
-Pure (onnxruntime + numpy; no torch, no rclpy). The model takes the raw state relative to the
+Pure (onnxruntime + numpy, and a C compiler for the C backend; no torch, no rclpy). The model takes the raw state relative to the
 target in SPEC order and units (p [m], v [m/s], Euler [rad], body rates [rad/s], rotor speeds
 [rpm], and for adaptive models M_ext [N m]) and returns u in [0, 1]^4; its normalization is
 inside the graph. A model is refused unless its metadata says what it is (the keys of
@@ -39,6 +40,7 @@ REQUIRED_METADATA = (
     "test_mse",
 )
 OUTPUT_NAMES = ("u1", "u2", "u3", "u4")
+BACKENDS = ("auto", "c", "onnx")
 
 
 class ModelError(ValueError):
@@ -61,9 +63,102 @@ def _json(meta: Mapping[str, str], key: str, path: str):
         raise ModelError(f"{path}: metadata {key!r} is not valid JSON: {exc}") from None
 
 
+@dataclass(frozen=True)
+class ModelInfo:
+    """What a model's metadata and tensor shapes say it is, once checked."""
+
+    n_inputs: int
+    variant: str
+    task: str
+    limits: RotorLimits
+    input_names: tuple[str, ...]
+
+
+def check_metadata(path: str, meta: Mapping[str, str], input_shapes: list, output_shapes: list,
+                   expect_variant: str | None = None, expect_task: str | None = None,
+                   expect_limits: RotorLimits | None = None,
+                   expect_n_inputs: int | None = None) -> ModelInfo:
+    """The checks every backend (and the C export) makes of a model: its metadata keys and
+    values, one (batch, n_inputs) input and one (batch, 4) output tensor, and what the caller
+    expects. ``input_shapes`` / ``output_shapes``: one shape (a sequence of dims, int or a
+    name) per tensor. ModelError names the first mismatch or missing key."""
+    missing = [k for k in REQUIRED_METADATA if k not in meta]
+    if missing:
+        raise ModelError(f"{path}: missing metadata key(s) {missing}; a G&CNet model must carry "
+                         f"{list(REQUIRED_METADATA)}")
+    if meta["gcnet_format"] != FORMAT_VERSION:
+        raise ModelError(f"{path}: metadata gcnet_format is {meta['gcnet_format']!r}, this "
+                         f"policy reads {FORMAT_VERSION!r}")
+    variant, task = meta["variant"], meta["task"]
+    if variant not in VARIANTS:
+        raise ModelError(f"{path}: metadata variant {variant!r} is not one of {list(VARIANTS)}")
+    if task not in TASKS:
+        raise ModelError(f"{path}: metadata task {task!r} is not one of {list(TASKS)}")
+    if expect_variant is not None and variant != expect_variant:
+        raise ModelError(f"{path}: model variant is {variant!r}, expected {expect_variant!r}")
+    if expect_task is not None and task != expect_task:
+        raise ModelError(f"{path}: model task is {task!r}, expected {expect_task!r}")
+
+    if len(input_shapes) != 1 or len(output_shapes) != 1:
+        raise ModelError(f"{path}: needs exactly one input and one output tensor, has "
+                         f"{len(input_shapes)} and {len(output_shapes)}")
+    shape_in, shape_out = list(input_shapes[0]), list(output_shapes[0])
+    if len(shape_in) != 2 or not isinstance(shape_in[1], int):
+        raise ModelError(f"{path}: input tensor shape {shape_in} is not (batch, n_inputs)")
+    if len(shape_out) != 2 or shape_out[1] != 4:
+        raise ModelError(f"{path}: output tensor shape {shape_out} is not (batch, 4)")
+    n_inputs = shape_in[1]
+    names = tuple(_json(meta, "input_names", path))
+    units = tuple(_json(meta, "input_units", path))
+    want_names, want_units = expected_inputs(variant)
+    want_n = NX_ADAPTIVE if variant == "adaptive" else NX
+    if n_inputs != want_n:
+        raise ModelError(f"{path}: a {variant} model must take {want_n} inputs, the graph "
+                         f"takes {n_inputs}")
+    if expect_n_inputs is not None and n_inputs != expect_n_inputs:
+        raise ModelError(f"{path}: model takes {n_inputs} inputs, expected {expect_n_inputs}")
+    if names != want_names:
+        raise ModelError(f"{path}: metadata input_names {list(names)} differ from the "
+                         f"{variant} inputs {list(want_names)}")
+    if units != want_units:
+        raise ModelError(f"{path}: metadata input_units {list(units)} differ from "
+                         f"{list(want_units)}")
+    if tuple(_json(meta, "output_names", path)) != OUTPUT_NAMES:
+        raise ModelError(f"{path}: metadata output_names must be {list(OUTPUT_NAMES)}")
+    lim = _json(meta, "rotor_limits", path)
+    try:
+        limits = RotorLimits(float(lim["w_min"]), float(lim["w_max"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelError(f"{path}: metadata rotor_limits {meta['rotor_limits']!r} is not "
+                         f'{{"w_min": rpm, "w_max": rpm}}: {exc}') from None
+    if expect_limits is not None and (
+            not math.isclose(limits.w_min, expect_limits.w_min)
+            or not math.isclose(limits.w_max, expect_limits.w_max)):
+        raise ModelError(f"{path}: model rotor limits {limits.w_min:g}..{limits.w_max:g} rpm, "
+                         f"expected {expect_limits.w_min:g}..{expect_limits.w_max:g} rpm")
+    return ModelInfo(n_inputs, variant, task, limits, names)
+
+
+def c_compiler_available() -> bool:
+    """True when the C backend could build its library here (a C compiler on PATH or in $CC)."""
+    import shutil
+
+    cc = os.environ.get("CC")
+    return bool((cc and shutil.which(cc)) or shutil.which("cc") or shutil.which("gcc"))
+
+
+def default_backend() -> str:
+    """The backend ``auto`` means here: 'c' where a C compiler exists, else 'onnx'."""
+    return "c" if c_compiler_available() else "onnx"
+
+
 @dataclass
 class GcnetPolicy:
-    """A loaded, validated G&CNet. Call it on (n_inputs,) or (B, n_inputs) states."""
+    """A loaded, validated G&CNet. Call it on (n_inputs,) or (B, n_inputs) states.
+
+    ``backend``: 'onnx' (onnxruntime) or 'c' (the graph exported to C by ``c_export``, compiled
+    into a cached library and checked against onnxruntime on probe states at load);
+    ``backend_note`` says which, and why where ``auto`` fell back to onnxruntime."""
 
     path: str
     session: ort.InferenceSession
@@ -78,13 +173,22 @@ class GcnetPolicy:
     _one: np.ndarray | None = None   # (1, n_inputs) float32 input buffer of ``one``
     _out: np.ndarray | None = None   # (1, 4) float32 output buffer of ``one``
     _io: object = None               # their onnxruntime IOBinding
+    backend: str = "onnx"
+    backend_note: str = "onnxruntime"
+    _c: object = None                # c_backend.CNetwork of the 'c' backend
 
     @classmethod
     def load(cls, path: str | os.PathLike, expect_variant: str | None = None,
              expect_task: str | None = None, expect_limits: RotorLimits | None = None,
-             expect_n_inputs: int | None = None) -> "GcnetPolicy":
-        """Open an ONNX model and check it; ModelError names the first mismatch or missing key."""
+             expect_n_inputs: int | None = None, backend: str = "onnx") -> "GcnetPolicy":
+        """Open an ONNX model and check it; ModelError names the first mismatch or missing key.
+
+        ``backend``: 'onnx', 'c', or 'auto' ('c' where a C compiler exists, else 'onnx'; a C
+        build or check that fails falls back to 'onnx' and ``backend_note`` says why). The
+        metadata checks are the same for every backend, and made before it is chosen."""
         path = str(path)
+        if backend not in BACKENDS:
+            raise ModelError(f"backend {backend!r} is not one of {list(BACKENDS)}")
         if not Path(path).is_file():
             raise ModelError(f"no model file at {path}")
         opts = ort.SessionOptions()
@@ -97,63 +201,24 @@ class GcnetPolicy:
         except Exception as exc:  # onnxruntime raises its own exception types
             raise ModelError(f"{path}: onnxruntime cannot load it: {exc}") from None
         meta = dict(session.get_modelmeta().custom_metadata_map)
-        missing = [k for k in REQUIRED_METADATA if k not in meta]
-        if missing:
-            raise ModelError(f"{path}: missing metadata key(s) {missing}; a G&CNet model must carry "
-                             f"{list(REQUIRED_METADATA)}")
-        if meta["gcnet_format"] != FORMAT_VERSION:
-            raise ModelError(f"{path}: metadata gcnet_format is {meta['gcnet_format']!r}, this "
-                             f"policy reads {FORMAT_VERSION!r}")
-        variant, task = meta["variant"], meta["task"]
-        if variant not in VARIANTS:
-            raise ModelError(f"{path}: metadata variant {variant!r} is not one of {list(VARIANTS)}")
-        if task not in TASKS:
-            raise ModelError(f"{path}: metadata task {task!r} is not one of {list(TASKS)}")
-        if expect_variant is not None and variant != expect_variant:
-            raise ModelError(f"{path}: model variant is {variant!r}, expected {expect_variant!r}")
-        if expect_task is not None and task != expect_task:
-            raise ModelError(f"{path}: model task is {task!r}, expected {expect_task!r}")
-
         inputs, outputs = session.get_inputs(), session.get_outputs()
-        if len(inputs) != 1 or len(outputs) != 1:
-            raise ModelError(f"{path}: needs exactly one input and one output tensor, has "
-                             f"{len(inputs)} and {len(outputs)}")
-        shape_in, shape_out = inputs[0].shape, outputs[0].shape
-        if len(shape_in) != 2 or not isinstance(shape_in[1], int):
-            raise ModelError(f"{path}: input tensor shape {shape_in} is not (batch, n_inputs)")
-        if len(shape_out) != 2 or shape_out[1] != 4:
-            raise ModelError(f"{path}: output tensor shape {shape_out} is not (batch, 4)")
-        n_inputs = shape_in[1]
-        names = tuple(_json(meta, "input_names", path))
-        units = tuple(_json(meta, "input_units", path))
-        want_names, want_units = expected_inputs(variant)
-        want_n = NX_ADAPTIVE if variant == "adaptive" else NX
-        if n_inputs != want_n:
-            raise ModelError(f"{path}: a {variant} model must take {want_n} inputs, the graph "
-                             f"takes {n_inputs}")
-        if expect_n_inputs is not None and n_inputs != expect_n_inputs:
-            raise ModelError(f"{path}: model takes {n_inputs} inputs, expected {expect_n_inputs}")
-        if names != want_names:
-            raise ModelError(f"{path}: metadata input_names {list(names)} differ from the "
-                             f"{variant} inputs {list(want_names)}")
-        if units != want_units:
-            raise ModelError(f"{path}: metadata input_units {list(units)} differ from "
-                             f"{list(want_units)}")
-        if tuple(_json(meta, "output_names", path)) != OUTPUT_NAMES:
-            raise ModelError(f"{path}: metadata output_names must be {list(OUTPUT_NAMES)}")
-        lim = _json(meta, "rotor_limits", path)
-        try:
-            limits = RotorLimits(float(lim["w_min"]), float(lim["w_max"]))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelError(f"{path}: metadata rotor_limits {meta['rotor_limits']!r} is not "
-                             f'{{"w_min": rpm, "w_max": rpm}}: {exc}') from None
-        if expect_limits is not None and (
-                not math.isclose(limits.w_min, expect_limits.w_min)
-                or not math.isclose(limits.w_max, expect_limits.w_max)):
-            raise ModelError(f"{path}: model rotor limits {limits.w_min:g}..{limits.w_max:g} rpm, "
-                             f"expected {expect_limits.w_min:g}..{expect_limits.w_max:g} rpm")
-        return cls(path, session, n_inputs, variant, task, limits, names, meta,
-                   inputs[0].name, outputs[0].name)
+        info = check_metadata(path, meta, [i.shape for i in inputs], [o.shape for o in outputs],
+                              expect_variant, expect_task, expect_limits, expect_n_inputs)
+        pol = cls(path, session, info.n_inputs, info.variant, info.task, info.limits,
+                  info.input_names, meta, inputs[0].name, outputs[0].name)
+        if backend == "auto" and not c_compiler_available():
+            pol.backend_note = "onnxruntime (auto: no C compiler on PATH)"
+        elif backend in ("c", "auto"):
+            from .c_backend import CBackendError, CNetwork
+
+            try:
+                pol._c = CNetwork.for_policy(pol)
+                pol.backend, pol.backend_note = "c", pol._c.describe()
+            except CBackendError as exc:
+                if backend == "c":
+                    raise ModelError(f"{path}: backend c: {exc}") from None
+                pol.backend_note = f"onnxruntime (auto: the C backend failed: {exc})"
+        return pol
 
     @property
     def adaptive(self) -> bool:
@@ -183,7 +248,10 @@ class GcnetPolicy:
             rows, cols = np.nonzero(~finite)
             bad = sorted({self.input_names[c] for c in cols})
             raise ValueError(f"non-finite policy input in {bad} (rows {sorted(set(rows.tolist()))[:10]})")
-        u = self.session.run([self._output], {self._input: a})[0]
+        if self._c is not None:
+            u = self._c.batch(a)
+        else:
+            u = self.session.run([self._output], {self._input: a})[0]
         if not np.all(np.isfinite(u)):
             raise ValueError(f"{self.path}: model produced a non-finite command")
         return u[0] if single else u
@@ -193,7 +261,14 @@ class GcnetPolicy:
         controller node's per-tick path, ~20 us cheaper: its input and output buffers stay bound
         to the session (onnxruntime's IOBinding, no tensors made per call), and the checks are
         on sums (a sum is finite only when every term is). The command returned is that output
-        buffer: read it before the next call."""
+        buffer: read it before the next call. The 'c' backend makes the same checks in C
+        (``c_backend.CNetwork.one``): ~1 us a call."""
+        c = self._c
+        if c is not None:
+            u = c.one(x)
+            if u is None:        # an entry beyond float32's range, or NaN: named the slow way
+                return self(x)
+            return u
         io = self._io
         if io is None:
             io = self._bind()

@@ -6,6 +6,9 @@ FINDINGS). The metadata keys are those gcnet_controller.policy.REQUIRED_METADATA
 provenance (dataset size, training time, framework versions, normalization statistics).
 
 Run: gcnet-export runs/hover_nominal --out src/gcnet_controller/gcnet_controller/models/hover_nominal.onnx
+
+``gcnet-export --c MODEL.onnx --out DIR`` writes the model as dependency-free C99 instead:
+DIR/<stem>.h and DIR/<stem>.c (gcnet_controller.c_export; no torch, onnx or onnxruntime needed).
 """
 from __future__ import annotations
 
@@ -20,6 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gcnet_controller.c_export import DEFAULT_VEHICLE
 from gcnet_controller.policy import FORMAT_VERSION, OUTPUT_NAMES, GcnetPolicy
 
 from .scenario_info import scenario_info
@@ -50,6 +54,7 @@ def build_metadata(rec: dict) -> dict[str, str]:
         "output_meaning": "normalized rotor command u in [0,1]; rpm = w_min + (w_max - w_min) u",
         "input_frame": "state relative to the target: NED position, world velocity, ZYX Euler, "
                        "FRD body rates, rotor speeds rpm (1 FL, 2 FR, 3 BR, 4 BL), M_ext FRD",
+        "vehicle": DEFAULT_VEHICLE,   # what the network flies (the C export's header names it)
         "variant": info.variant,
         "task": info.task,
         "scenario": info.name,
@@ -166,11 +171,41 @@ def export_onnx(run: str | os.PathLike, out_path: str | os.PathLike,
     return meta
 
 
+def export_c(onnx_path: str | os.PathLike, out_dir: str | os.PathLike) -> tuple[Path, Path, dict]:
+    """Write ``out_dir/<stem>.h`` and ``.c`` of an exported model -> (h, c, the C costs).
+
+    Raises gcnet_controller.c_export.UnsupportedModel (an operator it does not write, an
+    unreadable file) or gcnet_controller.policy.ModelError (metadata the controller refuses)."""
+    from gcnet_controller.c_export import export
+
+    ex = export(onnx_path)
+    h, c = ex.write(out_dir)
+    return h, c, ex.costs()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="gcnet-export", description=__doc__.split("\n")[0])
-    ap.add_argument("run", help="training folder (with best.pt) or a best.pt file")
-    ap.add_argument("--out", required=True, help="ONNX file to write")
+    ap.add_argument("run", nargs="?", help="training folder (with best.pt) or a best.pt file")
+    ap.add_argument("--out", required=True, help="ONNX file to write (with --c: the folder for <stem>.h and <stem>.c)")
+    ap.add_argument("--c", metavar="MODEL.onnx", default=None,
+                    help="write this exported model as C99 (DIR/<stem>.h, DIR/<stem>.c) instead of exporting a run")
     args = ap.parse_args(argv)
+    if args.c is not None:
+        if args.run is not None:
+            ap.error("give either a training run or --c MODEL.onnx, not both")
+        from gcnet_controller.c_export import UnsupportedModel
+        from gcnet_controller.policy import ModelError
+
+        try:
+            h, c, costs = export_c(args.c, args.out)
+        except (UnsupportedModel, ModelError) as exc:
+            print(f"gcnet-export: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"wrote {h} and {c}: {costs['multiply_adds']:,} multiply-adds, {costs['flash_bytes']:,} bytes "
+              f"of weights, {costs['stack_bytes']:,} bytes of stack")
+        return 0
+    if args.run is None:
+        ap.error("a training run (or --c MODEL.onnx) is required")
     meta = export_onnx(args.run, args.out)
     print(f"wrote {args.out}: {meta['scenario']}, test MSE {float(meta['test_mse']):.3e}, "
           f"parity {meta.get('parity_max_abs_error')}")
