@@ -4,9 +4,16 @@
              [--sweep runs/sweep/hover_nominal_*] [--commands commands.txt]
 
 Copies <run>/<scenario>.onnx to models/<name>.onnx, the loss curve and evaluation figure to
-models/<name>_loss.png and models/<name>_eval.png, and writes the model card models/<name>.md:
+models/<name>_loss.png and models/<name>_eval.png, writes the model as C beside it
+(models/<name>.h, models/<name>.c: ``gcnet-export --c``) and the model card models/<name>.md:
 dataset size, training time, test MSE (against the paper's 3e-4, with test MSE against
-dataset size when sweep runs are given), the closed-loop figures and the exact commands.
+dataset size when sweep runs are given), the closed-loop figures, the C export's operation
+counts, bytes and estimated flight-controller times, and the exact commands.
+
+  gcnet-ship --name hover_nominal --c-only
+
+writes the C files of a shipped model again and rewrites its card's C section in place
+(the rest of the card untouched; what ``tests/unit/test_c_export.py`` holds the committed files to).
 """
 from __future__ import annotations
 
@@ -56,6 +63,71 @@ def plot_size_curve(points: list[tuple[int, float]], path: Path, title: str) -> 
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+C_BEGIN = "<!-- C export: written by gcnet-ship (--c-only rewrites it); do not edit -->"
+C_END = "<!-- end of the C export -->"
+
+
+def c_section(name: str, models_dir: Path) -> list[str]:
+    """Write models/<name>.h and .c from models/<name>.onnx -> the card's lines about them."""
+    from gcnet_controller.c_export import export
+
+    ex = export(models_dir / f"{name}.onnx")
+    ex.write(models_dir)
+    cost = ex.costs()
+    n_in, fn = ex.net.n_in, ex.macro.lower()
+    acts = ", ".join(f"{v} {k}" for k, v in cost["activations"].items())
+    sig = ("; the sigmoid is ONNX Runtime's rational approximation, 10 multiply-adds and a division"
+           if "sigmoid" in cost["activations"] else "")
+    lines = [C_BEGIN, "## On a flight controller (C export)", "",
+             f"`{name}.h` and `{name}.c` beside this card are the graph as C99, made by "
+             f"`gcnet-export --c {name}.onnx --out DIR`: `void {fn}(const float x[{n_in}], float u[4])` "
+             f"(the raw state in, as above; u in [0, 1]) and `void {fn}_rpm(const float x[{n_in}], "
+             f"float rpm[4])`. No allocation, no state, only `<math.h>`; with fused multiply-adds "
+             f"(`-DGCNET_USE_FMA=1`) ONNX Runtime's outputs bit for bit, without within 1e-5 "
+             f"(`tests/unit/test_c_export.py`). The header lists every input with its unit and frame.", "",
+             "| one call | |", "|---|---|",
+             f"| multiply-adds | {cost['multiply_adds']:,} (the worst case: a layer skips its zero inputs, "
+             f"about half of them after a ReLU) |",
+             f"| other operations | {cost['other_flops']:,} adds and elementwise, {acts}{sig} |",
+             f"| flash | {cost['flash_bytes']:,} bytes of weights (`static const float`), plus the code |",
+             f"| RAM | {cost['stack_bytes']:,} bytes of stack, no static data |"]
+    for cpu, e in cost["estimates"].items():
+        lo, hi = e["cycles_per_madd"]
+        t_lo, t_hi = e["us_low"], e["us_high"]
+        span = (f"{t_lo / 1000:.2f}-{t_hi / 1000:.2f} ms" if t_hi >= 1000 else f"{t_lo:.0f}-{t_hi:.0f} us")
+        lines.append(f"| {cpu}, **estimate** | {span} worst case: {lo:g}-{hi:g} cycles per multiply-add "
+                     f"({e['assumes']}); not measured |")
+    lines += ["", "The measured time on the ground machine (the node's call, a pure C loop, ONNX Runtime): "
+              "`bench/bench_inference.py`.", C_END, ""]
+    return lines
+
+
+def rewrite_c_section(name: str, models_dir: Path) -> Path:
+    """gcnet-ship --c-only: the C files again, and the card's C section replaced (or added
+    before its Findings / Commands) -> the card path."""
+    card = models_dir / f"{name}.md"
+    if not (models_dir / f"{name}.onnx").is_file():
+        raise FileNotFoundError(f"no shipped model {models_dir / (name + '.onnx')}")
+    if not card.is_file():
+        raise FileNotFoundError(f"no model card {card}: ship the model first")
+    text = card.read_text()
+    section = "\n".join(c_section(name, models_dir)) + "\n"   # a blank line before what follows
+    if C_BEGIN in text and C_END in text:
+        head, rest = text.split(C_BEGIN, 1)
+        tail = rest.split(C_END, 1)[1].lstrip("\n")
+        text = head + section + tail
+    else:
+        for marker in ("## Findings", "## Commands that made it"):
+            if marker in text:
+                head, tail = text.split(marker, 1)
+                text = head + section + marker + tail
+                break
+        else:
+            text = text.rstrip("\n") + "\n\n" + section
+    card.write_text(text)
+    return card
 
 
 def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
@@ -187,6 +259,7 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
                          f"{s['vel_err_at_closest_median_deg']:.1f} deg | "
                          f"{s.get('climb_at_closest_median_deg', float('nan')):.1f} deg |")
     lines += ["", f"![evaluation]({name}_eval.png)", ""]
+    lines += c_section(name, models_dir)
     if notes:
         lines += ["## Findings", "", notes.strip(), ""]
     lines += ["## Commands that made it", "", "```"]
@@ -200,20 +273,34 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="gcnet-ship", description=__doc__.split("\n")[0])
     ap.add_argument("--name", required=True, help="shipped model name, e.g. hover_nominal")
-    ap.add_argument("--run", required=True, help="training folder (best.pt, <scenario>.onnx)")
-    ap.add_argument("--eval", required=True, help="gcnet-eval output folder (metrics.json)")
+    ap.add_argument("--run", help="training folder (best.pt, <scenario>.onnx)")
+    ap.add_argument("--eval", help="gcnet-eval output folder (metrics.json)")
+    ap.add_argument("--c-only", action="store_true",
+                    help="only write the shipped model's C files again and its card's C section")
     ap.add_argument("--sweep", nargs="*", default=[], help="training folders on data subsets")
     ap.add_argument("--commands", default=None, help="text file with the exact commands")
     ap.add_argument("--models-dir", default=None, help="default: gcnet_controller/models")
     ap.add_argument("--notes", default=None, help="markdown file with findings for the card")
     args = ap.parse_args(argv)
+    models_dir = Path(args.models_dir) if args.models_dir else default_models_dir()
+    if args.c_only:
+        from gcnet_controller.c_export import UnsupportedModel
+
+        try:
+            card = rewrite_c_section(args.name, models_dir)
+        except (FileNotFoundError, UnsupportedModel, ValueError) as exc:
+            print(f"gcnet-ship: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"wrote {models_dir / args.name}.h, .c and the C section of {card}")
+        return 0
+    if not (args.run and args.eval):
+        ap.error("--run and --eval are required (or --c-only)")
     commands = Path(args.commands).read_text().strip().splitlines() if args.commands else []
     try:
-        card = write_card(args.name, Path(args.run), Path(args.eval),
-                          Path(args.models_dir) if args.models_dir else default_models_dir(),
+        card = write_card(args.name, Path(args.run), Path(args.eval), models_dir,
                           [Path(s) for s in args.sweep], commands,
                           Path(args.notes).read_text() if args.notes else "")
-    except (FileNotFoundError, KeyError, ValueError) as exc:
+    except (FileNotFoundError, KeyError, ValueError) as exc:   # ModelError, UnsupportedModel: ValueErrors
         print(f"gcnet-ship: error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {card}")
