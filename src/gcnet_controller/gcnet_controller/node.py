@@ -48,6 +48,9 @@ class GcnetNode(LockstepController):
         "stale_after": Param(0.004, "s, a state older than this when a tick's rotor speeds arrive: failsafe"),
         "rotor_limits": Param("", "the plant's rotor limits (hover / waypoint of bebop.yaml): a model made for "
                                   "others is refused; empty: not checked"),
+        "backend": Param("auto", "c: the model's graph as C (gcnet-export --c), compiled once and cached, checked "
+                                 "against onnxruntime at start; onnx: onnxruntime; auto: c where a C compiler "
+                                 "exists, else onnx"),
     }
     PUBLISHES = (topics.ROTOR_CMD, topics.TARGET, topics.EVENTS)
     SUBSCRIBES = (topics.STATE, topics.ROTOR_SPEEDS, topics.MOMENT_EXT)
@@ -57,7 +60,7 @@ class GcnetNode(LockstepController):
         super().__init__("gcnet_controller", ())
         P = self.params
         plant_limits = self.p.limits(P["rotor_limits"]) if P["rotor_limits"] else None
-        self.policy = GcnetPolicy.load(model_path(P["model"]), expect_limits=plant_limits)
+        self.policy = GcnetPolicy.load(model_path(P["model"]), expect_limits=plant_limits, backend=P["backend"])
         flat = list(P["targets"])
         if len(flat) % 3:
             raise ValueError("parameter targets must hold x, y, z triples")
@@ -76,8 +79,9 @@ class GcnetNode(LockstepController):
             self.stream_subscription(Vector3Stamped, topics.MOMENT_EXT, self._on_moment)
         self.announce_ready()
         inputs = [topics.STATE, topics.ROTOR_SPEEDS] + ([topics.MOMENT_EXT] if self.policy.adaptive else [])
-        self.get_logger().info(f"model {self.policy.path} ({self.policy.variant} {self.policy.task}), "
-                               f"{len(flat) // 3} targets, mode {mode}; waiting for {', '.join(inputs)} of each tick")
+        self.get_logger().info(f"model {self.policy.path} ({self.policy.variant} {self.policy.task}) on "
+                               f"{self.policy.backend_note}, {len(flat) // 3} targets, mode {mode}; waiting for "
+                               f"{', '.join(inputs)} of each tick")
 
     # -- inputs: keyed by stamp so that a tick is computed once all of its inputs are in hand
     def _on_rotors(self, msg: JointState) -> None:
