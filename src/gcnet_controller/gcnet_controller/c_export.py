@@ -66,7 +66,7 @@ CPU_ESTIMATES = {
         168e6, 3.5, 5.0, "single-issue FPU: a VLDR of the weight (flash through the ART "
         "accelerator) and a VMUL + VADD or VFMA per multiply-add, the output's VLDR/VSTR and the "
         "loop every four"),
-    "Cortex-A9 at 1 GHz (the Bebop's Parrot P7)": (
+    "Cortex-A9 at 1 GHz (the Bebop's dual-core Parrot P7; the clock assumed)": (
         1e9, 2.0, 4.0, "VFPv3 (ARMv7 NEON is not IEEE, so compilers do not vectorize these float "
         "loops), loads issued beside the FP pipe, weights streamed from the caches"),
 }
