@@ -1,10 +1,11 @@
 """The policy's C backend: a model's exported C (``c_export``) built into a cached shared library.
 
 The library is one translation unit: the exported header and source as ``gcnet-export --c``
-writes them, then a few host entry points (below) that the node and the batch tools call with
+writes them, then a few host entry points (below) that the policy calls (the node per tick) with
 ctypes. It is built by ``quad_model.kernels.build`` (the plant's and the estimators' compiled
 kernels use it too: cached per source hash under ``$XDG_CACHE_HOME/gcnet_flight/kernels``,
-built atomically), so a model compiles once per machine (~2 s) and loads in milliseconds.
+built atomically), so a model compiles once per machine (~0.3 s here); a later start writes
+the C again (~0.06 s) to find its library by hash, and loads it.
 
 Two variants of the network are in it: ``plain``, the exported function itself (multiply and
 add rounded separately), and ``fused``, the same loops with fused multiply-adds, as ONNX

@@ -147,11 +147,6 @@ def c_compiler_available() -> bool:
     return bool((cc and shutil.which(cc)) or shutil.which("cc") or shutil.which("gcc"))
 
 
-def default_backend() -> str:
-    """The backend ``auto`` means here: 'c' where a C compiler exists, else 'onnx'."""
-    return "c" if c_compiler_available() else "onnx"
-
-
 @dataclass
 class GcnetPolicy:
     """A loaded, validated G&CNet. Call it on (n_inputs,) or (B, n_inputs) states.
@@ -262,7 +257,7 @@ class GcnetPolicy:
         to the session (onnxruntime's IOBinding, no tensors made per call), and the checks are
         on sums (a sum is finite only when every term is). The command returned is that output
         buffer: read it before the next call. The 'c' backend makes the same checks in C
-        (``c_backend.CNetwork.one``): ~1 us a call."""
+        (``c_backend.CNetwork.one``): ~2 us a call here, against ~11 us for onnxruntime."""
         c = self._c
         if c is not None:
             u = c.one(x)
