@@ -251,7 +251,8 @@ def test_an_unsupported_operator_is_refused_in_one_line(tmp_path):
     with pytest.raises(ModelError, match="backend c: .*operator Softmax"):
         GcnetPolicy.load(path, backend="c")
     auto = GcnetPolicy.load(path, backend="auto")   # flies on onnxruntime, and says why
-    assert auto.backend == "onnx" and "operator Softmax" in auto.backend_note
+    assert auto.backend == "onnx"
+    assert ("operator Softmax" if CC else "no C compiler") in auto.backend_note
 
 
 def test_both_backends_make_the_same_metadata_checks(tmp_path):
