@@ -84,7 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     except RunInterrupted as exc:
         if exc.result is not None:
             show(exc.result)
-        where = f"; the bag {exc.result.bag} reads to its last tick" if exc.result is not None else ""
+        bag = exc.result.bag if exc.result is not None else None
+        where = (f"; the bag {bag} reads to its last tick" if bag is not None and (bag / "metadata.yaml").is_file()
+                 else "; nothing was recorded")
         print(f"flight-run: interrupted by {exc}: the graph is stopped{where}", file=sys.stderr)
         return exc.exit_code
     show(result)

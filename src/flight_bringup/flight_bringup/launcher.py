@@ -671,7 +671,12 @@ def _finish_bag(bag: Path, early: str | None) -> tuple[dict, list[str]]:
         repair_open_segments(bag)
     except (BagWriteError, ValueError) as exc:
         notes.append(str(exc))
-    summary = summarize_bag(bag)
+    try:
+        summary = summarize_bag(bag)
+    except (ValueError, OSError) as exc:   # a bag no reader makes sense of: say so, in one line
+        summary = {"bag": str(bag), "messages": 0, "sim_time_s": None, "end": "missing (bag unreadable)",
+                   "crashed": False, "crash_reason": None, "gaps": []}
+        return mark_interrupted(summary, early or f"bag unreadable: {exc}"), [f"cannot read bag {bag}: {exc}"]
     if summary.get("sim_time_s") is None and (early is not None or summary.get("interrupted")):
         # no end event made it into the bag (the plant's process was killed, the writer died): ours
         info = read_metadata(bag)
