@@ -255,7 +255,7 @@ def test_summary_reads_around_a_truncated_and_a_missing_segment(tmp_path, capsys
     assert sm["messages_lost"] == 9500 - intact2
     text = format_summary(sm)
     assert "GAP 3.000-3.998 s of /rotor_cmd: segment bag_3.mcap missing, 500 messages lost" in text
-    assert analysis_main(["summary", str(bag)]) == 0
+    assert analysis_main(["summary", str(bag)]) == 3   # partial: the figures cover what the bag holds
     assert "bag_2.mcap truncated" in capsys.readouterr().out
 
 

@@ -51,7 +51,10 @@ class Flight:
     state: Series | None = None
     imu: Series | None = None
     rotors: Series | None = None
+    #: the commands the plant applied, one per tick (plant/applied_cmd; rotor_cmd in older bags)
     cmd: Series | None = None
+    #: every rotor_cmd message the controller signed, as recorded (None in older bags: then cmd)
+    cmd_recorded: Series | None = None
     moment_ext: Series | None = None
     target: Series | None = None
     reference: Series | None = None
@@ -90,6 +93,7 @@ _FIELDS = {
     topics.IMU: ("imu", "values"),
     topics.ROTOR_SPEEDS: ("rotors", "rotors"),
     topics.ROTOR_CMD: ("cmd", "rotors"),
+    topics.APPLIED_CMD: ("applied", "rotors"),
     topics.MOMENT_EXT: ("moment_ext", "values"),
     topics.TARGET: ("target", "values"),
     topics.REFERENCE: ("reference", "odom_world"),
@@ -147,7 +151,13 @@ def _take(flight: Flight, rows: dict[str, tuple[list, list]], topic: str, msgtyp
     if key is None or msgtype != topics.TYPES[key]:
         return
     attr, kind = _FIELDS[key]
-    if only is not None and attr not in only:
+    if only is not None and (attr if attr != "applied" else "cmd") not in only:
+        return
+    if key == topics.APPLIED_CMD:   # a batch of ticks: rows of t [s] and the 4 rotors [rad/s]
+        data = np.asarray(deserialize(raw, msgtype).data, dtype=float).reshape(-1, 5)
+        ts, vs = rows.setdefault(attr, ([], []))
+        ts.extend(data[:, 0].tolist())
+        vs.extend(map(tuple, data[:, 1:]))
         return
     fields = None
     if not rosbags_decode:
@@ -412,7 +422,15 @@ def read_flight(path: str | Path, only: set[str] | None = None, rosbags_decode: 
             flight.counts["rotor_cmd (unsigned, not the controller's)"] = len(unsigned[0])
         else:  # a graph without command signing (nodes started by hand): every command is the controller's
             rows["cmd"] = unsigned
-    kinds = {**dict(_FIELDS.values()), "cmd_unsigned": "rotors"}
+    applied = rows.pop("applied", None)
+    if applied is not None:
+        # what the plant flew with: every figure (energy, saturation, laps) integrates these; the
+        # rotor_cmd messages recorded (refused, repeated, late ones too) stay as cmd_recorded
+        recorded = rows.pop("cmd", None)
+        if recorded is not None:
+            rows["cmd_recorded"] = recorded
+        rows["cmd"] = applied
+    kinds = {**dict(_FIELDS.values()), "cmd_unsigned": "rotors", "cmd_recorded": "rotors"}
     for attr, (ts, vs) in rows.items():
         order = np.argsort(np.asarray(ts), kind="stable")
         values = _finish(kinds[attr], np.asarray(vs, dtype=float)[order])

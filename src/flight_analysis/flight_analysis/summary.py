@@ -102,6 +102,7 @@ def summarize_bag(path: str | Path) -> dict:
     if faults is not None:
         out["faults"] = faults
     out["timing"] = timing(flight)
+    out["commands"] = commands(flight, end)
     reason = out["end"]
     out["interrupted"] = (None if reason in FINISHED_REASONS else
                           "no end event in the bag (the plant did not finish)" if reason == NO_END
@@ -122,6 +123,16 @@ def gap_seconds(gaps: list[dict]) -> float:
             total += hi - lo
         reach = max(reach, hi)
     return total
+
+
+def commands(flight: Flight, end: dict) -> dict:
+    """What energy and saturation integrate, and what was refused: ``source`` applied (the plant's
+    plant/applied_cmd, one command per tick) or recorded (older bags: every signed rotor_cmd);
+    the rotor_cmd messages recorded; the plant's refusals (its end event), never integrated."""
+    return {"source": "recorded" if flight.cmd_recorded is None else "applied",
+            "ticks_applied": None if flight.cmd_recorded is None else len(flight.cmd),
+            "rotor_cmd_recorded": len(flight.cmd_recorded if flight.cmd_recorded is not None else flight.cmd or []),
+            "refused": {k: end.get(f"{k}_cmds") for k in ("foreign", "out_of_tick", "rejected")}}
 
 
 def timing(flight: Flight) -> dict:
@@ -159,8 +170,15 @@ def format_summary(summary: dict) -> str:
             lines.append(f"free-running: the graph did not keep up with the wall clock ({100 * misses / ticks:.0f}% "
                          "of ticks missed their deadline); fly it composed (--compose all) or in lockstep")
     if "energy" in summary:
+        source = (summary.get("commands") or {}).get("source")
         lines.append(f"energy E = int ||u||^2 dt over the whole flight: {summary['energy']:.3f}; saturated "
-                     f"commands (all rotors, whole flight): {100 * summary['saturated_fraction']:.1f}%")
+                     f"commands (all rotors, whole flight): {100 * summary['saturated_fraction']:.1f}%"
+                     + ("" if source != "applied" else " (of the commands the plant applied)"))
+    c = summary.get("commands") or {}
+    refused = {k: n for k, n in (c.get("refused") or {}).items() if n}
+    if refused:
+        lines.append("rotor_cmd refused by the plant (not flown, not in any figure): "
+                     + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in refused.items()))
     if "final_position" in summary:
         lines.append(f"final position (NED): {summary['final_position']} m, max tilt {summary['max_tilt_deg']} deg")
     if "estimator" in summary:

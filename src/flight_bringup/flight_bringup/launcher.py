@@ -150,7 +150,7 @@ def _remote_subscribers(s: Scenario, proc_of: dict[str, str]) -> dict[str, tuple
 
 def _recorded_topics(s: Scenario) -> list[str]:
     """Every topic this graph publishes (the recorder waits for each to have its publisher)."""
-    names = [topics.CLOCK, topics.EVENTS, topics.GROUND_TRUTH, *_consumers(s)]
+    names = [topics.CLOCK, topics.EVENTS, topics.GROUND_TRUTH, topics.APPLIED_CMD, *_consumers(s)]
     names.append(topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE)
     return list(dict.fromkeys(names))
 
@@ -452,8 +452,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     except OSError as exc:
         raise BadInput(f"cannot create run directory {run_dir}: {exc.strerror or exc}") from None
     params = s.node_parameters()
-    params["recorder"].update(topics=_recorded_topics(s), bag=str(bag.resolve()), storage=(s.raw.get("record") or {}).get("storage", "mcap"),
-                              segment_seconds=float((s.raw.get("record") or {}).get("segment_seconds", 1.0)),
+    params["recorder"].update(topics=_recorded_topics(s), bag=str(bag.resolve()), storage=s.record.storage,
+                              segment_seconds=s.record.segment_seconds,
                               # every node but the plant reports its compute time once it has seen the end
                               expect_timing=",".join([n for n in s.nodes if n != "plant"] + ["recorder"]))
     key = guard.new_key()

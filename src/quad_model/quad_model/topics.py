@@ -11,6 +11,8 @@ GROUND_TRUTH = "ground_truth/odom"       # nav_msgs/Odometry, never read by the 
 STATE = "state/odom"                     # nav_msgs/Odometry from the EKF, twist in body frame
 MOMENT_EXT = "moment_ext"                # geometry_msgs/Vector3Stamped [N m]
 ROTOR_CMD = "rotor_cmd"                  # sensor_msgs/JointState, commanded rad/s
+APPLIED_CMD = "plant/applied_cmd"        # std_msgs/Float64MultiArray: the commands the plant applied, a
+#                                          row [t s, w1..w4 rad/s] per tick, APPLIED_BATCH ticks a message
 READY = "flight/ready"                   # std_msgs/String: a node's name once its inputs are all matched
 START = "flight/start"                   # std_msgs/Empty, latched: the launcher's go
 FAULT_ACK = "flight/fault_ack"           # std_msgs/String, latched: the launcher applied process fault <data>
@@ -18,6 +20,9 @@ PROGRESS = "flight/progress"             # rosgraph_msgs/Clock at 10 Hz sim: the
 EVENTS = "flight/events"                 # std_msgs/String, JSON: crashes, switches, failsafes, laps
 TARGET = "controller/target"             # geometry_msgs/PoseStamped: the controller's current target
 REFERENCE = "dfbc/reference"             # nav_msgs/Odometry: the DFBC reference sample
+
+#: ticks per plant/applied_cmd message (0.1 s at 500 Hz: a message per tick would cost the graph ~10 %)
+APPLIED_BATCH = 50
 
 WORLD_FRAME = "world_ned"
 BODY_FRAME = "base_link_frd"
@@ -33,6 +38,7 @@ TYPES = {
     STATE: "nav_msgs/msg/Odometry",
     MOMENT_EXT: "geometry_msgs/msg/Vector3Stamped",
     ROTOR_CMD: "sensor_msgs/msg/JointState",
+    APPLIED_CMD: "std_msgs/msg/Float64MultiArray",
     EVENTS: "std_msgs/msg/String",
     TARGET: "geometry_msgs/msg/PoseStamped",
     REFERENCE: "nav_msgs/msg/Odometry",

@@ -45,7 +45,7 @@ import numpy as np
 import rclpy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty, String
+from std_msgs.msg import Empty, Float64MultiArray, MultiArrayDimension, String
 
 from flight_ros import messages as msgs
 from flight_ros.container import node_main
@@ -56,6 +56,7 @@ from flight_ros.timing import CommandLatency, TickTimer, TimingHistogram, stats_
 from quad_model import guard, load_params, topics
 from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
+from quad_model.units import rpm_to_rad_s
 
 from .disturbances import ConfigError, DisturbanceConfig
 from .mocap import DEFAULT as MOCAP_DEFAULT
@@ -138,7 +139,7 @@ class PlantNode(FlightNode):
         "hold_timeout": Param(10.0, "s of wall time to wait for a fault_ack"),
     }
     PUBLISHES = (topics.CLOCK, topics.IMU, topics.ROTOR_SPEEDS, topics.GROUND_TRUTH, topics.MOCAP_POSE,
-                 topics.EVENTS, topics.PROGRESS)
+                 topics.APPLIED_CMD, topics.EVENTS, topics.PROGRESS)
     SUBSCRIBES = (topics.ROTOR_CMD, topics.START, topics.EVENTS, topics.FAULT_ACK)
 
     def __init__(self):
@@ -217,6 +218,9 @@ class PlantNode(FlightNode):
         self.pub_rotors = pub(JointState, topics.ROTOR_SPEEDS)
         self.pub_truth = pub(msgs.Odometry, topics.GROUND_TRUTH)
         self.pub_pose = pub(msgs.PoseStamped, topics.MOCAP_POSE) if self.mocap else None
+        # what the analysis integrates: the command each tick flew with, not every rotor_cmd recorded
+        self.pub_applied = pub(Float64MultiArray, topics.APPLIED_CMD)
+        self._applied: list[float] = []
         self._graph_topics = [self.resolve_topic_name(t) for t in topics.TYPES]
         self.declare_event_publisher()
         self.stream_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, timed=False)
@@ -411,6 +415,23 @@ class PlantNode(FlightNode):
             self.pub_progress.publish(Clock(clock=msgs.to_stamp(ns)))
         self.pub_truth.publish(msgs.odom_msg(ns, r.truth, twist_body=False, out=self._m_truth))
 
+    def _record_applied(self, ns: int, u: np.ndarray) -> None:
+        """Keep tick ns's applied command (normalized (4,)); every APPLIED_BATCH ticks it goes out."""
+        w = rpm_to_rad_s(self.lim.to_rpm(u))
+        t = ns // 1_000_000_000 + (ns % 1_000_000_000) * 1e-9   # as a header stamp reads, to the bit
+        self._applied.extend((t, float(w[0]), float(w[1]), float(w[2]), float(w[3])))
+        if len(self._applied) >= 5 * topics.APPLIED_BATCH:
+            self._publish_applied()
+
+    def _publish_applied(self) -> None:
+        if self._applied:
+            rows = len(self._applied) // 5
+            msg = Float64MultiArray(data=self._applied)
+            msg.layout.dim = [MultiArrayDimension(label="tick", size=rows, stride=5 * rows),
+                              MultiArrayDimension(label="t_s,w1,w2,w3,w4 (rad/s)", size=5, stride=5)]
+            self.pub_applied.publish(msg)
+            self._applied = []
+
     def _await_command(self, spinner, ns: int, deadline: float, timeout_is_error: bool) -> None:
         """Spin until tick ns's rotor_cmd is in or the wall-clock deadline (perf_counter s) passes.
 
@@ -495,7 +516,9 @@ class PlantNode(FlightNode):
                 if not holding and (self.cmd_ns < ns or (self._tick_latency or 0.0) > period):
                     self.deadline_misses += 1
                 t0 = time.perf_counter()
-                crashed = self.core.step(self.trim if holding or self.commander_lost else self.u)
+                applied = self.trim if holding or self.commander_lost else self.u
+                self._record_applied(ns, applied)
+                crashed = self.core.step(applied)
                 self.compute.add(ns, time.perf_counter() - t0)
                 if crashed:
                     end_reason = "crash"
@@ -506,6 +529,7 @@ class PlantNode(FlightNode):
                     break
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the flight ends here, and says so (and which)
             end_reason = f"interrupted: {getattr(spinner, 'stop_signal', None) or 'stopped'} to the plant's process"
+        self._publish_applied()
         wall = time.perf_counter() - wall0
         rtf = self.core.t / wall if wall > 0 else None
         self.event("end", self.core.t, reason=end_reason, ticks=self.core.tick_index, cmd_timeouts=self.timeouts,
