@@ -26,7 +26,7 @@ from quad_model import guard
     ([{"kind": "corrupt", "topic": "state/odom", "at": 1.0, "duration": 0.1, "how": "short"}], "faults[0].how"),
     ([{"kind": "starve", "node": "ekf", "at": 1.0, "duration": 1.0, "share": 1.5}], "faults[0].share"),
     ([{"kind": "drop", "topic": "imu", "at": 1.0, "duration": 0.1, "color": "red"}], "faults[0]: unknown key"),
-    ({"kind": "kill"}, "faults: must be a list"),
+    ({"kind": "kill"}, "faults: input should be a valid list"),
 ])
 def test_a_bad_fault_entry_is_one_line_naming_file_and_key(faults, where):
     with pytest.raises(ScenarioError) as err:

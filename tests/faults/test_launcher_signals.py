@@ -272,3 +272,18 @@ class TestExperimentResume:
         assert ended_by_rule(b_summary) and b_summary["sim_time_s"] == 3.0
         assert list(_flights(bags, "altitude")) == ["a", "b"]
         _none_alive_within(tmp_path)
+        # the same experiment flown without an interruption gives the same report, byte for byte
+        fresh = [*cmd[:cmd.index("--out")], "--out", str(tmp_path / "fresh"), "--reports", str(tmp_path / "fresh_reports"),
+                 "--jobs", "1"]
+        res = subprocess.run(fresh, capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stdout + res.stderr
+        resumed = sorted(p.relative_to(tmp_path / "reports") for p in (tmp_path / "reports").rglob("*") if p.is_file())
+        assert resumed == sorted(p.relative_to(tmp_path / "fresh_reports")
+                                 for p in (tmp_path / "fresh_reports").rglob("*") if p.is_file())
+        assert Path("altitude.md") in resumed
+        for rel in resumed:
+            a, b = (tmp_path / "reports" / rel).read_bytes(), (tmp_path / "fresh_reports" / rel).read_bytes()
+            if rel.suffix == ".md":   # the pages name the bag folders they were made from
+                a = a.replace(str(bags).encode(), b"BAGS")
+                b = b.replace(str(tmp_path / "fresh").encode(), b"BAGS")
+            assert a == b, f"report {rel} differs between the resumed and the uninterrupted run"
