@@ -140,10 +140,10 @@ def test_the_plant_node_declares_the_schemas_defaults():
     """One source of every default: the plant's parameters are the schema's values, so that a
     ``ros2 run quad_sim plant`` and a scenario that leaves a key out fly the same plant."""
     from quad_sim.plant_node import PlantNode
-    from quad_sim.settings import DEFAULTS
+    from quad_sim.sections import PlantSettings
 
     table = {k: p.default for k, p in PlantNode.PARAMETERS.items()}
-    d = DEFAULTS
+    d = PlantSettings()
     expect = {"duration": d.duration, "seed": d.seed, "control_rate": d.control_rate, "physics_rate": d.physics_rate,
               "lockstep": d.lockstep, "cmd_timeout": d.cmd_timeout, "rotor_limits": d.rotor_limits,
               "initial_yaw": d.start.yaw, "mocap_inline": d.mocap.inline,
@@ -216,3 +216,22 @@ def test_a_bad_reliability_matrix_is_refused_in_one_line(tmp_path, text, words):
     assert "\n" not in msg and str(path) in msg
     for w in words:
         assert w in msg
+
+
+def test_node_processes_load_no_schema_and_a_hand_started_plant_checks_its_parameters(ros_domain):
+    """The launcher hands nodes checked parameters (``schema_checked``), so their processes spend no
+    start-up on pydantic; a plant started by hand checks its own, in one line naming the key."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, flight_ros.container, quad_sim.plant_node, quad_sim.mocap_node, state_estimator.ekf_node, "
+            "state_estimator.moment_estimator_node, gcnet_controller.node, dfbc_indi.node, "
+            "flight_bringup.recorder_node; print('pydantic' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.strip() == "False"
+    exe = Path(sys.executable).parent / "plant"
+    p = subprocess.run([str(exe), "--ros-args", "-p", "disturbances.battery_sag:=1.5"], capture_output=True, text=True,
+                       env={**os.environ, "ROS_DOMAIN_ID": str(ros_domain)}, timeout=60)
+    err = p.stderr.strip()
+    assert p.returncode == 2 and len(err.splitlines()) == 1, err
+    assert "disturbances.battery_sag: input should be less than 1, got 1.5" in err

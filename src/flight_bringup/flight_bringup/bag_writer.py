@@ -41,6 +41,7 @@ from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_typestore
 
+from .bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
 from .mcap_checksums import checksum_chunks
 
 STORAGES = {"mcap": (StoragePlugin.MCAP, ".mcap"), "sqlite3": (StoragePlugin.SQLITE3, ".db3")}
@@ -96,8 +97,8 @@ class SegmentedBagWriter:
     """
 
     path: Path
-    storage: str = "mcap"
-    segment_seconds: float = 1.0
+    storage: str = DEFAULT_STORAGE
+    segment_seconds: float = DEFAULT_SEGMENT_SECONDS
     topics: dict[str, _Topic] = field(default_factory=dict)
     #: string -> string entries for metadata.yaml's custom_data (e.g. the recorder's queue figures)
     custom_data: dict[str, str] = field(default_factory=dict)

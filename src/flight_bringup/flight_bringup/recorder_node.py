@@ -35,10 +35,8 @@ from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos, qos_for
 from quad_model import topics
 
 from .bag_sink import BagSink
+from .bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
 from .bag_writer import STORAGES
-from .scenario import Record
-
-RECORD = Record()   # the scenario's record section: the one source of these defaults
 
 # a batch goes to the writer when it holds this many messages or is this old [s]
 BATCH_MESSAGES = 512
@@ -56,9 +54,9 @@ def msg_class(msgtype: str):
 class RecorderNode(FlightNode):
     PARAMETERS = {
         "bag": Param("", "the rosbag2 directory to write (must not exist); empty: bags/flight_<date>_<time>"),
-        "storage": Param(RECORD.storage, "mcap or sqlite3"),
+        "storage": Param(DEFAULT_STORAGE, "mcap or sqlite3"),
         "topics": Param(list(topics.TYPES), "topics to record"),
-        "segment_seconds": Param(RECORD.segment_seconds, "s of wall time per closed segment file; 0: one indexed file at the end"),
+        "segment_seconds": Param(DEFAULT_SEGMENT_SECONDS, "s of wall time per closed segment file; 0: one indexed file at the end"),
         "drain_seconds": Param(0.5, "s without messages after the plant's end event before finishing"),
         "expect_timing": Param("", "comma-separated nodes whose timing events, once all in, end the drain "
                                    "after TIMING_QUIET s (set by the launcher); empty: drain_seconds"),

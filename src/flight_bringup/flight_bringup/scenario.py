@@ -1,7 +1,7 @@
 """Scenario files: the one definition of a flight (plant, sensors, disturbances, controller).
 
 A scenario is a YAML file in ``config/scenarios/`` (or any path). It is validated as a whole when
-loaded, by one typed schema (:class:`ScenarioModel`: the plant's sections of quad_sim.settings plus
+loaded, by one typed schema (:class:`ScenarioModel`: the plant's sections of quad_sim.sections plus
 the estimator, controller, recording and process keys below), before any process starts: unknown
 keys are refused with the closest valid name, nothing is coerced, every number is finite and in
 its range, node parameters are checked against the nodes' own tables, and every error is one line
@@ -39,6 +39,7 @@ parameters of each node of the graph (written to a --params-file by the launcher
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,7 +51,10 @@ from pydantic import Field
 from flight_ros.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
 from quad_model import topics
 from quad_model.schema import SchemaError, Section, Vec3, closest, tag, validate
-from quad_sim.settings import MAX_DURATION, PlantSettings
+from quad_sim.sections import PlantSettings
+
+from .bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
+from quad_sim.settings import MAX_DURATION
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
@@ -96,11 +100,11 @@ class DfbcControl(Section):
 
 
 class Record(Section):
-    """How the bag is written."""
+    """How the bag is written (defaults: the bag writer's own)."""
 
-    storage: Literal["mcap", "sqlite3"] = Field("mcap", description="rosbag2 storage plugin")
-    segment_seconds: float = Field(1.0, ge=0.0, le=MAX_DURATION, description="s of wall time per closed segment "
-                                                                              "file; 0: one indexed file")
+    storage: Literal["mcap", "sqlite3"] = Field(DEFAULT_STORAGE, description="rosbag2 storage plugin")
+    segment_seconds: float = Field(DEFAULT_SEGMENT_SECONDS, ge=0.0, le=MAX_DURATION,
+                                   description="s of wall time per closed segment file; 0: one indexed file")
 
 
 class ScenarioModel(PlantSettings):
@@ -208,10 +212,11 @@ class Scenario:
             "initial_position": self.start_position, "initial_yaw": m.start.yaw,
             "mocap_inline": m.mocap.inline, "cmd_timeout": m.cmd_timeout, "crash": m.crash.model_dump(),
             "disturbances": dist, "sensors": m.sensors.model_dump(), "mocap": mocap,
+            "schema_checked": True,   # checked here: the plant's process need not load the schema
         }
         params = {"plant": plant, "ekf": dict(m.estimator.ekf), "recorder": {}}
         if not self.mocap_inline:
-            params["mock_optitrack"] = {"seed": m.seed, "mocap": mocap}
+            params["mock_optitrack"] = {"seed": m.seed, "mocap": mocap, "schema_checked": True}
         if self.adaptive:
             params["moment_estimator"] = dict(m.estimator.moment)
         c = self.controller
@@ -341,6 +346,7 @@ def _scale_noise(raw: dict, source: str) -> dict:
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def _node_table(node: str) -> dict:
     """The parameter table of a node of the graph, from the node class itself (its one source)."""
     from flight_ros.container import registered_nodes

@@ -18,85 +18,40 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
-from pydantic import Field, field_validator
 
 from quad_model.params import BebopParams, RotorLimits
-from quad_model.schema import SchemaError, Section, Vec3, closest, validate
 
 
-#: a malformed scenario entry (one line naming the file and the key)
-ConfigError = SchemaError
+class ConfigError(ValueError):
+    """A malformed scenario entry or plant parameter (one line naming the file and the key)."""
+
+
+def validate(model, data: Any, source: str, prefix: str):
+    """quad_model.schema.validate, raising ConfigError (pydantic is imported here, on first use)."""
+    from quad_model.schema import SchemaError, validate as check
+
+    try:
+        return check(model, data, source, prefix)
+    except SchemaError as exc:
+        raise ConfigError(str(exc)) from None
 
 #: the bebop.yaml coefficients ``model_scale`` may scale (not the limits, gravity or the mass)
 SCALABLE = tuple(sorted({f.name for f in dataclasses.fields(BebopParams)} - {"rotor_limits", "gravity", "mass"}))
 
 
-class SideWeight(Section):
-    """An added weight: its moment about the centre of mass and its mass."""
-
-    moment: Vec3 = Field([0.0, 0.0, 0.0], description="N m, body frame (FRD), of the weight about the centre; each within +-1")
-    mass: float = Field(0.0, ge=0.0, le=1.0, description="kg, of the weight (the paper's bumper weight: 0.04)")
-
-
-class ForwardPitch(Section):
-    """Unmodeled pitch moment in forward flight, My = -gain vBx |vBx|, low-passed."""
-
-    gain: float = Field(0.0, ge=-1.0, le=1.0, description="N m s^2/m^2, pitch moment per squared forward speed")
-    cutoff_hz: float = Field(1.0, gt=0.0, le=100.0, description="Hz, first-order low-pass of that moment")
-
-
-class Disturbances(Section):
-    """The reality gap: what the plant has that the controllers' model lacks (all optional)."""
-
-    constant_moment: Vec3 = Field([0.0, 0.0, 0.0], description="N m, body frame, always acting; each within +-1")
-    side_weight: SideWeight = Field(SideWeight(), description="an added weight")
-    forward_pitch: ForwardPitch = Field(ForwardPitch(), description="pitch moment in forward flight")
-    model_scale: dict[str, Annotated[float, Field(gt=0.0, le=10.0)]] = Field(
-        {}, description=f"factors in (0, 10] on bebop.yaml coefficients in the plant only; keys: {', '.join(SCALABLE)}")
-    battery_sag: float = Field(0.0, ge=0.0, lt=1.0, description="fraction of the model's w_max the rotors cannot reach")
-    cmd_delay_ticks: int = Field(0, ge=0, le=100, description="control ticks between a command and its action")
-
-    @field_validator("constant_moment", "side_weight", mode="after")
-    @classmethod
-    def _bounded(cls, v):
-        moment = v if isinstance(v, list) else v.moment
-        if any(abs(m) > 1.0 for m in moment):
-            raise ValueError("moments must lie within +-1 N m (the Bebop's own authority is ~0.1 N m)")
-        return v
-
-    @field_validator("model_scale", mode="after")
-    @classmethod
-    def _scalable(cls, v: dict[str, float]) -> dict[str, float]:
-        for k in v:
-            if k not in SCALABLE:
-                raise ValueError(f"{k!r} is not a scalable bebop.yaml coefficient; {closest(k, list(SCALABLE))}")
-        return v
-
-    def config(self) -> "DisturbanceConfig":
-        """The plant core's form of this section."""
-        return DisturbanceConfig(
-            constant_moment=np.array(self.constant_moment), weight_moment=np.array(self.side_weight.moment),
-            weight_mass=self.side_weight.mass, forward_pitch_gain=self.forward_pitch.gain,
-            forward_pitch_cutoff_hz=self.forward_pitch.cutoff_hz, model_scale=dict(self.model_scale),
-            battery_sag=self.battery_sag, cmd_delay_ticks=self.cmd_delay_ticks)
-
-
-#: the defaults of every disturbance (the plant node's parameters take theirs from here)
-NONE = Disturbances()
-
-
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """The plant core's disturbances (validated by :class:`Disturbances`)."""
+    """The plant core's disturbances, and the defaults of every disturbance: the scenario schema
+    (quad_sim.sections.Disturbances) and the plant node's parameters take theirs from here."""
 
     constant_moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
     weight_moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
     weight_mass: float = 0.0
     forward_pitch_gain: float = 0.0
-    forward_pitch_cutoff_hz: float = NONE.forward_pitch.cutoff_hz
+    forward_pitch_cutoff_hz: float = 1.0
     model_scale: dict = field(default_factory=dict)
     battery_sag: float = 0.0
     cmd_delay_ticks: int = 0
@@ -104,6 +59,8 @@ class DisturbanceConfig:
     @classmethod
     def from_mapping(cls, data: Any, key: str = "disturbances", source: str = "scenario") -> "DisturbanceConfig":
         """A scenario's ``disturbances`` mapping (None: none) -> the validated configuration."""
+        from .sections import Disturbances   # the schema (pydantic) only where a mapping is checked
+
         return validate(Disturbances, data, source, key).config()
 
     def plant_params(self, nominal: BebopParams) -> BebopParams:

@@ -9,54 +9,23 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 
 from quad_model.frames import euler_to_quat_one, quat_exp, quat_mul
 
-from pydantic import Field, field_validator
-
-from quad_model.schema import Section, validate
-
-
-class Mocap(Section):
-    """The motion-capture system: capture rate, latency, noise and lost captures."""
-
-    inline: bool = Field(True, description="publish the poses from the plant's process (false: a mock_optitrack node)")
-    rate: float = Field(120.0, gt=0.0, le=1000.0, description="Hz, capture rate")
-    latency: float = Field(0.01, ge=0.0, le=1.0, description="s, from capture to release")
-    position_noise: float = Field(0.0, ge=0.0, le=1.0, description="m, std per axis")
-    attitude_noise_deg: float = Field(0.0, ge=0.0, le=45.0, description="deg, std per axis")
-    dropouts: list[Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
-        [], description="s, [[t_start, t_end], ...] windows in which nothing is captured")
-    drop_probability: float = Field(0.0, ge=0.0, le=1.0, description="chance that a capture is lost")
-
-    @field_validator("dropouts", mode="after")
-    @classmethod
-    def _windows(cls, v: list[list[float]]) -> list[list[float]]:
-        for i, (t0, t1) in enumerate(v):
-            if t1 <= t0:
-                raise ValueError(f"window {i}: the end must come after the start")
-        return v
-
-    def config(self) -> "MocapConfig":
-        return MocapConfig(self.rate, self.latency, self.position_noise, math.radians(self.attitude_noise_deg),
-                           tuple((t0, t1) for t0, t1 in self.dropouts), self.drop_probability)
-
-
-#: the defaults of the mocap section (the nodes' parameters take theirs from here)
-DEFAULT = Mocap()
+from .disturbances import validate
 
 
 @dataclass(frozen=True)
 class MocapConfig:
     """rate [Hz], latency [s], position noise [m] and attitude noise [rad] (std), dropout windows
     [[t0, t1], ...] [s] in which nothing is captured, and a per-capture drop probability
-    (validated by :class:`Mocap`)."""
+    (validated by quad_sim.sections.Mocap, whose defaults these are)."""
 
-    rate: float = DEFAULT.rate
-    latency: float = DEFAULT.latency
+    rate: float = 120.0
+    latency: float = 0.01
     position_noise: float = 0.0
     attitude_noise: float = 0.0
     dropouts: tuple = ()
@@ -65,6 +34,8 @@ class MocapConfig:
     @classmethod
     def from_mapping(cls, data: Any, key: str = "mocap", source: str = "scenario") -> "MocapConfig":
         """A scenario's ``mocap`` mapping (None: the defaults) -> the validated configuration."""
+        from .sections import Mocap   # the schema (pydantic) only where a mapping is checked
+
         return validate(Mocap, data, source, key).config()
 
 

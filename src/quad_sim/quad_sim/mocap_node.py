@@ -11,11 +11,12 @@ from quad_model import topics
 from quad_model.frames import quat_to_euler
 
 from .mocap import MocapCore
-from .plant_node import MOCAP_PARAMETERS, mocap_config
+from .plant_node import MOCAP_PARAMETERS, SCHEMA_CHECKED, mocap_config
 
 
 class MockOptitrackNode(FlightNode):
-    PARAMETERS = {"seed": Param(0, "seed of the mocap noise and drops"), **MOCAP_PARAMETERS}
+    PARAMETERS = {"seed": Param(0, "seed of the mocap noise and drops"), **MOCAP_PARAMETERS,
+                  "schema_checked": SCHEMA_CHECKED}
     PUBLISHES = (topics.MOCAP_POSE,)
     SUBSCRIBES = (topics.GROUND_TRUTH,)
 

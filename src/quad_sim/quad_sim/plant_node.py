@@ -59,32 +59,38 @@ from quad_model.trim import hover_command, hover_state
 from quad_model.units import rpm_to_rad_s
 
 from .disturbances import ConfigError, DisturbanceConfig
-from .mocap import DEFAULT as MOCAP_DEFAULT
 from .mocap import MocapConfig, MocapCore
 from .plant import PlantCore
 from .sensors import SensorConfig
-from .settings import DEFAULTS as _D
-from .settings import HOVER_START
+from .settings import DEFAULTS as _P
 
-
-_M = MOCAP_DEFAULT
+# the defaults are the cores' own (and the scenario schema's, quad_sim.sections, which takes them)
+_D, _S, _M, _C = DisturbanceConfig(), SensorConfig(), MocapConfig(), CrashRules()
+SCHEMA_CHECKED = Param(False, "set by the launcher: these parameters passed the scenario schema (quad_sim.sections) "
+                              "already; false: the node checks them itself (pydantic, ~0.15 s of start-up)")
 MOCAP_PARAMETERS = {
     "mocap.rate": Param(_M.rate, "Hz, capture rate"),
     "mocap.latency": Param(_M.latency, "s, capture to release"),
     "mocap.position_noise": Param(_M.position_noise, "m, std per axis"),
-    "mocap.attitude_noise_deg": Param(_M.attitude_noise_deg, "deg, std per axis"),
+    "mocap.attitude_noise_deg": Param(math.degrees(_M.attitude_noise), "deg, std per axis"),
     "mocap.drop_probability": Param(_M.drop_probability, "chance that a capture is lost"),
     "mocap.dropouts": Param([0.0], "s, flat [t_start, t_end, ...] windows without poses; [0.0]: none"),
 }
 
 
 def mocap_config(params: dict) -> MocapConfig:
-    """The mocap.* parameters -> the validated mocap configuration (quad_sim.mocap.Mocap)."""
+    """The mocap.* parameters -> the mocap configuration, checked by the schema unless the
+    launcher did (``schema_checked``)."""
     flat = list(params["mocap.dropouts"])
     if len(flat) % 2 == 1 and flat != [0.0]:
         raise ConfigError("parameter mocap.dropouts must hold pairs t_start, t_end")
+    windows = [flat[i:i + 2] for i in range(0, len(flat) - 1, 2)]
+    if params["schema_checked"]:
+        return MocapConfig(params["mocap.rate"], params["mocap.latency"], params["mocap.position_noise"],
+                           math.radians(params["mocap.attitude_noise_deg"]), tuple(map(tuple, windows)),
+                           params["mocap.drop_probability"])
     raw = {k.split(".", 1)[1]: params[k] for k in MOCAP_PARAMETERS if k != "mocap.dropouts"}
-    raw["dropouts"] = [flat[i:i + 2] for i in range(0, len(flat) - 1, 2)]
+    raw["dropouts"] = windows
     return MocapConfig.from_mapping(raw, source="parameters")
 
 
@@ -104,35 +110,36 @@ def _gids_by_key(endpoints: dict[str, dict[tuple[str, str], set[bytes]]]) -> dic
 class PlantNode(FlightNode):
     PARAMETERS = {
         "params_file": Param("", "Bebop parameter YAML; empty: quad_model's bebop.yaml"),
-        "rotor_limits": Param(_D.rotor_limits, "rotor speed limits of bebop.yaml: hover (5000..10000 rpm) or waypoint"),
-        "physics_rate": Param(_D.physics_rate, "Hz, RK4 integration rate (an integer multiple of control_rate)"),
-        "control_rate": Param(_D.control_rate, "Hz, sensor and command rate"),
-        "lockstep": Param(_D.lockstep, "wait for each tick's rotor_cmd (false: pace ticks to the wall clock)"),
-        "duration": Param(_D.duration, "s of sim time to fly"),
-        "cmd_timeout": Param(_D.cmd_timeout, "s of wall time to wait for a tick's rotor_cmd in lockstep"),
+        "rotor_limits": Param(_P.rotor_limits, "rotor speed limits of bebop.yaml: hover (5000..10000 rpm) or waypoint"),
+        "physics_rate": Param(_P.physics_rate, "Hz, RK4 integration rate (an integer multiple of control_rate)"),
+        "control_rate": Param(_P.control_rate, "Hz, sensor and command rate"),
+        "lockstep": Param(_P.lockstep, "wait for each tick's rotor_cmd (false: pace ticks to the wall clock)"),
+        "duration": Param(_P.duration, "s of sim time to fly"),
+        "cmd_timeout": Param(_P.cmd_timeout, "s of wall time to wait for a tick's rotor_cmd in lockstep"),
         "init_hold": Param(0.0, "s, hold hover trim at the start without waiting for commands"),
         "wait_for_start": Param(True, "wait for the launcher's flight/start before the first tick"),
-        "seed": Param(_D.seed, "seed of the sensor noise and mocap"),
-        "initial_position": Param(HOVER_START, "m, NED start position (hovering)"),
-        "initial_yaw": Param(_D.start.yaw, "rad, start heading"),
-        "mocap_inline": Param(_M.inline, "publish optitrack/pose from this process (no mock_optitrack node)"),
+        "seed": Param(_P.seed, "seed of the sensor noise and mocap"),
+        "initial_position": Param(list(_P.hover_start), "m, NED start position (hovering)"),
+        "initial_yaw": Param(_P.start_yaw, "rad, start heading"),
+        "mocap_inline": Param(_P.mocap_inline, "publish optitrack/pose from this process (no mock_optitrack node)"),
         **MOCAP_PARAMETERS,
-        "disturbances.constant_moment": Param(_D.disturbances.constant_moment, "N m, body frame"),
-        "disturbances.side_weight_moment": Param(_D.disturbances.side_weight.moment, "N m, body frame, of an added weight"),
-        "disturbances.side_weight_mass": Param(_D.disturbances.side_weight.mass, "kg, of the added weight"),
-        "disturbances.forward_pitch_gain": Param(_D.disturbances.forward_pitch.gain, "N m s^2/m^2, pitch moment per squared forward speed (low-passed)"),
-        "disturbances.forward_pitch_cutoff_hz": Param(_D.disturbances.forward_pitch.cutoff_hz, "Hz, low-pass of that moment"),
+        "schema_checked": SCHEMA_CHECKED,
+        "disturbances.constant_moment": Param(_D.constant_moment.tolist(), "N m, body frame"),
+        "disturbances.side_weight_moment": Param(_D.weight_moment.tolist(), "N m, body frame, of an added weight"),
+        "disturbances.side_weight_mass": Param(_D.weight_mass, "kg, of the added weight"),
+        "disturbances.forward_pitch_gain": Param(_D.forward_pitch_gain, "N m s^2/m^2, pitch moment per squared forward speed (low-passed)"),
+        "disturbances.forward_pitch_cutoff_hz": Param(_D.forward_pitch_cutoff_hz, "Hz, low-pass of that moment"),
         "disturbances.model_scale_keys": Param([""], "bebop.yaml coefficients to scale in the plant only"),
         "disturbances.model_scale_values": Param([1.0], "their factors"),
-        "disturbances.battery_sag": Param(_D.disturbances.battery_sag, "fraction of the model's w_max the rotors cannot reach"),
-        "disturbances.cmd_delay_ticks": Param(_D.disturbances.cmd_delay_ticks, "control ticks between a command and its action"),
-        "sensors.accel_noise": Param(_D.sensors.accel_noise, "m/s^2, std per sample"),
-        "sensors.gyro_noise": Param(_D.sensors.gyro_noise, "rad/s, std per sample"),
-        "sensors.rotor_noise": Param(_D.sensors.rotor_noise, "rpm, std per sample"),
-        "sensors.accel_bias": Param(_D.sensors.accel_bias, "m/s^2"),
-        "sensors.gyro_bias": Param(_D.sensors.gyro_bias, "rad/s"),
-        "crash.ground_z": Param(_D.crash.ground_z, "m, NED height of the floor"),
-        "crash.arena_half_size": Param(_D.crash.arena_half_size, "m, half side of the arena"),
+        "disturbances.battery_sag": Param(_D.battery_sag, "fraction of the model's w_max the rotors cannot reach"),
+        "disturbances.cmd_delay_ticks": Param(_D.cmd_delay_ticks, "control ticks between a command and its action"),
+        "sensors.accel_noise": Param(_S.accel_noise, "m/s^2, std per sample"),
+        "sensors.gyro_noise": Param(_S.gyro_noise, "rad/s, std per sample"),
+        "sensors.rotor_noise": Param(_S.rotor_noise, "rpm, std per sample"),
+        "sensors.accel_bias": Param(_S.accel_bias.tolist(), "m/s^2"),
+        "sensors.gyro_bias": Param(_S.gyro_bias.tolist(), "rad/s"),
+        "crash.ground_z": Param(_C.ground_z, "m, NED height of the floor"),
+        "crash.arena_half_size": Param(_C.arena_half_size, "m, half side of the arena"),
         "command_key": Param("", "hex key rotor_cmd must be signed with (set by the launcher); empty: "
                                  "commands from any publisher are obeyed"),
         "hold_at": Param([-1.0], "s, ticks before which to wait for the launcher's fault_ack; [-1.0]: none"),
@@ -161,19 +168,30 @@ class PlantNode(FlightNode):
         scale_values = list(P["disturbances.model_scale_values"])
         if len(scale_keys) != len(scale_values):
             raise ConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
-        dist = DisturbanceConfig.from_mapping({
-            "constant_moment": list(P["disturbances.constant_moment"]),
-            "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
-                            "mass": P["disturbances.side_weight_mass"]},
-            "forward_pitch": {"gain": P["disturbances.forward_pitch_gain"],
-                              "cutoff_hz": P["disturbances.forward_pitch_cutoff_hz"]},
-            "model_scale": {k: v for k, v in zip(scale_keys, scale_values) if k},
-            "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
-        }, source="parameters")
-        sensors = SensorConfig.from_mapping({
-            "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
-            "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
-            "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")
+        model_scale = {k: v for k, v in zip(scale_keys, scale_values) if k}
+        if P["schema_checked"]:   # the launcher checked them: no pydantic in this process
+            dist = DisturbanceConfig(
+                np.array(P["disturbances.constant_moment"], dtype=float),
+                np.array(P["disturbances.side_weight_moment"], dtype=float), P["disturbances.side_weight_mass"],
+                P["disturbances.forward_pitch_gain"], P["disturbances.forward_pitch_cutoff_hz"], model_scale,
+                P["disturbances.battery_sag"], P["disturbances.cmd_delay_ticks"])
+            sensors = SensorConfig(P["sensors.accel_noise"], P["sensors.gyro_noise"], P["sensors.rotor_noise"],
+                                   np.array(P["sensors.accel_bias"], dtype=float),
+                                   np.array(P["sensors.gyro_bias"], dtype=float))
+        else:
+            dist = DisturbanceConfig.from_mapping({
+                "constant_moment": list(P["disturbances.constant_moment"]),
+                "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
+                                "mass": P["disturbances.side_weight_mass"]},
+                "forward_pitch": {"gain": P["disturbances.forward_pitch_gain"],
+                                  "cutoff_hz": P["disturbances.forward_pitch_cutoff_hz"]},
+                "model_scale": model_scale,
+                "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
+            }, source="parameters")
+            sensors = SensorConfig.from_mapping({
+                "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
+                "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
+                "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")
         crash = CrashRules(ground_z=P["crash.ground_z"], arena_half_size=P["crash.arena_half_size"])
         pos, yaw = list(P["initial_position"]), P["initial_yaw"]
         self.core = PlantCore(self.p, self.lim, hover_state(self.p, pos, yaw), 1.0 / physics_rate, substeps,

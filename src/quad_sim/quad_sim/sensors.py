@@ -6,42 +6,14 @@ from typing import Any
 
 import numpy as np
 
-from pydantic import Field, field_validator
-
-from quad_model.schema import Section, Vec3, validate
-
-
-class Sensors(Section):
-    """Noise (standard deviation per sample) and constant biases of the onboard sensors; all zero
-    gives perfect sensing."""
-
-    accel_noise: float = Field(0.0, ge=0.0, le=10.0, description="m/s^2, std per sample of the specific force")
-    gyro_noise: float = Field(0.0, ge=0.0, le=1.0, description="rad/s, std per sample of the body rates")
-    rotor_noise: float = Field(0.0, ge=0.0, le=1000.0, description="rpm, std per sample of the rotor speeds")
-    accel_bias: Vec3 = Field([0.0, 0.0, 0.0], description="m/s^2, constant accelerometer bias (FRD); each within +-1")
-    gyro_bias: Vec3 = Field([0.0, 0.0, 0.0], description="rad/s, constant gyro bias (FRD); each within +-1")
-
-    @field_validator("accel_bias", "gyro_bias", mode="after")
-    @classmethod
-    def _bounded(cls, v: list[float]) -> list[float]:
-        if any(abs(b) > 1.0 for b in v):
-            raise ValueError("biases must lie within +-1 (m/s^2 or rad/s)")
-        return v
-
-    def config(self) -> "SensorConfig":
-        return SensorConfig(self.accel_noise, self.gyro_noise, self.rotor_noise,
-                            np.array(self.accel_bias), np.array(self.gyro_bias))
-
-
-#: perfect sensing (the plant node's parameters take their defaults from here)
-PERFECT = Sensors()
+from .disturbances import validate
 
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """The sensor model's configuration (validated by :class:`Sensors`): accel_noise [m/s^2],
-    gyro_noise [rad/s], rotor_noise [rpm] std per sample; accel_bias (3,) [m/s^2], gyro_bias (3,)
-    [rad/s]."""
+    """The sensor model's configuration and the defaults of the scenario's ``sensors`` section
+    (quad_sim.sections.Sensors): accel_noise [m/s^2], gyro_noise [rad/s], rotor_noise [rpm] std
+    per sample; accel_bias (3,) [m/s^2], gyro_bias (3,) [rad/s]. All zero gives perfect sensing."""
 
     accel_noise: float = 0.0
     gyro_noise: float = 0.0
@@ -52,6 +24,8 @@ class SensorConfig:
     @classmethod
     def from_mapping(cls, data: Any, key: str = "sensors", source: str = "scenario") -> "SensorConfig":
         """A scenario's ``sensors`` mapping (None: perfect sensing) -> the validated configuration."""
+        from .sections import Sensors   # the schema (pydantic) only where a mapping is checked
+
         return validate(Sensors, data, source, key).config()
 
 
