@@ -171,47 +171,39 @@ def test_overrides_are_checked_like_the_file(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("text, words", [
-    ("experiments: {x: {flights: {a: {scenario: hover_point, set: {disturbances: {battery_sgag: 0.1}}}}}}\n",
+#: (loader, file text, words the one-line error must hold besides the file name)
+BAD_FILES = [
+    ("experiments", "experiments: {x: {flights: {a: {scenario: hover_point, set: {disturbances: {battery_sgag: 0.1}}}}}}\n",
      ["experiments.x.flights.a:", "disturbances.battery_sgag: unknown key; did you mean 'battery_sag'?"]),
-    ("experiments: {x: {flights: {a: {scenario: track_dfbc, sweep: {param: alpha, start: 1.0, step: 0, max: 2}}}}}\n",
-     ["experiments.x.flights.a.sweep.step: input should be greater than 0"]),
-    ("experiments: {x: {flights: {a: {scenario: track_dfbc, sweep: {param: alpah, start: 1.0, step: 0.1, max: 1.2}}}}}\n",
+    ("experiments", "experiments: {x: {flights: {a: {scenario: track_dfbc, sweep: {param: alpha, start: 1.0, step: 0, "
+                    "max: 2}}}}}\n", ["experiments.x.flights.a.sweep.step: input should be greater than 0"]),
+    ("experiments", "experiments: {x: {flights: {a: {scenario: track_dfbc, sweep: {param: alpah, start: 1.0, step: 0.1, "
+                    "max: 1.2}}}}}\n",
      ["experiments.x.flights.a_alpah_1.00:", "controller.params.alpah: not a parameter of dfbc_indi; did you mean 'alpha'?"]),
-    ("experiments: {x: {descripton: y, flights: {a: {scenario: hover_point}}}}\n",
+    ("experiments", "experiments: {x: {descripton: y, flights: {a: {scenario: hover_point}}}}\n",
      ["experiments.x.descripton: unknown key; did you mean 'description'?"]),
-    ("experiments: {}\n", ["experiments: dictionary should have at least 1 item"]),
-])
-def test_a_bad_experiments_file_is_refused_in_one_line(tmp_path, text, words):
-    from flight_bringup.experiments import load_experiments
-
-    path = tmp_path / "experiments.yaml"
-    path.write_text(text)
-    with pytest.raises(ScenarioError) as err:
-        load_experiments(path)
-    msg = str(err.value)
-    assert "\n" not in msg and str(path) in msg
-    for w in words:
-        assert w in msg
-
-
-@pytest.mark.parametrize("text, words", [
-    ("cases: {a: {scenario: hover_point, expect: recovr}}\nsoak: {scenario: hover_point, duration: 10.0}\n",
+    ("experiments", "experiments: {}\n", ["experiments: dictionary should have at least 1 item"]),
+    ("reliability", "cases: {a: {scenario: hover_point, expect: recovr}}\nsoak: {scenario: hover_point, duration: 10.0}\n",
      ["cases.a.expect: input should be 'recover', 'end', 'continue' or 'unchanged'"]),
-    ("cases: {a: {scenario: hover_point, expect: unchanged, compare: b}}\nsoak: {scenario: hover_point, duration: 10.0}\n",
-     ["cases.a.compare: must name another case, got 'b'"]),
-    ("cases: {a: {scenario: hover_point, expect: recover}}\nsoak: {scenario: hover_point}\n",
+    ("reliability", "cases: {a: {scenario: hover_point, expect: unchanged, compare: b}}\n"
+                    "soak: {scenario: hover_point, duration: 10.0}\n", ["cases.a.compare: must name another case, got 'b'"]),
+    ("reliability", "cases: {a: {scenario: hover_point, expect: recover}}\nsoak: {scenario: hover_point}\n",
      ["soak.duration: required key missing"]),
-    ("cases: {a: {scenario: hover_point, expect: recover, set: {faults: [{kind: drop, topic: imu, at: 9.0, duration: 1}]}}}\n"
-     "soak: {scenario: hover_point, duration: 10.0}\n", ["cases.a:", "faults[0].at: must lie in the flight"]),
-])
-def test_a_bad_reliability_matrix_is_refused_in_one_line(tmp_path, text, words):
+    ("reliability", "cases: {a: {scenario: hover_point, expect: recover, set: {faults: [{kind: drop, topic: imu, at: 9.0, "
+                    "duration: 1}]}}}\nsoak: {scenario: hover_point, duration: 10.0}\n",
+     ["cases.a:", "faults[0].at: must lie in the flight"]),
+]
+
+
+@pytest.mark.parametrize("loader, text, words", BAD_FILES, ids=[f"{b[0]}-{i}" for i, b in enumerate(BAD_FILES)])
+def test_a_bad_experiments_or_reliability_file_is_refused_in_one_line(tmp_path, loader, text, words):
+    from flight_bringup.experiments import load_experiments
     from flight_bringup.reliability import load_matrix
 
-    path = tmp_path / "reliability.yaml"
+    path = tmp_path / f"{loader}.yaml"
     path.write_text(text)
     with pytest.raises(ScenarioError) as err:
-        load_matrix(path)
+        {"experiments": load_experiments, "reliability": load_matrix}[loader](path)
     msg = str(err.value)
     assert "\n" not in msg and str(path) in msg
     for w in words:

@@ -3,9 +3,7 @@ from the typed schema (flight_bringup.scenario.ScenarioModel and the plant's sec
 page cannot drift from what is validated (a test compares them)."""
 from __future__ import annotations
 
-import sys
 import typing
-from pathlib import Path
 
 import annotated_types as at
 from pydantic import BaseModel
@@ -115,13 +113,9 @@ def render() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    text = render()
-    if argv:
-        Path(argv[0]).write_text(text)
-    else:
-        print(text)
-    return 0
+    from flight_ros.node_docs import write_page
+
+    return write_page(render, argv)
 
 
 if __name__ == "__main__":

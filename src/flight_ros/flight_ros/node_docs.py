@@ -35,14 +35,19 @@ def render() -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
+def write_page(render_page, argv: list[str] | None = None) -> int:
+    """A generated page's command: ``render_page()`` to the file argv[0], or to stdout."""
     argv = sys.argv[1:] if argv is None else argv
-    text = render()
+    text = render_page()
     if argv:
         Path(argv[0]).write_text(text)
     else:
         print(text)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return write_page(render, argv)
 
 
 if __name__ == "__main__":
