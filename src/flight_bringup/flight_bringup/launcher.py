@@ -286,8 +286,11 @@ def _bin(name: str) -> str:
 class _Graph:
     """The running processes of one flight."""
 
-    def __init__(self, run_dir: Path, env: dict, dds_always: bool = False, run_fds: tuple[int, ...] = ()):
+    def __init__(self, run_dir: Path, env: dict, dds_always: bool = False, run_fds: tuple[int, ...] = (),
+                 key: tuple[str, set[str]] = ("", set())):
         self.run_dir = run_dir
+        #: (the run's key, hex; the nodes whose processes get it)
+        self.key = key
         self.env = env
         #: every container publishes everything on DDS (a respawned peer must find it in the history)
         self.dds_always = dds_always
@@ -317,10 +320,18 @@ class _Graph:
         # each process dies with the launcher (SIGTERM: it ends its flight and closes its bag), even
         # a SIGKILLed one; started from the launcher's main thread (the death signal follows the
         # thread that forked), and holds the run's descriptors as long as it lives
-        self.procs[proc] = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, start_new_session=True,
-                                            pass_fds=self.run_fds, preexec_fn=die_with_parent(signal.SIGTERM))
-        out.close()   # the child has its own copy
+        env, fds, key_fd = self.env, self.run_fds, None
+        if self.key[0] and set(nodes) & self.key[1]:
+            key_fd = guard.key_pipe(self.key[0])
+            env, fds = {**env, guard.KEY_FD_ENV: str(key_fd)}, (*fds, key_fd)
+        try:
+            self.procs[proc] = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                                pass_fds=fds, preexec_fn=die_with_parent(signal.SIGTERM))
+        finally:
+            out.close()   # the child has its own copies
+            if key_fd is not None:
+                os.close(key_fd)
 
     def dead(self, except_: tuple[str, ...] = ()) -> list[tuple[str, int]]:
         return [(n, p.returncode) for n, p in self.procs.items() if n not in except_ and p.poll() is not None]
@@ -456,9 +467,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                               segment_seconds=s.record.segment_seconds,
                               # every node but the plant reports its compute time once it has seen the end
                               expect_timing=",".join([n for n in s.nodes if n != "plant"] + ["recorder"]))
+    # the run's key goes to the plant's and the controller's processes only, each on a pipe of its
+    # own (guard.run_key): never into params.yaml, a parameter service, argv or the environment
     key = guard.new_key()
-    params["plant"]["command_key"] = key
-    params[s.controller_node]["command_key"] = key
     for f in s.faults:
         if f.kind == "rogue":
             params["rogue_commander"] = {"at": f.at, "duration": f.duration, "rpm": f.rpm,
@@ -489,7 +500,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     # the launcher's own participant too (it takes the file at its first participant)
     for var in FASTDDS_PROFILE_VARS:
         os.environ.setdefault(var, env[var])
-    graph = _Graph(run_dir, env, dds_always=bool(s.isolated), run_fds=run_fds)
+    graph = _Graph(run_dir, env, dds_always=bool(s.isolated), run_fds=run_fds,
+                   key=(key, {"plant", s.controller_node}))
     proc_of = {n: p for p, ns in procs.items() for n in ns}
     ctx = Context()
     from rclpy.signals import SignalHandlerOptions

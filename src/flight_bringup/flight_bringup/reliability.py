@@ -31,7 +31,7 @@ from quad_model.schema import Section, validate
 from quad_sim.settings import MAX_DURATION
 
 from .launcher import LaunchError, run_scenario
-from .scenario import SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
+from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
 
 RELIABILITY_FILE = SCENARIO_DIR.parent / "reliability.yaml"
 PERIOD = 0.002
@@ -55,7 +55,7 @@ class Soak(Section):
 
     scenario: str = Field(min_length=1, description="a scenario name or YAML path")
     duration: float = Field(gt=0.0, le=MAX_DURATION, description="s of sim time")
-    compose: Literal["all", "chain", "separate"] = Field("separate", description="process arrangement")
+    compose: Literal[ARRANGEMENTS] = Field("separate", description="process arrangement")
     sample_s: float = Field(2.0, gt=0.0, le=600.0, description="s of wall time between memory samples")
 
 

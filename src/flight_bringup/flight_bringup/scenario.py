@@ -62,7 +62,7 @@ CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
 NOISE_KEYS = {"sensors": ("accel_noise", "gyro_noise", "rotor_noise"), "mocap": ("position_noise", "attitude_noise_deg")}
 ARRANGEMENTS = ("all", "chain", "separate")
 #: node parameters the launcher sets itself: a scenario may not
-LAUNCHER_PARAMETERS = {"faults", "start_after", "expect_subscribers", "command_key", "rotor_limits", "model",
+LAUNCHER_PARAMETERS = {"faults", "start_after", "expect_subscribers", "rotor_limits", "model",
                        "targets", "mode", "switch_period", "corners"}
 
 
@@ -118,7 +118,7 @@ class ScenarioModel(PlantSettings):
     record: Record = Field(Record(), description="the bag")
     track_offset: Annotated[list[Vec3], Field(max_length=16)] = Field(
         [], description="m, shifts of the track's corners [[dx, dy, dz], ...]")
-    compose: Literal["all", "chain", "separate"] = Field("all", description="process arrangement")
+    compose: Literal[ARRANGEMENTS] = Field("all", description="process arrangement")
     faults: list[dict[str, Any]] = Field([], description="faults flown on purpose (docs/scenarios.md, Faults)")
     on_death: dict[str, str] = Field({}, description="node -> end | continue | respawn")
 

@@ -13,7 +13,7 @@ failsafe once it has waited ``input_timeout`` wall seconds for its missing input
 lockstep plant goes on; later ticks fail safe at once while an input is stale in sim time (the
 subclasses' ``stale_after``) and its publisher has been silent for SILENT_AFTER wall seconds
 (``_stale``): an estimator that is alive but behind (catching up after a respawn or a freeze)
-is waited for, not overruled. With a ``command_key`` (set by the launcher) every command is signed
+is waited for, not overruled. With the run's key (``quad_model.guard.run_key``) every command is signed
 (``quad_model.guard``), so that the plant can tell it from anyone else's.
 """
 from __future__ import annotations
@@ -50,8 +50,6 @@ class LockstepController(FlightNode):
 
     BASE_PARAMETERS = {
         **FlightNode.BASE_PARAMETERS,
-        "command_key": Param("", "hex key that signs every rotor_cmd for the plant (set by the launcher); "
-                                 "empty: unsigned"),
         "input_timeout": Param(0.5, "s of wall time a tick waits for its missing inputs before the failsafe "
                                      "answers it"),
     }
@@ -65,7 +63,7 @@ class LockstepController(FlightNode):
         self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.pub_cmd = self.stream_publisher(JointState, topics.ROTOR_CMD)
         self._cmd = rotor_msg(0, np.zeros(4))  # refilled each tick
-        self._key = bytes.fromhex(self.params["command_key"]) if self.params["command_key"] else b""
+        self._key = guard.run_key()   # the launcher's, on an inherited pipe; b"": commands unsigned
         self.input_timeout = float(self.params["input_timeout"])
         self.declare_event_publisher()
         self.report_timing_on_end()

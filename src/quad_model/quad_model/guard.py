@@ -1,8 +1,9 @@
 """Who may command the rotors: rotor_cmd messages signed with the run's key.
 
 Our Fast DDS has no security plugins (no SROS2), so anyone on a run's domain could publish
-rotor_cmd. The launcher gives the plant and the controller it started one random key per run
-(the ``command_key`` parameter, hex); the controller puts a keyed BLAKE2b tag of the command's
+rotor_cmd. The launcher gives the plant and the controller it started one random key per run,
+on a pipe each of their processes inherits (``run_key``: read once at start, then closed; never a
+ROS parameter, an argument, a file or an environment value); the controller puts a keyed BLAKE2b tag of the command's
 stamp and rotor speeds into the message's ``header.frame_id`` (``sig:<16 hex>``), and the plant
 obeys only commands whose tag checks out, for the tick in flight. A replayed genuine command
 carries an old stamp and is refused for that. Pure: no rclpy.
@@ -11,10 +12,43 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import os
 import secrets
 import struct
 
 PREFIX = "sig:"
+#: the environment variable holding the number of the inherited descriptor the run's key comes on
+KEY_FD_ENV = "FLIGHT_KEY_FD"
+_run_key: bytes | None = None
+
+
+def key_pipe(key: str) -> int:
+    """A pipe's read end holding ``key`` (hex), for one child process to inherit (pass_fds); the
+    caller closes its copy once the child has started."""
+    r, w = os.pipe()
+    os.write(w, key.encode())   # 32 bytes: far below a pipe's buffer, so this never blocks
+    os.close(w)
+    return r
+
+
+def run_key() -> bytes:
+    """This process's run key, read once from the descriptor KEY_FD_ENV names (which is then
+    closed: nothing is left to read in /proc/<pid>/fd); b"" for a process started without one."""
+    global _run_key
+    if _run_key is None:
+        fd = os.environ.pop(KEY_FD_ENV, "")   # popped: a child of this process has no such descriptor
+        key = b""
+        if fd.isdigit():
+            chunks = []
+            try:
+                while chunk := os.read(int(fd), 64):
+                    chunks.append(chunk)
+                os.close(int(fd))
+                key = bytes.fromhex(b"".join(chunks).decode().strip())
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"the run key's descriptor {fd} ({KEY_FD_ENV}) cannot be read: {exc}") from None
+        _run_key = key
+    return _run_key
 
 
 def new_key() -> str:

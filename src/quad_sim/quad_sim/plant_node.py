@@ -10,7 +10,8 @@ Every tick waits, from the first: until the estimator has its first pose, it pub
 uninitialised states and the controllers answer with hover trim. ``init_hold`` [s] optionally
 holds trim without waiting for commands at the start.
 
-Who may command the rotors: with a ``command_key`` (the launcher sets one per run) the plant
+Who may command the rotors: with the run's key (``quad_model.guard.run_key``: the launcher gives
+one per run, on a pipe the process inherits, never as a parameter) the plant
 obeys only rotor_cmd signed with it (``quad_model.guard``: the controller the run started),
 and only for the tick in flight (lockstep), or that tick and the one before (free-running, a late
 answer). Others are refused and counted (``foreign_cmds``, ``out_of_tick_cmds`` in the ``end``
@@ -140,8 +141,6 @@ class PlantNode(FlightNode):
         "sensors.gyro_bias": Param(_S.gyro_bias.tolist(), "rad/s"),
         "crash.ground_z": Param(_C.ground_z, "m, NED height of the floor"),
         "crash.arena_half_size": Param(_C.arena_half_size, "m, half side of the arena"),
-        "command_key": Param("", "hex key rotor_cmd must be signed with (set by the launcher); empty: "
-                                 "commands from any publisher are obeyed"),
         "hold_at": Param([-1.0], "s, ticks before which to wait for the launcher's fault_ack; [-1.0]: none"),
         "hold_timeout": Param(10.0, "s of wall time to wait for a fault_ack"),
     }
@@ -203,7 +202,7 @@ class PlantNode(FlightNode):
         self.cmd_ns = -1
         self.timeouts = 0
         self.bad_cmds = 0
-        self._key = bytes.fromhex(P["command_key"]) if P["command_key"] else b""
+        self._key = guard.run_key()   # the launcher's, on an inherited pipe; b"": any publisher is obeyed
         self.refused = {"foreign": 0, "out_of_tick": 0}
         self.commander_lost = False
         self._last_cmd_wall = 0.0
