@@ -95,12 +95,14 @@ def test_the_watchdog_answers_the_oldest_tick_not_a_future_stamp():
 def test_signed_commands_verify_and_forgeries_do_not():
     key = bytes.fromhex(guard.new_key())
     m = rotor_msg(1_000_000, np.full(4, 7000.0))
-    tag = guard.tag(key, 1_000_000, m.velocity)
-    assert guard.verify(key, 1_000_000, m.velocity, tag)
-    assert not guard.verify(key, 3_000_000, m.velocity, tag)                    # replayed at another tick
-    assert not guard.verify(key, 1_000_000, [v + 1 for v in m.velocity], tag)  # other speeds
-    assert not guard.verify(bytes(16), 1_000_000, m.velocity, tag)             # another key
-    assert not guard.verify(key, 1_000_000, m.velocity, "")
+    tag = guard.tag(key, 1_000_000, m.velocity, m.name)
+    assert guard.verify(key, 1_000_000, m.velocity, tag, m.name)
+    assert not guard.verify(key, 3_000_000, m.velocity, tag, m.name)                    # replayed at another tick
+    assert not guard.verify(key, 1_000_000, [v + 1 for v in m.velocity], tag, m.name)  # other speeds
+    assert not guard.verify(bytes(16), 1_000_000, m.velocity, tag, m.name)             # another key
+    assert not guard.verify(key, 1_000_000, m.velocity, "", m.name)
+    permuted = [m.name[1], m.name[0], *m.name[2:]]                                     # the same speeds on other rotors
+    assert not guard.verify(key, 1_000_000, m.velocity, tag, permuted)
 
 
 def test_fault_summary_attributes_each_failsafe_to_the_latest_fault():

@@ -204,7 +204,7 @@ def test_reading_fields_in_place_equals_rosbags_deserialization(tmp_path):
         if k == 5:
             msgs[topics.GROUND_TRUTH].pose.pose.orientation.w = float("nan")
         if k % 2:
-            msgs[topics.ROTOR_CMD].header.frame_id = guard.tag(bytes.fromhex(key), ns, msgs[topics.ROTOR_CMD].velocity)
+            msgs[topics.ROTOR_CMD].header.frame_id = guard.tag(bytes.fromhex(key), ns, msgs[topics.ROTOR_CMD].velocity, msgs[topics.ROTOR_CMD].name)
         for name, msg in msgs.items():
             raw = cdr.serialize(msg)   # what the graph's nodes send
             w.write(f"/{name}", ns, raw)

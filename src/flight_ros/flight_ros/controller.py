@@ -131,7 +131,7 @@ class LockstepController(FlightNode):
         """Answer tick ns with rotor speeds w_rpm (4,) [rpm]; its inputs (and older) are dropped."""
         m = rotor_msg(ns, w_rpm, self._cmd)
         if self._key:
-            m.header.frame_id = guard.tag(self._key, ns, m.velocity)
+            m.header.frame_id = guard.tag(self._key, ns, m.velocity, m.name)
         self.pub_cmd.publish(m)
         self.join.done(ns)
 

@@ -4,7 +4,7 @@ Our Fast DDS has no security plugins (no SROS2), so anyone on a run's domain cou
 rotor_cmd. The launcher gives the plant and the controller it started one random key per run,
 on a pipe each of their processes inherits (``run_key``: read once at start, then closed; never a
 ROS parameter, an argument, a file or an environment value); the controller puts a keyed BLAKE2b tag of the command's
-stamp and rotor speeds into the message's ``header.frame_id`` (``sig:<16 hex>``), and the plant
+stamp, rotor speeds and joint names into the message's ``header.frame_id`` (``sig:<16 hex>``), and the plant
 obeys only commands whose tag checks out, for the tick in flight. A replayed genuine command
 carries an old stamp and is refused for that. Pure: no rclpy.
 """
@@ -56,14 +56,15 @@ def new_key() -> str:
     return secrets.token_hex(16)
 
 
-def tag(key: bytes, ns: int, velocity) -> str:
-    """The frame_id of a signed command: stamp ns and its 4 velocities [rad/s] under ``key``."""
-    digest = hashlib.blake2b(struct.pack("<q4d", ns, *velocity), key=key, digest_size=8).hexdigest()
-    return PREFIX + digest
+def tag(key: bytes, ns: int, velocity, names) -> str:
+    """The frame_id of a signed command: stamp ns, its 4 velocities [rad/s] and the joint names
+    they belong to (so a genuine command with its names permuted is no longer genuine) under ``key``."""
+    payload = struct.pack("<q4d", ns, *velocity) + "\0".join(names).encode()
+    return PREFIX + hashlib.blake2b(payload, key=key, digest_size=8).hexdigest()
 
 
-def verify(key: bytes, ns: int, velocity, frame_id: str) -> bool:
-    """True when ``frame_id`` is the tag of (ns, velocity) under ``key``."""
-    if len(velocity) != 4 or not frame_id.startswith(PREFIX):
+def verify(key: bytes, ns: int, velocity, frame_id: str, names) -> bool:
+    """True when ``frame_id`` is the tag of (ns, velocity, names) under ``key``."""
+    if len(velocity) != 4 or len(names) != 4 or not frame_id.startswith(PREFIX):
         return False
-    return hmac.compare_digest(tag(key, ns, velocity), frame_id)
+    return hmac.compare_digest(tag(key, ns, velocity, names), frame_id)

@@ -316,7 +316,7 @@ class PlantNode(FlightNode):
             self.warn("cmd_malformed", f"rejected rotor_cmd: {exc}")
             return
         ns = msgs.stamp_ns(msg.header.stamp)
-        if self._key and not guard.verify(self._key, ns, msg.velocity, msg.header.frame_id):
+        if self._key and not guard.verify(self._key, ns, msg.velocity, msg.header.frame_id, msg.name):
             self._refuse("foreign", msg, ns)
             return
         if not math.isfinite(float(w.sum())):   # finite only when every speed is
@@ -345,7 +345,7 @@ class PlantNode(FlightNode):
         """rotor_cmd over DDS in a composed plant (the watcher thread): the controller's own, also
         delivered intra-process, are skipped; any other is refused and counted."""
         ns = msgs.stamp_ns(msg.header.stamp)
-        if not (self._key and guard.verify(self._key, ns, msg.velocity, msg.header.frame_id)):
+        if not (self._key and guard.verify(self._key, ns, msg.velocity, msg.header.frame_id, msg.name)):
             self._refuse("foreign", msg, ns)
 
     def _watch_rotor_cmd(self) -> None:
