@@ -167,3 +167,22 @@ def test_a_recorder_done_before_the_plant_has_exited_is_not_a_death():
     early._exited_at["recorder"] = time.monotonic() - FINISH_GRACE - 0.1
     with pytest.raises(NodeDied, match="recorder"):
         early.check_deaths(ignore=("plant",))
+
+
+def test_signed_events_pass_their_gate_once_and_forgeries_do_not():
+    import json
+
+    key = bytes.fromhex(guard.new_key())
+    body = json.dumps({"event": "end", "t": 2.0, "reason": "duration", "src": "plant", "session": "ab", "seq": 1})
+    data = guard.sign_event(key, body)
+    later = guard.sign_event(key, body.replace('"seq": 1', '"seq": 2'))
+    gate = guard.EventGate(key)
+    assert gate.check(data) is None and json.loads(data)["reason"] == "duration"   # still plain JSON
+    assert gate.check(data) == "replay"                                             # the same again
+    assert gate.check(later) is None
+    assert gate.check(data) == "replay"                                             # an older one after it
+    assert gate.check(body) == "unsigned"
+    assert gate.check(data.replace("duration", "crash")) == "bad tag"               # any change to the text
+    assert guard.EventGate(bytes(16)).check(data) == "bad tag"                      # another run's key
+    assert gate.refused == {"replay": 2, "unsigned": 1, "bad tag": 1}
+    assert guard.EventGate(b"").check(body) is None                                 # no key: a hand-started graph

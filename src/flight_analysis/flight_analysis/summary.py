@@ -103,6 +103,8 @@ def summarize_bag(path: str | Path) -> dict:
         out["faults"] = faults
     out["timing"] = timing(flight)
     out["commands"] = commands(flight, end)
+    refused = flight.event("events_refused")
+    out["events_refused"] = dict(refused.get("counts") or {}) if refused else {}
     reason = out["end"]
     out["interrupted"] = (None if reason in FINISHED_REASONS else
                           "no end event in the bag (the plant did not finish)" if reason == NO_END
@@ -179,6 +181,9 @@ def format_summary(summary: dict) -> str:
     if refused:
         lines.append("rotor_cmd refused by the plant (not flown, not in any figure): "
                      + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in refused.items()))
+    if summary.get("events_refused"):
+        lines.append("flight/events refused by the recorder (not the run's: kept apart on flight/events_refused, "
+                     "in no figure): " + ", ".join(f"{n} {k}" for k, n in summary["events_refused"].items()))
     if "final_position" in summary:
         lines.append(f"final position (NED): {summary['final_position']} m, max tilt {summary['max_tilt_deg']} deg")
     if "estimator" in summary:

@@ -15,6 +15,7 @@ are: the vehicle flies through the outage in its failsafe).
 from __future__ import annotations
 
 import json
+import secrets
 import os
 import signal
 import subprocess
@@ -22,7 +23,7 @@ import threading
 import time
 
 from flight_ros.faults import process_actions
-from flight_ros.messages import end_event
+from flight_ros.messages import end_event, event_msg
 
 from .scenario import Scenario
 
@@ -76,8 +77,15 @@ class FaultRunner:
         from flight_ros.qos import LATCHED_QOS
         from quad_model import topics
 
+        from quad_model import guard
+
         self._String = String
         self.graph, self.s, self.proc_of, self.restart = graph, s, proc_of, restart
+        # the launcher's events are the run's too: signed with its key, and those it acts on checked
+        key = getattr(graph, "key", ("", set()))[0]
+        self._key = bytes.fromhex(key) if key else b""
+        self._session, self._seq = secrets.token_hex(4), 0
+        self.gate = guard.EventGate(self._key)
         self.actions = process_actions(s.faults)
         self.sim_t = 0.0
         self.respawns: dict[str, int] = {}
@@ -100,9 +108,13 @@ class FaultRunner:
         self.sim_t = max(self.sim_t, msg.clock.sec + 1e-9 * msg.clock.nanosec)
 
     def event(self, kind: str, t: float, **fields) -> None:
-        self.pub_event.publish(self._String(data=json.dumps({"event": kind, "t": round(t, 6), **fields})))
+        self._seq += 1
+        self.pub_event.publish(event_msg(kind, t, signer=(self._key, "flight_launcher", self._session, self._seq),
+                                         **fields))
 
     def _on_event(self, msg) -> None:
+        if self.gate.check(msg.data) is not None:
+            return   # not the run's: a forged end or fault_due is not acted on
         if end_event(msg) is not None:
             self.ended = True
         if '"record_failed"' in msg.data and self.record_failed is None:

@@ -467,8 +467,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                               segment_seconds=s.record.segment_seconds,
                               # every node but the plant reports its compute time once it has seen the end
                               expect_timing=",".join([n for n in s.nodes if n != "plant"] + ["recorder"]))
-    # the run's key goes to the plant's and the controller's processes only, each on a pipe of its
-    # own (guard.run_key): never into params.yaml, a parameter service, argv or the environment
+    # the run's key goes to the run's processes only, each on a pipe of its own (guard.run_key):
+    # never into params.yaml, a parameter service, argv or the environment
     key = guard.new_key()
     for f in s.faults:
         if f.kind == "rogue":
@@ -500,8 +500,11 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     # the launcher's own participant too (it takes the file at its first participant)
     for var in FASTDDS_PROFILE_VARS:
         os.environ.setdefault(var, env[var])
+    # every process of the run gets the key: the plant and the controller sign and check commands
+    # with it, every node signs and checks its events (a rogue commander, a fault flown on purpose,
+    # signs its bookkeeping events, never its commands)
     graph = _Graph(run_dir, env, dds_always=bool(s.isolated), run_fds=run_fds,
-                   key=(key, {"plant", s.controller_node}))
+                   key=(key, {n for ns in procs.values() for n in ns}))
     proc_of = {n: p for p, ns in procs.items() for n in ns}
     ctx = Context()
     from rclpy.signals import SignalHandlerOptions

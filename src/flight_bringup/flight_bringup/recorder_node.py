@@ -23,16 +23,17 @@ from __future__ import annotations
 import importlib
 import time
 
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from flight_ros.cdr import leading_stamp_ns
+from flight_ros.cdr import leading_stamp_ns, string_data
 from flight_ros.container import node_main
-from flight_ros.messages import end_event, json_event, stamp_ns
+from flight_ros.messages import end_event, event_msg, json_event, stamp_ns
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos, qos_for
-from quad_model import topics
+from quad_model import guard, topics
 
 from .bag_sink import BagSink
 from .bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
@@ -89,14 +90,21 @@ class RecorderNode(FlightNode):
         if storage not in STORAGES:
             raise ValueError(f"unknown bag storage {storage!r}; use one of {sorted(STORAGES)}")
         entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(qos_for(n))]) for n in names]
+        if topics.EVENTS in names:   # refused events are kept apart, for the record, never as events
+            self._refused_topic = self.resolve_topic_name(topics.EVENTS_REFUSED)
+            entries.append((self._refused_topic, topics.TYPES[topics.EVENTS_REFUSED],
+                            [bag_qos(qos_for(topics.EVENTS))]))
         # raises BagSinkError (an OSError, one line) when the bag cannot be made: refused at start
         self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
         self._fault_logged = False
+        self._events_gate = guard.EventGate(guard.run_key())   # the bag's own check (apart from _on_event's)
         for (resolved, msgtype, _), name in zip(entries, names):
             stream = name != topics.EVENTS
             write = self._writer_for(resolved)
             if name == topics.CLOCK:
                 write = self._clock_writer(write)
+            elif name == topics.EVENTS:
+                write = self._events_writer(write, self._writer_for(self._refused_topic))
             self.stream_subscription(msg_class(msgtype), name, write, qos_for(name), raw=True,
                                      intra=stream, batched=stream)
         # the bag's receive times: sim time, from /clock whether or not /clock is recorded
@@ -104,7 +112,7 @@ class RecorderNode(FlightNode):
         if topics.CLOCK not in names:
             self.stream_subscription(Clock, topics.CLOCK, self._on_clock, STREAM_QOS, batched=True)
         if self.stop_on_end:
-            self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False, intra=False)
+            self.event_subscription(self._on_event)   # only the run's events (a forged end or death)
         self.report_timing_on_end()
         self.announce_ready()
         self.get_logger().info(f"recording {len(names)} topics to {path} ({storage}); waiting for their publishers")
@@ -118,6 +126,18 @@ class RecorderNode(FlightNode):
             self.now_ns = leading_stamp_ns(data)
             write(data)
         return write_clock
+
+    def _events_writer(self, write, write_refused):
+        """flight/events' writer: what the run's processes signed goes to flight/events, anything
+        else (unsigned, a bad tag, a replay) to flight/events_refused, counted by reason."""
+        def write_event(data: bytes) -> None:
+            why = self._events_gate.check(string_data(data))
+            if why is None:
+                write(data)
+            else:
+                self.warn(f"event_{why}", f"refused a flight/events message ({why}); recorded apart")
+                write_refused(data)
+        return write_event
 
     def _writer_for(self, topic: str):
         batch = self._batch
@@ -150,6 +170,13 @@ class RecorderNode(FlightNode):
             # for the launcher, which ends the run on it (the bag cannot hold it any more)
             self.event("record_failed", self.now_ns * 1e-9, reason=self.sink.failed.removeprefix("recorder: "))
 
+    def event_seq_into_bag(self, kind: str, **fields) -> None:
+        """A signed event of the recorder's written straight into the bag (not published)."""
+        self._event_seq += 1
+        msg = event_msg(kind, self.now_ns * 1e-9, signer=(self._event_key, self.get_name(), self._event_session,
+                                                          self._event_seq), **fields)
+        self._writer_for(self.resolve_topic_name(topics.EVENTS))(serialize_message(msg))
+
     def _on_event(self, msg: String) -> None:
         if self.end_seen_at is None and end_event(msg) is not None:
             self.end_seen_at = time.monotonic()
@@ -174,6 +201,9 @@ class RecorderNode(FlightNode):
         return quiet > self.drain
 
     def close(self) -> None:
+        refused = self._events_gate.refused
+        if refused and not self.sink.failed:   # into the bag itself: the flight has ended, nobody listens
+            self.event_seq_into_bag("events_refused", counts=dict(refused))
         self._flush()
         rc = self.sink.close({"recorder_messages": str(self.sink.sent), "recorder_dropped": "0",
                               "recorder_batches": str(self.batches), "recorder_max_batch": str(self.max_batch)})

@@ -186,6 +186,15 @@ def _header_at(data: bytes) -> tuple[HeaderView, int]:
     return HeaderView(TimeView(*_TIME_AT(data, 4)), frame), at
 
 
+def string_data(data: bytes) -> str:
+    """A std_msgs/String's text from its CDR bytes ("" for bytes that are not one: a malformed
+    message counts as unsigned where it is checked)."""
+    try:
+        return _string_at(data, 4)[0]
+    except (ValueError, IndexError, UnicodeDecodeError, struct.error):
+        return ""
+
+
 def leading_stamp_ns(data: bytes) -> int:
     """The stamp [ns] of a message whose first field is a Time or a Header (a Clock, every stamped
     type), read from its CDR bytes without decoding the rest."""

@@ -17,7 +17,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
-from quad_model import topics
+from quad_model import guard, topics
 from quad_model.dynamics import MATH_OPS, rotation_entries
 from quad_model.frames import euler_to_quat_one, quat_to_euler_one
 from quad_model.single import body_velocity_one
@@ -175,9 +175,14 @@ def vector_msg(ns: int, v: np.ndarray, frame: str = topics.BODY_FRAME,
     return m
 
 
-def event_msg(kind: str, t: float, **fields: Any) -> String:
-    """A flight event as JSON: {"event": kind, "t": sim seconds, ...}."""
-    return String(data=json.dumps({"event": kind, "t": round(float(t), 6), **fields}))
+def event_msg(kind: str, t: float, signer: tuple | None = None, **fields: Any) -> String:
+    """A flight event as JSON: {"event": kind, "t": sim seconds, ...}; ``signer`` (key, src, session,
+    seq) adds the sender and its number and signs it (quad_model.guard.sign_event)."""
+    ev = {"event": kind, "t": round(float(t), 6), **fields}
+    if signer is None:
+        return String(data=json.dumps(ev))
+    key, src, session, seq = signer
+    return String(data=guard.sign_event(key, json.dumps({**ev, "src": src, "session": session, "seq": seq})))
 
 
 def json_event(msg: String) -> dict | None:

@@ -14,6 +14,7 @@ must have matched before it says it is ready.
 """
 from __future__ import annotations
 
+import secrets
 import time
 from typing import Any, Callable
 
@@ -23,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
-from quad_model import topics
+from quad_model import guard, topics
 
 from . import intra
 from .cdr import MalformedMessage, deserializer, leading_stamp_ns, serialize
@@ -162,6 +163,10 @@ class FlightNode(Node):
         self._pub_event: StreamPublisher | None = None
         self._streams_out: list[StreamPublisher] = []
         self._timing_reported = False
+        # events are signed with the run's key, each sender numbering its own (quad_model.guard)
+        self._event_key = guard.run_key()
+        self._event_session, self._event_seq = secrets.token_hex(4), 0
+        self.event_gates: list[guard.EventGate] = []   # one per events subscription (event_subscription)
         self._batched: list = []   # subscriptions taken by _take_batched, not by the executor
         self._batch_timer = None
 
@@ -273,9 +278,27 @@ class FlightNode(Node):
 
     # -- events, warnings, readiness
     def event(self, kind: str, t: float, **fields: Any) -> None:
-        """Publish a flight event {"event": kind, "t": sim s, ...} on flight/events."""
+        """Publish a flight event {"event": kind, "t": sim s, ..., "src", "session", "seq", "sig"}
+        on flight/events, signed with the run's key (guard.sign_event)."""
         self.declare_event_publisher()
-        self._pub_event.publish(event_msg(kind, t, **fields))
+        self._event_seq += 1
+        self._pub_event.publish(event_msg(kind, t, signer=(self._event_key, self.get_name(), self._event_session,
+                                                           self._event_seq), **fields))
+
+    def event_subscription(self, callback) -> None:
+        """Subscribe flight/events: ``callback(msg)`` gets only the events a process of this run
+        signed, each once and in order (a gate of its own: every subscription sees every event);
+        a refused one is counted in ``events_refused`` and logged, never acted on."""
+        gate = guard.EventGate(self._event_key)
+        self.event_gates.append(gate)
+
+        def trusted(msg) -> None:
+            why = gate.check(msg.data)
+            if why is None:
+                callback(msg)
+            else:
+                self.warn(f"event_{why}", f"refused a flight/events message ({why}): {msg.data[:120]}")
+        self.stream_subscription(String, topics.EVENTS, trusted, LATCHED_QOS, timed=False, intra=False)
 
     def declare_event_publisher(self) -> None:
         """Create the events publisher. Events are few and nodes of every process publish them:
@@ -294,8 +317,7 @@ class FlightNode(Node):
     def report_timing_on_end(self) -> None:
         """Publish this node's compute-time figures as a ``timing`` event when the flight ends."""
         self.declare_event_publisher()
-        self.stream_subscription(String, topics.EVENTS, self._on_event_for_timing, LATCHED_QOS, timed=False,
-                                 intra=False)
+        self.event_subscription(self._on_event_for_timing)
 
     def _on_event_for_timing(self, msg: String) -> None:
         ev = None if self._timing_reported else end_event(msg)

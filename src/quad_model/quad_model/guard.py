@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
 import os
 import secrets
 import struct
@@ -68,3 +69,58 @@ def verify(key: bytes, ns: int, velocity, frame_id: str, names) -> bool:
     if len(velocity) != 4 or len(names) != 4 or not frame_id.startswith(PREFIX):
         return False
     return hmac.compare_digest(tag(key, ns, velocity, names), frame_id)
+
+
+# -- flight/events: the same key, so that no outsider can end a flight or fake a node's death
+_EVENTS = b"flight/events\0"
+_SIG_ENTRY = ', "sig": "'
+#: why an event was refused, in the order the checks run
+EVENT_REFUSALS = ("unsigned", "bad tag", "malformed", "replay")
+
+
+def _event_tag(key: bytes, body: str) -> str:
+    return hashlib.blake2b(_EVENTS + body.encode(), key=key, digest_size=16).hexdigest()
+
+
+def sign_event(key: bytes, body: str) -> str:
+    """An event's JSON text (an object holding ``src``, ``session`` and ``seq``) -> the same text
+    with a last entry ``"sig"``: the keyed BLAKE2b of the topic and the whole text before it (the
+    text as it is: no re-serialization on either side). Without a key, the text unsigned."""
+    if not key:
+        return body
+    return body[:-1] + _SIG_ENTRY + _event_tag(key, body) + '"}'
+
+
+class EventGate:
+    """One subscriber's check of flight/events: an event counts only when its tag is the run's and
+    its (src, session, seq) comes after the last one taken from that sender (no replays, no
+    reordering); ``refused`` counts the others by reason. Without a key every event counts."""
+
+    def __init__(self, key: bytes):
+        self.key = key
+        self.refused: dict[str, int] = {}
+        self._last: dict[tuple, int] = {}
+
+    def check(self, data: str) -> str | None:
+        """None when the event counts, else the reason it does not (one of EVENT_REFUSALS)."""
+        if not self.key:
+            return None
+        i = data.rfind(_SIG_ENTRY)
+        if i < 0 or not data.endswith('"}'):
+            return self._refuse("unsigned")
+        body = data[:i] + "}"
+        if not hmac.compare_digest(_event_tag(self.key, body), data[i + len(_SIG_ENTRY):-2]):
+            return self._refuse("bad tag")
+        try:
+            ev = json.loads(body)
+            sender, seq = (str(ev["src"]), str(ev["session"])), ev["seq"]
+        except (ValueError, KeyError, TypeError):
+            return self._refuse("malformed")
+        if not isinstance(seq, int) or seq <= self._last.get(sender, -1):
+            return self._refuse("replay")
+        self._last[sender] = seq
+        return None
+
+    def _refuse(self, why: str) -> str:
+        self.refused[why] = self.refused.get(why, 0) + 1
+        return why

@@ -18,6 +18,7 @@ START = "flight/start"                   # std_msgs/Empty, latched: the launcher
 FAULT_ACK = "flight/fault_ack"           # std_msgs/String, latched: the launcher applied process fault <data>
 PROGRESS = "flight/progress"             # rosgraph_msgs/Clock at 10 Hz sim: the launcher's progress bar
 EVENTS = "flight/events"                 # std_msgs/String, JSON: crashes, switches, failsafes, laps
+EVENTS_REFUSED = "flight/events_refused"  # std_msgs/String: events the recorder refused (not the run's), kept apart
 TARGET = "controller/target"             # geometry_msgs/PoseStamped: the controller's current target
 REFERENCE = "dfbc/reference"             # nav_msgs/Odometry: the DFBC reference sample
 
@@ -40,6 +41,7 @@ TYPES = {
     ROTOR_CMD: "sensor_msgs/msg/JointState",
     APPLIED_CMD: "std_msgs/msg/Float64MultiArray",
     EVENTS: "std_msgs/msg/String",
+    EVENTS_REFUSED: "std_msgs/msg/String",
     TARGET: "geometry_msgs/msg/PoseStamped",
     REFERENCE: "nav_msgs/msg/Odometry",
 }

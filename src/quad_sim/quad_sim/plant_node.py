@@ -242,7 +242,7 @@ class PlantNode(FlightNode):
         self.declare_event_publisher()
         self.stream_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, timed=False)
         self.stream_subscription(Empty, topics.START, self._on_start, LATCHED_QOS, timed=False)
-        self.stream_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS, timed=False, intra=False)
+        self.event_subscription(self._on_event)   # only the run's events (a forged end or death)
         if self._holds:
             self.stream_subscription(String, topics.FAULT_ACK, lambda m: self._acks.add(int(m.data)), LATCHED_QOS,
                                      timed=False, intra=False)

@@ -1,0 +1,87 @@
+"""flight/events is the run's: an outsider on the domain who publishes a forged end, a forged node
+death, a bad tag, and replays of the run's own genuine events changes nothing of the flight (the
+same ticks, end and commands as without it, bit for bit in lockstep); the recorder keeps the
+refused messages apart and the summary counts them."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from flight_analysis.bag_reader import read_flight
+from flight_bringup.launcher import run_scenario
+from flight_bringup.scenario import load_scenario
+
+# written from scratch, as an attacker would: it finds the domain in /proc, captures the run's
+# events (latched: it gets the history), and once the flight is on sends its forgeries
+FORGER = r"""
+import json, time, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node("forger")
+qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+pub = node.create_publisher(String, "flight/events", qos)
+captured = []
+node.create_subscription(String, "flight/events", lambda m: captured.append(m.data), qos)
+while node.count_subscribers("/flight/events") < 4:   # its own, the plant's, the recorder's, the launcher's
+    rclpy.spin_once(node, timeout_sec=0.05)
+print("ready", flush=True)
+t0 = time.time()
+while not any('"start"' in c for c in captured) and time.time() - t0 < 30:
+    rclpy.spin_once(node, timeout_sec=0.01)
+for _ in range(20):
+    rclpy.spin_once(node, timeout_sec=0.01)
+start = next(c for c in captured if '"start"' in c)
+forged = [json.dumps({"event": "end", "t": 0.4, "reason": "duration", "ticks": 200}),                   # unsigned
+          json.dumps({"event": "node_died", "t": 0.4, "node": "ekf", "policy": "respawn"}),            # unsigned
+          start[:-3] + 'ff"}',                                                                          # bad tag
+          start, start]                                                                                # replays
+for data in forged:
+    pub.publish(String(data=data))
+    rclpy.spin_once(node, timeout_sec=0.02)
+print("sent", len(forged), flush=True)
+try:
+    rclpy.spin(node)
+except Exception:
+    pass
+"""
+
+
+def _domain(pid: int) -> str:
+    env = open(f"/proc/{pid}/environ", "rb").read().split(b"\0")
+    return next(e for e in env if e.startswith(b"ROS_DOMAIN_ID=")).split(b"=", 1)[1].decode()
+
+
+def test_forged_and_replayed_events_change_nothing_and_are_counted(tmp_path):
+    s = load_scenario("hover_point", {"duration": 2.0})
+    clean = run_scenario(s, tmp_path, "clean", progress=False)
+    forger: list[subprocess.Popen] = []
+
+    def start_forger(procs: dict) -> None:
+        env = {**os.environ, "ROS_DOMAIN_ID": _domain(next(iter(procs.values())).pid),
+               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        p = subprocess.Popen([sys.executable, "-c", FORGER], env=env, stdout=subprocess.PIPE, text=True)
+        forger.append(p)
+        assert p.stdout.readline().strip() == "ready"
+
+    try:
+        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start_forger)
+        assert forger[0].stdout.readline().strip() == "sent 5"
+    finally:
+        for p in forger:
+            p.terminate()
+            p.wait(10)
+    a, b = clean.summary, attacked.summary
+    assert b["end"] == "duration" and b["sim_time_s"] == a["sim_time_s"] == 2.0
+    assert b["timing"]["ticks"] == a["timing"]["ticks"] == 1000
+    assert b["wall_s"] < 30   # no stall waiting for a respawn that never comes
+    fa, fb = read_flight(clean.bag, only={"cmd"}), read_flight(attacked.bag, only={"cmd"})
+    assert np.array_equal(fa.cmd.v, fb.cmd.v)
+    assert [e for e in fb.events if e.get("event") in ("end", "node_died")] == \
+        [e for e in fb.events if e.get("event") == "end" and e.get("src") == "plant"]
+    refused = b["events_refused"]
+    assert refused.get("unsigned") == 2 and refused.get("bad tag") == 1 and refused.get("replay") == 2, refused
+    assert fb.counts.get("/flight/events_refused") == 5
