@@ -3,16 +3,14 @@ signed commands restamped to the next tick; the plant refuses every one, the bag
 the flight's energy, saturation and command stream are those of the same flight without them."""
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 
 from flight_analysis.bag_reader import read_flight
 from flight_analysis.summary import energy, normalized_commands
 from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
+
+from outsider import outsider
 
 # a node written from scratch, as an attacker would: it finds the domain in /proc, captures
 # rotor_cmd and publishes each message again stamped one tick later (its tag then lies)
@@ -46,31 +44,13 @@ except Exception:   # stopped by the test
 """
 
 
-def _domain(pid: int) -> str:
-    env = open(f"/proc/{pid}/environ", "rb").read().split(b"\0")
-    return next(e for e in env if e.startswith(b"ROS_DOMAIN_ID=")).split(b"=", 1)[1].decode()
-
-
 def test_refused_replays_are_recorded_but_never_integrated(tmp_path):
     # one process per node (as ros2 run users start them): every stream on DDS, so the recorder
     # records what the intruder sends (a container's recorder takes its controller's intra-process)
     s = load_scenario("hover_point", {"duration": 1.0, "compose": "separate"})
     clean = run_scenario(s, tmp_path, "clean", progress=False)
-    intruders: list[subprocess.Popen] = []
-
-    def start_intruder(procs: dict) -> None:
-        env = {**os.environ, "ROS_DOMAIN_ID": _domain(next(iter(procs.values())).pid),
-               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-        p = subprocess.Popen([sys.executable, "-c", REPLAYER], env=env, stdout=subprocess.PIPE, text=True)
-        intruders.append(p)
-        assert p.stdout.readline().strip() == "replaying"   # matched both ways: the flight may start
-
-    try:
-        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start_intruder)
-    finally:
-        for p in intruders:
-            p.terminate()
-            p.wait(10)
+    with outsider(REPLAYER, "replaying") as start:   # matched both ways: the flight may start
+        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start)
     a, b = read_flight(clean.bag), read_flight(attacked.bag)
     refused = attacked.summary["commands"]["refused"]["foreign"]
     assert refused > 100, attacked.summary["commands"]            # the attack happened and was refused

@@ -4,15 +4,13 @@ same ticks, end and commands as without it, bit for bit in lockstep); the record
 refused messages apart and the summary counts them."""
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 
 from flight_analysis.bag_reader import read_flight
 from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
+
+from outsider import outsider
 
 # written from scratch, as an attacker would: it finds the domain in /proc, captures the run's
 # events (latched: it gets the history), and once the flight is on sends its forgeries
@@ -50,30 +48,12 @@ except Exception:
 """
 
 
-def _domain(pid: int) -> str:
-    env = open(f"/proc/{pid}/environ", "rb").read().split(b"\0")
-    return next(e for e in env if e.startswith(b"ROS_DOMAIN_ID=")).split(b"=", 1)[1].decode()
-
-
 def test_forged_and_replayed_events_change_nothing_and_are_counted(tmp_path):
     s = load_scenario("hover_point", {"duration": 2.0})
     clean = run_scenario(s, tmp_path, "clean", progress=False)
-    forger: list[subprocess.Popen] = []
-
-    def start_forger(procs: dict) -> None:
-        env = {**os.environ, "ROS_DOMAIN_ID": _domain(next(iter(procs.values())).pid),
-               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-        p = subprocess.Popen([sys.executable, "-c", FORGER], env=env, stdout=subprocess.PIPE, text=True)
-        forger.append(p)
-        assert p.stdout.readline().strip() == "ready"
-
-    try:
-        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start_forger)
-        assert forger[0].stdout.readline().strip() == "sent 5"
-    finally:
-        for p in forger:
-            p.terminate()
-            p.wait(10)
+    with outsider(FORGER, "ready") as start:
+        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start)
+        assert start.processes[0].stdout.readline().strip() == "sent 5"
     a, b = clean.summary, attacked.summary
     assert b["end"] == "duration" and b["sim_time_s"] == a["sim_time_s"] == 2.0
     assert b["timing"]["ticks"] == a["timing"]["ticks"] == 1000

@@ -15,6 +15,8 @@ from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 from quad_model import guard
 
+from outsider import run_domain
+
 KEY = "5eed" * 8   # the run's key, as the test makes the launcher draw it
 
 
@@ -81,8 +83,7 @@ def test_the_run_key_is_nowhere_an_outsider_can_read(tmp_path, monkeypatch):
 
     def inspect(procs: dict) -> None:
         pids = _pids_of_run(procs)
-        env = Path(f"/proc/{pids[0]}/environ").read_bytes().split(b"\0")
-        domain = int(next(e for e in env if e.startswith(b"ROS_DOMAIN_ID=")).split(b"=", 1)[1])
+        domain = run_domain(pids[0])
         seen["proc"] = [blob for pid in pids for blob in _readable(pid)]
         seen["params"] = _parameters(domain, ["plant", "gcnet_controller", "ekf", "recorder"])
 
