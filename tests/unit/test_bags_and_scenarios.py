@@ -55,17 +55,25 @@ def test_sqlite_storage_and_refusals(tmp_path):
 
 
 def test_summary_energy_of_a_constant_command(tmp_path):
-    """Hover-level u = 0.5 on four rotors for 1 s costs E = 4 * 0.25 * 1 = 1."""
+    """Hover-level u = 0.5 on four rotors for 1 s costs E = 4 * 0.25 * 1 = 1; rotors that reach only
+    u = 0.4 (u_max, battery sag) turn at it: E from their speeds 4 * 0.16 * 1 = 0.64, every command at
+    the reachable limit."""
     bag = tmp_path / "bag"
     w = SegmentedBagWriter(bag)
     w.add_topic("/rotor_cmd", topics.TYPES[topics.ROTOR_CMD])
+    w.add_topic("/rotor_speeds", topics.TYPES[topics.ROTOR_SPEEDS])
     w.add_topic("/flight/events", topics.TYPES[topics.EVENTS])
-    w.write("/flight/events", 0, serialize_message(ros_io.event_msg("start", 0.0, w_min=5000.0, w_max=10000.0)))
+    w.write("/flight/events", 0, serialize_message(ros_io.event_msg("start", 0.0, w_min=5000.0, w_max=10000.0,
+                                                                     u_max=0.4)))
     _write_cmds(w, 501, 7500.0)  # 0..1 s at 500 Hz
+    for k in range(501):
+        w.write("/rotor_speeds", k * 2_000_000, serialize_message(ros_io.rotor_msg(k * 2_000_000, np.full(4, 7000.0))))
     w.write("/flight/events", 10**9, serialize_message(ros_io.event_msg("end", 1.0, reason="duration")))
     w.close()
     s = summarize_bag(bag)
     assert s["energy"] == pytest.approx(1.0, rel=1e-9)
+    assert s["energy_from_rotor_speeds"] == pytest.approx(0.64, rel=1e-9)
+    assert s["at_rotor_limit_fraction"] == 1.0 and s["saturated_fraction"] == 0.0
     assert s["end"] == "duration" and not s["crashed"]
     assert energy(np.array([0.0]), np.zeros((1, 4))) == 0.0
     f = read_flight(bag)

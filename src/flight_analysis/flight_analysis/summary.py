@@ -46,6 +46,14 @@ def normalized_commands(flight: Flight) -> np.ndarray | None:
     return (flight.cmd.v - lim[0]) / (lim[1] - lim[0])
 
 
+def normalized_speeds(flight: Flight) -> np.ndarray | None:
+    """The measured rotor speeds (rotor_speeds) as u (K, 4), on the scale of the commands."""
+    lim = flight.rotor_limits()
+    if flight.rotors is None or lim is None or len(flight.rotors) == 0:
+        return None
+    return (flight.rotors.v - lim[0]) / (lim[1] - lim[0])
+
+
 def estimator_errors(flight: Flight) -> dict | None:
     """RMSE of state/odom against ground truth at matching stamps: position [m], velocity [m/s],
     attitude [deg]."""
@@ -86,6 +94,12 @@ def summarize_bag(path: str | Path) -> dict:
     if u is not None:
         out["energy"] = round(energy(flight.cmd.t, u), 4)
         out["saturated_fraction"] = round(float(np.mean((u <= 1e-3) | (u >= 1 - 1e-3))), 4)
+        u_max = (flight.event("start") or {}).get("u_max")
+        if u_max is not None:   # what the rotors can actually reach (battery sag), not the model's 1
+            out["at_rotor_limit_fraction"] = round(float(np.mean(u >= u_max - 1e-3)), 4)
+    u_meas = normalized_speeds(flight)
+    if u_meas is not None:   # the same integral of what the rotors turned (the plant's rotor_speeds)
+        out["energy_from_rotor_speeds"] = round(energy(flight.rotors.t, u_meas), 4)
     if flight.truth is not None and len(flight.truth):
         out["final_position"] = [round(float(v), 3) for v in flight.truth.v[-1, 0:3]]
         out["max_tilt_deg"] = round(float(np.degrees(np.max(np.abs(flight.truth.v[:, 6:8])))), 2)
@@ -176,6 +190,12 @@ def format_summary(summary: dict) -> str:
         lines.append(f"energy E = int ||u||^2 dt over the whole flight: {summary['energy']:.3f}; saturated "
                      f"commands (all rotors, whole flight): {100 * summary['saturated_fraction']:.1f}%"
                      + ("" if source != "applied" else " (of the commands the plant applied)"))
+    if "energy_from_rotor_speeds" in summary:
+        line = f"the same integral of the measured rotor speeds: {summary['energy_from_rotor_speeds']:.3f}"
+        if "at_rotor_limit_fraction" in summary:
+            line += (f"; commands at the rotors' reachable limit: {100 * summary['at_rotor_limit_fraction']:.1f}% "
+                     f"(all rotors, whole flight)")
+        lines.append(line)
     c = summary.get("commands") or {}
     refused = {k: n for k, n in (c.get("refused") or {}).items() if n}
     if refused:

@@ -193,6 +193,7 @@ class PlantNode(FlightNode):
                 "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")
         crash = CrashRules(ground_z=P["crash.ground_z"], arena_half_size=P["crash.arena_half_size"])
         pos, yaw = list(P["initial_position"]), P["initial_yaw"]
+        self._u_max = dist.u_max(self.lim)
         self.core = PlantCore(self.p, self.lim, hover_state(self.p, pos, yaw), 1.0 / physics_rate, substeps,
                               dist, sensors, crash, seed)
         self.mocap = MocapCore(mocap_config(P), np.random.default_rng([seed, 2])) if P["mocap_inline"] else None
@@ -486,7 +487,10 @@ class PlantNode(FlightNode):
             spinner.spin_once(0.05)
         self._endpoints_at_start = self._endpoints()
         self._known_gids = _gids_by_key(self._endpoints_at_start)
+        # u_max: the largest normalized command the rotors reach (1 but under battery sag): the
+        # limit the analysis measures saturation against
         self.event("start", 0.0, lockstep=self.lockstep, w_min=self.lim.w_min, w_max=self.lim.w_max,
+                   u_max=round(self._u_max, 12),
                    control_rate=1e9 / self.tick_ns)
         n_ticks = int(round(self.duration * 1e9 / self.tick_ns))
         period = self.tick_ns * 1e-9
