@@ -166,7 +166,6 @@ class FlightNode(Node):
         # events are signed with the run's key, each sender numbering its own (quad_model.guard)
         self._event_key = guard.run_key()
         self._event_session, self._event_seq = secrets.token_hex(4), 0
-        self.event_gates: list[guard.EventGate] = []   # one per events subscription (event_subscription)
         self._batched: list = []   # subscriptions taken by _take_batched, not by the executor
         self._batch_timer = None
 
@@ -288,9 +287,8 @@ class FlightNode(Node):
     def event_subscription(self, callback) -> None:
         """Subscribe flight/events: ``callback(msg)`` gets only the events a process of this run
         signed, each once and in order (a gate of its own: every subscription sees every event);
-        a refused one is counted in ``events_refused`` and logged, never acted on."""
+        a refused one is counted in its gate's ``refused`` and logged, never acted on."""
         gate = guard.EventGate(self._event_key)
-        self.event_gates.append(gate)
 
         def trusted(msg) -> None:
             why = gate.check(msg.data)

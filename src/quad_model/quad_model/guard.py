@@ -1,12 +1,14 @@
-"""Who may command the rotors: rotor_cmd messages signed with the run's key.
+"""Who may fly the vehicle: rotor_cmd and flight/events signed with the run's key.
 
-Our Fast DDS has no security plugins (no SROS2), so anyone on a run's domain could publish
-rotor_cmd. The launcher gives the plant and the controller it started one random key per run,
-on a pipe each of their processes inherits (``run_key``: read once at start, then closed; never a
-ROS parameter, an argument, a file or an environment value); the controller puts a keyed BLAKE2b tag of the command's
-stamp, rotor speeds and joint names into the message's ``header.frame_id`` (``sig:<16 hex>``), and the plant
-obeys only commands whose tag checks out, for the tick in flight. A replayed genuine command
-carries an old stamp and is refused for that. Pure: no rclpy.
+Our Fast DDS has no security plugins (no SROS2), so anyone on a run's domain could publish on any
+topic. The launcher draws one random key per run and gives it to each process it starts on a pipe
+the process inherits (``run_key``: read once at start, then closed; never a ROS parameter, an
+argument, a file or an environment value). The controller puts a keyed BLAKE2b tag of each
+command's stamp, rotor speeds and joint names into its ``header.frame_id`` (``sig:<16 hex>``), and
+the plant obeys only commands whose tag checks out, for the tick in flight: a replayed genuine
+command carries an old stamp and is refused for that. Every event carries its sender, session and
+sequence number under a tag of its whole text (``sign_event``), and a subscriber acts only on
+those its ``EventGate`` takes. docs/security.md gives the threat model. Pure: no rclpy.
 """
 from __future__ import annotations
 
