@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from flight_analysis.bag_reader import read_flight
-from flight_analysis.summary import energy, normalized_commands
+from flight_analysis.summary import energy, format_summary, normalized_commands
 from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
@@ -54,6 +54,7 @@ def test_refused_replays_are_recorded_but_never_integrated(tmp_path):
     a, b = read_flight(clean.bag), read_flight(attacked.bag)
     refused = attacked.summary["commands"]["refused"]["foreign"]
     assert refused > 100, attacked.summary["commands"]            # the attack happened and was refused
+    assert format_summary(attacked.summary).splitlines()[2].startswith("REFUSED rotor_cmd")   # said up front
     assert len(b.cmd_recorded) > len(a.cmd_recorded) + 100         # and the bag holds the replays
     # the commands flown and every figure of them: the clean flight's, to the bit (lockstep)
     assert np.array_equal(a.cmd.t, b.cmd.t) and np.array_equal(a.cmd.v, b.cmd.v)

@@ -5,8 +5,10 @@ refused messages apart and the summary counts them."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from flight_analysis.bag_reader import read_flight
+from flight_analysis.summary import format_summary
 from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
@@ -48,8 +50,10 @@ except Exception:
 """
 
 
-def test_forged_and_replayed_events_change_nothing_and_are_counted(tmp_path):
-    s = load_scenario("hover_point", {"duration": 2.0})
+@pytest.mark.parametrize("compose", ["all", "separate"])
+def test_forged_and_replayed_events_change_nothing_and_are_counted(tmp_path, compose):
+    # composed (events go over DDS there too) and one process per node, as ros2 run users start them
+    s = load_scenario("hover_point", {"duration": 2.0, "compose": compose})
     clean = run_scenario(s, tmp_path, "clean", progress=False)
     with outsider(FORGER, "ready") as start:
         attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start)
@@ -65,3 +69,5 @@ def test_forged_and_replayed_events_change_nothing_and_are_counted(tmp_path):
     refused = b["events_refused"]
     assert refused.get("unsigned") == 2 and refused.get("bad tag") == 1 and refused.get("replay") == 2, refused
     assert fb.counts.get("/flight/events_refused") == 5
+    head = format_summary(b).splitlines()[:4]   # said in the first lines of the summary
+    assert any(ln.startswith("REFUSED flight/events") and "2 unsigned" in ln for ln in head), head

@@ -196,14 +196,6 @@ def format_summary(summary: dict) -> str:
             line += (f"; commands at the rotors' reachable limit: {100 * summary['at_rotor_limit_fraction']:.1f}% "
                      f"(all rotors, whole flight)")
         lines.append(line)
-    c = summary.get("commands") or {}
-    refused = {k: n for k, n in (c.get("refused") or {}).items() if n}
-    if refused:
-        lines.append("rotor_cmd refused by the plant (not flown, not in any figure): "
-                     + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in refused.items()))
-    if summary.get("events_refused"):
-        lines.append("flight/events refused by the recorder (not the run's: kept apart on flight/events_refused, "
-                     "in no figure): " + ", ".join(f"{n} {k}" for k, n in summary["events_refused"].items()))
     if "final_position" in summary:
         lines.append(f"final position (NED): {summary['final_position']} m, max tilt {summary['max_tilt_deg']} deg")
     if "estimator" in summary:
@@ -212,6 +204,15 @@ def format_summary(summary: dict) -> str:
                      f"{100 * e['velocity_rmse_m_s']:.2f} cm/s, attitude {e['attitude_rmse_deg']:.2f} deg RMSE")
     if summary.get("faults"):
         lines += format_faults(summary["faults"])
+    # in the first lines, under the end: what was refused (an intrusion, a confused node) is news
+    c = summary.get("commands") or {}
+    refused = {k: n for k, n in (c.get("refused") or {}).items() if n}
+    if summary.get("events_refused"):
+        lines.insert(2, "REFUSED flight/events (not the run's: kept apart on flight/events_refused, in no figure): "
+                        + ", ".join(f"{n} {k}" for k, n in summary["events_refused"].items()))
+    if refused:
+        lines.insert(2, "REFUSED rotor_cmd (the plant did not fly them, no figure integrates them): "
+                        + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in refused.items()))
     # right under the bag line: every figure above was computed without these spans
     for k, g in enumerate(summary.get("gaps") or []):
         lost = "" if g.get("messages_lost") is None else f", {g['messages_lost']} messages lost"
