@@ -32,7 +32,7 @@ from flight_ros.container import node_main
 from flight_ros.messages import end_event, event_msg, json_event, stamp_ns
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
-from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos, qos_for
+from flight_ros.qos import STREAM_QOS, bag_qos, qos_for
 from quad_model import guard, topics
 
 from .bag_sink import BagSink
