@@ -38,20 +38,22 @@ def energy(t: np.ndarray, u: np.ndarray) -> float:
     return float(np.sum(np.sum(u[:-1] ** 2, axis=1) * np.diff(t)))
 
 
-def normalized_commands(flight: Flight) -> np.ndarray | None:
-    """rotor_cmd as u in [0, 1] (K, 4) with the rotor limits the plant announced."""
+def _normalized(flight: Flight, series) -> np.ndarray | None:
+    """Rotor speeds [rpm] (K, 4) as u in [0, 1] with the rotor limits the plant announced."""
     lim = flight.rotor_limits()
-    if flight.cmd is None or lim is None:
+    if series is None or lim is None:
         return None
-    return (flight.cmd.v - lim[0]) / (lim[1] - lim[0])
+    return (series.v - lim[0]) / (lim[1] - lim[0])
+
+
+def normalized_commands(flight: Flight) -> np.ndarray | None:
+    """The commands the plant applied (Flight.cmd) as u (K, 4)."""
+    return _normalized(flight, flight.cmd)
 
 
 def normalized_speeds(flight: Flight) -> np.ndarray | None:
     """The measured rotor speeds (rotor_speeds) as u (K, 4), on the scale of the commands."""
-    lim = flight.rotor_limits()
-    if flight.rotors is None or lim is None or len(flight.rotors) == 0:
-        return None
-    return (flight.rotors.v - lim[0]) / (lim[1] - lim[0])
+    return _normalized(flight, flight.rotors if flight.rotors is not None and len(flight.rotors) else None)
 
 
 def estimator_errors(flight: Flight) -> dict | None:

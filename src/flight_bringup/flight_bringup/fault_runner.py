@@ -15,7 +15,6 @@ are: the vehicle flies through the outage in its failsafe).
 from __future__ import annotations
 
 import json
-import secrets
 import os
 import signal
 import subprocess
@@ -23,7 +22,7 @@ import threading
 import time
 
 from flight_ros.faults import process_actions
-from flight_ros.messages import end_event, event_msg
+from flight_ros.messages import EventSigner, end_event
 
 from .scenario import Scenario
 
@@ -83,9 +82,9 @@ class FaultRunner:
         self.graph, self.s, self.proc_of, self.restart = graph, s, proc_of, restart
         # the launcher's events are the run's too: signed with its key, and those it acts on checked
         key = getattr(graph, "key", ("", set()))[0]
-        self._key = bytes.fromhex(key) if key else b""
-        self._session, self._seq = secrets.token_hex(4), 0
-        self.gate = guard.EventGate(self._key)
+        key = bytes.fromhex(key) if key else b""
+        self.signer = EventSigner(key, "flight_launcher")
+        self.gate = guard.EventGate(key)
         self.actions = process_actions(s.faults)
         self.sim_t = 0.0
         self.respawns: dict[str, int] = {}
@@ -108,9 +107,7 @@ class FaultRunner:
         self.sim_t = max(self.sim_t, msg.clock.sec + 1e-9 * msg.clock.nanosec)
 
     def event(self, kind: str, t: float, **fields) -> None:
-        self._seq += 1
-        self.pub_event.publish(event_msg(kind, t, signer=(self._key, "flight_launcher", self._session, self._seq),
-                                         **fields))
+        self.pub_event.publish(self.signer.msg(kind, t, **fields))
 
     def _on_event(self, msg) -> None:
         if self.gate.check(msg.data) is not None:

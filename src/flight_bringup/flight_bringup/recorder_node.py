@@ -29,7 +29,7 @@ from std_msgs.msg import String
 
 from flight_ros.cdr import leading_stamp_ns, string_data
 from flight_ros.container import node_main
-from flight_ros.messages import end_event, event_msg, json_event, stamp_ns
+from flight_ros.messages import end_event, json_event, stamp_ns
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
 from flight_ros.qos import STREAM_QOS, bag_qos, qos_for
@@ -172,9 +172,7 @@ class RecorderNode(FlightNode):
 
     def event_seq_into_bag(self, kind: str, **fields) -> None:
         """A signed event of the recorder's written straight into the bag (not published)."""
-        self._event_seq += 1
-        msg = event_msg(kind, self.now_ns * 1e-9, signer=(self._event_key, self.get_name(), self._event_session,
-                                                          self._event_seq), **fields)
+        msg = self.event_signer.msg(kind, self.now_ns * 1e-9, **fields)
         self._writer_for(self.resolve_topic_name(topics.EVENTS))(serialize_message(msg))
 
     def _on_event(self, msg: String) -> None:

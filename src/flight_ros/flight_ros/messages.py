@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import secrets
 from array import array
 from typing import Any
 
@@ -175,14 +176,25 @@ def vector_msg(ns: int, v: np.ndarray, frame: str = topics.BODY_FRAME,
     return m
 
 
-def event_msg(kind: str, t: float, signer: tuple | None = None, **fields: Any) -> String:
-    """A flight event as JSON: {"event": kind, "t": sim seconds, ...}; ``signer`` (key, src, session,
-    seq) adds the sender and its number and signs it (quad_model.guard.sign_event)."""
-    ev = {"event": kind, "t": round(float(t), 6), **fields}
-    if signer is None:
-        return String(data=json.dumps(ev))
-    key, src, session, seq = signer
-    return String(data=guard.sign_event(key, json.dumps({**ev, "src": src, "session": session, "seq": seq})))
+def event_msg(kind: str, t: float, **fields: Any) -> String:
+    """A flight event as JSON: {"event": kind, "t": sim seconds, ...} (unsigned: see EventSigner)."""
+    return String(data=json.dumps({"event": kind, "t": round(float(t), 6), **fields}))
+
+
+class EventSigner:
+    """One sender's events: each numbered (``seq``, within a random ``session`` of this sender)
+    and signed with ``key`` (quad_model.guard.sign_event; unsigned without a key)."""
+
+    def __init__(self, key: bytes, src: str):
+        self.key, self.src = key, src
+        self.session, self.seq = secrets.token_hex(4), 0
+
+    def msg(self, kind: str, t: float, **fields: Any) -> String:
+        """The event {"event": kind, "t": sim s, ..., "src", "session", "seq", "sig"} as a message."""
+        self.seq += 1
+        body = json.dumps({"event": kind, "t": round(float(t), 6), **fields, "src": self.src,
+                           "session": self.session, "seq": self.seq})
+        return String(data=guard.sign_event(self.key, body))
 
 
 def json_event(msg: String) -> dict | None:

@@ -14,7 +14,6 @@ must have matched before it says it is ready.
 """
 from __future__ import annotations
 
-import secrets
 import time
 from typing import Any, Callable
 
@@ -29,7 +28,7 @@ from quad_model import guard, topics
 from . import intra
 from .cdr import MalformedMessage, deserializer, leading_stamp_ns, serialize
 from .faults import TopicFaults, decode
-from .messages import end_event, event_msg, stamp_ns
+from .messages import EventSigner, end_event, stamp_ns
 from .params import Param, declare_table, help_text, parse_counts
 from .qos import LATCHED_QOS, STREAM_QOS
 from .timing import TickTimer
@@ -165,7 +164,7 @@ class FlightNode(Node):
         self._timing_reported = False
         # events are signed with the run's key, each sender numbering its own (quad_model.guard)
         self._event_key = guard.run_key()
-        self._event_session, self._event_seq = secrets.token_hex(4), 0
+        self.event_signer = EventSigner(self._event_key, self.get_name())
         self._batched: list = []   # subscriptions taken by _take_batched, not by the executor
         self._batch_timer = None
 
@@ -280,9 +279,7 @@ class FlightNode(Node):
         """Publish a flight event {"event": kind, "t": sim s, ..., "src", "session", "seq", "sig"}
         on flight/events, signed with the run's key (guard.sign_event)."""
         self.declare_event_publisher()
-        self._event_seq += 1
-        self._pub_event.publish(event_msg(kind, t, signer=(self._event_key, self.get_name(), self._event_session,
-                                                           self._event_seq), **fields))
+        self._pub_event.publish(self.event_signer.msg(kind, t, **fields))
 
     def event_subscription(self, callback) -> None:
         """Subscribe flight/events: ``callback(msg)`` gets only the events a process of this run

@@ -86,13 +86,12 @@ def mocap_config(params: dict) -> MocapConfig:
     if len(flat) % 2 == 1 and flat != [0.0]:
         raise ConfigError("parameter mocap.dropouts must hold pairs t_start, t_end")
     windows = [flat[i:i + 2] for i in range(0, len(flat) - 1, 2)]
-    if params["schema_checked"]:
-        return MocapConfig(params["mocap.rate"], params["mocap.latency"], params["mocap.position_noise"],
-                           math.radians(params["mocap.attitude_noise_deg"]), tuple(map(tuple, windows)),
-                           params["mocap.drop_probability"])
-    raw = {k.split(".", 1)[1]: params[k] for k in MOCAP_PARAMETERS if k != "mocap.dropouts"}
-    raw["dropouts"] = windows
-    return MocapConfig.from_mapping(raw, source="parameters")
+    if not params["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
+        raw = {k.split(".", 1)[1]: params[k] for k in MOCAP_PARAMETERS if k != "mocap.dropouts"}
+        MocapConfig.from_mapping({**raw, "dropouts": windows}, source="parameters")
+    return MocapConfig(params["mocap.rate"], params["mocap.latency"], params["mocap.position_noise"],
+                       math.radians(params["mocap.attitude_noise_deg"]), tuple(map(tuple, windows)),
+                       params["mocap.drop_probability"])
 
 
 # free-running: the last part of the wait for a tick's wall-clock time is spent spinning [s]
@@ -168,17 +167,8 @@ class PlantNode(FlightNode):
         if len(scale_keys) != len(scale_values):
             raise ConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
         model_scale = {k: v for k, v in zip(scale_keys, scale_values) if k}
-        if P["schema_checked"]:   # the launcher checked them: no pydantic in this process
-            dist = DisturbanceConfig(
-                np.array(P["disturbances.constant_moment"], dtype=float),
-                np.array(P["disturbances.side_weight_moment"], dtype=float), P["disturbances.side_weight_mass"],
-                P["disturbances.forward_pitch_gain"], P["disturbances.forward_pitch_cutoff_hz"], model_scale,
-                P["disturbances.battery_sag"], P["disturbances.cmd_delay_ticks"])
-            sensors = SensorConfig(P["sensors.accel_noise"], P["sensors.gyro_noise"], P["sensors.rotor_noise"],
-                                   np.array(P["sensors.accel_bias"], dtype=float),
-                                   np.array(P["sensors.gyro_bias"], dtype=float))
-        else:
-            dist = DisturbanceConfig.from_mapping({
+        if not P["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
+            DisturbanceConfig.from_mapping({
                 "constant_moment": list(P["disturbances.constant_moment"]),
                 "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
                                 "mass": P["disturbances.side_weight_mass"]},
@@ -187,10 +177,18 @@ class PlantNode(FlightNode):
                 "model_scale": model_scale,
                 "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
             }, source="parameters")
-            sensors = SensorConfig.from_mapping({
+            SensorConfig.from_mapping({
                 "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
                 "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
                 "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")
+        # one construction whoever checked them
+        dist = DisturbanceConfig(
+            np.array(P["disturbances.constant_moment"], dtype=float),
+            np.array(P["disturbances.side_weight_moment"], dtype=float), P["disturbances.side_weight_mass"],
+            P["disturbances.forward_pitch_gain"], P["disturbances.forward_pitch_cutoff_hz"], model_scale,
+            P["disturbances.battery_sag"], P["disturbances.cmd_delay_ticks"])
+        sensors = SensorConfig(P["sensors.accel_noise"], P["sensors.gyro_noise"], P["sensors.rotor_noise"],
+                               np.array(P["sensors.accel_bias"], dtype=float), np.array(P["sensors.gyro_bias"], dtype=float))
         crash = CrashRules(ground_z=P["crash.ground_z"], arena_half_size=P["crash.arena_half_size"])
         pos, yaw = list(P["initial_position"]), P["initial_yaw"]
         self._u_max = dist.u_max(self.lim)
