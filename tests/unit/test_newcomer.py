@@ -29,11 +29,33 @@ def _console_scripts() -> list[str]:
     return sorted(names)
 
 
+def _core_install_env(tmp_path: Path) -> dict[str, str]:
+    """The environment of a core venv (``make setup``): every package that only requirements-train.txt
+    brings is shadowed by a module whose import fails as a missing one does."""
+    from gcnet_training.core_install import TRAINING_ONLY
+
+    shadow = tmp_path.parent / f"{tmp_path.name}_core_shadow"
+    for name in TRAINING_ONLY:
+        (shadow / name).mkdir(parents=True, exist_ok=True)
+        (shadow / name / "__init__.py").write_text(
+            f"raise ModuleNotFoundError(\"No module named {name!r}\", name={name!r})\n")
+    path = os.pathsep.join(p for p in (str(shadow), os.environ.get("PYTHONPATH", "")) if p)
+    return {**os.environ, "PYTHONPATH": path}
+
+
+def test_core_install_shadow_really_hides_the_training_packages(tmp_path):
+    env = _core_install_env(tmp_path)
+    r = subprocess.run([sys.executable, "-c", "import casadi"], capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode != 0 and "No module named 'casadi'" in r.stderr
+
+
 def test_every_executable_answers_help_and_creates_nothing(tmp_path):
+    """In a core venv (training packages missing): what answers --help there answers it everywhere."""
     scripts = _console_scripts()
     assert {"plant", "recorder", "replay", "flight_container", "flight-run", "flight-experiment",
             "flight-analysis", "gcnet-dataset", "gcnet-train"} <= set(scripts)
-    env = {**os.environ, "ROS_DOMAIN_ID": str(210 + os.getpid() % 10), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = {**_core_install_env(tmp_path), "ROS_DOMAIN_ID": str(210 + os.getpid() % 10),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     # a few at a time: each is a Python start-up and its imports
     from concurrent.futures import ThreadPoolExecutor
 
@@ -45,6 +67,26 @@ def test_every_executable_answers_help_and_creates_nothing(tmp_path):
         for exe, r in pool.map(run, scripts):
             assert r.returncode == 0 and "usage" in r.stdout.lower(), (exe, r.stdout[-400:], r.stderr[-400:])
     assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())
+
+
+TRAINING_USES = [  # a real use of each training command that needs a training-only package
+    ["gcnet-dataset", "generate", "--scenario", "hover_nominal", "--count", "1", "--out", "d"],
+    ["gcnet-train", "--data", "d", "--out", "r"],
+    ["gcnet-eval", "--scenario", "hover_nominal", "--fresh", "1", "--fresh-cache", "c.npz", "--solve-only"],
+    ["gcnet-export", "r", "--out", "m.onnx"],
+    ["gcnet-ship", "--name", "x", "--run", "r", "--eval", "e"],
+]
+
+
+@pytest.mark.parametrize("cmd", TRAINING_USES, ids=[c[0] for c in TRAINING_USES])
+def test_training_commands_in_a_core_install_say_make_setup_train_in_one_line(tmp_path, cmd):
+    env = _core_install_env(tmp_path)
+    r = subprocess.run([BIN / cmd[0], *cmd[1:]], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 3 and len(lines) == 1, (r.returncode, r.stderr[-600:])
+    assert lines[0].startswith(f"{cmd[0]}: error:") and "`make setup-train`" in lines[0], lines
+    assert "is not installed" in lines[0]
+    assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())   # failed before writing anything
 
 
 def test_demo_and_ad_hoc_runs_write_only_to_ignored_folders():

@@ -32,14 +32,17 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import numpy as np
 
 from quad_model import load_params
 
-from .ocp import DEFAULT_N, EnergyOptimalOCP, OCPSolution
+from .ocp_settings import DEFAULT_N
 from .scenarios import Scenario, ScenarioError, load_scenario
+
+if TYPE_CHECKING:  # CasADi: imported where a solve needs it, so readers work in the core install
+    from .ocp import EnergyOptimalOCP, OCPSolution
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
@@ -125,6 +128,8 @@ def _worker_init(queue, parent_pid) -> None:
 
 
 def _ocp_for(scenario: Scenario, N: int) -> EnergyOptimalOCP:
+    from .ocp import EnergyOptimalOCP
+
     cache = getattr(_local, "ocps", None)
     if cache is None:
         cache = _local.ocps = {}
@@ -272,6 +277,8 @@ def plan_manifest(scenario: Scenario, count: int, seed: int, N: int, shard_size:
 
     ``given``: description of explicit initial states (replaces the random walk).
     """
+    from .ocp import EnergyOptimalOCP
+
     ocp_options = EnergyOptimalOCP.describe_options(scenario, N)
     walk = ({"kind": "reflected_gaussian", "step": float(walk_step), "start": "uniform",
              "rng": "numpy default_rng([seed, shard_index])"} if given is None else given)
@@ -340,6 +347,8 @@ def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, worke
     each other) instead of random walks; they are stored in ``<out>/initial_states.npy`` and
     identified in the manifest by their sha256 and ``source`` (how they were made).
     """
+    from . import ocp  # noqa: F401  CasADi before anything is created (core install: one line, no folder)
+
     if isinstance(scenario, str):
         scenario = load_scenario(scenario)
     given = None

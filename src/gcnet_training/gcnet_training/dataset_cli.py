@@ -16,8 +16,9 @@ import argparse
 import json
 import sys
 
+from .core_install import training_command
 from .dataset import DEFAULT_SHARD_SIZE, DEFAULT_WALK_STEP, DatasetError, generate
-from .ocp import DEFAULT_N
+from .ocp_settings import DEFAULT_N
 from .scenarios import FULL_REGION, ScenarioError, load_scenario
 
 
@@ -70,6 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+@training_command("gcnet-dataset")
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:

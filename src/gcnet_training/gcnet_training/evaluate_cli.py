@@ -22,6 +22,7 @@ import numpy as np
 
 from gcnet_controller.policy import GcnetPolicy
 
+from .core_install import training_command
 from .evaluate import (FRESH_SEED, HeldOut, assert_unseen, dataset_initial_states, evaluate, solve_fresh,
                        unsolved_draw_check, write_report)
 
@@ -52,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+@training_command("gcnet-eval")
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -26,6 +26,7 @@ import numpy as np
 from gcnet_controller.c_export import DEFAULT_VEHICLE
 from gcnet_controller.policy import FORMAT_VERSION, OUTPUT_NAMES, GcnetPolicy
 
+from .core_install import training_command
 from .scenario_info import scenario_info
 
 if TYPE_CHECKING:
@@ -183,6 +184,7 @@ def export_c(onnx_path: str | os.PathLike, out_dir: str | os.PathLike) -> tuple[
     return h, c, ex.costs()
 
 
+@training_command("gcnet-export")
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="gcnet-export", description=__doc__.split("\n")[0])
     ap.add_argument("run", nargs="?", help="training folder (with best.pt) or a best.pt file")

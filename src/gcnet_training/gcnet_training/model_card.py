@@ -24,6 +24,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from .core_install import training_command
 from .evaluate import unsolved_text
 from .train_config import LOSS_CURVE, RESULT
 
@@ -270,6 +271,7 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
     return card
 
 
+@training_command("gcnet-ship")
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="gcnet-ship", description=__doc__.split("\n")[0])
     ap.add_argument("--name", required=True, help="shipped model name, e.g. hover_nominal")

@@ -34,6 +34,7 @@ from quad_model.dynamics import rhs_components
 from quad_model.params import RotorLimits
 from quad_model.state import NX
 
+from .ocp_settings import DEFAULT_N
 from .scenarios import Scenario, load_scenario
 
 CASADI_OPS = SimpleNamespace(sin=ca.sin, cos=ca.cos, tan=ca.tan)
@@ -42,7 +43,6 @@ ROTOR_SCALE = 1e-4
 NU = 4
 NS = NX + NU + 1  # entries per collocation sample in the decision vector: state, u, T
 IT = NX + NU      # index of T within a sample
-DEFAULT_N = 100
 SUCCESS_STATUSES = ("Solve_Succeeded",)
 DEFAULT_T_BOUNDS = (0.05, 30.0)  # s
 DEFAULT_MAX_VIOLATION = 1e-6     # largest constraint or bound violation of an accepted solution

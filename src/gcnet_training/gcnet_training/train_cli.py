@@ -14,6 +14,7 @@ import os
 import sys
 from pathlib import Path
 
+from .core_install import training_command
 from .train_config import TrainConfig
 
 
@@ -47,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+@training_command("gcnet-train")
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 from .dataset import DatasetError, load_trajectories, read_manifest
-from .ocp import EnergyOptimalOCP
 from .scenarios import load_scenario
 
 ENERGY_TOLERANCE = 0.002  # relative energy difference to the 2N solution (issue 3 goal: 0.2%)
@@ -32,6 +31,8 @@ def terminal_check(path: str | os.PathLike, tol: float = 1e-6) -> dict[str, Any]
     """Residual of the target conditions at T for every converged trajectory of a dataset."""
     manifest = read_manifest(path)
     sc = _scenario_of(manifest)
+    from .ocp import EnergyOptimalOCP   # CasADi: summaries work without it (core install)
+
     ocp = EnergyOptimalOCP(sc, 2)  # only its target residual is used: a tiny grid is cheap
     tr = load_trajectories(path, "all", only_success=True)
     res = np.array([np.max(np.abs(ocp.terminal_residual(x[-1], u[-1]))) for x, u in zip(tr["x"], tr["u"])])
@@ -52,6 +53,8 @@ def finer_grid_check(path: str | os.PathLike, sample: int = 20, factor: int = 2,
         raise DatasetError(f"{path}: no converged trajectory to validate")
     rng = np.random.default_rng(seed)
     pick = np.sort(rng.choice(len(tr["traj_id"]), size=min(sample, len(tr["traj_id"])), replace=False))
+    from .ocp import EnergyOptimalOCP
+
     fine = EnergyOptimalOCP(sc, int(manifest["N"]) * factor)
     rel, dT, ok = [], [], 0
     for i in pick:
