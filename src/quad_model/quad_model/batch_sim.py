@@ -4,6 +4,14 @@ The policy maps (t [s], states (B, 16)) to commands (B, 4) in [0, 1]; it is call
 ``control_period`` and its command is held in between (zero-order hold, as on the vehicle).
 A vehicle that crashes (SPEC section 6) is frozen at its last finite state and stops
 accumulating energy; the others fly on.
+
+Two ways to fly the same loop (``backend``): ``numpy`` (the reference: arrays of the batch
+through ``dynamics.state_derivative``, ``integrators.rk4_step`` and ``CrashMonitor``) and
+``compiled`` (``batch_kernel``: the same traced equations, RK4, crash rule and energy in C
+loops, every stretch of steps between two policy calls or records in one call, over the
+cores). They agree bit for bit but for numpy's own float64 ``tan`` (1e-12; ``batch_kernel``).
+``auto`` takes the compiled loop where a C compiler is at hand and FLIGHT_COMPILED is not 0,
+else numpy (``backend_note`` says which and why).
 """
 from __future__ import annotations
 
@@ -13,10 +21,13 @@ from typing import Callable
 import numpy as np
 
 from .crash import CRASH_NONE, CrashMonitor, CrashRules
+from .kernels import compiling_enabled
 from .dynamics import state_derivative
 from .integrators import INTEGRATORS
 from .params import BebopParams, RotorLimits
 from .state import NX
+
+BACKENDS = ("numpy", "compiled", "auto")
 
 Policy = Callable[[float, np.ndarray], np.ndarray]
 MomentFn = Callable[[float, np.ndarray], np.ndarray]
@@ -63,19 +74,36 @@ class BatchResult:
 
 
 class BatchSimulator:
-    """Steps B vehicles with a fixed-step integrator (RK4 by default) at ``dt`` [s]."""
+    """Steps B vehicles with a fixed-step integrator (RK4 by default) at ``dt`` [s].
+
+    backend: 'numpy', 'compiled' (RK4 only; OSError where it cannot be built) or 'auto'
+    (compiled where it can be, else numpy); threads: the compiled loop's threads (default
+    FLIGHT_THREADS, else the cores)."""
 
     def __init__(self, params: BebopParams, limits: RotorLimits, dt: float = 1e-3,
-                 crash_rules: CrashRules | None = None, integrator: str = "rk4"):
+                 crash_rules: CrashRules | None = None, integrator: str = "rk4", backend: str = "numpy",
+                 threads: int | None = None):
         if not dt > 0.0:
             raise ValueError(f"dt must be positive, got {dt}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"unknown integrator {integrator!r}; known: {sorted(INTEGRATORS)}")
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown batch simulator backend {backend!r}; known: {list(BACKENDS)}")
         self.params = params
         self.limits = limits
         self.dt = dt
         self.crash_rules = crash_rules if crash_rules is not None else CrashRules()
         self._step = INTEGRATORS[integrator]
+        self._kernel = None
+        self.backend, self.backend_note = "numpy", "numpy"
+        if backend != "numpy":
+            self._kernel, why = _compiled_kernel(limits, self.crash_rules, integrator, threads)
+            if self._kernel is not None:
+                self.backend, self.backend_note = "compiled", f"compiled C, {self._kernel.threads} thread(s)"
+            elif backend == "compiled":
+                raise OSError(f"compiled batch simulator unavailable: {why}")
+            else:
+                self.backend_note = f"numpy ({why})"
 
     def run(self, x0: np.ndarray, policy: Policy, duration: float,
             control_period: float | None = None, disturbance: Disturbance | None = None,
@@ -89,6 +117,8 @@ class BatchSimulator:
         hold = 1 if control_period is None else max(1, int(round(control_period / self.dt)))
         dist = disturbance or Disturbance()
         scale = np.asarray(dist.force_scale, dtype=float)
+        if self._kernel is not None:
+            return self._run_compiled(x, policy, n_steps, hold, dist, scale, record_every, stop_when_all_crashed)
         monitor = CrashMonitor(self.crash_rules, batch)
         active = np.ones(batch, dtype=bool)
         crash_time = np.full(batch, np.nan)
@@ -122,6 +152,47 @@ class BatchSimulator:
         return BatchResult(np.array(ts), np.array(xs), np.array(us), ~active, crash_time,
                            crash_reason, energy, x)
 
+    def _run_compiled(self, x: np.ndarray, policy: Policy, n_steps: int, hold: int, dist: Disturbance,
+                      scale: np.ndarray, record_every: int, stop_when_all_crashed: bool) -> BatchResult:
+        """``run``'s loop with the steps between two policy calls or records in one kernel call
+        (one step per call under a state-dependent moment_fn): the numpy loop's results."""
+        from .batch_kernel import REASONS
+
+        kern, batch, dt = self._kernel, x.shape[0], self.dt
+        x = np.ascontiguousarray(x, dtype=float)
+        prm = kern.param_table(self.params, batch)
+        fs = np.ascontiguousarray(np.broadcast_to(scale, (batch,)), dtype=float)
+        active = np.ones(batch, dtype=bool)
+        tilt, energy = np.zeros(batch), np.zeros(batch)
+        reason = np.zeros(batch, dtype=np.int32)
+        crash_step = np.full(batch, -1, dtype=np.int64)
+        no_moment = np.zeros((batch, 3))
+        ts, xs, us = [], [], []
+        u = np.zeros((batch, 4))
+        k = 0
+        while k < n_steps:
+            t = k * dt
+            if k % hold == 0:
+                u = np.ascontiguousarray(self._command(policy, t, x))
+            if k % record_every == 0:
+                ts.append(t), xs.append(x.copy()), us.append(u.copy())
+            m = dist.total_moment(t, x)
+            m = no_moment if m is None else np.ascontiguousarray(np.broadcast_to(m, (batch, 3)), dtype=float)
+            # up to the next policy call or record (the moment of a moment_fn changes every step)
+            seg = 1 if dist.moment_fn is not None else min(n_steps, (k // hold + 1) * hold,
+                                                           (k // record_every + 1) * record_every) - k
+            x = x.copy()            # the policy and the records may keep the array they were given
+            kern.run(x, u, m, fs, prm, seg, k, dt, batch == 1, active, tilt, energy, reason, crash_step)
+            k += seg
+            if stop_when_all_crashed and not active.any():
+                k = int(crash_step.max()) + 1      # where the numpy loop stops: the last crash's step
+                break
+        ts.append(min(n_steps, k) * dt), xs.append(x.copy()), us.append(u.copy())
+        crashed = ~active
+        crash_time = np.where(crashed, crash_step.astype(float) * dt + dt, np.nan)
+        crash_reason = np.array(REASONS, dtype=object)[reason]
+        return BatchResult(np.array(ts), np.array(xs), np.array(us), crashed, crash_time, crash_reason, energy, x)
+
     def _command(self, policy: Policy, t: float, x: np.ndarray) -> np.ndarray:
         u = np.asarray(policy(t, x), dtype=float)
         if u.shape != (x.shape[0], 4):
@@ -131,3 +202,17 @@ class BatchSimulator:
             raise ValueError(f"policy returned non-finite commands at t={t:.4f} s for vehicles {bad[:10].tolist()}")
         # the rotors cannot be driven beyond their limits: saturation is physical, not a fix-up
         return np.clip(u, 0.0, 1.0)
+
+
+def _compiled_kernel(limits: RotorLimits, rules: CrashRules, integrator: str, threads: int | None):
+    """-> (the compiled batch loop, '') or (None, why not)."""
+    if integrator != "rk4":
+        return None, f"the compiled loop integrates with rk4, not {integrator}"
+    if not compiling_enabled():
+        return None, "FLIGHT_COMPILED=0"
+    from .batch_kernel import batch_kernel
+
+    try:
+        return batch_kernel(limits, rules, threads), ""
+    except (OSError, RuntimeError) as exc:
+        return None, str(exc).splitlines()[0]
