@@ -2,11 +2,16 @@
 controller flies many points of its maps in one run and returns their figures (JSON-ready).
 What each controller flies and how it is judged: ``flight_bringup.robustness``.
 
+The batch flights fly the compiled batch simulator where it can be built
+(``quad_model.batch_kernel``, the numpy loop's results), else numpy; FLIGHT_BATCH_SIM
+(numpy, compiled, auto) chooses, in the sweep's worker processes too (``simulator``).
+
 Pure (no rclpy).
 """
 from __future__ import annotations
 
 import functools
+import os
 import time
 
 import numpy as np
@@ -33,6 +38,11 @@ WEIGHT_GAPS = {"battery_sag": (0, 5, 10, 15, 20), "kw": (-10, -20), "tau": (2.0,
                "mass": (20,), "inertia": (30,), "drag": (3.0,), "sag_kw": (5, 10, 15)}
 #: m, spread of the DFBC's start position over its seeds (seed 0 starts exactly at the corner)
 DFBC_START_SPREAD = 0.05
+
+
+def simulator() -> str:
+    """The batch simulator's backend for these flights: FLIGHT_BATCH_SIM, default auto."""
+    return os.environ.get("FLIGHT_BATCH_SIM", "auto")
 
 
 def hover_states(n: int, adaptive: bool, seed: int = SEED) -> np.ndarray:
@@ -71,7 +81,7 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
     x0 = np.tile(hover_states(n, policy.adaptive), (len(keys), 1))
     t0 = time.perf_counter()
     m = fly(policy, x0, np.full(len(x0), window), np.ones(len(x0)), plant=BatchPlant.stack(plants, n),
-            moment_lag=estimator_lag(len(x0)))
+            moment_lag=estimator_lag(len(x0)), backend=simulator())
     wall = round((time.perf_counter() - t0) / len(keys), 2)
     out = []
     for i, (axis, value) in enumerate(keys):
@@ -204,7 +214,8 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int)
 
     crash = load_scenario("track_gcnet").raw["crash"]
     sim = BatchSimulator(st.params, policy.limits, dt=1e-3,
-                         crash_rules=CrashRules(ground_z=crash["ground_z"], arena_half_size=crash["arena_half_size"]))
+                         crash_rules=CrashRules(ground_z=crash["ground_z"], arena_half_size=crash["arena_half_size"]),
+                         backend=simulator())
     dist = Disturbance(moment=st.moment if np.any(st.moment) else None, force_scale=st.force_scale)
     t0 = time.perf_counter()
     res = sim.run(x0, control, TRACK_DURATION, control_period=GRAPH_PERIOD, disturbance=dist, record_every=50)
@@ -242,7 +253,7 @@ def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray)
     inner = BatchPolicy(ctrls, [st.vehicle(b) for b in range(B)], st.force_scale)
     path = st.command_path(B)
     planned = np.array([traj.lap_times(a)[spec.laps_flown - 1] for a in alphas])
-    sim = BatchSimulator(st.params, lim, dt=spec.sim_dt)
+    sim = BatchSimulator(st.params, lim, dt=spec.sim_dt, backend=simulator())
     dist = Disturbance(moment=st.moment, force_scale=st.force_scale)
     commanded = []   # the DFBC's own commands, before the battery cap: what the graph's rotor_cmd holds
 

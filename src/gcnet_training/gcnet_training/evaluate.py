@@ -242,7 +242,7 @@ class FlightMetrics:
 
 def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarray,
         m_ext: np.ndarray | None = None, feed_m_ext: bool = True, dt: float = 1e-3,
-        n_plot: int = 25, plant=None, moment_lag=None) -> FlightMetrics:
+        n_plot: int = 25, plant=None, moment_lag=None, backend: str = "numpy") -> FlightMetrics:
     """Fly (B, 16) states x0 under ``policy``; m_ext (B, 3) [N m] is a real disturbance.
 
     feed_m_ext: an adaptive policy gets the true m_ext as input (else zeros); a nominal policy
@@ -251,13 +251,14 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
     at the graph's 500 Hz, and an adaptive policy gets the moment the nominal model does not
     explain (``plant.unmodeled_moment``, what an ideal onboard estimator measures) plus m_ext,
     passed through ``moment_lag`` ((B, 3) -> (B, 3) once per control tick, e.g. the onboard
-    estimator's filter) when given.
+    estimator's filter) when given. ``backend``: the batch simulator's (numpy, compiled, auto).
     """
     x0 = np.asarray(x0, dtype=float)[:, :NX]
     B = len(x0)
     p = load_params()
     task = policy.task
-    sim = BatchSimulator(p if plant is None else plant.params, policy.limits, dt=dt, crash_rules=CRASH_RULES)
+    sim = BatchSimulator(p if plant is None else plant.params, policy.limits, dt=dt, crash_rules=CRASH_RULES,
+                         backend=backend)
     period = dt if plant is None else GRAPH_PERIOD
     path = None if plant is None else plant.command_path(B)   # battery cap and command delay
     m_in = None
