@@ -13,7 +13,7 @@ import numpy as np
 from . import plots
 from .bag_reader import Flight, read_flight
 from .metrics import energy_curve, gate_passes, hover_legs, lap_times, saturation
-from .summary import ended_by_rule, normalized_commands
+from .summary import ended_by_rule, normalized_commands, normalized_speeds
 
 
 def _flights(out: Path, experiment: str) -> dict[str, tuple[Flight, dict]]:
@@ -29,7 +29,7 @@ def _flights(out: Path, experiment: str) -> dict[str, tuple[Flight, dict]]:
         if summ.is_file() and bag.is_dir():
             summary = json.loads(summ.read_text())
             if ended_by_rule(summary):
-                found[bag.name] = (read_flight(bag, only={"truth", "cmd"}), summary)
+                found[bag.name] = (read_flight(bag, only={"truth", "cmd", "rotors"}), summary)
     return found
 
 
@@ -88,8 +88,9 @@ def hover_square_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
 
 def track_section(flights: dict, figdir: Path, tag: str) -> tuple[list[str], dict]:
     """G&CNet vs the DFBC sweep: energy over time with lap marks, views, rotor commands."""
-    rows = ["| flight | outcome | laps | lap times [s] | E at lap 4 | E per lap | saturated commands, worst rotor (whole flight) |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| flight | outcome | laps | lap times [s] | E at lap 4: commands / rotor speeds | E per lap | "
+            "saturated commands, worst rotor (whole flight) | at the plant's limit u_max, worst rotor |",
+            "|---|---|---|---|---|---|---|---|"]
     facts: dict = {"dfbc": {}, "gcnet": None}
     labels, fl, laps_all = [], [], []
     for name, (f, s) in flights.items():
@@ -107,12 +108,21 @@ def track_section(flights: dict, figdir: Path, tag: str) -> tuple[list[str], dic
         outcome = f"crash ({s['crash_reason']})" if s["crashed"] else ("finished" if len(laps) >= 4 else "incomplete")
         per_rotor = saturation(u)
         sat = float(per_rotor.max())
+        # the same integral of what the rotors turned, and the share of commands at what they can reach
+        w = normalized_speeds(f)
+        e_speeds = (float(np.interp(t0 + laps[3], f.rotors.t, energy_curve(f.rotors.t, w)))
+                    if w is not None and len(laps) >= 4 else None)
+        u_max = float((f.event("start") or {}).get("u_max", 1.0))
+        at_limit = np.mean(u >= u_max - 1e-3, axis=0) if len(u) else np.zeros(4)
         rows.append(f"| {name} | {outcome} | {len(laps)} | {', '.join(f'{x:.2f}' for x in laps)} | "
-                    f"{e_laps[3] if len(e_laps) >= 4 else float('nan'):.2f} | "
-                    f"{e_laps[-1] / len(e_laps) if e_laps else float('nan'):.2f} | {100 * sat:.0f}% |")
+                    f"{e_laps[3] if len(e_laps) >= 4 else float('nan'):.2f} / "
+                    f"{e_speeds if e_speeds is not None else float('nan'):.2f} | "
+                    f"{e_laps[-1] / len(e_laps) if e_laps else float('nan'):.2f} | {100 * sat:.0f}% | "
+                    f"{100 * float(at_limit.max()):.0f}% (rotor {int(np.argmax(at_limit)) + 1}, u_max {u_max:.3f}) |")
         rec = {"finished": outcome == "finished", "laps": laps, "energy_4": e_laps[3] if len(e_laps) >= 4 else None,
-               "time_4": laps[3] if len(laps) >= 4 else None, "crashed": s["crashed"], "saturation": sat,
-               "worst_rotor": int(np.argmax(per_rotor)) + 1}
+               "energy_4_speeds": e_speeds, "time_4": laps[3] if len(laps) >= 4 else None, "crashed": s["crashed"],
+               "saturation": sat, "worst_rotor": int(np.argmax(per_rotor)) + 1, "u_max": u_max,
+               "at_limit": float(at_limit.max()), "at_limit_rotor": int(np.argmax(at_limit)) + 1}
         if name.startswith("dfbc"):
             facts["dfbc"][name] = rec
         else:
@@ -165,85 +175,152 @@ def altitude_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:
     return lines, facts
 
 
-def rows_gap(row, r: dict, ideal: dict) -> None:
-    """Claim 5 again, under the gap the robustness sweep found (``robustness_gap``), beside the
-    ideal-plant flights with the weight (``robustness``)."""
-    gap = r.get("gap", "the found gap")
-    paper = f"claim 5 under a reality gap: {gap}"
+def _alpha(name: str) -> float:
+    return float(name.split("_")[-1])
+
+
+def _energy_of(rec: dict, energy: str) -> float | None:
+    """A track flight's E(4 laps) as a rule names it: of the commands or of the rotor speeds."""
+    return rec.get("energy_4") if energy == "commands" else rec.get("energy_4_speeds")
+
+
+def weight_verdict(r: dict, rule) -> tuple[str, bool | None]:
+    """Claims 5 and 5b: the DFBC sweep and the G&CNet with the side weight (``r``: the track
+    facts of one experiment) judged by ``rule`` (verdicts.yaml: claims.weight_fails_early) ->
+    (what the flights show, verdict; None when not flown or the facts lack a figure the rule
+    needs)."""
     g, dfbc = r.get("gcnet"), r.get("dfbc", {})
     if not g or not dfbc:
-        row("5b", paper, "not flown (flight-experiment run robustness_gap)", None)
-        return
-    alpha = (lambda k: float(k.split("_")[-1]))
-    fin = [k for k, v in dfbc.items() if v["finished"]]
-    best = max(fin, key=alpha, default=None)
-    fail = min((k for k, v in dfbc.items() if not v["finished"]), key=alpha, default=None)
+        return "not flown", None
+    fin = {k: v for k, v in dfbc.items() if v["finished"]}
+    best = max(fin, key=_alpha, default=None)
+    fail = min((k for k, v in dfbc.items() if not v["finished"]), key=_alpha, default=None)
     f = dfbc.get(fail)
-    ideal_best = max((alpha(k) for k, v in ideal.get("dfbc", {}).items() if v["finished"]), default=None)
-    ours = (f"largest finishing DFBC alpha: {alpha(best) if best else None} (ideal plant with the weight: {ideal_best}); "
-            + (f"alpha {alpha(fail):g}: {'crash' if f['crashed'] else 'did not finish'}, rotor {f['worst_rotor']} "
-               f"saturated in {100 * f['saturation']:.0f}% of its commands; " if f else "no DFBC failure; ")
-            + f"G&CNet finished 4 laps: {g['finished']}"
-            + (f", lap 4 at {g['time_4']:.2f} s (DFBC alpha {alpha(best):g}: {dfbc[best]['time_4']:.2f} s)"
-               if g["finished"] and best else ""))
-    # the claim: the DFBC fails near the paper's 1.05 with one rotor saturated for long, the G&CNet flies on
-    ok = (g["finished"] and best is not None and alpha(best) <= 1.1 and f is not None and f["saturation"] >= 0.2)
-    row("5b", paper, ours, ok)
+    sat_key = "at_limit" if rule.saturation_limit == "plant" else "saturation"
+    sat = None if f is None else f.get(sat_key)
+    e_g = _energy_of(g, rule.energy)
+    e_d = {k: _energy_of(v, rule.energy) for k, v in fin.items()}
+    where = "the plant's limit" if rule.saturation_limit == "plant" else "u = 1"
+    ours = (f"last finishing DFBC alpha: {_alpha(best) if best else None}; "
+            + (f"alpha {_alpha(fail):g}: {'crash' if f['crashed'] else 'did not finish'}, rotor "
+               f"{f.get('at_limit_rotor' if sat_key == 'at_limit' else 'worst_rotor')} at {where} in "
+               f"{'?' if sat is None else f'{100 * sat:.0f}'}% of its commands; " if f else "no DFBC failure; ")
+            + f"G&CNet finished 4 laps: {g['finished']}")
+    if g["finished"] and best:
+        en = "rotor speeds" if rule.energy == "rotor_speeds" else "commands"
+        ours += (f", lap 4 at {g['time_4']:.2f} s (fastest finishing DFBC: "
+                 f"{min(v['time_4'] for v in fin.values()):.2f} s), E(4 laps) from {en} "
+                 + ("?" if e_g is None else f"{e_g:.2f}") + " (least of the finishing DFBCs: "
+                 + ("?" if any(v is None for v in e_d.values()) else f"{min(e_d.values()):.2f}") + ")")
+    needed = [sat] if f is not None else []
+    if g["finished"] and rule.gcnet_less_energy_than_every_finishing_dfbc:
+        needed += [e_g, *e_d.values()]
+    if any(v is None for v in needed):
+        return ours + " (a figure this rule needs is not in the facts: report again from the bags)", None
+    a = rule.last_finishing_alpha
+    ok = (g["finished"] and best is not None and a.min - 1e-9 <= _alpha(best) <= a.max + 1e-9
+          and f is not None and sat >= rule.min_failing_saturation)
+    if ok and rule.gcnet_less_energy_than_every_finishing_dfbc:
+        ok = all(e_g < e for e in e_d.values())
+    if ok and rule.gcnet_faster_than_every_finishing_dfbc:
+        ok = all(g["time_4"] < v["time_4"] for v in fin.values())
+    return ours, bool(ok)
 
 
-def claims(facts: dict) -> list[str]:
-    """The paper's claims next to what the flights show (text from the figures, never assumed)."""
-    out = ["| # | paper | our flights | agrees? |", "|---|---|---|---|"]
+def claims(facts: dict, rules) -> list[str]:
+    """The paper's claims next to what the flights show (text from the figures, never assumed),
+    each judged by its pre-registered rule (``rules``: verdicts.yaml's claims section,
+    ``flight_bringup.verdicts.Claims``), which the row prints beside its verdict."""
+    out = ["| # | paper | our flights | rule (config/verdicts.yaml) | agrees? |", "|---|---|---|---|---|"]
     h = facts.get("hover_square", {})
 
-    def row(n, paper, ours, ok):
-        out.append(f"| {n} | {paper} | {ours} | {'yes' if ok else ('no' if ok is False else 'n/a')} |")
+    def row(n, paper, ours, rule, ok):
+        out.append(f"| {n} | {paper} | {ours} | {rule.text()} | {'yes' if ok else ('no' if ok is False else 'n/a')} |")
 
     ni = h.get("nominal_ideal")
+    r1 = rules.hover_no_overshoot
     row(1, "nominal G&CNet, ideal plant: reaches every hover waypoint without overshoot",
         f"all legs arrived: {ni['arrived_all']}, largest overshoot {ni['overshoot_all_max']:.3f} m" if ni else "not flown",
-        (ni["arrived_all"] and ni["overshoot_all_max"] < 0.1) if ni else None)
+        r1, (ni["arrived_all"] and ni["overshoot_all_max"] < r1.max_overshoot_m) if ni else None)
     ng = h.get("nominal_gap")
+    r2 = rules.gap_dives_or_overshoots
     row(2, "under the reality gap the nominal G&CNet dives and overshoots",
         f"forward leg: dive {ng['dive_max']:.3f} m, overshoot {ng['overshoot_max']:.3f} m (ideal: "
-        f"{ni['dive_max']:.3f} / {ni['overshoot_max']:.3f} m)" if ng and ni else "not flown",
-        (ng["overshoot_max"] > ni["overshoot_max"] + 0.05 or ng["dive_max"] > ni["dive_max"] + 0.05) if ng and ni else None)
+        f"{ni['dive_max']:.3f} / {ni['overshoot_max']:.3f} m)" if ng and ni else "not flown", r2,
+        (ng["overshoot_max"] > ni["overshoot_max"] + r2.margin_m or ng["dive_max"] > ni["dive_max"] + r2.margin_m)
+        if ng and ni else None)
     ag = h.get("adaptive_gap")
     row(3, "the adaptive G&CNet reduces that overshoot and the energy of the 4 m forward flight",
         f"adaptive under the gap: overshoot {ag['overshoot_max']:.3f} m, median E(T) {ag['energy_median']:.2f} "
         f"(nominal: {ng['overshoot_max']:.3f} m, {ng['energy_median']:.2f})" if ag and ng else "not flown",
+        rules.adaptive_reduces,
         (ag["overshoot_max"] < ng["overshoot_max"] and ag["energy_median"] < ng["energy_median"]) if ag and ng else None)
     w = facts.get("waypoint_track", {})
     g = w.get("gcnet")
+    r4 = rules.track_energy
     fin = {k: v for k, v in w.get("dfbc", {}).items() if v["finished"]}
-    if g and g["energy_4"] is not None and fin:
-        lower = all(g["energy_4"] < v["energy_4"] for v in fin.values() if v["energy_4"] is not None)
-        row(4, "on the track the adaptive G&CNet uses less energy than every DFBC alpha that finishes",
-            f"G&CNet E(4 laps) {g['energy_4']:.2f} in {g['time_4']:.1f} s; DFBC: "
-            + ", ".join(f"{k.split('_')[-1]}: {v['energy_4']:.2f}" for k, v in fin.items()), lower)
+    paper4 = "on the track the adaptive G&CNet uses less energy than every DFBC alpha that finishes"
+    e_g = _energy_of(g, r4.energy) if g else None
+    e_d = {k: _energy_of(v, r4.energy) for k, v in fin.items()}
+    if g and e_g is not None and fin and all(v is not None for v in e_d.values()):
+        row(4, paper4, f"G&CNet E(4 laps) {e_g:.2f} in {g['time_4']:.1f} s; DFBC: "
+            + ", ".join(f"{k.split('_')[-1]}: {v:.2f}" for k, v in e_d.items()), r4,
+            all(e_g < v for v in e_d.values()))
     else:
-        row(4, "on the track the adaptive G&CNet uses less energy than every DFBC alpha that finishes",
-            "not flown or nothing finished", None)
-    r = facts.get("robustness", {})
-    rg = r.get("gcnet")
-    rfin = [k for k, v in r.get("dfbc", {}).items() if v["finished"]]
-    best = max((float(k.split("_")[-1]) for k in rfin), default=None)
-    row(5, "with the weight DFBC fails early (paper: alpha = 1.05), the G&CNet flies on",
-        f"largest finishing DFBC alpha: {best}; G&CNet finished 4 laps: {rg['finished'] if rg else 'not flown'}",
-        # the claim has two halves: DFBC fails early (near the paper's 1.05) AND the G&CNet flies on
-        (rg["finished"] and best is not None and best <= 1.1) if rg else None)
-    rows_gap(row, facts.get("robustness_gap", {}), r)
+        row(4, paper4, "not flown, nothing finished, or a figure the rule needs is not in the facts", r4, None)
+    r5 = rules.weight_fails_early
+    ours, ok = weight_verdict(facts.get("robustness", {}), r5)
+    row(5, "with the weight DFBC fails early (paper: alpha = 1.05), the G&CNet flies on", ours, r5, ok)
+    rg = facts.get("robustness_gap", {})
+    if rg.get("gcnet") and rg.get("dfbc"):
+        ours, ok = weight_verdict(rg, r5)
+    else:
+        ours, ok = "not flown (flight-experiment run robustness_gap)", None
+    row("5b", f"claim 5 under a reality gap: {rg.get('gap', 'the found gap')}", ours, r5, ok)
     a = facts.get("altitude", {})
+    r6 = rules.altitude
     row(6, "the track with one waypoint 1 m higher, flown by the waypoint network",
-        f"{a.get('passes', 0)} gate passes, no crash: {not a.get('crashed', True)}" if a else "not flown",
-        (not a["crashed"] and a["passes"] >= 8) if a else None)
+        f"{a.get('passes', 0)} gate passes, no crash: {not a.get('crashed', True)}" if a else "not flown", r6,
+        (not a["crashed"] and a["passes"] >= r6.min_gate_passes) if a else None)
     return out
 
 
-def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -> tuple[Path, list[str]]:
+#: the sag curve's figures (``flight-robustness report`` writes them beside the maps)
+SAG_CURVE_FILE = Path("robustness_maps") / "sag_curve.json"
+
+
+def sag_claim_lines(curve: dict) -> list[str]:
+    """Claim 5 said as it is, from the sag curve (``flight_bringup.robustness_sag``): which battery
+    sags make the DFBC with the side weight first fail at the paper's alpha, that this sag is
+    fitted, and the G&CNet's margin to its own first failing sag."""
+    paper = curve["paper_first_failing_alpha"]
+    pairs = [(s, a) for s, a in zip(curve["sags"], curve["dfbc_first_failing_alpha"])]
+    match = [s for s, a in pairs if a is not None and abs(a - paper) < 1e-9]
+    g = curve.get("gcnet_first_failing_sag")
+    lines = ["## Claim 5 said as it is", "",
+             f"The DFBC with the side weight fails first at alpha {paper:g} (the paper's figure) only under a "
+             "battery sag (rotors that cannot reach the model's top speed) of "
+             + (f"{min(match):g}-{max(match):g} %" if match else "none of the sags flown")
+             + f" ({curve['sags'][0]:g}-{curve['sags'][-1]:g} % flown in {curve['step']:g} % steps, "
+             f"{curve['starts']} starts per alpha; [sag curve](robustness_maps.md#claim-5-said-as-it-is-the-dfbcs-first-"
+             "failing-alpha-against-battery-sag)). That sag is fitted: it is the one free parameter chosen so that "
+             "the DFBC fails where the paper's did, not a measurement of the paper's vehicle. No citable figure for "
+             "the Bebop's loss of top rotor speed under battery sag was found, so claim 5b shows that such a gap "
+             "can explain the paper's alpha, not that it does.",
+             "",
+             ("The G&CNet with the side weight first fails at " + (f"{g:g} % sag" if g is not None else
+              f"no sag up to {curve['sags'][-1]:g} %")
+              + (f": a margin of {g - max(match):g} percentage points above the fitted sag." if g is not None and match
+                 else "."))]
+    return lines
+
+
+def report_experiments(names: list[str], exps: dict, out: Path, reports: Path, rules) -> tuple[Path, list[str]]:
     """Write reports/<experiment>.md for each experiment with bags under ``out`` and the claims
-    table in reports/README.md; -> (README path, the experiments rebuilt from bags now). The
-    claims page says which pages were rebuilt now and which are kept from an earlier report."""
+    table in reports/README.md, each claim judged by ``rules`` (verdicts.yaml's claims section);
+    -> (README path, the experiments rebuilt from bags now). The claims page says which pages
+    were rebuilt now and which are kept from an earlier report, and, when the robustness report
+    wrote the sag curve under ``reports``, claim 5 as it is (``sag_claim_lines``)."""
     reports.mkdir(parents=True, exist_ok=True)
     facts_all: dict = {}
     rebuilt: list[str] = []
@@ -269,8 +346,14 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path) -
     facts_all = {**old, **facts_all}  # reporting one experiment keeps the others' figures
     facts_file.write_text(json.dumps(facts_all, indent=2, default=float))
     text = ["# The paper's claims against our flights", "",
-            "Every figure below comes from the recorded bags (`flight-experiment report all` rebuilds it).", ""]
-    text += claims(facts_all) + [""]
+            "Every figure below comes from the recorded bags (`flight-experiment report all` rebuilds it). Each "
+            "verdict comes from the rule printed beside it, fixed in `src/flight_bringup/config/verdicts.yaml` "
+            "before the flights it judges; a rule changes only in a commit of its own that says why, never in "
+            "the same commit as the figures it judges (docs/verdicts.md).", ""]
+    text += claims(facts_all, rules) + [""]
+    sag = reports / SAG_CURVE_FILE
+    if sag.is_file():
+        text += sag_claim_lines(json.loads(sag.read_text())) + [""]
     text += [f"- [{n}]({n}.md): " + ("rebuilt from its bags by the last report" if n in rebuilt else
                                      "kept from an earlier report (no bags of it were given to the last one)")
              for n in exps if (reports / f"{n}.md").is_file()]

@@ -334,7 +334,9 @@ def main(argv: list[str] | None = None) -> int:
             except FlightsFailed as exc:
                 unfinished = exc   # the report is made of the others; the exit status says so
             print(f"   flown in {time.monotonic() - t0:.0f} s wall ({max(1, args.jobs)} at a time)")
-        path, rebuilt = report_experiments(names, exps, out, reports)
+        from .verdicts import verdicts
+
+        path, rebuilt = report_experiments(names, exps, out, reports, verdicts().claims)
     except (LaunchError, ScenarioError) as exc:
         print(f"flight-experiment: {exc}", file=sys.stderr)
         return EXIT_FAILED
