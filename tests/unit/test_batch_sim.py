@@ -236,3 +236,12 @@ def test_without_a_compiler_auto_flies_numpy_and_compiled_says_why(params, tmp_p
     with pytest.raises(ValueError, match="unknown batch simulator backend 'gpu'"):
         BatchSimulator(params, lim, backend="gpu")
     assert BatchSimulator(params, lim, backend="auto", integrator="euler").backend == "numpy"
+
+
+def test_compiled_threads_fly_the_same_bits(params):
+    """Vehicles are independent: three threads taking 16 vehicles at a time give one thread's bits."""
+    lim = params.limits("hover")
+    x0, plant, dist = _mixed_batch(params, lim, 300)
+    one, three = [BatchSimulator(plant, lim, backend="compiled", threads=th).run(
+        x0, _pd_policy(params, lim), 0.2, control_period=2e-3, disturbance=dist) for th in (1, 3)]
+    _assert_same(one, three, exact=True)

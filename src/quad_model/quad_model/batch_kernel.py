@@ -13,9 +13,9 @@ functions: ``sin`` and ``cos`` are libm's in both; numpy's float64 ``tan`` on AV
 is its own (SVML), ~1 ulp off libm's for ~0.5 % of arguments, so there the two agree to
 rounding (1e-12 in the tests), and bit for bit with numpy's ``tan`` set to libm's.
 
-Vehicles are independent: a call spreads them over ``threads`` POSIX threads (contiguous
-slices), each vehicle flown through all the call's steps before the next (its state stays in
-cache). Built and cached by ``kernels.build``.
+Vehicles are independent: a call may spread them over ``threads`` POSIX threads (default 1:
+``default_threads``), which take 16 vehicles at a time; each vehicle is flown through all the
+call's steps before the next (its state stays in cache). Built and cached by ``kernels.build``.
 """
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ static inline void rk4(rhs_fn rhs, const double* x, const double* u, const doubl
 }}
 
 typedef struct {{
-  long lo, hi, k0;
+  long *next, B, k0;
   int n_steps, py;
   double dt;
   double *x; const double *u, *m, *fs, *prm; long prm_stride;
@@ -79,13 +79,12 @@ typedef struct {{
 }} job_t;
 
 /* vehicles lo..hi-1 through n_steps steps: the loop of BatchSimulator.run between two policy calls */
-static void *fly(void *arg) {{
-  const job_t *j = (const job_t *)arg;
+static void fly(const job_t *j, long lo, long hi) {{
   const double *r = j->rules;
   const int has_ground = r[0] != 0.0, has_arena = r[2] != 0.0;
   rhs_fn rhs = j->py ? rhs_py : rhs_np;
   long b;
-  for (b = j->lo; b < j->hi; ++b) {{
+  for (b = lo; b < hi; ++b) {{
     if (!j->active[b]) continue;
     double xb[{NX}], xn[{NX}];
     const double *ub = j->u + 4 * b, *mb = j->m + 3 * b, *pb = j->prm + j->prm_stride * b;
@@ -115,31 +114,39 @@ static void *fly(void *arg) {{
     memcpy(j->x + {NX} * b, xb, sizeof xb);
     j->tilt[b] = tilt; j->energy[b] = energy;
   }}
+}}
+
+/* a thread takes CHUNK vehicles at a time until none are left: a thread the OS holds back
+   (the other core busy) delays the call by one chunk, not by a whole slice of the batch */
+#define CHUNK 16
+static void *worker(void *arg) {{
+  const job_t *j = (const job_t *)arg;
+  for (;;) {{
+    long lo = __atomic_fetch_add(j->next, CHUNK, __ATOMIC_RELAXED);
+    if (lo >= j->B) break;
+    fly(j, lo, lo + CHUNK < j->B ? lo + CHUNK : j->B);
+  }}
   return 0;
 }}
 
-/* the whole batch over `threads` threads (the caller's thread takes the last slice, and any slice
-   whose thread could not start): -> the number of threads that ran */
+/* the whole batch on the caller's thread and threads - 1 more (fewer where one cannot start):
+   -> the number of threads that ran */
 int flight_batch_run(long B, int n_steps, long k0, double dt, int py, int threads,
                      double *x, const double *u, const double *m, const double *fs,
                      const double *prm, long prm_stride, const double *rules,
                      unsigned char *active, double *tilt, double *energy, int *reason, long *crash_step) {{
-  job_t jobs[64];
-  pthread_t tid[64];
+  pthread_t tid[63];
+  long next = 0;
   int t, started = 0;
-  if (threads < 1) threads = 1;
+  job_t j = {{&next, B, k0, n_steps, py, dt, x, u, m, fs, prm, prm_stride, rules, active, tilt, energy,
+              reason, crash_step}};
   if (threads > 64) threads = 64;
-  if (threads > B) threads = (int)(B > 0 ? B : 1);
-  for (t = 0; t < threads; ++t) {{
-    job_t jb = {{B * t / threads, B * (t + 1) / threads, k0, n_steps, py, dt, x, u, m, fs, prm, prm_stride,
-                 rules, active, tilt, energy, reason, crash_step}};
-    jobs[t] = jb;
-  }}
+  if (threads <= 1 || B <= CHUNK) {{ fly(&j, 0, B); return 1; }}
   for (t = 0; t < threads - 1; ++t) {{
-    if (pthread_create(&tid[t], 0, fly, &jobs[t]) != 0) break;
+    if (pthread_create(&tid[t], 0, worker, &j) != 0) break;
     ++started;
   }}
-  for (t = started; t < threads; ++t) fly(&jobs[t]);   /* what no thread took, here */
+  worker(&j);
   for (t = 0; t < started; ++t) pthread_join(tid[t], 0);
   return started + 1;
 }}
@@ -147,20 +154,18 @@ int flight_batch_run(long B, int n_steps, long k0, double dt, int py, int thread
 
 
 def default_threads() -> int:
-    """FLIGHT_THREADS if set, else the cores this process may use."""
+    """FLIGHT_THREADS if set, else 1: the sweeps and the dataset run one process per core
+    (``--jobs``), and a second thread per process on a busy core only waits for its share."""
     env = os.environ.get("FLIGHT_THREADS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            raise ValueError(f"FLIGHT_THREADS must be a positive integer, got {env!r}") from None
-        if n < 1:
-            raise ValueError(f"FLIGHT_THREADS must be a positive integer, got {env!r}")
-        return n
+    if not env:
+        return 1
     try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:          # not on Linux
-        return os.cpu_count() or 1
+        n = int(env)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"FLIGHT_THREADS must be a positive integer, got {env!r}")
+    return n
 
 
 class BatchKernel:

@@ -78,7 +78,7 @@ class BatchSimulator:
 
     backend: 'numpy', 'compiled' (RK4 only; OSError where it cannot be built) or 'auto'
     (compiled where it can be, else numpy); threads: the compiled loop's threads (default
-    FLIGHT_THREADS, else the cores)."""
+    FLIGHT_THREADS, else 1: parallel runs are processes, one a core)."""
 
     def __init__(self, params: BebopParams, limits: RotorLimits, dt: float = 1e-3,
                  crash_rules: CrashRules | None = None, integrator: str = "rk4", backend: str = "numpy",
