@@ -121,6 +121,7 @@ def summarize_bag(path: str | Path) -> dict:
     out["commands"] = commands(flight, end)
     refused = flight.event("events_refused")
     out["events_refused"] = dict(refused.get("counts") or {}) if refused else {}
+    out["streams_refused"] = streams_refused(flight.events)
     reason = out["end"]
     out["interrupted"] = (None if reason in FINISHED_REASONS else
                           "no end event in the bag (the plant did not finish)" if reason == NO_END
@@ -130,6 +131,30 @@ def summarize_bag(path: str | Path) -> dict:
         out["gap_seconds"] = round(gap_seconds(flight.gaps), 6)
         out["messages_lost"] = sum(g["messages_lost"] or 0 for g in flight.gaps)
     return out
+
+
+def streams_refused(events: list[dict]) -> dict[str, dict]:
+    """topic -> {"reasons": {reason: n}, "by": [nodes]}: the stream messages refused at the gates
+    (guard.StreamGate) of the run's nodes, from the recorder's ``streams_refused`` event (the
+    recorder subscribes every topic: its counts are the wire's) and every node's own counts (the
+    plant's ``end``, the others' ``timing``); a reason's count is the largest any node saw."""
+    out: dict[str, dict] = {}
+
+    def add(counts: dict, by: str) -> None:
+        for topic, reasons in (counts or {}).items():
+            entry = out.setdefault(topic, {"reasons": {}, "by": []})
+            for why, n in reasons.items():
+                entry["reasons"][why] = max(entry["reasons"].get(why, 0), int(n))
+            if by not in entry["by"]:
+                entry["by"].append(by)
+
+    for e in events:
+        kind = e.get("event")
+        if kind == "streams_refused":
+            add(e.get("counts"), "recorder")
+        elif kind in ("timing", "end") and isinstance(e.get("refused"), dict):
+            add(e["refused"], str(e.get("node") or e.get("src") or "plant"))
+    return dict(sorted(out.items()))
 
 
 def gap_seconds(gaps: list[dict]) -> float:
@@ -212,6 +237,9 @@ def format_summary(summary: dict) -> str:
     if summary.get("events_refused"):
         lines.insert(2, "REFUSED flight/events (not the run's: kept apart on flight/events_refused, in no figure): "
                         + ", ".join(f"{n} {k}" for k, n in summary["events_refused"].items()))
+    for topic, entry in reversed(list((summary.get("streams_refused") or {}).items())):
+        lines.insert(2, f"REFUSED {topic}: " + ", ".join(f"{n} {k}" for k, n in entry["reasons"].items())
+                        + f" (refused by {', '.join(entry['by'])}; kept apart on flight/refused, in no figure)")
     if refused:
         lines.insert(2, "REFUSED rotor_cmd (the plant did not fly them, no figure integrates them): "
                         + ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in refused.items()))

@@ -23,6 +23,7 @@ import time
 
 from flight_ros.faults import process_actions
 from flight_ros.messages import EventSigner, end_event
+from flight_ros.node import SignedPublisher
 
 from .scenario import Scenario
 
@@ -97,7 +98,7 @@ class FaultRunner:
         #: the recorder's one line once its bag cannot be written any more (its record_failed event)
         self.record_failed: str | None = None
         self._exited_at: dict[str, float] = {}   # a recorder's process that exited 0 -> when that was seen
-        self.pub_ack = node.create_publisher(String, topics.FAULT_ACK, LATCHED_QOS)
+        self.pub_ack = SignedPublisher(node, String, topics.FAULT_ACK, LATCHED_QOS, key.hex())
         self.pub_event = node.create_publisher(String, topics.EVENTS, LATCHED_QOS)
         node.create_subscription(String, topics.EVENTS, self._on_event, LATCHED_QOS)
         node.create_subscription(Clock, topics.PROGRESS, self._on_progress,

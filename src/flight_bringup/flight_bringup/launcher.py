@@ -46,6 +46,7 @@ from pathlib import Path
 
 import yaml
 
+from flight_ros.node import SignedPublisher
 from quad_model import guard, topics
 
 from .fault_runner import FaultRunner, NodeDied
@@ -56,6 +57,8 @@ EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf
                "moment_estimator": "moment_estimator", "gcnet_controller": "gcnet_controller",
                "dfbc_indi": "dfbc_indi", "recorder": "recorder", "rogue_commander": "rogue_commander"}
 CONTAINER = "flight_container"
+#: the launcher's own node: the sender of flight/start and flight/fault_ack
+LAUNCHER_NODE = "flight_launcher"
 #: Fast DDS defaults of a run's processes (participant announcements every 250 ms: see the file)
 FASTDDS_PROFILES = Path(__file__).resolve().parent.parent / "config" / "fastdds_profiles.xml"
 # where Fast DDS looks for a default profile file: 2.x (Jazzy's 2.14) reads the first, 3.x the second
@@ -153,6 +156,15 @@ def _recorded_topics(s: Scenario) -> list[str]:
     names = [topics.CLOCK, topics.EVENTS, topics.GROUND_TRUTH, topics.APPLIED_CMD, *_consumers(s)]
     names.append(topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE)
     return list(dict.fromkeys(names))
+
+
+def senders(s: Scenario) -> str:
+    """The ``senders`` parameter of the run's nodes: topic=node for every signed topic, the one node
+    (or the launcher) whose messages on it count (guard.StreamGate refuses a signed one from any other)."""
+    table = {**s.publishers(), topics.CLOCK: "plant", topics.PROGRESS: "plant", topics.APPLIED_CMD: "plant",
+             topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE: s.controller_node,
+             topics.START: LAUNCHER_NODE, topics.FAULT_ACK: LAUNCHER_NODE}
+    return ",".join(f"{t}={n}" for t, n in sorted(table.items()))
 
 
 def _prune(d: dict) -> dict:
@@ -436,7 +448,6 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Empty
 
     from flight_ros.params import format_counts
     from flight_ros.qos import LATCHED_QOS
@@ -467,6 +478,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                               segment_seconds=s.record.segment_seconds,
                               # every node but the plant reports its compute time once it has seen the end
                               expect_timing=",".join([n for n in s.nodes if n != "plant"] + ["recorder"]))
+    for node_params in params.values():
+        node_params["senders"] = senders(s)
     # the run's key goes to the run's processes only, each on a pipe of its own (guard.run_key):
     # never into params.yaml, a parameter service, argv or the environment
     key = guard.new_key()
@@ -512,7 +525,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     # no rclpy signal handlers here: Ctrl-C must raise KeyboardInterrupt so that the finally
     # below stops the graph (the nodes close their bags themselves on SIGINT)
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("flight_launcher", context=ctx)
+    node = rclpy.create_node(LAUNCHER_NODE, context=ctx)
     from rclpy.executors import SingleThreadedExecutor
 
     executor = SingleThreadedExecutor(context=ctx)
@@ -555,10 +568,10 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
             node.create_subscription(Clock, topics.PROGRESS,
                                      lambda m: sim_t.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec),
                                      QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-        start_pub = node.create_publisher(Empty, topics.START, LATCHED_QOS)
+        start_pub = SignedPublisher(node, String, topics.START, LATCHED_QOS, key)
         if on_started is not None:
             on_started(dict(graph.procs))
-        start_pub.publish(Empty())
+        start_pub.publish(String(data="start"))
         if progress:
             from tqdm import tqdm
             # a terminal gets a live bar; a log file gets a line every ~10 s

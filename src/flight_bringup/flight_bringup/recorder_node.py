@@ -20,7 +20,9 @@ until it is stopped.
 """
 from __future__ import annotations
 
+import base64
 import importlib
+import json
 import time
 
 from rclpy.serialization import serialize_message
@@ -39,6 +41,10 @@ from .bag_sink import BagSink
 from .bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
 from .bag_writer import STORAGES
 
+#: /clock values kept waiting for a signed plant message of their stamp (and signed stamps kept)
+CLOCK_PENDING = 256
+#: refused stream messages of one topic written to flight/refused (a flood is counted, not all kept)
+REFUSED_KEPT = 1000
 # a batch goes to the writer when it holds this many messages or is this old [s]
 BATCH_MESSAGES = 512
 BATCH_SECONDS = 0.05
@@ -77,6 +83,7 @@ class RecorderNode(FlightNode):
         self.expect_timing = {n.strip() for n in P["expect_timing"].split(",") if n.strip()}
         self.timing_seen: set[str] = set()
         self.stop_on_end = P["stop_on_end"]
+        names = [n for n in names if n not in (topics.EVENTS_REFUSED, topics.STREAMS_REFUSED)]   # ours, added below
         unknown = [n for n in names if n not in topics.TYPES]
         if unknown:
             raise ValueError(f"recorder: no known type for topic(s) {unknown}; known: {sorted(topics.TYPES)}")
@@ -94,15 +101,32 @@ class RecorderNode(FlightNode):
             self._refused_topic = self.resolve_topic_name(topics.EVENTS_REFUSED)
             entries.append((self._refused_topic, topics.TYPES[topics.EVENTS_REFUSED],
                             [bag_qos(qos_for(topics.EVENTS))]))
+        # stream messages the gates refuse (guard.StreamGate: not signed by the run) are kept apart too
+        self._streams_refused_topic = self.resolve_topic_name(topics.STREAMS_REFUSED)
+        entries.append((self._streams_refused_topic, topics.TYPES[topics.STREAMS_REFUSED],
+                        [bag_qos(qos_for(topics.EVENTS))]))
+        self._refused_kept: dict[str, int] = {}
         # raises BagSinkError (an OSError, one line) when the bag cannot be made: refused at start
         self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
         self._fault_logged = False
         self._events_gate = guard.EventGate(guard.run_key())   # the bag's own check (apart from _on_event's)
+        # /clock cannot carry a tag (a bounded type: guard.StreamSigner's trailer would not fit), so
+        # over DDS a /clock value is recorded only once a signed message of the plant confirms it
+        # (the same stamp): a forged or replayed /clock never reaches the bag or its receive times
+        self._clock_topic = self.resolve_topic_name(topics.CLOCK)
+        self._clock_pending: dict[int, bytes] = {}   # values not confirmed yet -> their bytes
+        self._plant_stamps: dict[int, None] = {}      # recent stamps of signed plant messages (ordered)
+        self._clock_last = -1
+        self._clock_refused: dict[str, int] = {}
+        self._write_clock = None
+        confirming = {self.resolve_topic_name(t) for t in (topics.IMU, topics.ROTOR_SPEEDS, topics.GROUND_TRUTH)}
         for (resolved, msgtype, _), name in zip(entries, names):
             stream = name != topics.EVENTS
             write = self._writer_for(resolved)
             if name == topics.CLOCK:
                 write = self._clock_writer(write)
+            elif resolved in confirming:
+                write = self._confirming_writer(write)
             elif name == topics.EVENTS:
                 write = self._events_writer(write, self._writer_for(self._refused_topic))
             self.stream_subscription(msg_class(msgtype), name, write, qos_for(name), raw=True,
@@ -118,14 +142,63 @@ class RecorderNode(FlightNode):
         self.get_logger().info(f"recording {len(names)} topics to {path} ({storage}); waiting for their publishers")
 
     def _on_clock(self, msg: Clock) -> None:
-        self.now_ns = stamp_ns(msg.clock)
+        if not (self._event_key and self._clock_topic in self.dds_topics):   # else: _confirming_writer's
+            self.now_ns = stamp_ns(msg.clock)
 
     def _clock_writer(self, write):
-        """The recorded /clock's writer, which also keeps the receive time (one subscription, not two)."""
+        """The recorded /clock's writer, which also keeps the receive time (one subscription, not two).
+        Over DDS in a signed run, a value waits for a signed plant message of the same stamp."""
+        self._write_clock = write
+
         def write_clock(data: bytes) -> None:
-            self.now_ns = leading_stamp_ns(data)
-            write(data)
+            ns = leading_stamp_ns(data)
+            if not (self._event_key and self._clock_topic in self.dds_topics):
+                self.now_ns = ns
+                write(data)
+            elif ns <= self._clock_last or ns in self._clock_pending:
+                self._refuse_clock("replay", data)
+            elif ns in self._plant_stamps:
+                self._take_clock(ns, data)
+            else:
+                self._clock_pending[ns] = data
+                if len(self._clock_pending) > CLOCK_PENDING:   # never confirmed: not the plant's
+                    old = min(self._clock_pending)
+                    self._refuse_clock("off-tick", self._clock_pending.pop(old))
         return write_clock
+
+    def _take_clock(self, ns: int, data: bytes) -> None:
+        self._clock_last = ns
+        self.now_ns = max(self.now_ns, ns)
+        for old in [k for k in self._clock_pending if k < ns]:   # older values nothing confirmed
+            self._refuse_clock("off-tick", self._clock_pending.pop(old))
+        self._write_clock(data)
+
+    def _refuse_clock(self, reason: str, data: bytes) -> None:
+        self._clock_refused[reason] = self._clock_refused.get(reason, 0) + 1
+        self.on_refused(self._clock_topic, reason, data)
+
+    def _confirming_writer(self, write):
+        """A signed plant stream's writer that also confirms the /clock value of its stamp."""
+        stamps, pending = self._plant_stamps, self._clock_pending
+
+        def write_confirming(data: bytes) -> None:
+            ns = leading_stamp_ns(data)
+            if ns not in stamps and self._clock_topic in self.dds_topics and self._event_key:
+                stamps[ns] = None
+                self.now_ns = max(self.now_ns, ns)
+                if len(stamps) > CLOCK_PENDING:
+                    del stamps[next(iter(stamps))]
+                clock = pending.pop(ns, None)
+                if clock is not None and ns > self._clock_last:
+                    self._take_clock(ns, clock)
+            write(data)
+        return write_confirming
+
+    def refused_counts(self) -> dict[str, dict[str, int]]:
+        out = super().refused_counts()
+        if self._clock_refused:
+            out[self._clock_topic] = dict(self._clock_refused)
+        return out
 
     def _events_writer(self, write, write_refused):
         """flight/events' writer: what the run's processes signed goes to flight/events, anything
@@ -138,6 +211,23 @@ class RecorderNode(FlightNode):
                 self.warn(f"event_{why}", f"refused a flight/events message ({why}); recorded apart")
                 write_refused(data)
         return write_event
+
+    def on_refused(self, topic: str, reason: str, data: bytes) -> None:
+        """A stream message no process of the run signed: into flight/refused (JSON: topic, reason,
+        its stamp where it has one, its bytes in base64; the first REFUSED_KEPT of a topic), never
+        onto its topic, so that no figure reads it; counted by its gate."""
+        super().on_refused(topic, reason, data)
+        kept = self._refused_kept.get(topic, 0)
+        if kept >= REFUSED_KEPT:
+            return
+        self._refused_kept[topic] = kept + 1
+        try:
+            stamp = leading_stamp_ns(data)
+        except Exception:   # too short for a stamp
+            stamp = None
+        text = json.dumps({"topic": topic, "reason": reason, "stamp_ns": stamp,
+                           "cdr": base64.b64encode(data).decode()})
+        self._writer_for(self._streams_refused_topic)(serialize_message(String(data=text)))
 
     def _writer_for(self, topic: str):
         batch = self._batch
@@ -202,6 +292,12 @@ class RecorderNode(FlightNode):
         refused = self._events_gate.refused
         if refused and not self.sink.failed:   # into the bag itself: the flight has ended, nobody listens
             self.event_seq_into_bag("events_refused", counts=dict(refused))
+        for data in self._clock_pending.values():   # never confirmed by the flight's end
+            self._refuse_clock("off-tick", data)
+        self._clock_pending.clear()
+        streams = self.refused_counts()
+        if streams and not self.sink.failed:
+            self.event_seq_into_bag("streams_refused", counts=streams, kept=dict(self._refused_kept))
         self._flush()
         rc = self.sink.close({"recorder_messages": str(self.sink.sent), "recorder_dropped": "0",
                               "recorder_batches": str(self.batches), "recorder_max_batch": str(self.max_batch)})

@@ -41,10 +41,16 @@ BATCH_PERIOD = 0.005
 class StreamPublisher:
     """Publish to local subscribers (intra-process) and, when any is matched, to DDS ones."""
 
-    def __init__(self, node: Node, msg_type, topic: str, qos: QoSProfile, bus: "intra.IntraProcessBus | None"):
+    def __init__(self, node: Node, msg_type, topic: str, qos: QoSProfile, bus: "intra.IntraProcessBus | None",
+                 key: bytes = b""):
         self._pub = node.create_publisher(msg_type, topic, qos)
         self.topic = self._pub.topic_name
         self._bus = bus
+        # what goes over DDS carries the run's tag (guard.StreamSigner); intra-process deliveries
+        # never leave the process, so they need none. Events sign their own text (guard.sign_event).
+        signer = (guard.StreamSigner(key, self.topic, node.get_name())
+                  if key and topic != topics.EVENTS and signable(msg_type) else None)
+        self._sign = signer.sign if signer is not None else _unsigned
         self._remote = 0
         self._next_check = 0.0
         if bus is not None:
@@ -62,7 +68,7 @@ class StreamPublisher:
         if self._bus is not None:
             self._bus.deliver(self.topic, msg)
             if self._bus.dds_always:
-                self._pub.publish(serialize(msg))
+                self._pub.publish(self._sign(serialize(msg)))
                 return
             # a DDS publish costs 10-40 us even with nobody listening: only when a subscriber in
             # another process is matched (looked up every 50 ms while there is none, then every
@@ -74,7 +80,43 @@ class StreamPublisher:
             if not self._remote:
                 return
         # CDR bytes from flight_ros.cdr: a third of what rclpy's conversion costs for these types
-        self._pub.publish(serialize(msg))
+        self._pub.publish(self._sign(serialize(msg)))
+
+
+def signable(msg_type) -> bool:
+    """True when messages of this type can carry the trailer: Fast DDS refuses a payload larger than
+    a bounded type's largest (rosgraph_msgs/Clock: a Time and nothing else), so only types with a
+    string or an unbounded sequence somewhere in them can."""
+    import importlib
+
+    for t in msg_type.get_fields_and_field_types().values():
+        if t == "string" or (t.startswith("sequence<") and "," not in t):   # unbounded
+            return True
+        if "/" in t and not t.startswith("sequence<"):
+            pkg, name = t.split("/")
+            if signable(getattr(importlib.import_module(f"{pkg}.msg"), name)):
+                return True
+    return False
+
+
+def _unsigned(data: bytes) -> bytes:
+    return data
+
+
+class SignedPublisher:
+    """A plain rclpy node's publisher whose messages carry the run's tag (the launcher's
+    flight/start and flight/fault_ack, which the plant's gates check). ``key``: hex, "" for none."""
+
+    def __init__(self, node: Node, msg_type, topic: str, qos: QoSProfile, key: str):
+        self._pub = node.create_publisher(msg_type, topic, qos)
+        self._sign = (guard.StreamSigner(bytes.fromhex(key), self._pub.topic_name, node.get_name()).sign
+                      if key else _unsigned)
+
+    def publish(self, msg) -> None:
+        self._pub.publish(self._sign(serialize(msg)))
+
+    def get_subscription_count(self) -> int:
+        return self._pub.get_subscription_count()
 
 
 class FaultyPublisher:
@@ -95,6 +137,29 @@ class FaultyPublisher:
         out = self._faults.apply(msg, ns) if f is not None else msg
         if out is not None:
             self._inner.publish(out)
+
+
+def _rclpy_decoder(msg_type) -> Callable[[bytes], Any]:
+    """bytes -> an rclpy message of a type without a fast path (flight/start, flight/fault_ack)."""
+    from rclpy.serialization import deserialize_message
+
+    def decode(data: bytes) -> Any:
+        try:
+            return deserialize_message(data, msg_type)
+        except Exception as exc:   # rclpy raises its own RCLError types here
+            raise MalformedMessage(f"{msg_type.__name__}: {exc}") from None
+    return decode
+
+
+def parse_senders(text: str) -> dict[str, str]:
+    """"imu=plant,state/odom=ekf" -> {"imu": "plant", "state/odom": "ekf"} (the ``senders`` parameter)."""
+    out = {}
+    for item in filter(None, (i.strip() for i in text.split(","))):
+        topic, sep, node = item.rpartition("=")
+        if not sep or not topic or not node:
+            raise ValueError(f"senders: {item!r} is not topic=node")
+        out[topic] = node
+    return out
 
 
 def _header_key(msg) -> int:
@@ -131,6 +196,8 @@ class FlightNode(Node):
         "start_after": Param(0.0, "s (sim), ignore inputs stamped before this (a respawned node; 0: none)"),
         "expect_subscribers": Param("", "topic=n,...: a respawned node is ready once each of these streams has "
                                         "n subscribers matched (set by the launcher; default 1 each)"),
+        "senders": Param("", "topic=node,...: the one node of the run that may publish each topic (set by the "
+                             "launcher; a signed message from another is refused as 'unknown sender')"),
     }
     PUBLISHES: tuple[str, ...] = ()
     SUBSCRIBES: tuple[str, ...] = ()
@@ -154,6 +221,7 @@ class FlightNode(Node):
         self._topic_faults = decode(self.params.pop("faults"))
         self._start_after_ns = round(self.params.pop("start_after") * 1e9)
         self._expect_subscribers = parse_counts(self.params.pop("expect_subscribers"))
+        self._senders = {self.resolve_topic_name(t): n for t, n in parse_senders(self.params.pop("senders")).items()}
         self._stream_inputs: set[str] = set()   # a respawned node's input streams ...
         self._heard: set[str] = set()           # ... and those a message has come on
         self.bus = intra.current_bus()
@@ -165,6 +233,9 @@ class FlightNode(Node):
         # events are signed with the run's key, each sender numbering its own (quad_model.guard)
         self._event_key = guard.run_key()
         self.event_signer = EventSigner(self._event_key, self.get_name())
+        #: resolved topic -> the gate its DDS messages pass (guard.StreamGate; none without a key)
+        self.stream_gates: dict[str, guard.StreamGate] = {}
+        self.dds_topics: set[str] = set()   # resolved topics this node subscribes over DDS
         self._batched: list = []   # subscriptions taken by _take_batched, not by the executor
         self._batch_timer = None
 
@@ -173,7 +244,7 @@ class FlightNode(Node):
                          intra: bool = True) -> StreamPublisher:
         """A publisher; ``intra=False`` keeps the topic on DDS even inside a container (a topic that
         nodes of several processes publish, such as flight/events)."""
-        pub = StreamPublisher(self, msg_type, topic, qos, self.bus if intra else None)
+        pub = StreamPublisher(self, msg_type, topic, qos, self.bus if intra else None, self._event_key)
         if qos is STREAM_QOS:
             self._streams_out.append(pub)
         mine = [f for f in self._topic_faults if self.resolve_topic_name(f.topic) == pub.topic]
@@ -221,29 +292,63 @@ class FlightNode(Node):
                 _add(_key(msg), _now() - t0)
 
         decode = None if raw else deserializer(msg_type)
+        if decode is None and not raw:
+            decode = _rclpy_decoder(msg_type)
+        gated = bool(self._event_key) and resolved != self.resolve_topic_name(topics.EVENTS) and signable(msg_type)
 
         def make_dds() -> None:
+            self.dds_topics.add(resolved)
             create = self._create_batched if batched else self.create_subscription
+            if gated:   # the run's tag checked on the bytes, before anything reads them
+                inner = on_bytes if decode is not None else callback
+                create(msg_type, topic, self._gated(resolved, inner), qos, raw=True)
+                return
             if decode is None:
                 create(msg_type, topic, callback, qos, raw=raw)
                 return
-
-            # the stream types come as CDR and are read into views (flight_ros.cdr): a tenth of
-            # the cost of rclpy building the message (62 us for an Odometry)
-            def on_bytes(data: bytes, _inner=callback, _decode=decode) -> None:
-                try:
-                    msg = _decode(data)
-                except MalformedMessage as exc:
-                    self.warn(f"malformed:{resolved}", f"dropped a message on {resolved}: {exc}")
-                    return
-                _inner(msg)
-
             create(msg_type, topic, on_bytes, qos, raw=True)
+
+
+        # the stream types come as CDR and are read into views (flight_ros.cdr): a tenth of
+        # the cost of rclpy building the message (62 us for an Odometry)
+        def on_bytes(data: bytes, _inner=callback, _decode=decode) -> None:
+            try:
+                msg = _decode(data)
+            except MalformedMessage as exc:
+                self.warn(f"malformed:{resolved}", f"dropped a message on {resolved}: {exc}")
+                return
+            _inner(msg)
 
         if self.bus is None or not intra:
             make_dds()
         else:
             self.bus.request_subscription(resolved, callback, raw, make_dds)
+
+    def _gated(self, topic: str, inner: Callable[[bytes], None]) -> Callable[[bytes], None]:
+        """``inner`` behind this topic's gate: it gets the payload of messages the run's processes
+        signed (each once, in order); the others are counted by reason, logged and dropped
+        (``on_refused``)."""
+        gate = self.stream_gates.get(topic)
+        if gate is None:
+            sender = self._senders.get(topic)
+            gate = self.stream_gates[topic] = guard.StreamGate(self._event_key, topic, (sender,) if sender else ())
+        check, refused = gate.check, self.on_refused
+
+        def gated(data: bytes) -> None:
+            payload = check(data)
+            if payload is None:
+                refused(topic, gate.last_reason, data)
+            else:
+                inner(payload)
+        return gated
+
+    def on_refused(self, topic: str, reason: str, data: bytes) -> None:
+        """A message refused at ``topic``'s gate (already counted there): logged. Override to keep it."""
+        self.warn(f"refused:{topic}:{reason}", f"refused a message on {topic} ({reason})", first=3, every=1000)
+
+    def refused_counts(self) -> dict[str, dict[str, int]]:
+        """topic -> reason -> messages this node's gates refused (empty when none was)."""
+        return {t: dict(g.refused) for t, g in sorted(self.stream_gates.items()) if g.refused}
 
     def _create_batched(self, msg_type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
                         raw: bool) -> None:
@@ -319,7 +424,7 @@ class FlightNode(Node):
         if ev is not None:
             self._timing_reported = True
             c = self.tick_timer.summary()
-            self.event("timing", ev.get("t", 0.0), node=self.get_name(), compute=c)
+            self.event("timing", ev.get("t", 0.0), node=self.get_name(), compute=c, refused=self.refused_counts())
             self.get_logger().info(f"compute per tick: p50 {c['p50_ms']} ms, p99 {c['p99_ms']} ms, "
                                    f"max {c['max_ms']} ms, mean {c['mean_ms']} ms over {c['n']} ticks")
 

@@ -126,3 +126,99 @@ class EventGate:
     def _refuse(self, why: str) -> str:
         self.refused[why] = self.refused.get(why, 0) + 1
         return why
+
+
+# -- every stream: a trailer after the CDR payload (rclpy and DDS readers ignore trailing bytes;
+# the recorder strips it, so that the bag holds the plain message every tool reads)
+#: why a stream message was refused, in the order the checks run
+STREAM_REFUSALS = ("unsigned", "bad tag", "unknown sender", "replay", "off-tick")
+_MAGIC = b"SG1"
+_TAG = 16
+_FIXED = 4 + 8 + 4 + 1 + len(_MAGIC) + _TAG   # session, seq, payload length, role length, magic, tag
+_SEQ_LEN = struct.Struct("<QI")
+
+
+def _pad4(n: int) -> int:
+    return -n % 4
+
+
+def _stream_hasher(key: bytes, topic: str):
+    """A keyed BLAKE2b primed with the topic (each message's hasher is a copy: the key schedule
+    and the topic are hashed once per publisher, not per message)."""
+    h = hashlib.blake2b(key=key, digest_size=_TAG)
+    h.update(b"stream\0" + topic.encode() + b"\0")
+    return h
+
+
+class StreamSigner:
+    """One publisher's signing of its CDR payloads. The trailer, after the payload padded to 4 bytes:
+    role (NUL-padded to 4), session (4 random bytes), seq (u64), the payload's length (u32), the
+    role's length (u8), magic ``SG1`` and the tag: a keyed BLAKE2b (16 bytes) of the topic and of
+    everything before it (stamp, names, every field). Every part is a multiple of 4 bytes long, as
+    DDS pads payloads to 4 (a trailer read from the end must not move). ``role``: the publishing
+    node's name; ``seq``: this publisher's message count (from 1), so that a subscriber refuses
+    replays and reorderings."""
+
+    def __init__(self, key: bytes, topic: str, role: str):
+        if not key:
+            raise ValueError("a stream signer needs the run's key")
+        role_b = role.encode()
+        if not 0 < len(role_b) < 256:
+            raise ValueError(f"a sender's role must be 1..255 bytes, got {role!r}")
+        self._h = _stream_hasher(key, topic)
+        self._role = role_b + b"\0" * _pad4(len(role_b)) + secrets.token_bytes(4)
+        self._tail = bytes((len(role_b),)) + _MAGIC
+        self.seq = 0
+
+    def sign(self, payload: bytes) -> bytes:
+        """CDR bytes -> the same bytes with this publisher's signed trailer."""
+        self.seq += 1
+        n = len(payload)
+        signed = b"".join((payload, b"\0" * _pad4(n), self._role, _SEQ_LEN.pack(self.seq, n), self._tail))
+        h = self._h.copy()
+        h.update(signed)
+        return signed + h.digest()
+
+
+class StreamGate:
+    """One subscription's check of a signed stream: a message counts only when its tag is the run's
+    for this topic, its role is one of ``senders`` (empty: any signed role) and its sequence number
+    comes after the last one taken from that sender (role and session). ``check`` -> the payload
+    without the trailer, or None; ``refused`` counts the others by reason (STREAM_REFUSALS)."""
+
+    def __init__(self, key: bytes, topic: str, senders=()):
+        self._h = _stream_hasher(key, topic)
+        self.topic = topic
+        self.senders = frozenset(s.encode() for s in senders)
+        self.refused: dict[str, int] = {}
+        self.last_reason: str | None = None
+        self._last: dict[bytes, int] = {}
+
+    def check(self, data: bytes) -> bytes | None:
+        n = len(data)
+        end = n - _TAG
+        if n < _FIXED + 8 or data[end - len(_MAGIC):end] != _MAGIC:
+            return self._refuse("unsigned")
+        rl = data[end - len(_MAGIC) - 1]
+        fixed = end - (_FIXED - _TAG)        # where session, seq and the lengths begin
+        start = fixed - rl - _pad4(rl)        # where the trailer (the role first) begins
+        seq, plen = _SEQ_LEN.unpack_from(data, fixed + 4)
+        if rl == 0 or start < 4 or not 4 <= plen <= start:
+            return self._refuse("unsigned")
+        h = self._h.copy()
+        h.update(data[:end])
+        if not hmac.compare_digest(h.digest(), data[end:]):
+            return self._refuse("bad tag")
+        role = data[start:start + rl]
+        if self.senders and role not in self.senders:
+            return self._refuse("unknown sender")
+        sender = data[start:fixed + 4]   # role and session
+        if seq <= self._last.get(sender, 0):
+            return self._refuse("replay")
+        self._last[sender] = seq
+        return data[:plen]
+
+    def _refuse(self, why: str) -> None:
+        self.refused[why] = self.refused.get(why, 0) + 1
+        self.last_reason = why
+        return None

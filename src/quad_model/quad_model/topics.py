@@ -14,11 +14,12 @@ ROTOR_CMD = "rotor_cmd"                  # sensor_msgs/JointState, commanded rad
 APPLIED_CMD = "plant/applied_cmd"        # std_msgs/Float64MultiArray: the commands the plant applied, a
 #                                          row [t s, w1..w4 rad/s] per tick, APPLIED_BATCH ticks a message
 READY = "flight/ready"                   # std_msgs/String: a node's name once its inputs are all matched
-START = "flight/start"                   # std_msgs/Empty, latched: the launcher's go
+START = "flight/start"                   # std_msgs/String "start", latched: the launcher's go (signed)
 FAULT_ACK = "flight/fault_ack"           # std_msgs/String, latched: the launcher applied process fault <data>
 PROGRESS = "flight/progress"             # rosgraph_msgs/Clock at 10 Hz sim: the launcher's progress bar
 EVENTS = "flight/events"                 # std_msgs/String, JSON: crashes, switches, failsafes, laps
 EVENTS_REFUSED = "flight/events_refused"  # std_msgs/String: events the recorder refused (not the run's), kept apart
+STREAMS_REFUSED = "flight/refused"       # std_msgs/String, JSON: stream messages the recorder refused (kept apart)
 TARGET = "controller/target"             # geometry_msgs/PoseStamped: the controller's current target
 REFERENCE = "dfbc/reference"             # nav_msgs/Odometry: the DFBC reference sample
 
@@ -42,6 +43,7 @@ TYPES = {
     APPLIED_CMD: "std_msgs/msg/Float64MultiArray",
     EVENTS: "std_msgs/msg/String",
     EVENTS_REFUSED: "std_msgs/msg/String",
+    STREAMS_REFUSED: "std_msgs/msg/String",
     TARGET: "geometry_msgs/msg/PoseStamped",
     REFERENCE: "nav_msgs/msg/Odometry",
 }

@@ -46,9 +46,10 @@ import numpy as np
 import rclpy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty, Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from flight_ros import messages as msgs
+from flight_ros.cdr import leading_stamp_ns
 from flight_ros.container import node_main
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
@@ -240,7 +241,7 @@ class PlantNode(FlightNode):
         self._graph_topics = [self.resolve_topic_name(t) for t in topics.TYPES]
         self.declare_event_publisher()
         self.stream_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, timed=False)
-        self.stream_subscription(Empty, topics.START, self._on_start, LATCHED_QOS, timed=False)
+        self.stream_subscription(String, topics.START, self._on_start, LATCHED_QOS, timed=False)
         self.event_subscription(self._on_event)   # only the run's events (a forged end or death)
         if self._holds:
             self.stream_subscription(String, topics.FAULT_ACK, lambda m: self._acks.add(int(m.data)), LATCHED_QOS,
@@ -256,7 +257,7 @@ class PlantNode(FlightNode):
                                f"{self.core.dynamics_impl}; waiting for "
                                f"{'the flight/start signal' if self.wait_for_start else 'rotor_cmd'}")
 
-    def _on_start(self, _msg: Empty) -> None:
+    def _on_start(self, _msg: String) -> None:
         self.started = True
 
     def _on_event(self, msg: String) -> None:
@@ -297,7 +298,19 @@ class PlantNode(FlightNode):
         now = _gids_by_key(self._endpoints()) if wanted else {}
         return all(len(now.get(key, set()) - self._known_gids.get(key, set())) >= n for key, n in wanted.items())
 
-    def _refuse(self, why: str, msg: JointState, ns: int) -> None:
+    def on_refused(self, topic: str, reason: str, data: bytes) -> None:
+        """A rotor_cmd refused at its gate (unsigned, bad tag, another sender, a replay) counts as
+        foreign, as a command whose own tag fails does."""
+        if topic == self.resolve_topic_name(topics.ROTOR_CMD):
+            try:
+                ns = leading_stamp_ns(data)
+            except Exception:   # too short even for a stamp
+                ns = -1
+            self._refuse("foreign", None, ns)
+        else:
+            super().on_refused(topic, reason, data)
+
+    def _refuse(self, why: str, msg: JointState | None, ns: int) -> None:
         self.refused[why] += 1
         if self.refused[why] == 1:
             pubs = sorted({i.node_name for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topics.ROTOR_CMD))})
@@ -553,7 +566,8 @@ class PlantNode(FlightNode):
         rtf = self.core.t / wall if wall > 0 else None
         self.event("end", self.core.t, reason=end_reason, ticks=self.core.tick_index, cmd_timeouts=self.timeouts,
                    rejected_cmds=self.bad_cmds, foreign_cmds=self.refused["foreign"],
-                   out_of_tick_cmds=self.refused["out_of_tick"], wall_s=round(wall, 3),
+                   out_of_tick_cmds=self.refused["out_of_tick"], refused=self.refused_counts(),
+                   wall_s=round(wall, 3),
                    real_time_factor=round(rtf, 3) if rtf else None, lockstep=self.lockstep,
                    cmd_latency=stats_ms(self.latency.hist), deadline_misses=self.deadline_misses,
                    tick_lateness=stats_ms(self.lateness), compute=self.compute.summary())
