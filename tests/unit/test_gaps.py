@@ -61,24 +61,29 @@ def test_plant_core_caps_commands_by_the_battery_and_delays_them():
 
 
 def test_a_sweep_resumes_reads_the_tolerated_range_and_flies_the_same_on_dask(tmp_path):
-    """Two points of the roll-moment map of the nominal hover network (short flights): it holds
-    the target without the moment and loses it under 0.1 N m; run again, the sweep flies nothing;
-    the tolerated range is read from the points; and the same sweep on a 2-worker Dask
-    LocalCluster gives the same figures."""
+    """Two points of the roll-moment map of the nominal hover network (short flights) on two seed
+    sets: it holds the target without the moment and loses it under 0.1 N m; run again, the sweep
+    flies nothing; the sets pool into one rate with its interval, from which the tolerated range
+    is read; and the same sweep on a 2-worker Dask LocalCluster gives the same figures."""
     from distributed import LocalCluster
 
     from flight_bringup.robustness import sweep
-    from flight_bringup.robustness_points import tolerated
+    from flight_bringup.robustness_points import pooled, tolerated
 
     lines = []
-    kw = dict(n=2, values={"moment": [0.0, 0.1]}, window=1.0)
+    kw = dict(n=3, values={"moment": [0.0, 0.1]}, window=1.0, seed_sets=2)
     pts = sweep(tmp_path / "local", ["hover_nominal"], ["moment"], progress=lines.append, **kw)
-    assert [p["value"] for p in pts] == [0.0, 0.1] and len(lines) == 2
+    assert [(p["value"], p["seed_set"]) for p in pts] == [(0.0, 0), (0.1, 0), (0.0, 1), (0.1, 1)] and len(lines) == 4
     assert pts[0]["success"] == 1.0 and pts[1]["success"] < 1.0
-    assert tolerated(pts, "hover_nominal", "moment") == (0.0, 0.0)
+    assert sum(pts[1]["outcomes"].values()) == 3 and pts[0]["outcomes"]["success"] == 3
+    both = pooled(pts)
+    assert [(p["k"], p["n"]) for p in both] == [(6, 6), (pts[1]["k"] + pts[3]["k"], 6)]
+    assert both[0]["interval"][0] == pytest.approx(0.6097, abs=1e-4)     # Wilson's lower end of 6/6
+    assert tolerated(both, "hover_nominal", "moment", 0.9) is None        # 6 of 6 cannot show 90 %
+    assert tolerated(both, "hover_nominal", "moment", 0.6) == (0.0, 0.0)
     again = []
     assert sweep(tmp_path / "local", ["hover_nominal"], ["moment"], progress=again.append, **kw) == pts
-    assert again == ["2 of 2 points recorded earlier"]
+    assert again == ["4 of 4 points recorded earlier"]
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         dask = sweep(tmp_path / "dask", ["hover_nominal"], ["moment"], scheduler=cluster.scheduler_address,
                      progress=lambda _: None, **kw)
@@ -123,17 +128,21 @@ def test_the_estimator_loop_flies_with_the_ekf_and_loses_it_past_the_apply_delay
     assert err[1] == pytest.approx(0.3, abs=0.01) and res.energy[1] == 0.0
 
 
-def test_spot_points_pick_a_safe_an_edge_and_a_failing_value():
+def test_spot_points_pick_the_safe_the_edge_points_and_the_first_past_the_range():
     from flight_bringup.robustness_spot import spot_points
 
-    pts = [{"controller": "c", "axis": "kw", "value": v, "success": s}
+    pts = [{"controller": "c", "axis": "kw", "value": v, "success": s, "interval": [s - 0.01, s]}
            for v, s in ((-25, 0.2), (-20, 0.95), (-10, 1.0), (0, 1.0), (10, 1.0), (20, 0.5), (25, 0.0))]
-    assert spot_points(pts, "c", "kw") == [("safe", 0), ("edge", -20), ("past", -25)]
-    flat = [{**p, "success": 1.0} for p in pts]
-    # nothing fails: no point past it, both ends of the range instead
+    # the rate crosses 0.9 between -25 and -20 and between 10 and 20: all four are edge points
+    assert spot_points(pts, "c", "kw") == [("safe", 0), ("edge", -25), ("edge", -20), ("edge", 10), ("edge", 20)]
+    flat = [{**p, "success": 1.0, "interval": [0.99, 1.0]} for p in pts]
+    # nothing crosses: the ends of the range instead
     assert spot_points(flat, "c", "kw") == [("safe", 0), ("edge", -25), ("edge", 25)]
-    only = [{**p, "success": 1.0 if p["value"] == 0 else 0.0} for p in pts]     # the range is the nominal alone
-    assert spot_points(only, "c", "kw") == [("safe", 0), ("past", -10), ("past", -20)]
+    # a rate above the criterion whose interval reaches below it: an edge by its rate, past the range
+    # by its interval
+    loose = [{**p, "interval": [0.8, 1.0]} if p["value"] == 10 else p for p in pts]
+    assert ("edge", 10) in spot_points(loose, "c", "kw")
+    assert spot_points(pts, "c", "tau") == []                       # a map not swept
 
 
 def test_the_fifth_claim_search_adds_each_gap_to_the_side_weight():

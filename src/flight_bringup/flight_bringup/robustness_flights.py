@@ -36,8 +36,8 @@ WEIGHT_ALPHAS = tuple(round(0.7 + 0.05 * i, 2) for i in range(22))        # 0.70
 #: the gaps it tries on top of the weight (axis -> values)
 WEIGHT_GAPS = {"battery_sag": (0, 5, 10, 15, 20), "kw": (-10, -20), "tau": (2.0, 3.0), "cmd_delay": (2,),
                "mass": (20,), "inertia": (30,), "drag": (3.0,), "sag_kw": (5, 10, 15)}
-#: m, spread of the DFBC's start position over its seeds (seed 0 starts exactly at the corner)
-DFBC_START_SPREAD = 0.05
+#: how a flight of a map ends (verdicts.yaml: maps): a failure is the first class that fits
+OUTCOMES = ("success", "crash", "saturation", "offset", "no_reach")
 
 
 def simulator() -> str:
@@ -45,42 +45,112 @@ def simulator() -> str:
     return os.environ.get("FLIGHT_BATCH_SIM", "auto")
 
 
-def hover_states(n: int, adaptive: bool, seed: int = SEED) -> np.ndarray:
-    """(n, 16) initial states from the near region of the hover box (the same for every point)."""
+def point_rng(seed_set: int, axis: str, value: float) -> np.random.Generator:
+    """The draws of one map point in one seed set: a generator of its own, seeded from (SEED,
+    seed set, axis, value), so that every point and every seed set gets fresh, independent
+    draws, and the controllers of a kind the same ones at a point (paired comparisons)."""
+    import zlib
+
+    key = zlib.crc32(f"{axis}={float(value):g}".encode())
+    return np.random.default_rng(np.random.SeedSequence([SEED, int(seed_set), key]))
+
+
+def hover_states(n: int, adaptive: bool, seed: int = SEED, rng: np.random.Generator | None = None) -> np.ndarray:
+    """(n, 16) initial states from the near region of the hover box, drawn with ``rng`` (default:
+    a generator seeded with ``seed``)."""
     from gcnet_training.scenarios import load_scenario
 
     sc = load_scenario("hover_adaptive" if adaptive else "hover_nominal", region="near")
-    return sc.sample_uniform(np.random.default_rng(seed), n)[:, :16]
+    return sc.sample_uniform(np.random.default_rng(seed) if rng is None else rng, n)[:, :16]
 
 
-def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: float = WINDOW) -> list[dict]:
+def point_starts(keys: list[tuple[str, float]], n: int, seed_set: int, draw) -> np.ndarray:
+    """(len(keys) * n, 16): each point's n starts, ``draw(n, rng)`` with the point's own
+    generator (``point_rng``)."""
+    return np.concatenate([draw(n, point_rng(seed_set, a, v)) for a, v in keys])
+
+
+def outcomes(success: np.ndarray, crashed: np.ndarray, at_limit: np.ndarray | None = None,
+             offset: np.ndarray | None = None) -> dict[str, int]:
+    """(B,) per flight: success, crashed, the share of its control ticks with a rotor command at
+    the plant's reachable limit (None: not measured), steadily off the target (hover; None: not
+    a hover) -> the count of each of OUTCOMES (verdicts.yaml: maps; a failure is the first
+    class that fits: crash, saturation, offset, no_reach)."""
+    from .verdicts import verdicts
+
+    rule = verdicts().maps
+    B = len(success)
+    sat = np.zeros(B, bool) if at_limit is None else np.asarray(at_limit) >= rule.saturation_fraction
+    off = np.zeros(B, bool) if offset is None else np.asarray(offset, bool)
+    cls = np.where(success, 0, np.where(crashed, 1, np.where(sat, 2, np.where(off, 3, 4))))
+    return {name: int(np.sum(cls == i)) for i, name in enumerate(OUTCOMES)}
+
+
+def steady_offset(final_error: np.ndarray, final_speed: np.ndarray) -> np.ndarray:
+    """(B,) hover flights that end still (under maps.settled_speed_m_s) within maps.offset_max_m of
+    the target: a failure of these is a steady offset, not a loss of control."""
+    from .verdicts import verdicts
+
+    rule = verdicts().maps
+    return (np.asarray(final_error) < rule.offset_max_m) & (np.asarray(final_speed) < rule.settled_speed_m_s)
+
+
+class _Recorder:
+    """A policy as ``gcnet_training.evaluate.fly`` calls it (every attribute the policy's), which
+    also records, per vehicle, how many control ticks a rotor command reached the plant's
+    reachable limit u_max (a command at or above it is flown as u_max), and the last input's
+    position and velocity (one control period before the end)."""
+
+    def __init__(self, policy, u_max, batch: int):
+        self.__dict__.update(policy=policy, u_max=np.reshape(np.asarray(u_max, float), (-1, 1)),
+                             top=np.zeros(batch), ticks=0, last=np.zeros((batch, 6)))
+
+    def __getattr__(self, name):
+        return getattr(self.__dict__["policy"], name)
+
+    def __call__(self, inp):
+        u = np.asarray(self.policy(inp), dtype=float)
+        self.top += np.any(u >= self.u_max - 1e-3, axis=1)
+        self.ticks += 1
+        self.last = np.array(inp, dtype=float)[:, :6]
+        return u
+
+    def at_limit(self) -> np.ndarray:
+        return self.top / max(self.ticks, 1)
+
+
+def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: float = WINDOW,
+               seed_set: int = 0) -> list[dict]:
     """Points (axis, value) of one controller's maps, flown together in one batch (each point's
-    n vehicles with its own plant: ``BatchPlant.stack``) -> their figures (JSON-ready). A flight
-    lasts window + 4 s; the batch simulator's cost is mostly per step, so stacking points is
-    what makes a map cheap."""
+    n vehicles with its own plant: ``BatchPlant.stack``, and its own draws of seed set
+    ``seed_set``: ``point_rng``) -> their figures (JSON-ready): success fraction, k successes
+    of n, the outcome of each flight counted (``outcomes``). A hover flight lasts window + 4 s;
+    the batch simulator's cost is mostly per step, so stacking points is what makes a map cheap."""
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy
     from gcnet_training.evaluate import fly
     from quad_model import load_params
 
     if controller in DFBC_CONTROLLERS:
-        return fly_dfbc_points(controller, keys, n)
+        return fly_dfbc_points(controller, keys, n, seed_set)
     if controller == WEIGHT_CONTROLLER:
-        return fly_weight_points(keys, list(WEIGHT_ALPHAS))
+        return fly_weight_points(keys, list(WEIGHT_ALPHAS), seed_set)
     if controller in TRACK_CONTROLLERS:
-        return fly_track_points(controller, keys, n)
+        return fly_track_points(controller, keys, n, seed_set)
     if controller not in HOVER_CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; known: {list(CONTROLLERS)}")
     policy = GcnetPolicy.load(model_path(HOVER_CONTROLLERS[controller]))
     if any(AXES[a].estimator for a, _ in keys):
         if not all(AXES[a].estimator for a, _ in keys):
             raise ValueError("fly estimator axes and batch-simulator axes in separate runs")
-        return fly_estimated_points(controller, policy, keys, n, window)
+        return fly_estimated_points(controller, policy, keys, n, window, seed_set)
     p = load_params()
     plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
-    x0 = np.tile(hover_states(n, policy.adaptive), (len(keys), 1))
+    x0 = point_starts(keys, n, seed_set, lambda k, rng: hover_states(k, policy.adaptive, rng=rng))
+    st = BatchPlant.stack(plants, n)
+    rec = _Recorder(policy, st.u_max, len(x0))
     t0 = time.perf_counter()
-    m = fly(policy, x0, np.full(len(x0), window), np.ones(len(x0)), plant=BatchPlant.stack(plants, n),
+    m = fly(rec, x0, np.full(len(x0), window), np.ones(len(x0)), plant=st,
             moment_lag=estimator_lag(len(x0)), backend=simulator())
     wall = round((time.perf_counter() - t0) / len(keys), 2)
     out = []
@@ -88,7 +158,9 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
         sl = slice(i * n, (i + 1) * n)
         ok, crashed = m.success[sl], m.crashed[sl]
         fine = ~crashed
+        off = steady_offset(m.final_pos_err[sl], np.linalg.norm(rec.last[sl, 3:6], axis=1))
         out.append({"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
+                    "seed_set": seed_set, "k": int(ok.sum()), "outcomes": outcomes(ok, crashed, rec.at_limit()[sl], off),
                     "success": float(np.mean(ok)), "crashes": int(crashed.sum()),
                     "arrival_median_s": float(np.nanmedian(m.arrival[sl][ok])) if ok.any() else None,
                     "energy_median": float(np.median(m.energy[sl][fine])) if fine.any() else None,
@@ -124,11 +196,12 @@ def hover_verdicts(t: np.ndarray, x: np.ndarray, crashed: np.ndarray, window: fl
 
 
 def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]], n: int,
-                         window: float = WINDOW) -> list[dict]:
+                         window: float = WINDOW, seed_set: int = 0) -> list[dict]:
     """Points of the axes that act through the estimator (``Axis.estimator``: mocap latency,
     sensor noise), flown in the graph's loop with the EKF and moment estimator
     (``estimated_loop``): n vehicles per point, each starting at rest, hovering, at the
-    position and yaw of a near-region initial state (the EKF starts from rest, as in the graph)."""
+    position and yaw of a near-region initial state (the EKF starts from rest, as in the graph),
+    drawn per point (``point_rng``). Rotor commands are not recorded here: no saturation class."""
     from gcnet_training.evaluate import CRASH_RULES, HOVER_TAIL
     from quad_model import hover_state, load_params
 
@@ -136,14 +209,14 @@ def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]],
     from .scenario import load_scenario
 
     p = load_params()
-    starts = hover_states(n, policy.adaptive)
+    starts = point_starts(keys, n, seed_set, lambda k, rng: hover_states(k, policy.adaptive, rng=rng))
     x0 = np.array([hover_state(p, s[0:3], float(s[8])) for s in starts])
     raws = []
     for a, v in keys:
         raw = load_scenario("hover_point", {**AXES[a].overrides(v), "controller": {"model": HOVER_CONTROLLERS[controller]}}).raw
         raws += [raw] * n
     t0 = time.perf_counter()
-    res = fly_estimated(policy, np.tile(x0, (len(keys), 1)), raws, window + HOVER_TAIL, CRASH_RULES, seed=SEED)
+    res = fly_estimated(policy, x0, raws, window + HOVER_TAIL, CRASH_RULES, seed=SEED + 7919 * seed_set)
     wall = round((time.perf_counter() - t0) / len(keys), 2)
     ok = hover_verdicts(res.t, res.truth, res.crashed, window)
     final = np.linalg.norm(res.truth[-1, :, 0:3], axis=1)
@@ -151,8 +224,11 @@ def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]],
     for i, (axis, value) in enumerate(keys):
         sl = slice(i * n, (i + 1) * n)
         fine = ~res.crashed[sl]
+        off = steady_offset(final[sl], np.linalg.norm(res.truth[-1, sl, 3:6], axis=1))
         out.append({"controller": controller, "axis": axis, "value": value, "n": n, "window_s": window,
-                    "loop": "estimated", "success": float(np.mean(ok[sl])), "crashes": int(res.crashed[sl].sum()),
+                    "loop": "estimated", "seed_set": seed_set, "k": int(ok[sl].sum()),
+                    "outcomes": outcomes(ok[sl], res.crashed[sl], None, off),
+                    "success": float(np.mean(ok[sl])), "crashes": int(res.crashed[sl].sum()),
                     "arrival_median_s": None,
                     "energy_median": float(np.median(res.energy[sl][fine])) if fine.any() else None,
                     "final_error_median_m": float(np.median(final[sl][fine])) if fine.any() else None,
@@ -160,23 +236,29 @@ def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]],
     return out
 
 
-def track_start_states(seeds: int, p) -> np.ndarray:
-    """(seeds, 16) hover states at the track's first corner (seed 0 exactly there, the others
-    within DFBC_START_SPREAD of it), with the plan's start heading (dfbc.yaml: 0, as the graph's
-    track flights start)."""
+def track_start_states(n: int, p, rng: np.random.Generator) -> np.ndarray:
+    """(n, 16) track starts drawn uniformly from verdicts.yaml's maps.track_start_box around hover
+    at the track's first corner with the plan's start heading (dfbc.yaml: 0, as the graph's
+    track flights start): position, velocity, attitude, rates and rotor speeds offset."""
     from quad_model import hover_state
 
+    from .verdicts import verdicts
+
+    box = verdicts().maps.track_start_box
     traj = _track()
-    start = np.asarray(traj.waypoints[0], dtype=float)
-    offsets = np.random.default_rng(SEED).uniform(-DFBC_START_SPREAD, DFBC_START_SPREAD, (seeds, 3))
-    offsets[0] = 0.0
-    return np.array([hover_state(p, start + o, float(traj.yaws[0])) for o in offsets])
+    x = np.tile(hover_state(p, np.asarray(traj.waypoints[0], dtype=float), float(traj.yaws[0])), (n, 1))
+    half = np.concatenate([box.position_m, box.velocity_m_s, box.attitude_rad, box.rates_rad_s, [box.rotor_rpm] * 4])
+    return x + rng.uniform(-1.0, 1.0, (n, 16)) * half
 
 
-def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
+def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int, seed_set: int = 0,
+                     weight: bool = False, rng_axis: str | None = None, x0: np.ndarray | None = None) -> list[dict]:
     """The adaptive waypoint G&CNet on the track (gates switched within the tracker's radius, as
-    the graph's track_gcnet flies it) for TRACK_LAPS laps within TRACK_DURATION, ``seeds`` start
-    positions per point, at the graph's 500 Hz, with the moment an ideal estimator measures
+    the graph's track_gcnet flies it) for TRACK_LAPS laps within TRACK_DURATION, ``seeds`` starts
+    per point (``track_start_states``, the point's own draws), with the side weight on top of the
+    gap when ``weight`` (``rng_axis``: the name the draws are seeded with instead of the axis's, so
+    that other flights can share them; ``x0``: (len(keys) * seeds, 16) starts given instead), at the
+    graph's 500 Hz, with the moment an ideal estimator measures
     (``BatchPlant.unmodeled_moment``); success: the laps flown without a crash. Lap time: when
     the tracker counts the last lap (within its radius of the first corner)."""
     from gcnet_controller.models import model_path
@@ -190,15 +272,20 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int)
 
     policy = GcnetPolicy.load(model_path(TRACK_CONTROLLERS[controller]))
     p = load_params()
-    plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, policy.limits) for a, v in keys]
+    over = (lambda a, v: with_side_weight(a, v) if weight else AXES[a].overrides(v))
+    plants = [BatchPlant.from_overrides(over(a, v), p, policy.limits) for a, v in keys]
     st = BatchPlant.stack(plants, seeds)
     B = len(keys) * seeds
-    x0 = np.tile(track_start_states(seeds, p), (len(keys), 1))
+    if x0 is None:
+        x0 = point_starts([(rng_axis or a, v) for a, v in keys], seeds, seed_set,
+                          lambda k, rng: track_start_states(k, p, rng))
     corners = np.array(track_corners())
     trackers = [TargetTracker(corners, "gates") for _ in range(B)]
     path = st.command_path(B)
     lap_t = np.full(B, np.nan)
     energy = np.zeros(B)
+    top, ticks = np.zeros(B), np.zeros(B)      # control ticks at the plant's u_max, of those flown
+    u_max = np.reshape(st.u_max, (-1, 1))
     lag = estimator_lag(B)
 
     def control(t: float, x: np.ndarray) -> np.ndarray:
@@ -209,7 +296,10 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int)
             inp[b] = tr.network_input(x[b])
         m = lag(st.unmodeled_moment(p, x))
         u = np.asarray(policy(np.hstack([inp, m]) if policy.adaptive else inp), dtype=float)
-        energy[:] += np.where(np.isnan(lap_t), np.sum(u * u, axis=1) * GRAPH_PERIOD, 0.0)
+        flying = np.isnan(lap_t)
+        energy[:] += np.where(flying, np.sum(u * u, axis=1) * GRAPH_PERIOD, 0.0)
+        ticks[:] += flying
+        top[:] += flying & np.any(u >= u_max - 1e-3, axis=1)
         return path(u)
 
     crash = load_scenario("track_gcnet").raw["crash"]
@@ -226,7 +316,11 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int)
     for i, (axis, value) in enumerate(keys):
         sl = slice(i * seeds, (i + 1) * seeds)
         out.append({"controller": controller, "axis": axis, "value": value, "n": seeds, "laps": TRACK_LAPS,
+                    "seed_set": seed_set, "k": int(ok[sl].sum()),
+                    "outcomes": outcomes(ok[sl], crashed[sl], (top / np.maximum(ticks, 1))[sl]),
                     "success": float(np.mean(ok[sl])), "crashes": int(crashed[sl].sum()),
+                    "ok": [bool(v) for v in ok[sl]],
+                    "crashed_each": [bool(v) for v in crashed[sl]],
                     "arrival_median_s": float(np.median(lap_t[sl][ok[sl]])) if ok[sl].any() else None,
                     "energy_median": float(np.median(energy[sl][ok[sl]])) if ok[sl].any() else None,
                     "final_error_median_m": None, "wall_s": wall})
@@ -314,11 +408,12 @@ def _longest_run(flags: np.ndarray) -> int:
     return int((edges[1::2] - edges[0::2]).max())
 
 
-def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int) -> list[dict]:
+def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int, seed_set: int = 0,
+                    x0: np.ndarray | None = None) -> list[dict]:
     """The DFBC on the track (dfbc.yaml's laps_flown laps at the controller's alpha), perfect
-    sensing, ``seeds`` start positions per point (seed 0 at the first corner, the others within
-    DFBC_START_SPREAD of it); success: flown to the end without a crash and never farther than
-    dfbc.yaml's lost_track_error from the reference."""
+    sensing, ``seeds`` starts per point (``track_start_states``, the point's own draws); success:
+    flown to the end without a crash and never farther than dfbc.yaml's lost_track_error from the
+    reference. ``x0``: (len(keys) * seeds, 16) starts given instead."""
     from dfbc_indi.controller import ROTOR_LIMITS
     from quad_model import load_params
 
@@ -327,7 +422,8 @@ def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int) 
     lim = p.limits(ROTOR_LIMITS)
     plants = [BatchPlant.from_overrides(AXES[a].overrides(v), p, lim) for a, v in keys for _ in range(seeds)]
     B = len(plants)
-    x0 = np.tile(track_start_states(seeds, p), (len(keys), 1))
+    if x0 is None:
+        x0 = point_starts(keys, seeds, seed_set, lambda k, rng: track_start_states(k, p, rng))
     t0 = time.perf_counter()
     res, planned, st, spec = _dfbc_flights(plants, [alpha] * B, x0)
     wall = round((time.perf_counter() - t0) / len(keys), 2)
@@ -338,7 +434,11 @@ def fly_dfbc_points(controller: str, keys: list[tuple[str, float]], seeds: int) 
         fine = ~j["crashed"][sl]
         per_rotor = j["top_fraction"][sl].mean(axis=0)
         out.append({"controller": controller, "axis": axis, "value": value, "n": seeds, "alpha": alpha,
+                    "seed_set": seed_set, "k": int(j["ok"][sl].sum()),
+                    "outcomes": outcomes(j["ok"][sl], j["crashed"][sl], j["top_fraction"][sl].max(axis=1)),
                     "success": float(np.mean(j["ok"][sl])), "crashes": int(j["crashed"][sl].sum()),
+                    "ok": [bool(v) for v in j["ok"][sl]],
+                    "crashed_each": [bool(v) for v in j["crashed"][sl]],
                     "arrival_median_s": float(planned[0]) if j["ok"][sl].any() else None,
                     "energy_median": float(np.median(j["energy"][sl][fine])) if fine.any() else None,
                     "final_error_median_m": float(np.median(j["max_err"][sl][fine])) if fine.any() else None,
@@ -371,7 +471,7 @@ def with_side_weight(axis: str, value: float) -> dict:
     return _deep_merge(weight, gap)
 
 
-def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float]) -> list[dict]:
+def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float], seed_set: int = 0) -> list[dict]:
     """The fifth claim's search: the DFBC with the side weight plus gap (axis, value), flown at
     every alpha (one batch: keys x alphas vehicles, perfect sensing, from the first corner) ->
     per point the outcome of each alpha, the largest alpha that finishes, the first that fails
@@ -383,7 +483,8 @@ def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float]) -> lis
     lim = p.limits(ROTOR_LIMITS)
     plants = [BatchPlant.from_overrides(with_side_weight(a, v), p, lim) for a, v in keys for _ in alphas]
     every = [float(al) for _ in keys for al in alphas]
-    x0 = np.tile(track_start_states(1, p), (len(plants), 1))
+    # one start per point (the point's own draw), every alpha from it
+    x0 = np.repeat(point_starts(keys, 1, seed_set, lambda k, rng: track_start_states(k, p, rng)), len(alphas), axis=0)
     t0 = time.perf_counter()
     res, planned, st, spec = _dfbc_flights(plants, every, x0)
     wall = round((time.perf_counter() - t0) / len(keys), 2)
@@ -406,7 +507,7 @@ def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float]) -> lis
         finished = [f["alpha"] for f in flights if f["outcome"] == "finished"]
         failed = next((f for f in flights if f["outcome"] != "finished"), None)
         out.append({"controller": WEIGHT_CONTROLLER, "axis": axis, "value": value, "n": len(alphas),
-                    "success": len(finished) / len(alphas),
+                    "seed_set": seed_set, "success": len(finished) / len(alphas),
                     "largest_finished_alpha": max(finished) if finished else None,
                     "first_failed_alpha": None if failed is None else failed["alpha"],
                     "first_failure": None if failed is None else failed["outcome"],

@@ -1,27 +1,75 @@
-"""``reports/robustness_maps.md``: the robustness maps of ``flight-robustness sweep`` as heatmaps
-(success and energy per controller and gap axis) and the tolerated range of each axis per
-controller."""
+"""``reports/robustness_maps.md``: the robustness maps of ``flight-robustness sweep`` with their
+uncertainty (every rate with its Wilson interval, pooled over the seed sets, and the sets'
+spread), the tolerated range of each axis per controller by verdicts.yaml's rule, how the
+failures fail, the graph spot checks with the batch-vs-graph difference and its interval, and the
+sag curve (claim 5 as it is)."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
-#: success fraction a point needs to count as tolerated
-THRESHOLD = 0.9
+from flight_analysis.intervals import difference
+
+from .robustness_flights import OUTCOMES
+from .verdicts import verdicts
 
 
-def _grid(points: list[dict], key: str, controllers: list[str], axis: str, values: list[float]) -> np.ndarray:
-    g = np.full((len(controllers), len(values)), np.nan)
-    for p in points:
-        if p["axis"] == axis and p["controller"] in controllers and p["value"] in values:
-            v = p.get(key)
-            g[controllers.index(p["controller"]), values.index(p["value"])] = np.nan if v is None else v
-    return g
+def _pct(x: float) -> str:
+    return f"{100 * x:.0f}"
 
 
-def heatmaps(points: list[dict], path: Path, key: str, title: str, cmap: str, vmin=None, vmax=None) -> Path:
-    """One row of cells per controller, one panel per axis."""
+def rate_text(p: dict) -> str:
+    """'97% [95, 98]': a pooled point's rate and its interval, in %."""
+    lo, hi = p["interval"]
+    return f"{_pct(p['success'])}% [{_pct(lo)}, {_pct(hi)}]"
+
+
+def success_plots(points: list[dict], path: Path, criterion: float) -> Path:
+    """One panel per axis: each controller's pooled success rate against the value, with its
+    Wilson interval as error bars and the criterion as a dashed line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from quad_sim.gaps import AXES
+
+    axes = [a for a in AXES if any(p["axis"] == a for p in points)]
+    controllers = sorted({p["controller"] for p in points})
+    cols = 2 if len(axes) > 1 else 1
+    rows = -(-len(axes) // cols)
+    fig, axs = plt.subplots(rows, cols, figsize=(7 * cols, 2.8 * rows), squeeze=False)
+    for ax in axs.ravel()[len(axes):]:
+        ax.axis("off")
+    for ax, name in zip(axs.ravel(), axes):
+        a = AXES[name]
+        for c in controllers:
+            pts = sorted((p for p in points if p["axis"] == name and p["controller"] == c), key=lambda p: p["value"])
+            if not pts:
+                continue
+            v = np.array([p["value"] for p in pts])
+            r = np.array([p["success"] for p in pts])
+            lo = np.array([p["interval"][0] for p in pts])
+            hi = np.array([p["interval"][1] for p in pts])
+            ax.errorbar(v, 100 * r, yerr=100 * np.vstack([r - lo, hi - r]), marker="o", ms=3, capsize=2, lw=1,
+                        label=c)
+        ax.axhline(100 * criterion, color="k", ls="--", lw=0.8)
+        ax.set_ylim(-3, 103)
+        ax.set_title(f"{a.label} [{a.unit}]" if a.unit else a.label, fontsize=9)
+        ax.set_ylabel("success [%]", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axs.ravel()[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"success rate with its 95% Wilson interval (dashed: the criterion {100 * criterion:.0f}%)", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.98))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def energy_heatmaps(points: list[dict], path: Path) -> Path:
+    """One row of cells per controller, one panel per axis: the median energy."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -39,55 +87,66 @@ def heatmaps(points: list[dict], path: Path, key: str, title: str, cmap: str, vm
     for ax, name in zip(axs.ravel(), axes):
         a = AXES[name]
         values = [v for v in a.values if any(p["axis"] == name and p["value"] == v for p in points)]
-        g = _grid(points, key, controllers, name, values)
-        im = ax.imshow(g, aspect="auto", cmap=cmap, vmin=vmin, vmax=vmax)
-        ax.set_xticks(range(len(values)), [f"{v:g}" for v in values], fontsize=8)
+        g = np.full((len(controllers), len(values)), np.nan)
+        for p in points:
+            if p["axis"] == name and p["value"] in values and p.get("energy_median") is not None:
+                g[controllers.index(p["controller"]), values.index(p["value"])] = p["energy_median"]
+        im = ax.imshow(g, aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(values)), [f"{v:g}" for v in values], fontsize=7)
         ax.set_yticks(range(len(controllers)), controllers, fontsize=8)
         ax.set_title(f"{a.label} [{a.unit}]" if a.unit else a.label, fontsize=9)
-        for i in range(g.shape[0]):
-            for j in range(g.shape[1]):
-                if np.isfinite(g[i, j]):
-                    ax.text(j, i, f"{100 * g[i, j]:.0f}" if key == "success" else f"{g[i, j]:.2f}",
-                            ha="center", va="center", fontsize=7)
         fig.colorbar(im, ax=ax, fraction=0.025, pad=0.01)
-    fig.suptitle(title, fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 0.985))   # room for the title above the first panel
-    fig.savefig(path, dpi=110)
+    fig.suptitle("median energy (integral of ||u||^2 of the commands, s)", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 1, 0.985))
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
 
-def tolerated_table(points: list[dict]) -> list[str]:
-    from .robustness_points import tolerated
+def tolerated_table(points: list[dict], raw: list[dict]) -> list[str]:
+    """Per axis and controller: the tolerated range of the pooled points, and, when a seed set
+    alone gives another, each set's range."""
     from quad_sim.gaps import AXES
 
+    from .robustness_points import pooled, tolerated
+
+    rule = verdicts().maps
     controllers = sorted({p["controller"] for p in points})
     axes = [a for a in AXES if any(p["axis"] == a for p in points)]
+    sets = sorted({r.get("seed_set", 0) for r in raw})
+    per_set = {s: pooled([r for r in raw if r.get("seed_set", 0) == s], rule.confidence) for s in sets}
+
+    def cell(pts, c, name) -> str:
+        swept = sorted(p["value"] for p in pts if p["controller"] == c and p["axis"] == name)
+        r = tolerated(pts, c, name, rule.criterion)
+        if not swept:
+            return "not swept"
+        if r is None:
+            return "fails at nominal"
+        # an end at the sweep's own end is marked +: tolerated at least that far
+        lo = f"{r[0]:g}" + ("+" if r[0] == swept[0] and r[0] != AXES[name].nominal else "")
+        hi = f"{r[1]:g}" + ("+" if r[1] == swept[-1] and r[1] != AXES[name].nominal else "")
+        return f"{lo} .. {hi}"
+
     lines = ["| axis | " + " | ".join(controllers) + " |", "|---|" + "---|" * len(controllers)]
     for name in axes:
-        a = AXES[name]
         cells = []
         for c in controllers:
-            swept = sorted(p["value"] for p in points if p["controller"] == c and p["axis"] == name)
-            r = tolerated(points, c, name, THRESHOLD)
-            if not swept:
-                cells.append("not swept")
-            elif r is None:
-                cells.append("fails at nominal")
-            else:
-                # an end at the sweep's own end is marked +: tolerated at least that far
-                lo = f"{r[0]:g}" + ("+" if r[0] == swept[0] and r[0] != AXES[name].nominal else "")
-                hi = f"{r[1]:g}" + ("+" if r[1] == swept[-1] and r[1] != AXES[name].nominal else "")
-                cells.append(f"{lo} .. {hi}")
+            whole = cell(points, c, name)
+            each = [cell(per_set[s], c, name) for s in sets]
+            cells.append(whole if len(sets) < 2 or all(e == whole for e in each) else
+                         f"{whole} (sets: {'; '.join(each)})")
+        a = AXES[name]
         lines.append(f"| {a.label} [{a.unit}] | " + " | ".join(cells) + " |")
     return lines
 
 
 def adaptive_gain(points: list[dict]) -> list[str]:
-    """Where the adaptive network's moment input helps: per axis, the values where its success
-    and the nominal network's differ."""
+    """Where the adaptive network's moment input changes the rate: per axis, the values where the
+    difference adaptive - nominal has an interval (Newcombe) that excludes 0."""
     from quad_sim.gaps import AXES
 
+    conf = verdicts().maps.confidence
     by = {(p["controller"], p["axis"], p["value"]): p for p in points}
     rows = []
     for name in AXES:
@@ -97,29 +156,133 @@ def adaptive_gain(points: list[dict]) -> list[str]:
         cells = []
         for v in vals:
             a, nm = by[("hover_adaptive", name, v)], by[("hover_nominal", name, v)]
-            if a["success"] != nm["success"]:
-                cells.append(f"{v:g}: {100 * a['success']:.0f} / {100 * nm['success']:.0f}")
-        rows.append(f"| {AXES[name].label} [{AXES[name].unit}] | " + (", ".join(cells) or "the same everywhere") + " |")
+            d, lo, hi = difference(a["k"], a["n"], nm["k"], nm["n"], conf)
+            if lo > 0 or hi < 0:
+                cells.append(f"{v:g}: {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}]")
+        rows.append(f"| {AXES[name].label} [{AXES[name].unit}] | " + (", ".join(cells) or "nowhere") + " |")
     if not rows:
         return []
-    return ["| axis | where they differ, value: adaptive / nominal success [%] |", "|---|---|", *rows]
+    return ["| axis | where they differ, value: adaptive - nominal success [points, 95% interval] |", "|---|---|", *rows]
 
 
-def weight_section(points: list[dict], figdir: Path) -> list[str]:
-    """The fifth claim's search (``flight-robustness sweep --controllers dfbc_weight``): per gap
-    on top of the side weight, the DFBC's largest finishing alpha and how the first failing
-    alpha fails, with a bar chart beside the paper's alpha 1.05."""
+def failure_table(points: list[dict]) -> list[str]:
+    """Per controller and axis, how its failed flights failed, summed over the axis's values."""
+    from quad_sim.gaps import AXES
+
+    fails = [o for o in OUTCOMES if o != "success"]
+    rows = ["| controller | axis | flights | failed | " + " | ".join(fails) + " |", "|---|---|---|---|" + "---|" * len(fails)]
+    for c in sorted({p["controller"] for p in points}):
+        for name in AXES:
+            pts = [p for p in points if p["controller"] == c and p["axis"] == name]
+            if not pts:
+                continue
+            tot = {o: sum(p["outcomes"][o] for p in pts) for o in OUTCOMES}
+            n = sum(p["n"] for p in pts)
+            failed = n - tot["success"]
+            rows.append(f"| {c} | {name} | {n} | {failed} | " + " | ".join(str(tot[o]) for o in fails) + " |")
+    return rows
+
+
+def spot_table(spots: list[dict]) -> list[str]:
+    """The graph spot checks: per map point, the batch's and the graph's rate on the same starts
+    with their intervals and the difference with its interval; a difference whose interval
+    excludes 0 is a disagreement, a finding."""
+    conf = verdicts().maps.confidence
+    rows = ["| controller | axis | value | role | starts | batch | graph | graph - batch [points, 95% interval] | "
+            "agree |", "|---|---|---|---|---|---|---|---|---|"]
+    found = 0
+    for r in sorted(spots, key=lambda r: (r["controller"], r["axis"], r["value"])):
+        b, g = r["batch"], r["graph"]
+        d, lo, hi = difference(g["k"], g["n"], b["k"], b["n"], conf)
+        agree = lo <= 0 <= hi
+        found += not agree
+        rows.append(f"| {r['controller']} | {r['axis']} | {r['value']:g} | {r.get('role', '-')} | {b['n']} | "
+                    f"{b['k']}/{b['n']} | {g['k']}/{g['n']} | {100 * d:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}] | "
+                    f"{'yes' if agree else '**no**'} |")
+    head = [f"{len(spots) - found} of {len(spots)} spot checks agree: the graph's rate minus the batch's on the same "
+            "starts has an interval (Newcombe's hybrid score, 95%) that holds 0. "
+            + (f"**{found} disagree: a finding; the batch maps are not the graph's there.**" if found else
+               "None disagrees beyond its interval."), ""]
+    return head + rows
+
+
+def sag_section(sag: dict[str, list[dict]], figdir: Path) -> list[str]:
+    """Claim 5 as it is: the sag curve's table and plot, and its figures for the claims page
+    (``robustness_maps/sag_curve.json``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .robustness_sag import curve
+
+    rule = verdicts().sag_curve
+    c = curve(sag)
+    if c is None:
+        return []
+    (figdir / "sag_curve.json").write_text(json.dumps(c, indent=1) + "\n")
+    g = {r["sag"]: r for r in sag["gcnet"]}
+    rows = ["| sag [%] | DFBC first failing alpha | its finishing rate | last alpha that finishes | its rate | "
+            "G&CNet finishing rate |", "|---|---|---|---|---|---|"]
+    xs, ys, unc_lo, unc_hi = [], [], [], []
+    for r in sag["dfbc"]:
+        if r["sag"] not in g:
+            continue
+        fail = next((a for a in r["alphas"] if a["alpha"] == r["first_failing_alpha"]), None)
+        ok = [a for a in r["alphas"] if a["k"] / a["n"] >= rule.criterion and
+              (fail is None or a["alpha"] < fail["alpha"])]
+        last = ok[-1] if ok else None
+        rate = (lambda a: f"{a['k']}/{a['n']} [{_pct(a['interval'][0])}, {_pct(a['interval'][1])}]%")
+        gr = g[r["sag"]]
+        rows.append(f"| {r['sag']:g} | {fail['alpha'] if fail else 'none flown'} | {rate(fail) if fail else '-'} | "
+                    f"{last['alpha'] if last else '-'} | {rate(last) if last else '-'} | {rate(gr)} |")
+        if fail:
+            # the alphas whose interval holds the criterion: where the first failure could also lie
+            unsure = [a["alpha"] for a in r["alphas"] if a["interval"][0] <= rule.criterion <= a["interval"][1]]
+            xs.append(r["sag"])
+            ys.append(fail["alpha"])
+            unc_lo.append(min(unsure + [fail["alpha"]]))
+            unc_hi.append(max(unsure + [fail["alpha"]]))
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    if xs:
+        y = np.array(ys)
+        a1.errorbar(xs, y, yerr=np.vstack([y - np.array(unc_lo), np.array(unc_hi) - y]), fmt="o", ms=4, capsize=2,
+                    color="tab:red", label="DFBC first failing alpha (bars: alphas whose interval holds the criterion)")
+    a1.axhline(rule.paper_first_failing_alpha, color="k", ls="--", lw=1, label=f"paper: {rule.paper_first_failing_alpha:g}")
+    gf = c["gcnet_first_failing_sag"]
+    for ax in (a1, a2):
+        if gf is not None:
+            ax.axvline(gf, color="tab:blue", ls=":", lw=1.5)
+    if gf is not None:
+        a1.plot([], [], color="tab:blue", ls=":", label=f"G&CNet first fails at {gf:g} % sag")
+    a1.set_ylabel("alpha")
+    a1.legend(fontsize=7)
+    a1.set_title("with the side weight: the DFBC's first failing alpha against battery sag", fontsize=10)
+    gs = sorted(g)
+    gr = np.array([g[s]["k"] / g[s]["n"] for s in gs])
+    glo = np.array([g[s]["interval"][0] for s in gs])
+    ghi = np.array([g[s]["interval"][1] for s in gs])
+    a2.errorbar(gs, 100 * gr, yerr=100 * np.vstack([gr - glo, ghi - gr]), fmt="o-", ms=3, capsize=2, color="tab:blue")
+    a2.axhline(100 * rule.criterion, color="k", ls="--", lw=0.8)
+    a2.set_ylabel("G&CNet finishing [%]")
+    a2.set_xlabel("battery sag: w_max lowered by [%]")
+    fig.tight_layout()
+    fig.savefig(figdir / "sag_curve.png", dpi=100)
+    plt.close(fig)
+    return ([f"Rule: {rule.text()}; flown with the side weight, starts drawn from the maps' track start box, the same "
+             "starts for every alpha and for the G&CNet at a sag.", ""] + rows
+            + ["", "![sag_curve](robustness_maps/sag_curve.png)", ""])
+
+
+def weight_section(points: list[dict]) -> list[str]:
+    """The earlier search for the fifth claim's gap (``--controllers dfbc_weight``): per gap on
+    top of the side weight, the DFBC's largest finishing alpha and how the first failing one
+    fails (one start per gap)."""
     from quad_sim.gaps import AXES
 
     pts = sorted(points, key=lambda p: (list(AXES).index(p["axis"]), p["value"]))
     rows = ["| gap on top of the side weight | largest alpha that finishes | first failure | its most saturated rotor: "
-            "at w_max for (longest stretch) | share of that flight at w_max |",
-            "|---|---|---|---|---|"]
+            "at w_max for (longest stretch) | share of that flight at w_max |", "|---|---|---|---|---|"]
     for p in pts:
         fail = next((f for f in p["flights"] if f["alpha"] == p["first_failed_alpha"]), None)
         gap = "none (the weight alone)" if p["value"] == AXES[p["axis"]].nominal else AXES[p["axis"]].describe(p["value"])
@@ -127,104 +290,93 @@ def weight_section(points: list[dict], figdir: Path) -> list[str]:
                     + (f"alpha {fail['alpha']:g}: {fail['outcome']} | rotor {fail['longest_at_limit_rotor']}: "
                        f"{fail['longest_at_limit_s']:.2f} s | {100 * max(fail['rotor_at_limit_fraction']):.0f}% |"
                        if fail else "none up to the sweep's end | - | - |"))
-    labels = [("weight alone" if p["value"] == AXES[p["axis"]].nominal else AXES[p["axis"]].describe(p["value"]))
-              for p in pts]
-    best = [p["largest_finished_alpha"] or 0.0 for p in pts]
-    fig, ax = plt.subplots(figsize=(8, 0.35 * len(pts) + 1.2))
-    ax.barh(range(len(pts)), best, color=["tab:red" if b <= 1.1 else "tab:blue" for b in best])
-    ax.axvline(1.05, color="k", ls="--", lw=1, label="paper: DFBC crashed at alpha 1.05")
-    ax.set_yticks(range(len(pts)), labels, fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel("largest DFBC alpha that finishes 4 laps (batch simulator, perfect sensing)")
-    ax.set_xlim(0.6, max(best + [1.2]) + 0.1)
-    ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(figdir / "weight_alpha.png", dpi=110)
-    plt.close(fig)
-    return rows + ["", "![weight_alpha](robustness_maps/weight_alpha.png)", ""]
-
-
-def spot_table(spots: list[dict]) -> list[str]:
-    """The graph spot checks: per map point, the batch and the graph verdicts and figures."""
-    from .robustness_spot import SPOT_TOLERANCE, spot_agree
-
-    f = (lambda v, fmt: "-" if v is None else format(v, fmt))
-    agree = sum(spot_agree(r)[0] for r in spots)
-    tol = "; ".join(f"{k}: {a:g} or {100 * rel:g}%" for k, (a, rel) in SPOT_TOLERANCE.items())
-    rows = [f"{agree} of {len(spots)} spot checks agree (the same success and crash verdicts, and the figures within "
-            f"tolerance when both succeed: {tol}, whichever is larger).", "",
-            "| controller | axis | value | point | batch | graph | batch figures | graph figures | agree |",
-            "|---|---|---|---|---|---|---|---|---|"]
-    for r in sorted(spots, key=lambda r: (r["controller"], r["axis"], r["value"])):
-        b, g = r["batch"], r["graph"]
-
-        def figs(x):
-            if "final_error_m" in x:
-                return f"final error {f(x['final_error_m'], '.3f')} m"
-            return f"lap 4 {f(x.get('lap_s'), '.2f')} s, E {f(x.get('energy'), '.2f')}"
-
-        verdict = (lambda x: "crash" if x["crashed"] else ("success" if x["success"] else "fail"))
-        rows.append(f"| {r['controller']} | {r['axis']} | {r['value']:g} | {r.get('role', '-')} | {verdict(b)} | "
-                    f"{verdict(g)} | {figs(b)} | {figs(g)} | {'yes' if spot_agree(r)[0] else '**no**'} |")
     return rows
 
 
-def write_report(points: list[dict], reports: Path, spots: list[dict] | None = None) -> Path:
-    """The report and its figures under ``reports``; -> the page."""
+def write_report(points: list[dict], reports: Path, spots: list[dict] | None = None,
+                 sag: dict[str, list[dict]] | None = None) -> Path:
+    """The report and its figures under ``reports``; ``points``: every record of every seed set
+    (``load_points``); -> the page."""
     from .robustness_flights import WEIGHT_CONTROLLER
-    from quad_sim.gaps import AXES
+    from .robustness_points import pooled
 
+    rules = verdicts()
+    rule = rules.maps
     weight = [p for p in points if p["controller"] == WEIGHT_CONTROLLER]
-    points = [p for p in points if p["controller"] != WEIGHT_CONTROLLER]
+    raw = [p for p in points if p["controller"] != WEIGHT_CONTROLLER and "k" in p]
+    merged = pooled(raw, rule.confidence)
     reports.mkdir(parents=True, exist_ok=True)
     figdir = reports / "robustness_maps"
     figdir.mkdir(exist_ok=True)
     lines = ["# Robustness maps: how large a reality gap each controller survives", "",
              "Made by `flight-robustness sweep` / `flight-robustness report --reports reports` (batch simulator, "
              "graph's 500 Hz control; the gap axes and their plants: `quad_sim.gaps`; method and limits: "
-             "`flight_bringup.robustness`)."]
-    if not points:
+             "`flight_bringup.robustness`). The rules below are fixed in `src/flight_bringup/config/verdicts.yaml` "
+             "before the flights they judge; a rule changes only in a commit of its own that says why, never in the "
+             "same commit as these figures (docs/verdicts.md).", "",
+             f"- Maps: {rule.text()}.",
+             f"- Draws (pre-registered): {rule.draws} independent draws per point and seed set, fresh for every point (hover: the near "
+             f"region of the hover box; track: {rule.track_start_box.text()}), repeated on {rule.seed_sets} seed sets.",
+             f"- Sag curve: {rules.sag_curve.text()}.",
+             f"- Spot checks: {rules.spots.starts} of the map point's own starts flown through the graph per point.",
+             "- Mocap latency: from 20 ms on every pose arrives later than the EKF's mocap_apply_delay "
+             "(estimators.yaml, 20 ms) and is dropped, so the EKF never starts; that cliff is the estimator's "
+             "window, not the controllers'."]
+    if not merged:
         lines += ["", "No points yet: run `flight-robustness sweep`."]
     else:
-        n = sorted({p["n"] for p in points})
-        lines += ["", f"{len(points)} points, {', '.join(map(str, n))} flights each (hover: initial states; track: "
-                  f"start positions). Tolerated range: the values around the nominal where at least "
-                  f"{100 * THRESHOLD:.0f}% of the flights succeed (hover: reach and hold the target; track_adaptive: "
-                  "4 laps without a crash; DFBC: the laps flown without a crash and within 0.5 m of the reference); "
-                  "a + marks an end at the sweep's own end (tolerated at least that far). Mocap latency and sensor "
-                  "noise fly in the graph's own loop with the EKF and the moment estimator (hover networks only); "
-                  "the other axes in the batch simulator on the true state, the adaptive networks' moment input "
-                  "through the estimator's filter.", "", *tolerated_table(points), ""]
-        gain = adaptive_gain(points)
+        ns = sorted({p["n"] for p in merged})
+        sets = sorted({s for p in merged for s in p["seed_sets"]})
+        short = [p for p in merged if p["n"] < rule.draws * rule.seed_sets]
+        if short:
+            lines += ["", f"**{len(short)} of {len(merged)} points hold fewer flights than the rule's {rule.draws} x "
+                      f"{rule.seed_sets} seed sets: a trial run, not the campaign.**"]
+        lines += ["", f"{len(merged)} points, {', '.join(map(str, ns))} flights each pooled over seed sets "
+                  f"{', '.join(map(str, sets))}. Tolerated range: the values around the nominal where the lower end of "
+                  f"the pooled rate's interval is at least {rule.criterion:g} (hover: reach and hold the target; "
+                  "track_adaptive: 4 laps without a crash; DFBC: the laps flown without a crash and within 0.5 m of the "
+                  "reference); a + marks an end at the sweep's own end (tolerated at least that far); where a seed "
+                  "set alone gives another range, each set's follows. Mocap latency and sensor noise fly in the graph's "
+                  "own loop with the EKF and the moment estimator (hover networks only); the other axes in the batch "
+                  "simulator on the true state, the adaptive networks' moment input through the estimator's filter.",
+                  "", *tolerated_table(merged, raw), ""]
+        gain = adaptive_gain(merged)
         if gain:
-            lines += ["Where the moment input helps: the adaptive hover network against the nominal one at the same "
-                      "gap.", "", *gain, ""]
-        heatmaps(points, figdir / "success.png", "success", "success fraction (%)", "RdYlGn", 0.0, 1.0)
-        heatmaps(points, figdir / "energy.png", "energy_median", "median energy (integral of ||u||^2, s)", "viridis")
+            lines += ["Where the moment input changes the rate: the adaptive hover network against the nominal one at "
+                      "the same gap and the same draws.", "", *gain, ""]
+        lines += ["How the failures fail (a failed flight is the first of: crash, saturation-limited, steady offset, "
+                  "no reach; the estimator loop records no commands, so its failures have no saturation class).", "",
+                  *failure_table(merged), ""]
+        success_plots(merged, figdir / "success.png", rule.criterion)
+        energy_heatmaps(merged, figdir / "energy.png")
         lines += ["![success](robustness_maps/success.png)", "", "![energy](robustness_maps/energy.png)"]
     if spots:
         lines += ["", "## Graph spot checks", "",
-                  "Points of each map flown through the ROS 2 graph (`flight-robustness spot`: one safe, one at "
-                  "the edge of the tolerated range, one past it) against the batch point from the same start.", "",
+                  "Points of each map flown through the ROS 2 graph (`flight-robustness spot`: the nominal, the map's "
+                  "edge points where the batch rate crosses the criterion, and the first value past the tolerated "
+                  "range) from the map point's own starts, against the batch flights from the same starts.", "",
                   *spot_table(spots)]
+    if sag and sag.get("dfbc") and sag.get("gcnet"):
+        lines += ["", "## Claim 5 said as it is: the DFBC's first failing alpha against battery sag", "",
+                  *sag_section(sag, figdir)]
     if weight:
-        lines += ["", "## The fifth claim: which gap, on top of the side weight, makes the DFBC fail early", "",
-                  "The paper's DFBC crashed with the side weight at alpha 1.05 with sustained rpm saturation of one "
-                  "propeller; ours, on the ideal plant with the weight, finishes to alpha "
-                  f"{next((p['largest_finished_alpha'] for p in weight if p['value'] == AXES[p['axis']].nominal), '?')} "
-                  "in the batch simulator. Each row flies the DFBC with the weight plus one gap at alpha 0.70, 0.75, .. 1.75 "
-                  "(`flight-robustness sweep --controllers dfbc_weight`; finished: 4 laps, no crash, never 0.5 m off "
-                  "the reference). Only the plant changes; the DFBC keeps its gains and model.", "",
-                  *weight_section(weight, figdir)]
-    if points:
+        lines += ["", "## The earlier search: which gap, on top of the side weight, makes the DFBC fail early", "",
+                  "One start per gap (`flight-robustness sweep --controllers dfbc_weight`); the sag curve above "
+                  "replaces it for battery sag.", "", *weight_section(weight)]
+    if merged:
         f = (lambda v, fmt: "-" if v is None else format(v, fmt))
-        lines += ["", "## Every point", "", "Arrival: hover, the median time the hold begins; track, the median time "
-                  "of the 4th lap. Final error: hover, the distance from the target at the end; DFBC, its largest "
-                  "distance from the reference (its start spread of up to 5 cm included).", "",
-                  "| controller | axis | value | success | crashes | arrival median [s] | energy median | final error median [m] |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for p in sorted(points, key=lambda p: (p["controller"], p["axis"], p["value"])):
-            lines.append(f"| {p['controller']} | {p['axis']} | {p['value']:g} | {100 * p['success']:.0f}% | {p['crashes']} | "
+        lines += ["", "## Every point", "", "Success: pooled rate [95% Wilson interval]; spread: the lowest and highest "
+                  "seed set's rate. Arrival: hover, the median time the hold begins; track, the median time of the 4th "
+                  "lap (seed set 0). Final error: hover, the distance from the target at the end; DFBC, its largest "
+                  "distance from the reference.", "",
+                  "| controller | axis | value | n | success | spread of sets | crash / saturation / offset / no reach "
+                  "| arrival median [s] | energy median | final error median [m] |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for p in sorted(merged, key=lambda p: (p["controller"], p["axis"], p["value"])):
+            o = p["outcomes"]
+            lines.append(f"| {p['controller']} | {p['axis']} | {p['value']:g} | {p['n']} | {rate_text(p)} | "
+                         f"{_pct(min(p['set_rates']))}-{_pct(max(p['set_rates']))}% | "
+                         f"{o['crash']} / {o['saturation']} / {o['offset']} / {o['no_reach']} | "
                          f"{f(p['arrival_median_s'], '.2f')} | {f(p['energy_median'], '.2f')} | "
                          f"{f(p['final_error_median_m'], '.3f')} |")
     path = reports / "robustness_maps.md"

@@ -12,7 +12,7 @@ Axes (value -> what changes in the plant only; the controllers keep the nominal 
     drag         factor on the drag coefficients kx, ky, kz           model_scale kx, ky, kz
     moment       constant external roll moment [N m]                  constant_moment
     battery_sag  % of the model's w_max the rotors cannot reach       battery_sag
-    cmd_delay    control ticks (2 ms) between a command and its action  cmd_delay_ticks
+    cmd_delay    control ticks (2 ms) between a command and its action  cmd_delay_ticks (to 30 ms)
     sag_kw       pair: kw -v % and battery sag v %                      both
     tau_delay    pair: tau x(1 + v/2) and a command delay of v ticks    both
     latency      mocap latency, capture to release [ms]                 mocap latency
@@ -67,32 +67,35 @@ def _scale(keys: tuple[str, ...], factor: Callable[[float], float]) -> Callable[
 
 
 AXES: dict[str, Axis] = {a.name: a for a in (
-    Axis("kw", "thrust coefficient", "%", (-25, -20, -15, -10, -5, 0, 5, 10, 15, 20, 25), 0,
+    # every axis runs past the first failure of every controller (issue 28): the maps show edges
+    Axis("kw", "thrust coefficient", "%", tuple(range(-40, 45, 5)), 0,
          _scale(("kw",), lambda v: 1.0 + v / 100.0)),
-    Axis("tau", "rotor time constant x", "", (0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0), 1.0,
+    Axis("tau", "rotor time constant x", "", (0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0), 1.0,
          _scale(("tau",), lambda v: float(v))),
-    Axis("mass", "added mass", "%", (0, 5, 10, 15, 20, 25, 30, 35, 40), 0,
+    Axis("mass", "added mass", "%", tuple(range(0, 65, 5)), 0,
          lambda v: {"disturbances": {"side_weight": {"moment": [0.0, 0.0, 0.0], "mass": _mass() * v / 100.0}}}),
-    Axis("inertia", "inertia", "%", (-30, -20, -10, 0, 10, 20, 30), 0,
+    Axis("inertia", "inertia", "%", tuple(range(-50, 60, 10)), 0,
          _scale(("Ix", "Iy", "Iz"), lambda v: 1.0 + v / 100.0)),
-    Axis("drag", "drag coefficients x", "", (0.0, 0.5, 1.0, 1.5, 2.0, 3.0), 1.0,
+    Axis("drag", "drag coefficients x", "", (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0), 1.0,
          _scale(("kx", "ky", "kz"), lambda v: max(float(v), 1e-9))),
-    Axis("moment", "roll moment", "N m", (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.10), 0.0,
+    Axis("moment", "roll moment", "N m", (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.10, 0.12, 0.15), 0.0,
          lambda v: {"disturbances": {"constant_moment": [float(v), 0.0, 0.0]}}),
-    Axis("battery_sag", "w_max lowered by", "%", (0, 5, 10, 15, 20), 0,
+    Axis("battery_sag", "w_max lowered by", "%", tuple(range(0, 45, 5)), 0,
          lambda v: {"disturbances": {"battery_sag": v / 100.0}}),
-    Axis("cmd_delay", "command delay", "ticks", (0, 1, 2, 3), 0,
+    # to 15 ticks = 30 ms
+    Axis("cmd_delay", "command delay", "ticks of 2 ms", (0, 1, 2, 3, 4, 5, 6, 8, 10, 12, 15), 0,
          lambda v: {"disturbances": {"cmd_delay_ticks": int(v)}}),
     # chosen pairs, along their diagonal: weak rotors (thrust coefficient and top speed both short)
-    Axis("sag_kw", "kw and w_max both lowered by", "%", (0, 5, 10, 15, 20), 0,
+    Axis("sag_kw", "kw and w_max both lowered by", "%", tuple(range(0, 45, 5)), 0,
          lambda v: _pair(("kw", -v), ("battery_sag", v))),
     # a slow rotor behind a late command
-    Axis("tau_delay", "tau x(1 + v/2) and command delay v ticks", "", (0, 1, 2, 3), 0,
+    Axis("tau_delay", "tau x(1 + v/2) and command delay v ticks", "", (0, 1, 2, 3, 4, 5, 6), 0,
          lambda v: _pair(("tau", 1.0 + v / 2.0), ("cmd_delay", v))),
-    # the nominal latency and noise are the graph's defaults (10 ms, x1), not a perfect sensor
-    Axis("latency", "mocap latency", "ms", (0, 10, 20, 30, 40, 60), 10,
+    # the nominal latency and noise are the graph's defaults (10 ms, x1), not a perfect sensor; the
+    # latency cliff at 20 ms is the EKF's mocap_apply_delay (estimators.yaml): later poses are dropped
+    Axis("latency", "mocap latency", "ms", (0, 10, 15, 18, 20, 22, 25, 30, 40, 60), 10,
          lambda v: {"mocap": {"latency": v / 1000.0}}, estimator=True),
-    Axis("noise", "sensor noise x", "", (0.0, 1.0, 2.0, 3.0, 5.0), 1.0,
+    Axis("noise", "sensor noise x", "", (0.0, 1.0, 2.0, 3.0, 5.0, 8.0), 1.0,
          lambda v: {"noise_scale": float(v)}, estimator=True),
 )}
 
