@@ -93,3 +93,16 @@ def test_the_report_prints_intervals_spot_differences_and_the_sag_curve(tmp_path
     assert curve["dfbc_first_failing_alpha"] == [1.1, 1.05, 1.05, 1.0] and curve["gcnet_first_failing_sag"] == 22
     assert (tmp_path / "robustness_maps" / "sag_curve.png").is_file()
     assert (tmp_path / "robustness_maps" / "success.png").is_file()
+
+
+def test_the_sag_search_flies_alphas_ascending_until_one_fails():
+    """With the side weight, the DFBC finishes 0.70 and 0.75 without a sag (nothing fails, both
+    flown), and under 30 % sag already fails at 0.70: the search stops after its first block."""
+    from flight_bringup.robustness_sag import ALPHA_BLOCK, fly_dfbc_sag
+
+    ok = fly_dfbc_sag(0, 1, [0.7, 0.75])
+    assert [a["alpha"] for a in ok["alphas"]] == [0.7, 0.75] and ok["first_failing_alpha"] is None
+    assert all(a["k"] == 1 and a["interval"][1] == 1.0 for a in ok["alphas"])
+    weak = fly_dfbc_sag(30, 1, [0.7, 0.75, 0.8, 0.85, 0.9, 0.95])
+    assert weak["first_failing_alpha"] == 0.7 and len(weak["alphas"]) == ALPHA_BLOCK
+    assert weak["alphas"][0]["outcomes"]["success"] == 0

@@ -162,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
                                                              "they should differ from --n")
     ap.add_argument("--seed-sets", type=int, default=rules.maps.seed_sets,
                     help=f"seed sets the campaign is repeated on (default {rules.maps.seed_sets})")
+    ap.add_argument("--sags", default=None, help="sag: the sags to fly [%%] (comma-separated; default "
+                                                  "verdicts.yaml's sag_curve.sag_percent, 0-40 in 1 %% steps)")
     ap.add_argument("--starts", type=int, default=rules.sag_curve.starts,
                     help=f"sag: starts per (sag, alpha) (default {rules.sag_curve.starts})")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="batch runs at once (processes)")
@@ -196,7 +198,12 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.monotonic()
             from .robustness_sag import sag_sweep
 
-            sag_sweep(out, args.starts, max(1, args.jobs))
+            try:
+                sags = None if args.sags is None else [float(v) for v in args.sags.split(",") if v]
+            except ValueError:
+                print(f"flight-robustness: --sags must be numbers separated by commas, got {args.sags!r}", file=sys.stderr)
+                return 2
+            sag_sweep(out, args.starts, max(1, args.jobs), sags)
             print(f"sag curve flown in {time.monotonic() - t0:.0f} s wall")
         if args.action == "spot":
             t0 = time.monotonic()
