@@ -44,6 +44,7 @@ def batch_source() -> str:
 #define _GNU_SOURCE
 #include <math.h>
 #include <pthread.h>
+#include <stdint.h>
 #include <string.h>
 
 /* as numpy computes it on float64 arrays (a ** 2 -> a * a) */
@@ -70,12 +71,13 @@ static inline void rk4(rhs_fn rhs, const double* x, const double* u, const doubl
 }}
 
 typedef struct {{
-  long *next, B, k0;
+  long *next;            /* the first vehicle no thread has taken yet */
+  long B, k0;
   int n_steps, py;
   double dt;
   double *x; const double *u, *m, *fs, *prm; long prm_stride;
   const double *rules;   /* has_ground, ground_z, has_arena, cx, cy, half, max_tilt, tilt_hold (+1e-12) */
-  unsigned char *active; double *tilt, *energy; int *reason; long *crash_step;
+  unsigned char *active; double *tilt, *energy; int *reason; int64_t *crash_step;
 }} job_t;
 
 /* vehicles lo..hi-1 through n_steps steps: the loop of BatchSimulator.run between two policy calls */
@@ -134,7 +136,7 @@ static void *worker(void *arg) {{
 int flight_batch_run(long B, int n_steps, long k0, double dt, int py, int threads,
                      double *x, const double *u, const double *m, const double *fs,
                      const double *prm, long prm_stride, const double *rules,
-                     unsigned char *active, double *tilt, double *energy, int *reason, long *crash_step) {{
+                     unsigned char *active, double *tilt, double *energy, int *reason, int64_t *crash_step) {{
   pthread_t tid[63];
   long next = 0;
   int t, started = 0;
