@@ -1,6 +1,7 @@
 """What was applied is what is analysed: an outsider on the run's domain replays the controller's
-signed commands restamped to the next tick; the plant refuses every one, the bag records them, and
-the flight's energy, saturation and command stream are those of the same flight without them."""
+signed commands restamped to the next tick; the plant refuses every one, the bag records them apart
+(flight/refused, never on rotor_cmd), and the flight's energy, saturation and command stream are
+those of the same flight without them."""
 from __future__ import annotations
 
 import numpy as np
@@ -55,14 +56,11 @@ def test_refused_replays_are_recorded_but_never_integrated(tmp_path):
     refused = attacked.summary["commands"]["refused"]["foreign"]
     assert refused > 100, attacked.summary["commands"]            # the attack happened and was refused
     assert format_summary(attacked.summary).splitlines()[2].startswith("REFUSED rotor_cmd")   # said up front
-    assert len(b.cmd_recorded) > len(a.cmd_recorded) + 100         # and the bag holds the replays
+    assert b.counts.get("/flight/refused", 0) > 100                # the bag holds the replays, apart
+    assert np.array_equal(a.cmd_recorded.v, b.cmd_recorded.v)      # and rotor_cmd only the genuine ones
     # the commands flown and every figure of them: the clean flight's, to the bit (lockstep)
     assert np.array_equal(a.cmd.t, b.cmd.t) and np.array_equal(a.cmd.v, b.cmd.v)
     e_clean, e_attacked = energy(a.cmd.t, normalized_commands(a)), energy(b.cmd.t, normalized_commands(b))
     assert abs(e_clean - e_attacked) <= 1e-9
     assert attacked.summary["energy"] == clean.summary["energy"]
     assert attacked.summary["saturated_fraction"] == clean.summary["saturated_fraction"]
-    # what was recorded holds commands that never flew: integrating it would have counted them
-    flown = dict(zip(b.cmd.t.tolist(), map(tuple, b.cmd.v)))
-    never_flown = sum(flown.get(t) != tuple(v) for t, v in zip(b.cmd_recorded.t.tolist(), b.cmd_recorded.v))
-    assert never_flown > 100

@@ -42,7 +42,7 @@ got = {t: [] for t in types}
 for t, T in types.items():
     node.create_subscription(T, "/" + t, lambda d, t=t: got[t].append(d), qos, raw=True)
 pub = {t: node.create_publisher(T, "/" + t, qos) for t, T in types.items()}
-while any(node.count_subscribers("/" + t) < 2 for t in ("state/odom", "imu", "rotor_cmd")):
+while any(node.count_publishers("/" + t) < 2 for t in ("state/odom", "imu", "rotor_cmd")):   # the run's and its own
     rclpy.spin_once(node, timeout_sec=0.05)
 print("ready", flush=True)
 t0 = time.time()
@@ -101,8 +101,10 @@ except Exception:
 """
 
 
-@pytest.mark.parametrize("compose", ["separate"])
+@pytest.mark.parametrize("compose", ["separate", "all"])
 def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
+    # one process per node (as ros2 run users start them), and composed (the default): there the
+    # streams between the nodes never touch DDS, and the plant's DDS watch counts foreign commands
     s = load_scenario("hover_point", {"duration": 1.5, "compose": compose})
     clean = run_scenario(s, tmp_path, "clean", progress=False)
     with outsider(INTRUDER, "ready") as start:
@@ -117,6 +119,10 @@ def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
     assert ends[0] == ends[1]
     assert not a["streams_refused"], a["streams_refused"]
     r = {t: e["reasons"] for t, e in b["streams_refused"].items()}
+    if compose == "all":   # nothing reached the nodes; the plant counted both forged commands
+        assert r == {"/rotor_cmd": {"bad tag": 2}}, r
+        assert b["commands"]["refused"]["foreign"] == 2
+        return
     assert r["/state/odom"].get("unsigned") == 20 and r["/state/odom"].get("replay") == 1, r
     assert r["/state/odom"].get("bad tag") == 2, r                  # restamped, own key
     assert r["/imu"].get("unsigned") == 1520 and r["/optitrack/pose"].get("unsigned") == 20, r

@@ -206,7 +206,7 @@ class StreamGate:
         if rl == 0 or start < 4 or not 4 <= plen <= start:
             return self._refuse("unsigned")
         h = self._h.copy()
-        h.update(data[:end])
+        h.update(memoryview(data)[:end])   # a view: no copy of the payload
         if not hmac.compare_digest(h.digest(), data[end:]):
             return self._refuse("bad tag")
         role = data[start:start + rl]

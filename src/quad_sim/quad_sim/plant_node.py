@@ -353,12 +353,23 @@ class PlantNode(FlightNode):
         self.cmd_ns = ns
         self._last_cmd_wall = time.perf_counter()
 
-    def _on_cmd_watch(self, msg: JointState) -> None:
-        """rotor_cmd over DDS in a composed plant (the watcher thread): the controller's own, also
-        delivered intra-process, are skipped; any other is refused and counted."""
-        ns = msgs.stamp_ns(msg.header.stamp)
-        if not (self._key and guard.verify(self._key, ns, msg.velocity, msg.header.frame_id, msg.name)):
-            self._refuse("foreign", msg, ns)
+    def _cmd_watcher(self, topic: str):
+        """rotor_cmd over DDS in a composed plant (the watcher thread), as CDR bytes: the
+        controller's own (signed by it: guard.StreamGate), also delivered intra-process, are
+        skipped; any other is refused and counted, under the topic's gate too."""
+        gate = None
+        if self._key:
+            sender = self._senders.get(topic)
+            gate = self.stream_gates[topic] = guard.StreamGate(self._key, topic, (sender,) if sender else ())
+
+        def on_bytes(data: bytes) -> None:
+            if gate is None or gate.check(data) is None:
+                try:
+                    ns = leading_stamp_ns(data)
+                except Exception:   # too short even for a stamp
+                    ns = -1
+                self._refuse("foreign", None, ns)
+        return on_bytes
 
     def _watch_rotor_cmd(self) -> None:
         """Composed: once rotor_cmd has a publisher beyond the local controller, listen on DDS too,
@@ -376,7 +387,7 @@ class PlantNode(FlightNode):
             from rclpy.executors import SingleThreadedExecutor
 
             node = rclpy.create_node(f"{self.get_name()}_cmd_watch", context=self.context)
-            node.create_subscription(JointState, topics.ROTOR_CMD, self._on_cmd_watch, STREAM_QOS)
+            node.create_subscription(JointState, topics.ROTOR_CMD, self._cmd_watcher(topic), STREAM_QOS, raw=True)
             ex = SingleThreadedExecutor(context=self.context)
             ex.add_node(node)
             self._watch_dds = (node, ex)
