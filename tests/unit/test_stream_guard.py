@@ -39,7 +39,8 @@ def test_rclpy_and_our_views_read_a_signed_message_as_the_plain_one():
 def test_every_forgery_is_refused_with_its_reason():
     gate = guard.StreamGate(KEY, "/rotor_cmd", ("gcnet_controller",))
     genuine = guard.StreamSigner(KEY, "/rotor_cmd", "gcnet_controller")
-    data = genuine.sign(rotor_cmd())
+    payload = rotor_cmd()
+    data = genuine.sign(payload)
     cases = {
         "unsigned": [rotor_cmd(), b"", b"\x00\x01"],
         "bad tag": [
@@ -53,7 +54,7 @@ def test_every_forgery_is_refused_with_its_reason():
     for why, forged in cases.items():
         for f in forged:
             assert gate.check(f) is None and gate.last_reason == why, (why, f[:40])
-    assert gate.check(data) == rotor_cmd()
+    assert gate.check(data) == payload
     older = genuine.sign(rotor_cmd())
     newer = genuine.sign(rotor_cmd())
     assert gate.check(newer) is not None
