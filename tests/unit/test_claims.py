@@ -67,6 +67,7 @@ def test_a_rule_needing_a_figure_the_facts_lack_gives_no_verdict():
         v.pop("at_limit")          # facts written before saturation against the plant's limit
     row = _row(claims({"robustness_gap": {**f, "gap": "g"}}, RULES), "5b")
     assert row.endswith("| n/a |") and "report again from the bags" in row
+    assert "its share of commands at the plant's limit not in the facts" in row and "None" not in row
     assert _row(claims({}, RULES), "5b").endswith("| n/a |")
 
 
@@ -99,4 +100,6 @@ def test_claim_5_as_it_is_names_the_fitted_sag_and_the_gcnet_margin():
     assert "That sag is fitted" in text and "No citable figure" in text
     assert "first fails at 23 % sag: a margin of 2 percentage points" in text
     none = " ".join(sag_claim_lines({**curve, "dfbc_first_failing_alpha": [1.2] * 5, "gcnet_first_failing_sag": None}))
-    assert "of none of the sags flown" in none and "no sag up to 22 %" in none
+    assert "of none of the sags flown" in none and "finishes at every sag flown (up to 22 %)" in none
+    one = " ".join(sag_claim_lines({**curve, "dfbc_first_failing_alpha": [1.2, 1.15, 1.1, 1.05, 1.0]}))
+    assert "top speed) of 21 % (" in one and "a margin of 2 percentage points" in one

@@ -202,16 +202,17 @@ def weight_verdict(r: dict, rule) -> tuple[str, bool | None]:
     e_d = {k: _energy_of(v, rule.energy) for k, v in fin.items()}
     where = "the plant's limit" if rule.saturation_limit == "plant" else "u = 1"
     ours = (f"last finishing DFBC alpha: {_alpha(best) if best else None}; "
-            + (f"alpha {_alpha(fail):g}: {'crash' if f['crashed'] else 'did not finish'}, rotor "
-               f"{f.get('at_limit_rotor' if sat_key == 'at_limit' else 'worst_rotor')} at {where} in "
-               f"{'?' if sat is None else f'{100 * sat:.0f}'}% of its commands; " if f else "no DFBC failure; ")
+            + ((f"alpha {_alpha(fail):g}: {'crash' if f['crashed'] else 'did not finish'}, "
+                + (f"rotor {f.get('at_limit_rotor' if sat_key == 'at_limit' else 'worst_rotor')} at {where} in "
+                   f"{100 * sat:.0f}% of its commands; " if sat is not None else
+                   f"its share of commands at {where} not in the facts; ")) if f else "no DFBC failure; ")
             + f"G&CNet finished 4 laps: {g['finished']}")
     if g["finished"] and best:
         en = "rotor speeds" if rule.energy == "rotor_speeds" else "commands"
         ours += (f", lap 4 at {g['time_4']:.2f} s (fastest finishing DFBC: "
-                 f"{min(v['time_4'] for v in fin.values()):.2f} s), E(4 laps) from {en} "
-                 + ("?" if e_g is None else f"{e_g:.2f}") + " (least of the finishing DFBCs: "
-                 + ("?" if any(v is None for v in e_d.values()) else f"{min(e_d.values()):.2f}") + ")")
+                 f"{min(v['time_4'] for v in fin.values()):.2f} s)")
+        if e_g is not None and all(v is not None for v in e_d.values()):
+            ours += f", E(4 laps) from {en} {e_g:.2f} (least of the finishing DFBCs: {min(e_d.values()):.2f})"
     needed = [sat] if f is not None else []
     if g["finished"] and rule.gcnet_less_energy_than_every_finishing_dfbc:
         needed += [e_g, *e_d.values()]
@@ -300,7 +301,8 @@ def sag_claim_lines(curve: dict) -> list[str]:
     lines = ["## Claim 5 said as it is", "",
              f"The DFBC with the side weight fails first at alpha {paper:g} (the paper's figure) only under a "
              "battery sag (rotors that cannot reach the model's top speed) of "
-             + (f"{min(match):g}-{max(match):g} %" if match else "none of the sags flown")
+             + ((f"{min(match):g} %" if min(match) == max(match) else f"{min(match):g}-{max(match):g} %")
+                if match else "none of the sags flown")
              + f" ({curve['sags'][0]:g}-{curve['sags'][-1]:g} % flown in {curve['step']:g} % steps, "
              f"{curve['starts']} starts per alpha; [sag curve](robustness_maps.md#claim-5-said-as-it-is-the-dfbcs-first-"
              "failing-alpha-against-battery-sag)). That sag is fitted: it is the one free parameter chosen so that "
@@ -308,10 +310,11 @@ def sag_claim_lines(curve: dict) -> list[str]:
              "the Bebop's loss of top rotor speed under battery sag was found, so claim 5b shows that such a gap "
              "can explain the paper's alpha, not that it does.",
              "",
-             ("The G&CNet with the side weight first fails at " + (f"{g:g} % sag" if g is not None else
-              f"no sag up to {curve['sags'][-1]:g} %")
-              + (f": a margin of {g - max(match):g} percentage points above the fitted sag." if g is not None and match
-                 else "."))]
+             (f"The G&CNet with the side weight first fails at {g:g} % sag"
+              + (f": a margin of {g - max(match):g} percentage points above the fitted sag." if match else ".")
+              if g is not None else
+              f"The G&CNet with the side weight finishes at every sag flown (up to {curve['sags'][-1]:g} %): its "
+              "margin above the fitted sag is at least that far.")]
     return lines
 
 
