@@ -61,13 +61,17 @@ def test_the_committed_5b_flights_do_not_pass_the_pre_registered_rule():
     assert _row(claims({"robustness_gap": {**f, "gap": "g"}}, RULES), "5b").endswith("| no |")
 
 
-def test_a_rule_needing_a_figure_the_facts_lack_gives_no_verdict():
+def test_a_rule_needing_a_figure_the_facts_lack_gives_no_verdict_unless_another_part_fails():
     f = _track(1.0, 1.05, 0.8)
     for v in f["dfbc"].values():
         v.pop("at_limit")          # facts written before saturation against the plant's limit
     row = _row(claims({"robustness_gap": {**f, "gap": "g"}}, RULES), "5b")
     assert row.endswith("| n/a |") and "report again from the bags" in row
     assert "its share of commands at the plant's limit not in the facts" in row and "None" not in row
+    late = _track(1.7, 1.75, 0.8)  # the ideal plant's flights: the last finisher alone says no
+    for v in late["dfbc"].values():
+        v.pop("at_limit")
+    assert _row(claims({"robustness": late}, RULES), "5").endswith("| no |")
     assert _row(claims({}, RULES), "5b").endswith("| n/a |")
 
 

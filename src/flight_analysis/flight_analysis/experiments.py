@@ -213,19 +213,20 @@ def weight_verdict(r: dict, rule) -> tuple[str, bool | None]:
                  f"{min(v['time_4'] for v in fin.values()):.2f} s)")
         if e_g is not None and all(v is not None for v in e_d.values()):
             ours += f", E(4 laps) from {en} {e_g:.2f} (least of the finishing DFBCs: {min(e_d.values()):.2f})"
-    needed = [sat] if f is not None else []
-    if g["finished"] and rule.gcnet_less_energy_than_every_finishing_dfbc:
-        needed += [e_g, *e_d.values()]
-    if any(v is None for v in needed):
-        return ours + " (a figure this rule needs is not in the facts: report again from the bags)", None
     a = rule.last_finishing_alpha
-    ok = (g["finished"] and best is not None and a.min - 1e-9 <= _alpha(best) <= a.max + 1e-9
-          and f is not None and sat >= rule.min_failing_saturation)
-    if ok and rule.gcnet_less_energy_than_every_finishing_dfbc:
-        ok = all(e_g < e for e in e_d.values())
-    if ok and rule.gcnet_faster_than_every_finishing_dfbc:
-        ok = all(g["time_4"] < v["time_4"] for v in fin.values())
-    return ours, bool(ok)
+    # each part of the rule: True, False, or None where the facts lack the figure it needs; any
+    # False decides; otherwise a missing figure leaves the verdict open
+    parts = [bool(g["finished"]), best is not None and a.min - 1e-9 <= _alpha(best) <= a.max + 1e-9, f is not None,
+             None if sat is None else sat >= rule.min_failing_saturation]
+    if rule.gcnet_less_energy_than_every_finishing_dfbc and g["finished"]:
+        parts.append(None if e_g is None or any(v is None for v in e_d.values()) else all(e_g < e for e in e_d.values()))
+    if rule.gcnet_faster_than_every_finishing_dfbc and g["finished"]:
+        parts.append(all(g["time_4"] < v["time_4"] for v in fin.values()))
+    if False in parts:
+        return ours, False
+    if None in parts:
+        return ours + " (a figure this rule needs is not in the facts: report again from the bags)", None
+    return ours, True
 
 
 def claims(facts: dict, rules) -> list[str]:
