@@ -26,6 +26,7 @@ from quad_model import guard
     ([{"kind": "corrupt", "topic": "state/odom", "at": 1.0, "duration": 0.1, "how": "short"}], "faults[0].how"),
     ([{"kind": "starve", "node": "ekf", "at": 1.0, "duration": 1.0, "share": 1.5}], "faults[0].share"),
     ([{"kind": "drop", "topic": "imu", "at": 1.0, "duration": 0.1, "color": "red"}], "faults[0]: unknown key"),
+    ([{"kind": "rogue", "at": 1.0, "duration": 0.5, "signed": "yes"}], "faults[0].signed"),
     ({"kind": "kill"}, "faults: input should be a valid list"),
 ])
 def test_a_bad_fault_entry_is_one_line_naming_file_and_key(faults, where):
@@ -33,6 +34,14 @@ def test_a_bad_fault_entry_is_one_line_naming_file_and_key(faults, where):
         load_scenario("hover_point", {"faults": faults})
     text = str(err.value)
     assert "\n" not in text and "hover_point.yaml" in text and where in text
+
+
+def test_a_signed_rogue_is_named_so_and_its_field_survives_the_fault_event():
+    (plain,), (signed,) = (parse_faults([{"kind": "rogue", "at": 1.0, "duration": 0.5, **extra}], 3.0, ["plant"], {})
+                           for extra in ({}, {"signed": True}))
+    assert plain.label() == "rogue rotor_cmd" and signed.label() == "rogue rotor_cmd (signed)"
+    assert plain.to_dict()["signed"] is False and signed.to_dict()["signed"] is True
+    assert type(signed).from_event({**signed.event_fields(), "by": "rogue_commander"}).label() == signed.label()
 
 
 def test_a_bad_death_policy_names_the_node():

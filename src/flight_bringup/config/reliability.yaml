@@ -3,7 +3,9 @@
 # any scenario (flight_ros.faults). `expect`: recover (flies to its end without a crash, each
 # fault's failsafe cleared), end (the run ends with an error naming the dead node, bag kept),
 # continue (the flight goes on without the dead node, in the failsafe or degraded: to its end
-# or to a crash), unchanged (lockstep streams identical to the case named by `compare`).
+# or to a crash), unchanged (lockstep streams identical to the case named by `compare`); what each
+# must show is flight_bringup.reliability.verdict. A case flies in the scenario's arrangement (all:
+# one container) unless its `set` names another (`compose: separate`: a process per node).
 hover: &hover {duration: 3.0}
 cases:
   baseline:             {scenario: hover_point, expect: recover, set: *hover}
@@ -17,6 +19,8 @@ cases:
   corrupt_state_past:   {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: corrupt, topic: state/odom, at: 1.0, duration: 0.01, how: past}]}}
   corrupt_state_future: {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: corrupt, topic: state/odom, at: 1.0, duration: 0.01, how: future}]}}
   rogue_commander:      {scenario: hover_point, expect: unchanged, compare: baseline, set: {<<: *hover, faults: [{kind: rogue, at: 0.5, duration: 1.0}]}}
+  rogue_commander_separate: {scenario: hover_point, expect: unchanged, compare: baseline, set: {<<: *hover, compose: separate, faults: [{kind: rogue, at: 0.5, duration: 1.0}]}}
+  rogue_signed_separate: {scenario: hover_point, expect: unchanged, compare: baseline, set: {<<: *hover, compose: separate, faults: [{kind: rogue, at: 0.5, duration: 1.0, signed: true}]}}
   starve_ekf:           {scenario: hover_point, expect: unchanged, compare: baseline, set: {<<: *hover, faults: [{kind: starve, node: ekf, at: 0.5, duration: 2.0, share: 0.2}]}}
   freeze_ekf:           {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: freeze, node: ekf, at: 1.0, duration: 0.2}]}}
   freeze_controller:    {scenario: hover_point, expect: recover, set: {<<: *hover, faults: [{kind: freeze, node: gcnet_controller, at: 1.0, duration: 0.2}]}}

@@ -485,7 +485,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     key = guard.new_key()
     for f in s.faults:
         if f.kind == "rogue":
-            params["rogue_commander"] = {"at": f.at, "duration": f.duration, "rpm": f.rpm,
+            params["rogue_commander"] = {"at": f.at, "duration": f.duration, "rpm": f.rpm, "signed": f.signed,
                                          "rotor_limits": s.rotor_limits, "index": f.index}
     for node, extra in (param_overrides or {}).items():
         params.setdefault(node, {}).update(extra)

@@ -198,12 +198,13 @@ def lost_before(flight, t: float) -> int:
     return missing
 
 
-def judge(name: str, spec: dict, rec: dict, out: Path) -> dict:
-    """One row of the matrix: what happened and whether it is what the case expects."""
+def evidence(name: str, spec: dict, out: Path) -> dict:
+    """What a case's bag shows (the part of judging that reads bags): ``readable`` (its start event
+    read back), ``lost`` (ticks missing before the first fault; None without faults or bag),
+    ``identical`` (an ``unchanged`` case: its truth, state and command streams equal those of the
+    case it compares with, stamp for stamp and bit for bit; else None)."""
     from flight_analysis.bag_reader import read_flight
 
-    s = rec["summary"] or {}
-    fs = (s.get("faults") or {}).get("faults") or []
     faults = (spec.get("set") or {}).get("faults") or []
     t_fault = min((f["at"] for f in faults), default=None)
     bag = out / name
@@ -214,41 +215,78 @@ def judge(name: str, spec: dict, rec: dict, out: Path) -> dict:
         if t_fault is not None:
             lost = lost_before(fl, t_fault)
         if spec["expect"] == "unchanged":
-            base = read_flight(out / spec["compare"])
-            identical = all(getattr(base, a) is not None and getattr(fl, a) is not None
-                            and np.array_equal(getattr(base, a).t, getattr(fl, a).t)
-                            and np.array_equal(getattr(base, a).v, getattr(fl, a).v) for a in ("truth", "state", "cmd"))
+            other = out / spec["compare"]
+            base = read_flight(other) if (other / "metadata.yaml").is_file() else None
+            identical = base is not None and all(
+                getattr(base, a) is not None and getattr(fl, a) is not None
+                and np.array_equal(getattr(base, a).t, getattr(fl, a).t)
+                and np.array_equal(getattr(base, a).v, getattr(fl, a).v) for a in ("truth", "state", "cmd"))
+    return {"readable": readable, "lost": lost, "identical": identical}
+
+
+def verdict(name: str, spec: dict, rec: dict, ev: dict) -> dict:
+    """One row of the matrix from a case's record (``fly_case``: its summary and launch error) and
+    its bag's ``evidence``: what happened and whether it is what the case expects ("as defined").
+
+    Every case: the bag readable, each fault of the case recorded, no tick lost before the first
+    fault. Then by ``expect``: ``recover``: flown to the end (duration, no crash, no error), every
+    failsafe cleared, each one within one control period of its fault; ``continue``: a node died,
+    the flight went on to its end or a crash without an error, each fault's failsafe within one
+    period; ``end``: the run ended with an error saying a node died; ``unchanged``: flown to the
+    end with streams identical to the compared case's. A rogue commander besides: it sent
+    commands, and the plant refused (and counted as foreign) at least as many as it sent."""
+    s = rec.get("summary") or {}
+    fsum = s.get("faults") or {}
+    fs = fsum.get("faults") or []
+    faults = (spec.get("set") or {}).get("faults") or []
+    error = rec.get("error")
     recorded = len(fs) == len(faults)
-    finished = rec["error"] is None and s.get("end") == "duration" and not s.get("crashed")
+    finished = error is None and s.get("end") == "duration" and not s.get("crashed")
     after = [f.get("failsafe_after_periods") for f in fs]
     recovered = all(f.get("recovered_t") is not None or f.get("first_failsafe_t") is None for f in fs)
-    if spec["expect"] == "recover":
+    expect = spec["expect"]
+    if expect == "recover":
         ok = finished and recovered and all(a is None or a <= 1 for a in after)
         outcome = "recovered" if ok else ("crash" if s.get("crashed") else "not recovered" if finished else "ended")
-    elif spec["expect"] == "continue":
-        deaths = (s.get("faults") or {}).get("node_deaths") or []
-        ok = (rec["error"] is None and s.get("end") in ("duration", "crash") and bool(deaths)
+    elif expect == "continue":
+        deaths = fsum.get("node_deaths") or []
+        ok = (error is None and s.get("end") in ("duration", "crash") and bool(deaths)
               and all(a is not None and a <= 1 for a in after))
         outcome = ("flew on without it to " + ("a crash" if s.get("crashed") else "its end")) if ok else "stopped"
-    elif spec["expect"] == "end":
-        ok = rec["error"] is not None and "died" in rec["error"]
+    elif expect == "end":
+        ok = error is not None and "died" in error
         outcome = "ended as its policy says" if ok else "flew on"
     else:
-        ok = finished and bool(identical)
-        outcome = "identical to " + spec["compare"] if identical else "differs from " + spec["compare"]
-    refused = (s.get("faults") or {}).get("refused_cmds") or {}
-    sent = sum(f.get("sent", 0) for f in fs if f.get("fault") == "rogue")
-    if any(f.get("fault") == "rogue" for f in fs):
+        identical = bool(ev.get("identical"))
+        ok = finished and identical
+        outcome = ("identical to " if identical else "differs from ") + str(spec.get("compare"))
+    refused = fsum.get("refused_cmds") or {}
+    rogue = any(f.get("fault") == "rogue" for f in fs)
+    sent = sum(f.get("sent") or 0 for f in fs if f.get("fault") == "rogue")
+    if rogue:
         ok = ok and sent > 0 and (refused.get("foreign") or 0) >= sent   # every rogue command refused
-    ok = ok and readable and (not faults or recorded) and (lost in (None, 0))
-    return {"case": name, "fault": ", ".join(f["label"] for f in fs) or "none", "expect": spec["expect"],
+    ok = bool(ok and ev.get("readable") and (not faults or recorded) and ev.get("lost") in (None, 0))
+    streams = {t: dict(e.get("reasons") or {}) for t, e in (s.get("streams_refused") or {}).items()}
+    return {"case": name, "fault": ", ".join(f["label"] for f in fs) or "none", "expect": expect,
+            "compose": s.get("compose") or (spec.get("set") or {}).get("compose") or "all",
             "policy": ", ".join(f"{k}: {v}" for k, v in ((spec.get("set") or {}).get("on_death") or {}).items()) or "end",
             "failsafe_after_periods": after, "recovered": recovered, "outcome": outcome, "ok": ok,
-            "lost_before_fault": lost, "bag_readable": readable, "fault_recorded": recorded,
+            "lost_before_fault": ev.get("lost"), "bag_readable": bool(ev.get("readable")), "fault_recorded": recorded,
             "refused_foreign": refused.get("foreign"), "refused_out_of_tick": refused.get("out_of_tick"),
-            "rogue_sent": sent if any(f.get("fault") == "rogue" for f in fs) else None,
-            "failsafes": s.get("failsafes"), "respawns": len((s.get("faults") or {}).get("respawns") or []),
+            "rogue_sent": sent if rogue else None, "streams_refused": streams,
+            "failsafes": s.get("failsafes"), "respawns": len(fsum.get("respawns") or []),
             "wall_s": s.get("wall_s")}
+
+
+def judge(name: str, spec: dict, rec: dict, out: Path) -> dict:
+    """One row of the matrix: ``verdict`` on the case's record and what its bag shows."""
+    return verdict(name, spec, rec, evidence(name, spec, out))
+
+
+def streams_cell(streams: dict) -> str:
+    """The refused stream messages of a row: ``/rotor_cmd: 500 unsigned; /imu: 3 bad tag``, '-' none."""
+    return "; ".join(f"{t}: " + ", ".join(f"{n} {why}" for why, n in sorted(r.items()))
+                     for t, r in sorted(streams.items()) if r) or "-"
 
 
 # -- report -------------------------------------------------------------------------------------
@@ -346,26 +384,39 @@ def write_report(matrix: dict, out: Path, reports: Path) -> Path:
     lines = ["# Reliability: faults flown on purpose, and a soak", "",
              f"Made by `flight-reliability run` / `flight-reliability report --reports {reports}` from the bags in "
              f"`{out}` (cases and soak: `src/flight_bringup/config/reliability.yaml`). Every flight is the real graph "
-             "in lockstep (one container, each faulted node in a process of its own); what each fault does and each "
-             "node's defined answer to it is in docs/scenarios.md (Faults).", "",
+             "in lockstep, in the arrangement its row names (all: one container, each faulted node and a rogue "
+             "commander in a process of its own; separate: every node in its own process); what each fault does and "
+             "each node's defined answer to it is in docs/scenarios.md (Faults), what each case must show to be "
+             "'as defined' in `flight_bringup.reliability.verdict`.", "",
              f"**{len(tried)} faults tried, {sum(r['ok'] for r in tried)} handled as defined**, "
              f"{sum((r['lost_before_fault'] or 0) for r in tried)} messages lost before a fault, "
              f"{sum(r['bag_readable'] for r in rows)} of {len(rows)} bags readable to their end.", "",
-             "| case | fault | on death | failsafe after [periods] | outcome | lost before fault | refused rotor_cmd (foreign / off-tick; rogue sent) | respawns | as defined |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| case | arrangement | fault | on death | failsafe after [periods] | outcome | lost before fault | "
+             "refused rotor_cmd (foreign / off-tick; rogue sent) | refused at the stream gates (topic: count reason) | "
+             "respawns | as defined |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         after = ", ".join("-" if a is None else str(a) for a in r["failsafe_after_periods"]) or "-"
         refused = f"{r['refused_foreign'] or 0} / {r['refused_out_of_tick'] or 0}"
         if r["rogue_sent"] is not None:
             refused += f"; {r['rogue_sent']}"
         lost = "-" if r["lost_before_fault"] is None else r["lost_before_fault"]
-        lines.append(f"| {r['case']} | {r['fault']} | {r['policy']} | {after} | {r['outcome']} | {lost} | "
-                     f"{refused} | {r['respawns']} | {'yes' if r['ok'] else '**no**'} |")
+        lines.append(f"| {r['case']} | {r['compose']} | {r['fault']} | {r['policy']} | {after} | {r['outcome']} | "
+                     f"{lost} | {refused} | {streams_cell(r['streams_refused'])} | {r['respawns']} | "
+                     f"{'yes' if r['ok'] else '**no**'} |")
     lines += ["", "Failsafe after: control periods from the fault's first tick to the first failsafe (the "
               "controller's, or the plant's own `commander_lost` when the controller is the one gone); 0 means "
               "the faulted tick itself was answered by it; '-' no failsafe (none needed: the fault changed "
               "nothing the controller uses, e.g. the EKF dead-reckons through a pose dropout). Outcome "
-              "'recovered': flown to the end without a crash, every failsafe cleared."]
+              "'recovered': flown to the end without a crash, every failsafe cleared.", "",
+              "Intruders (the rogue commander: another process on the run's domain publishing full-throttle "
+              "rotor_cmd for every tick of its window; 'signed': with the run's key under its own name, as a "
+              "confused second controller of the run would): a composed plant takes its controller's commands "
+              "intra-process and counts every rotor_cmd seen on DDS without the controller's tag as foreign; "
+              "in the separate arrangement each message is refused at the stream gate first (unsigned, or "
+              "'unknown sender' for a signed one) and counted per topic and reason, by the plant and by the "
+              "recorder. Either way the case is as defined only when the plant refused at least as many commands "
+              "as the rogue sent and the flight is the fault-free one, bit for bit."]
     timeline = [n for n in ("kill_ekf_respawn", "freeze_controller", "drop_state") if n in recs]
     if timeline:
         _timeline_plot(out, timeline, figdir / "fault_timelines.png")

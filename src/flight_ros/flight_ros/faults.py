@@ -15,8 +15,9 @@ Kinds (times in sim seconds; ``at`` the start, ``duration`` how long):
 - ``corrupt`` {topic, at, duration, how}: what it publishes in the window is corrupted:
   ``nan`` (every value NaN), ``short`` (3 rotor speeds instead of 4; JointState topics),
   ``past`` / ``future`` (stamped STAMP_SHIFT s before / after its tick).
-- ``rogue``   {at, duration, rpm}: another node publishes full-throttle rotor_cmd, stamped with
-  the tick in flight (the ``rogue_commander`` executable).
+- ``rogue``   {at, duration, rpm, signed}: another node publishes full-throttle rotor_cmd, stamped
+  with the tick in flight (the ``rogue_commander`` executable); ``signed: true``: with the run's
+  stream tag under its own name (a confused second controller of the run), else unsigned.
 
 ``on_death`` (a scenario key, node -> policy): ``end`` (default: the run ends with an error
 naming the node), ``continue`` (fly on without it), ``respawn`` (start it again; it ignores what
@@ -40,7 +41,7 @@ POLICIES = ("end", "continue", "respawn")
 STAMP_SHIFT = 0.5
 #: topics carrying sensor_msgs/JointState (the only ones a ``short`` corruption applies to)
 JOINT_STATE_TOPICS = ("rotor_speeds", "rotor_cmd")
-_KEYS = {"kind", "at", "duration", "node", "topic", "signal", "how", "share", "rpm"}
+_KEYS = {"kind", "at", "duration", "node", "topic", "signal", "how", "share", "rpm", "signed"}
 
 
 class FaultError(ValueError):
@@ -61,6 +62,7 @@ class Fault:
     how: str = ""
     share: float = 0.2
     rpm: float = 0.0   # rogue: 0 means the plant's maximum rotor speed
+    signed: bool = False   # rogue: its commands carry the run's stream tag (its own name as sender)
 
     @property
     def end(self) -> float:
@@ -69,7 +71,8 @@ class Fault:
     def label(self) -> str:
         """Short human name: ``kill ekf (SIGKILL)``, ``corrupt state/odom (nan)``."""
         what = self.node or self.topic or "rotor_cmd"
-        extra = self.signal if self.kind == "kill" else self.how if self.kind == "corrupt" else ""
+        extra = (self.signal if self.kind == "kill" else self.how if self.kind == "corrupt"
+                 else "signed" if self.kind == "rogue" and self.signed else "")
         return f"{self.kind} {what}" + (f" ({extra})" if extra else "")
 
     def event_fields(self) -> dict:
@@ -87,7 +90,7 @@ class Fault:
     def to_dict(self) -> dict:
         """The fields that mean something for this kind (as a scenario entry, plus index)."""
         keep = {"index", "kind", "at", "duration", "node", "topic",
-                *{"kill": ("signal",), "corrupt": ("how",), "starve": ("share",), "rogue": ("rpm",)}.get(self.kind, ())}
+                *{"kill": ("signal",), "corrupt": ("how",), "starve": ("share",), "rogue": ("rpm", "signed")}.get(self.kind, ())}
         return {k: v for k, v in asdict(self).items() if k in keep and v != ""}
 
 
@@ -164,6 +167,10 @@ def parse_faults(raw, duration: float, nodes: list[str], topic_publishers: dict[
             if rpm < 0:
                 raise FaultError(f"{where}.rpm: must be >= 0 (0: the plant's maximum), got {rpm:g}")
             f["rpm"] = rpm
+            signed = e.get("signed", False)
+            if not isinstance(signed, bool):
+                raise FaultError(f"{where}.signed: must be true or false, got {signed!r}")
+            f["signed"] = signed
         out.append(Fault(**f))
     return out
 
