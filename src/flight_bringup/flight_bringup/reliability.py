@@ -411,12 +411,11 @@ def write_report(matrix: dict, out: Path, reports: Path) -> Path:
               "'recovered': flown to the end without a crash, every failsafe cleared.", "",
               "Intruders (the rogue commander: another process on the run's domain publishing full-throttle "
               "rotor_cmd for every tick of its window; 'signed': with the run's key under its own name, as a "
-              "confused second controller of the run would): a composed plant takes its controller's commands "
-              "intra-process and counts every rotor_cmd seen on DDS without the controller's tag as foreign; "
-              "in the separate arrangement each message is refused at the stream gate first (unsigned, or "
-              "'unknown sender' for a signed one) and counted per topic and reason, by the plant and by the "
-              "recorder. Either way the case is as defined only when the plant refused at least as many commands "
-              "as the rogue sent and the flight is the fault-free one, bit for bit."]
+              "confused second controller of the run would): the plant refuses every one and counts it as "
+              "foreign; in the separate arrangement its stream gate and the recorder's also count each by reason "
+              "(unsigned, or 'unknown sender' for a signed one: rotor_cmd's one sender is the run's controller). "
+              "The case is as defined only when the plant refused at least as many commands as the rogue sent "
+              "and the flight is the fault-free one, bit for bit."]
     timeline = [n for n in ("kill_ekf_respawn", "freeze_controller", "drop_state") if n in recs]
     if timeline:
         _timeline_plot(out, timeline, figdir / "fault_timelines.png")
