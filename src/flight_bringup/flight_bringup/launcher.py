@@ -413,7 +413,12 @@ class _Graph:
         return True
 
 
+#: the signals _interrupt has raised on, in this process
+_signalled: list[int] = []
+
+
 def _interrupt(signum, frame) -> None:
+    _signalled.append(signum)
     raise RunInterrupted(signum)
 
 
@@ -546,6 +551,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     # order: without it Python exits at once on SIGTERM and the nodes' processes fly on, orphaned
     on_main = threading.current_thread() is threading.main_thread()
     prev_handlers = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)} if on_main else {}
+    signals_before = len(_signalled)
     try:
         # the recorder first, so that it is up before the first message
         def composed(proc: str) -> bool:
@@ -616,6 +622,13 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     except RunInterrupted as exc:
         interrupted = exc
         early = f"{_signame(exc.signum)} to the launcher"
+    except RuntimeError:
+        # the signal's exception raised inside rclpy's C++ (a message being converted) comes out
+        # as pybind11's RuntimeError ("Unable to convert call argument"): still the interrupt
+        if not _signalled or signals_before == len(_signalled):
+            raise
+        interrupted = RunInterrupted(_signalled[-1])
+        early = f"{_signame(_signalled[-1])} to the launcher"
     finally:
         # a signal now (a second Ctrl-C) only hurries the stop: no process of the run is left behind
         hurry: list[int] = []
