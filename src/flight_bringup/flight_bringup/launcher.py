@@ -483,8 +483,9 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                               segment_seconds=s.record.segment_seconds,
                               # every node but the plant reports its compute time once it has seen the end
                               expect_timing=",".join([n for n in s.nodes if n != "plant"] + ["recorder"]))
+    run_senders = senders(s)
     for node_params in params.values():
-        node_params["senders"] = senders(s)
+        node_params["senders"] = run_senders
     # the run's key goes to the run's processes only, each on a pipe of its own (guard.run_key):
     # never into params.yaml, a parameter service, argv or the environment
     key = guard.new_key()
@@ -625,7 +626,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
     except RuntimeError:
         # the signal's exception raised inside rclpy's C++ (a message being converted) comes out
         # as pybind11's RuntimeError ("Unable to convert call argument"): still the interrupt
-        if not _signalled or signals_before == len(_signalled):
+        if len(_signalled) == signals_before:   # no signal came during this run
             raise
         interrupted = RunInterrupted(_signalled[-1])
         early = f"{_signame(_signalled[-1])} to the launcher"

@@ -29,7 +29,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from flight_ros.cdr import leading_stamp_ns, string_data
+from flight_ros.cdr import leading_stamp_ns, stamp_if_any, string_data
 from flight_ros.container import node_main
 from flight_ros.messages import end_event, json_event, stamp_ns
 from flight_ros.node import FlightNode
@@ -221,11 +221,7 @@ class RecorderNode(FlightNode):
         if kept >= REFUSED_KEPT:
             return
         self._refused_kept[topic] = kept + 1
-        try:
-            stamp = leading_stamp_ns(data)
-        except Exception:   # too short for a stamp
-            stamp = None
-        text = json.dumps({"topic": topic, "reason": reason, "stamp_ns": stamp,
+        text = json.dumps({"topic": topic, "reason": reason, "stamp_ns": stamp_if_any(data),
                            "cdr": base64.b64encode(data).decode()})
         self._writer_for(self._streams_refused_topic)(serialize_message(String(data=text)))
 

@@ -202,6 +202,14 @@ def leading_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def stamp_if_any(data: bytes) -> int | None:
+    """``leading_stamp_ns``, or None for bytes too short to hold a stamp (a refused message's)."""
+    try:
+        return leading_stamp_ns(data)
+    except struct.error:
+        return None
+
+
 def _read_clock(data: bytes) -> ClockView:
     return ClockView(TimeView(*_TIME_AT(data, 4)))
 

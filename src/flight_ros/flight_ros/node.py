@@ -14,6 +14,7 @@ must have matched before it says it is ready.
 """
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any, Callable
 
@@ -29,7 +30,7 @@ from . import intra
 from .cdr import MalformedMessage, deserializer, leading_stamp_ns, serialize
 from .faults import TopicFaults, decode
 from .messages import EventSigner, end_event, stamp_ns
-from .params import Param, declare_table, help_text, parse_counts
+from .params import Param, declare_table, help_text, parse_counts, parse_senders
 from .qos import LATCHED_QOS, STREAM_QOS
 from .timing import TickTimer
 
@@ -83,6 +84,7 @@ class StreamPublisher:
         self._pub.publish(self._sign(serialize(msg)))
 
 
+@functools.cache
 def signable(msg_type) -> bool:
     """True when messages of this type can carry the trailer: Fast DDS refuses a payload larger than
     a bounded type's largest (rosgraph_msgs/Clock: a Time and nothing else), so only types with a
@@ -115,9 +117,6 @@ class SignedPublisher:
     def publish(self, msg) -> None:
         self._pub.publish(self._sign(serialize(msg)))
 
-    def get_subscription_count(self) -> int:
-        return self._pub.get_subscription_count()
-
 
 class FaultyPublisher:
     """A StreamPublisher whose messages pass the drop / corrupt faults of its topic first; the
@@ -149,17 +148,6 @@ def _rclpy_decoder(msg_type) -> Callable[[bytes], Any]:
         except Exception as exc:   # rclpy raises its own RCLError types here
             raise MalformedMessage(f"{msg_type.__name__}: {exc}") from None
     return decode
-
-
-def parse_senders(text: str) -> dict[str, str]:
-    """"imu=plant,state/odom=ekf" -> {"imu": "plant", "state/odom": "ekf"} (the ``senders`` parameter)."""
-    out = {}
-    for item in filter(None, (i.strip() for i in text.split(","))):
-        topic, sep, node = item.rpartition("=")
-        if not sep or not topic or not node:
-            raise ValueError(f"senders: {item!r} is not topic=node")
-        out[topic] = node
-    return out
 
 
 def _header_key(msg) -> int:
@@ -297,17 +285,12 @@ class FlightNode(Node):
         gated = bool(self._event_key) and resolved != self.resolve_topic_name(topics.EVENTS) and signable(msg_type)
 
         def make_dds() -> None:
+            # always as CDR bytes: a raw subscriber takes them as they are, the others decoded
             self.dds_topics.add(resolved)
             create = self._create_batched if batched else self.create_subscription
-            if gated:   # the run's tag checked on the bytes, before anything reads them
-                inner = on_bytes if decode is not None else callback
-                create(msg_type, topic, self._gated(resolved, inner), qos, raw=True)
-                return
-            if decode is None:
-                create(msg_type, topic, callback, qos, raw=raw)
-                return
-            create(msg_type, topic, on_bytes, qos, raw=True)
-
+            inner = callback if decode is None else on_bytes
+            # the run's tag checked on the bytes, before anything reads them
+            create(msg_type, topic, self._gated(resolved, inner) if gated else inner, qos, raw=True)
 
         # the stream types come as CDR and are read into views (flight_ros.cdr): a tenth of
         # the cost of rclpy building the message (62 us for an Odometry)
@@ -328,10 +311,7 @@ class FlightNode(Node):
         """``inner`` behind this topic's gate: it gets the payload of messages the run's processes
         signed (each once, in order); the others are counted by reason, logged and dropped
         (``on_refused``)."""
-        gate = self.stream_gates.get(topic)
-        if gate is None:
-            sender = self._senders.get(topic)
-            gate = self.stream_gates[topic] = guard.StreamGate(self._event_key, topic, (sender,) if sender else ())
+        gate = self.stream_gate(topic)
         check, refused = gate.check, self.on_refused
 
         def gated(data: bytes) -> None:
@@ -341,6 +321,15 @@ class FlightNode(Node):
             else:
                 inner(payload)
         return gated
+
+    def stream_gate(self, topic: str) -> guard.StreamGate:
+        """The gate of resolved ``topic`` (made at its first use): the run's key, and the topic's
+        one sender where the launcher named it."""
+        gate = self.stream_gates.get(topic)
+        if gate is None:
+            sender = self._senders.get(topic)
+            gate = self.stream_gates[topic] = guard.StreamGate(self._event_key, topic, (sender,) if sender else ())
+        return gate
 
     def on_refused(self, topic: str, reason: str, data: bytes) -> None:
         """A message refused at ``topic``'s gate (already counted there): logged. Override to keep it."""

@@ -69,6 +69,17 @@ def parse_counts(text: str) -> dict[str, int]:
     return out
 
 
+def parse_senders(text: str) -> dict[str, str]:
+    """"imu=plant,state/odom=ekf" -> {"imu": "plant", "state/odom": "ekf"} (the ``senders`` parameter)."""
+    out = {}
+    for item in filter(None, (i.strip() for i in text.split(","))):
+        topic, sep, node = item.rpartition("=")
+        if not sep or not topic or not node:
+            raise ValueError(f"senders: {item!r} is not topic=node")
+        out[topic] = node
+    return out
+
+
 def format_counts(counts: dict[str, int]) -> str:
     """{"/state/odom": 2} -> "/state/odom=2" (a parameter value, ``parse_counts``'s inverse)."""
     return ",".join(f"{t}={n}" for t, n in sorted(counts.items()))

@@ -49,7 +49,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from flight_ros import messages as msgs
-from flight_ros.cdr import leading_stamp_ns
+from flight_ros.cdr import stamp_if_any
 from flight_ros.container import node_main
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
@@ -302,15 +302,16 @@ class PlantNode(FlightNode):
         """A rotor_cmd refused at its gate (unsigned, bad tag, another sender, a replay) counts as
         foreign, as a command whose own tag fails does."""
         if topic == self.resolve_topic_name(topics.ROTOR_CMD):
-            try:
-                ns = leading_stamp_ns(data)
-            except Exception:   # too short even for a stamp
-                ns = -1
-            self._refuse("foreign", None, ns)
+            self._refuse_foreign(data)
         else:
             super().on_refused(topic, reason, data)
 
-    def _refuse(self, why: str, msg: JointState | None, ns: int) -> None:
+    def _refuse_foreign(self, data: bytes) -> None:
+        """A rotor_cmd (its CDR bytes) not signed by the run's controller: refused as foreign."""
+        ns = stamp_if_any(data)
+        self._refuse("foreign", -1 if ns is None else ns)
+
+    def _refuse(self, why: str, ns: int) -> None:
         self.refused[why] += 1
         if self.refused[why] == 1:
             pubs = sorted({i.node_name for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topics.ROTOR_CMD))})
@@ -329,7 +330,7 @@ class PlantNode(FlightNode):
             return
         ns = msgs.stamp_ns(msg.header.stamp)
         if self._key and not guard.verify(self._key, ns, msg.velocity, msg.header.frame_id, msg.name):
-            self._refuse("foreign", msg, ns)
+            self._refuse("foreign", ns)
             return
         if not math.isfinite(float(w.sum())):   # finite only when every speed is
             self.bad_cmds += 1
@@ -345,7 +346,7 @@ class PlantNode(FlightNode):
         # (free-running: the tick before), or too late and refused
         lat = self.latency.answer(ns, time.perf_counter())
         if ns != self._tick_ns and (self.lockstep or ns != self._tick_ns - self.tick_ns or ns <= self.cmd_ns):
-            self._refuse("out_of_tick", msg, ns)
+            self._refuse("out_of_tick", ns)
             return
         if ns == self._tick_ns and lat is not None:   # (a repeat keeps the first answer's)
             self._tick_latency = lat
@@ -357,18 +358,11 @@ class PlantNode(FlightNode):
         """rotor_cmd over DDS in a composed plant (the watcher thread), as CDR bytes: the
         controller's own (signed by it: guard.StreamGate), also delivered intra-process, are
         skipped; any other is refused and counted, under the topic's gate too."""
-        gate = None
-        if self._key:
-            sender = self._senders.get(topic)
-            gate = self.stream_gates[topic] = guard.StreamGate(self._key, topic, (sender,) if sender else ())
+        gate = self.stream_gate(topic) if self._key else None
 
         def on_bytes(data: bytes) -> None:
             if gate is None or gate.check(data) is None:
-                try:
-                    ns = leading_stamp_ns(data)
-                except Exception:   # too short even for a stamp
-                    ns = -1
-                self._refuse("foreign", None, ns)
+                self._refuse_foreign(data)
         return on_bytes
 
     def _watch_rotor_cmd(self) -> None:
