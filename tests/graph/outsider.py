@@ -8,6 +8,8 @@ import os
 import subprocess
 import sys
 
+from flight_bringup.launcher import RunResult, run_scenario
+
 
 def run_domain(pid: int) -> int:
     """The ROS domain a run's process flies on, read from its /proc environ."""
@@ -34,3 +36,14 @@ def outsider(code: str, ready: str):
         for p in started:
             p.terminate()
             p.wait(10)
+
+
+def clean_and_attacked(s, tmp_path, code: str, ready: str) -> tuple[RunResult, RunResult, str]:
+    """Fly scenario ``s`` once alone ("clean") and once with the outsider ``code`` on its domain
+    ("attacked") -> both results and the line the outsider printed after ``ready`` ("" if none)."""
+    clean = run_scenario(s, tmp_path, "clean", progress=False)
+    with outsider(code, ready) as start:
+        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start)
+    # read once it is stopped: what it printed stays in the pipe, and one that prints no more
+    # gives "" instead of blocking
+    return clean, attacked, start.processes[0].stdout.readline().strip()

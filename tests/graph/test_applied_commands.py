@@ -8,10 +8,9 @@ import numpy as np
 
 from flight_analysis.bag_reader import read_flight
 from flight_analysis.summary import energy, format_summary, normalized_commands
-from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
-from outsider import outsider
+from outsider import clean_and_attacked
 
 # a node written from scratch, as an attacker would: it finds the domain in /proc, captures
 # rotor_cmd and publishes each message again stamped one tick later (its tag then lies)
@@ -49,9 +48,8 @@ def test_refused_replays_are_recorded_but_never_integrated(tmp_path):
     # one process per node (as ros2 run users start them): every stream on DDS, so the recorder
     # records what the intruder sends (a container's recorder takes its controller's intra-process)
     s = load_scenario("hover_point", {"duration": 1.0, "compose": "separate"})
-    clean = run_scenario(s, tmp_path, "clean", progress=False)
-    with outsider(REPLAYER, "replaying") as start:   # matched both ways: the flight may start
-        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start)
+    # the outsider says "replaying" once matched both ways: the flight may start
+    clean, attacked, _ = clean_and_attacked(s, tmp_path, REPLAYER, "replaying")
     a, b = read_flight(clean.bag), read_flight(attacked.bag)
     refused = attacked.summary["commands"]["refused"]["foreign"]
     assert refused > 100, attacked.summary["commands"]            # the attack happened and was refused

@@ -9,10 +9,9 @@ import pytest
 
 from flight_analysis.bag_reader import read_flight
 from flight_analysis.summary import format_summary
-from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
-from outsider import outsider
+from outsider import clean_and_attacked
 
 # written from scratch, as an attacker would: it finds the domain in /proc, captures the run's
 # events (latched: it gets the history), and once the flight is on sends its forgeries
@@ -54,10 +53,8 @@ except Exception:
 def test_forged_and_replayed_events_change_nothing_and_are_counted(tmp_path, compose):
     # composed (events go over DDS there too) and one process per node, as ros2 run users start them
     s = load_scenario("hover_point", {"duration": 2.0, "compose": compose})
-    clean = run_scenario(s, tmp_path, "clean", progress=False)
-    with outsider(FORGER, "ready") as start:
-        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start)
-        assert start.processes[0].stdout.readline().strip() == "sent 5"
+    clean, attacked, said = clean_and_attacked(s, tmp_path, FORGER, "ready")
+    assert said == "sent 5"
     a, b = clean.summary, attacked.summary
     assert b["end"] == "duration" and b["sim_time_s"] == a["sim_time_s"] == 2.0
     assert b["timing"]["ticks"] == a["timing"]["ticks"] == 1000

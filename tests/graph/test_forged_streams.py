@@ -18,10 +18,9 @@ import pytest
 
 from flight_analysis.bag_reader import read_flight
 from flight_analysis.summary import format_summary
-from flight_bringup.launcher import run_scenario
 from flight_bringup.scenario import load_scenario
 
-from outsider import outsider
+from outsider import clean_and_attacked
 
 INTRUDER = r"""
 import hashlib, os, struct, time, rclpy
@@ -106,10 +105,8 @@ def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
     # one process per node (as ros2 run users start them), and composed (the default): there the
     # streams between the nodes never touch DDS, and the plant's DDS watch counts foreign commands
     s = load_scenario("hover_point", {"duration": 1.5, "compose": compose})
-    clean = run_scenario(s, tmp_path, "clean", progress=False)
-    with outsider(INTRUDER, "ready") as start:
-        attacked = run_scenario(s, tmp_path, "attacked", progress=False, on_started=start)
-        assert start.processes[0].stdout.readline().strip() == "sent 1567"
+    clean, attacked, said = clean_and_attacked(s, tmp_path, INTRUDER, "ready")
+    assert said == "sent 1567"
     a, b = clean.summary, attacked.summary
     assert b["end"] == a["end"] == "duration" and b["timing"]["ticks"] == a["timing"]["ticks"]
     fa, fb = (read_flight(r.bag, only={"cmd", "state"}) for r in (clean, attacked))
