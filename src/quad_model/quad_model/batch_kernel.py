@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .crash import CRASH_ARENA, CRASH_GROUND, CRASH_NONE, CRASH_NONFINITE, CRASH_TILT, CrashRules
-from .kernels import LIMIT_FIELDS, NX, PARAM_FIELDS, Tape, build, rhs_c
+from .kernels import LIMIT_FIELDS, NX, PARAM_FIELDS, Tape, build, rhs_c, rk4_c
 from .params import BebopParams, RotorLimits
 
 #: the crash reasons as the kernel codes them (index = code)
@@ -56,19 +56,7 @@ def batch_source() -> str:
 typedef void (*rhs_fn)(const double*, const double*, const double*, double, const double*, double*);
 
 /* one RK4 step of dt, written as quad_model.integrators.rk4_step */
-static inline void rk4(rhs_fn rhs, const double* x, const double* u, const double* m, double fs, double dt,
-                       const double* prm, double* out) {{
-  double k1[{NX}], k2[{NX}], k3[{NX}], k4[{NX}], s[{NX}];
-  int i;
-  rhs(x, u, m, fs, prm, k1);
-  for (i = 0; i < {NX}; ++i) s[i] = x[i] + 0.5 * dt * k1[i];
-  rhs(s, u, m, fs, prm, k2);
-  for (i = 0; i < {NX}; ++i) s[i] = x[i] + 0.5 * dt * k2[i];
-  rhs(s, u, m, fs, prm, k3);
-  for (i = 0; i < {NX}; ++i) s[i] = x[i] + dt * k3[i];
-  rhs(s, u, m, fs, prm, k4);
-  for (i = 0; i < {NX}; ++i) out[i] = x[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-}}
+{rk4_c("static inline void rk4(rhs_fn rhs, const double* x, const double* u, const double* m, double fs, double dt, const double* prm, double* out)")}
 
 typedef struct {{
   long *next;            /* the first vehicle no thread has taken yet */
