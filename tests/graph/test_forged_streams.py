@@ -9,7 +9,8 @@ The attacks: unsigned state/odom (the vehicle "1 m low"), imu and optitrack/pose
 ticks; a genuine rotor_speeds with one byte changed (bad tag); a genuine state/odom replayed as
 it was (replay) and restamped to the next tick (bad tag); a genuine rotor_cmd with two joint
 names swapped (bad tag); a command and an odometry signed with a key of its own (bad tag); a
-/clock 5 s ahead (never confirmed by a signed plant message: off-tick); and a flood of unsigned
+/clock 5 s ahead (never confirmed by a signed plant message: off-tick) and a genuine /clock
+again (replay); and a flood of unsigned
 imu at ten times the tick rate."""
 from __future__ import annotations
 
@@ -85,7 +86,8 @@ for topic, raw in (("rotor_cmd", cmd), ("state/odom", got["state/odom"][-1])):
     send(topic, raw[:n] + hashlib.blake2b(raw[:n], key=own, digest_size=16).digest())
 c = Clock(); c.clock = stamp(now + 5 * 10**9)
 send("clock", serialize_message(c))                                  # 5 s ahead
-sent += 7
+send("clock", got["clock"][-1])                                      # a genuine /clock again
+sent += 8
 flood = serialize_message(Imu())
 t1 = time.perf_counter()
 for k in range(1500):                                                # 5000 a second: 10x the ticks
@@ -106,7 +108,7 @@ def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
     # streams between the nodes never touch DDS, and the plant's DDS watch counts foreign commands
     s = load_scenario("hover_point", {"duration": 1.5, "compose": compose})
     clean, attacked, said = clean_and_attacked(s, tmp_path, INTRUDER, "ready")
-    assert said == "sent 1567"
+    assert said == "sent 1568"
     a, b = clean.summary, attacked.summary
     assert b["end"] == a["end"] == "duration" and b["timing"]["ticks"] == a["timing"]["ticks"]
     fa, fb = (read_flight(r.bag, only={"cmd", "state"}) for r in (clean, attacked))
@@ -124,10 +126,10 @@ def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
     assert r["/state/odom"].get("bad tag") == 2, r                  # restamped, own key
     assert r["/imu"].get("unsigned") == 1520 and r["/optitrack/pose"].get("unsigned") == 20, r
     assert r["/rotor_speeds"].get("bad tag") == 1 and r["/rotor_cmd"].get("bad tag") == 2, r
-    assert r["/clock"].get("off-tick") == 1, r
+    assert r["/clock"] == {"off-tick": 1, "replay": 1}, r
     assert "ekf" in b["streams_refused"]["/imu"]["by"] and "plant" in b["streams_refused"]["/rotor_cmd"]["by"]
     assert b["commands"]["refused"]["foreign"] == 2                 # the plant's own count of commands
     kept = fb.counts.get("/flight/refused")
-    assert kept == 1000 + 20 + 23 + 1 + 2 + 1, kept                 # a flood is counted, its first 1000 kept
+    assert kept == 1000 + 20 + 23 + 1 + 2 + 2, kept                 # a flood is counted, its first 1000 kept
     head = format_summary(b).splitlines()[:10]
     assert any(ln.startswith("REFUSED /state/odom: 20 unsigned") for ln in head), head
