@@ -1,8 +1,9 @@
 """``recorder``: writes every topic of the run to a rosbag2 bag (MCAP by default).
 
 Messages are taken raw (serialized CDR, never deserialized; from DDS all that have come every
-5 ms, in their order of arrival, not one wake-up each), stamped with the sim time of the
-latest /clock, and sent in batches to a writer process (``bag_sink``), so that writing runs on
+5 ms, in their order of arrival, not one wake-up each), logged at their own header stamp (a
+/clock at its value, a /tf at its first transform's stamp; a message with no stamp, an event or
+plant/applied_cmd, at the sim time of the latest /clock), and sent in batches to a writer process (``bag_sink``), so that writing runs on
 another core and never on the tick's path. Nothing is dropped: when the writer falls behind, the
 pipe fills and the recorder waits. The figures (messages, batches, the largest batch) go to the
 log and to the bag's metadata (custom_data). The bag is crash-safe (see bag_writer): even a
@@ -29,7 +30,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from flight_ros.cdr import leading_stamp_ns, stamp_if_any, string_data
+from flight_ros.cdr import leading_stamp_ns, stamp_if_any, stamp_reader, string_data
 from flight_ros.container import node_main
 from flight_ros.messages import end_event, json_event, stamp_ns
 from flight_ros.node import FlightNode
@@ -122,7 +123,7 @@ class RecorderNode(FlightNode):
         confirming = {self.resolve_topic_name(t) for t in (topics.IMU, topics.ROTOR_SPEEDS, topics.GROUND_TRUTH)}
         for (resolved, msgtype, _), name in zip(entries, names):
             stream = name != topics.EVENTS
-            write = self._writer_for(resolved)
+            write = self._writer_for(resolved, msgtype)
             if name == topics.CLOCK:
                 write = self._clock_writer(write)
             elif resolved in confirming:
@@ -225,13 +226,17 @@ class RecorderNode(FlightNode):
                            "cdr": base64.b64encode(data).decode()})
         self._writer_for(self._streams_refused_topic)(serialize_message(String(data=text)))
 
-    def _writer_for(self, topic: str):
+    def _writer_for(self, topic: str, msgtype: str = ""):
+        """The writer of one topic's CDR bytes into the bag. Log time: the message's own stamp where
+        its type has one (every stamped type, /clock, /tf), else the sim time of the latest /clock."""
         batch = self._batch
+        own_stamp = stamp_reader(msgtype)
 
         def write(data: bytes) -> None:
             if self.sink.failed:
                 return   # the bag ended on a storage fault (logged once): nothing can be written
-            batch.append((topic, self.now_ns, data))
+            t_ns = own_stamp(data) if own_stamp is not None else None
+            batch.append((topic, self.now_ns if t_ns is None else t_ns, data))
             now = time.monotonic()
             self.last_msg_at = now
             if len(batch) >= BATCH_MESSAGES or now - self._batch_at >= BATCH_SECONDS:

@@ -202,6 +202,35 @@ def leading_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+#: message types whose first field is a Header or a Time: ``leading_stamp_ns`` reads their stamp
+LEADING_STAMP_TYPES = frozenset({
+    "rosgraph_msgs/msg/Clock", "sensor_msgs/msg/Imu", "sensor_msgs/msg/JointState",
+    "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/TransformStamped",
+    "nav_msgs/msg/Odometry", "nav_msgs/msg/Path", "diagnostic_msgs/msg/DiagnosticArray",
+})
+
+
+def first_transform_stamp_ns(data: bytes) -> int | None:
+    """The stamp [ns] of a tf2_msgs/TFMessage's first transform (None when it holds none)."""
+    (n,) = _U32_AT(data, 4)
+    return leading_stamp_ns(data[4:]) if n else None
+
+
+def stamp_reader(msgtype: str):
+    """'pkg/msg/Name' -> a function of CDR bytes giving the message's own stamp [ns] (None: it has
+    none to give), or None for a type that carries no stamp (a String, a Float64MultiArray)."""
+    if msgtype in LEADING_STAMP_TYPES:
+        return stamp_if_any
+    if msgtype == "tf2_msgs/msg/TFMessage":
+        def tf_stamp(data: bytes) -> int | None:
+            try:
+                return first_transform_stamp_ns(data)
+            except struct.error:
+                return None
+        return tf_stamp
+    return None
+
+
 def stamp_if_any(data: bytes) -> int | None:
     """``leading_stamp_ns``, or None for bytes too short to hold a stamp (a refused message's)."""
     try:
