@@ -8,7 +8,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: setup setup-train demo test bench experiments colcon clean
 
-setup: $(VENV)/.core
+setup: $(VENV)/.interfaces
 setup-train: $(VENV)/.train
 
 $(VENV)/.core: requirements.txt $(wildcard src/*/setup.py)
@@ -18,11 +18,16 @@ $(VENV)/.core: requirements.txt $(wildcard src/*/setup.py)
 	$(BIN)/pip install -q --disable-pip-version-check --no-deps --no-build-isolation $(addprefix -e ,$(PKGS))
 	touch $@
 
-$(VENV)/.train: requirements-train.txt $(VENV)/.core
+# interface packages that are not on PyPI (tf2_msgs), built with the venv's rosidl into the venv
+$(VENV)/.interfaces: $(VENV)/.core interfaces/build.sh $(wildcard interfaces/*/package.xml interfaces/*/CMakeLists.txt interfaces/*/msg/*.msg)
+	bash interfaces/build.sh $(VENV)
+	touch $@
+
+$(VENV)/.train: requirements-train.txt $(VENV)/.interfaces
 	$(BIN)/pip install -q --disable-pip-version-check -r requirements-train.txt
 	touch $@
 
-demo: $(VENV)/.core
+demo: $(VENV)/.interfaces
 	$(BIN)/flight-experiment run headline --fresh --out bags --reports out/reports
 
 # the suite runs on every core (pytest-xdist, a module per worker at a time), then the tests that judge
@@ -34,10 +39,10 @@ test: $(VENV)/.train
 bench: $(VENV)/.train
 	for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-experiments: $(VENV)/.core
+experiments: $(VENV)/.interfaces
 	$(BIN)/flight-experiment run all --out bags --reports reports
 
-colcon: $(VENV)/.core
+colcon: $(VENV)/.interfaces
 	cd ros2_ws && ../$(BIN)/colcon build --symlink-install
 	@echo "executables: ros2_ws/install/<pkg>/lib/<pkg>/"
 
