@@ -5,8 +5,10 @@
 A container builds every named node (the ``flight_ros.nodes`` entry points of the installed
 packages map node names to classes, as the ament index maps rclcpp components), routes their
 topics intra-process (``flight_ros.intra``), and spins them all on one EventsExecutor. Each
-node keeps its own name, parameters (its section of the params file) and topics: a composed
-graph is the same graph as one of separate processes, only without the process boundaries.
+node keeps its own name, parameters (its section of the params file, or ``-p node:name:=value``;
+a plain ``-p name:=value`` goes to every node, and one that does not declare it refuses it) and
+topics: a composed graph is the same graph as one of separate processes, only without the
+process boundaries.
 
 One node may drive the process (a ``run(spinner)`` method: the plant, replay); the process ends
 when the driver returns and every node that can finish (``done()``: the recorder) has, or on
@@ -223,7 +225,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dds-always", action="store_true",
                     help="publish every topic on DDS too from its first message, not only while a subscriber "
                          "outside is matched (for one that must miss nothing, e.g. a recorder in another process)")
-    ap.epilog = "nodes: " + ", ".join(sorted(known)) + " (each takes its own --help)"
+    ap.epilog = ("nodes: " + ", ".join(sorted(known)) + " (each takes its own --help). Parameters: "
+                 "--ros-args -p NAME:=VALUE goes to every node (one that does not declare NAME refuses it), "
+                 "-p NODE:NAME:=VALUE to that node only, a --params-file section NODE: to that node "
+                 "(docs/nodes.md)")
     a = ap.parse_args(own)
     names = [n.strip() for n in a.nodes.split(",") if n.strip()]
     unknown = [n for n in names if n not in known]

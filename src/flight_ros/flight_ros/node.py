@@ -11,6 +11,11 @@ Parameters every FlightNode takes (``BASE_PARAMETERS``), set by the launcher: ``
 ``flight_ros.faults``) and ``start_after`` (a respawned node: it ignores inputs stamped before
 it); a third, ``expect_subscribers``, tells a respawned node how many subscribers its streams
 must have matched before it says it is ready.
+
+A node reads its parameters at start: a ``set_parameters`` call on the running node (``ros2 param
+set``) is refused with ``"<node>: parameter <name> cannot change in flight (read at start)"``, and
+``ros2 param describe`` shows each as read-only (``flight_ros.params``; a ``Param(live=True)``
+stays writable, for a node that applies it in flight).
 """
 from __future__ import annotations
 
@@ -30,7 +35,7 @@ from . import intra
 from .cdr import MalformedMessage, deserializer, leading_stamp_ns, serialize
 from .faults import TopicFaults, decode
 from .messages import EventSigner, end_event, stamp_ns
-from .params import Param, declare_table, help_text, parse_counts, parse_senders
+from .params import Param, declare_table, help_text, parse_counts, parse_senders, read_only_reason
 from .qos import LATCHED_QOS, STREAM_QOS
 from .timing import TickTimer
 
@@ -205,7 +210,9 @@ class FlightNode(Node):
     def __init__(self, name: str, **kwargs: Any):
         super().__init__(name, **kwargs)
         # declared first: a misspelt -p is refused before the node does anything
-        self.params = declare_table(self, {**self.parameter_table(), **self.BASE_PARAMETERS})
+        table = {**self.parameter_table(), **self.BASE_PARAMETERS}
+        self.params = declare_table(self, table, composed=intra.current_bus() is not None)
+        self._read_at_start = frozenset(n for n, p in table.items() if not p.live)
         self._topic_faults = decode(self.params.pop("faults"))
         self._start_after_ns = round(self.params.pop("start_after") * 1e9)
         self._expect_subscribers = parse_counts(self.params.pop("expect_subscribers"))
@@ -226,6 +233,22 @@ class FlightNode(Node):
         self.dds_topics: set[str] = set()   # resolved topics this node subscribes over DDS
         self._batched: list = []   # subscriptions taken by _take_batched, not by the executor
         self._batch_timer = None
+
+    # -- parameters
+    def set_parameters_atomically(self, parameter_list):
+        """rclpy's, but a parameter read at start is refused in this node's words (rclpy's parameter
+        service calls this for ``set_parameters`` and ``set_parameters_atomically`` requests; its
+        own read-only check would say only "Trying to set a read-only parameter: <name>.")."""
+        fixed = [p.name for p in parameter_list if p.name in self._read_at_start]
+        if fixed:
+            from rcl_interfaces.msg import SetParametersResult
+
+            return SetParametersResult(successful=False, reason=read_only_reason(self.get_name(), fixed))
+        return super().set_parameters_atomically(parameter_list)
+
+    def set_parameters(self, parameter_list):
+        """rclpy's (each parameter set on its own), refusing as ``set_parameters_atomically`` does."""
+        return [self.set_parameters_atomically([p]) for p in parameter_list]
 
     # -- streams
     def stream_publisher(self, msg_type, topic: str, qos: QoSProfile = STREAM_QOS,

@@ -4,6 +4,12 @@ A node class states ``PARAMETERS``: name -> ``Param(default, help)``; ``declare_
 every entry (so ``-p name:=value`` and ``--params-file`` set them), and refuses, in one line with
 the valid names, any parameter given to the node that it does not declare (ROS would silently
 ignore it). ``help_text`` renders the table for ``--help``.
+
+A node reads its parameters once, at start: each is declared read-only (``ParameterDescriptor
+(read_only=True)``, which ``ros2 param describe`` shows), so that a ``set_parameters`` call on the
+running node is refused instead of reporting a change that nothing applies; ``read_only_reason``
+gives the refusal's words (``FlightNode.set_parameters_atomically``). A parameter that its node
+does apply in flight says so with ``Param(..., live=True)`` and stays writable.
 """
 from __future__ import annotations
 
@@ -22,29 +28,44 @@ class Param:
 
     default: Any
     help: str = ""
+    #: True: the node applies a new value in flight (a set_parameters call on the running node);
+    #: False: read once at start, then read-only (every parameter of the graph today)
+    live: bool = False
 
 
-def declare_table(node, table: dict[str, Param]) -> dict[str, Any]:
-    """Declare every entry of ``table`` on ``node``; -> the values in effect (after -p / --params-file).
+def declare_table(node, table: dict[str, Param], composed: bool = False) -> dict[str, Any]:
+    """Declare every entry of ``table`` on ``node`` (read-only unless ``live``); -> the values in
+    effect (after -p / --params-file).
 
     An integer given for a float parameter (``-p delay:=1``) is taken as that float. Raises
-    ValueError naming the node, the unknown parameters and the valid ones.
+    ValueError naming the node, the unknown parameters and the valid ones; ``composed`` (the node
+    is built in a flight_container) adds how to give a parameter to one node of the container.
     """
     from rcl_interfaces.msg import ParameterDescriptor
 
     unknown = sorted(set(getattr(node, "_parameter_overrides", {})) - set(table) - _IMPLICIT)
     if unknown:
+        hint = ("; in a flight_container a parameter without a node name (-p NAME:=VALUE, a params file's "
+                f"/** section) goes to every node: give it to one as -p NODE:{unknown[0]}:=VALUE" if composed else "")
         raise ValueError(f"{node.get_name()}: unknown parameter(s) {', '.join(unknown)}; "
-                         f"valid: {', '.join(sorted(table))} (see --help)")
+                         f"valid: {', '.join(sorted(table))} (see --help){hint}")
     values = {}
     for name, p in table.items():
         # dynamic typing lets "1" stand for 1.0; the pure configs' validation catches real type errors
-        node.declare_parameter(name, p.default, ParameterDescriptor(description=p.help, dynamic_typing=True))
+        node.declare_parameter(name, p.default, ParameterDescriptor(description=p.help, dynamic_typing=True,
+                                                                   read_only=not p.live))
         v = node.get_parameter(name).value
         if isinstance(p.default, float) and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
         values[name] = v
     return values
+
+
+def read_only_reason(node_name: str, names: list[str]) -> str:
+    """The words with which a node refuses to set parameters it reads only at start."""
+    if len(names) == 1:
+        return f"{node_name}: parameter {names[0]} cannot change in flight (read at start)"
+    return f"{node_name}: parameters {', '.join(names)} cannot change in flight (read at start)"
 
 
 def table_from_params_file(path: str | Path, section: str) -> dict[str, Param]:
@@ -96,8 +117,8 @@ def help_text(prog: str, summary: str, table: dict[str, Param], publishes: tuple
             lines.append(f"{title}:")
             lines += [f"  {t:22s} {topics.TYPES.get(t, '')}" for t in names]
             lines.append("")
-    lines.append("parameters (name, default, meaning):")
+    lines.append("parameters (name, default, meaning; read at start, read-only in flight unless marked live):")
     width = max((len(n) for n in table), default=0)
     for name, p in table.items():
-        lines.append(f"  {name:{width}s}  {p.default!r:>22}  {p.help}")
+        lines.append(f"  {name:{width}s}  {p.default!r:>22}  {'[live] ' if p.live else ''}{p.help}")
     return "\n".join(lines)
