@@ -28,7 +28,7 @@ from rosbags.rosbag2 import Reader
 from flight_analysis.bag_reader import read_flight
 from flight_analysis.cli import main as analysis_main
 from flight_analysis.summary import format_summary, summarize_bag
-from flight_bringup.bag_writer import BagWriteError, SegmentedBagWriter
+from flight_analysis.bag_writer import BagWriteError, SegmentedBagWriter
 from flight_ros import messages as ros_io
 from quad_model import topics
 

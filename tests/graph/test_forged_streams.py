@@ -63,7 +63,7 @@ now = stamp_of(got["state/odom"][-1])
 sent = 0
 for k in range(1, 21):   # unsigned lies for the coming ticks (2 ms apart)
     ns = now + k * 2_000_000
-    o = Odometry(); o.header.stamp = stamp(ns); o.header.frame_id = "world_ned"; o.child_frame_id = "base_link_frd"
+    o = Odometry(); o.header.stamp = stamp(ns); o.header.frame_id = "map_ned"; o.child_frame_id = "base_link_frd"
     o.pose.pose.position.z = -0.5; o.pose.pose.orientation.w = 1.0   # 1 m lower than the -1.5 m it holds
     send("state/odom", serialize_message(o))
     i = Imu(); i.header.stamp = stamp(ns); i.linear_acceleration.z = -30.0

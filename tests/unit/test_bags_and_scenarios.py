@@ -8,7 +8,7 @@ from rosbags.rosbag2 import Reader
 
 from flight_analysis.bag_reader import deserialize, read_flight
 from flight_analysis.summary import energy, format_summary, summarize_bag
-from flight_bringup.bag_writer import SegmentedBagWriter
+from flight_analysis.bag_writer import SegmentedBagWriter
 from flight_bringup.scenario import ScenarioError, load_scenario
 from quad_model import topics
 from flight_ros import messages as ros_io

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from flight_bringup.bag_writer import TYPESTORE
+from flight_analysis.bag_writer import TYPESTORE
 from flight_ros import cdr
 from flight_ros import messages as m
 from geometry_msgs.msg import PoseStamped, Vector3Stamped

@@ -17,7 +17,7 @@ from rosbags.rosbag2 import Reader
 
 from flight_analysis import cli as analysis_cli
 from flight_analysis.bag_reader import read_flight
-from flight_bringup.bag_writer import SegmentedBagWriter
+from flight_analysis.bag_writer import SegmentedBagWriter
 from flight_ros import messages as ros_io
 from quad_model import topics
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 
-from flight_bringup.bag_writer import SegmentedBagWriter
+from flight_analysis.bag_writer import SegmentedBagWriter
 from flight_ros import messages as m
 from quad_model import topics
 
@@ -127,9 +127,11 @@ def test_export_gives_one_indexed_mcap_that_an_independent_reader_decodes(tmp_pa
         bag.write("/rotor_cmd", ns, serialize_message(m.rotor_msg(ns, np.full(4, 7000.0 + k))))
         if k % 100 == 0:
             time.sleep(0.02)  # a few segments
-    bag.close()
+    bag.custom_data["recorder_messages"] = "900"
+    bag.close()   # not finish(): the segments stay, as after a crash
     assert len(list((tmp_path / "flight").glob("*.mcap"))) > 1
     path = export_mcap(tmp_path / "flight", tmp_path / "one")
+    assert "recorder_messages: '900'" in (tmp_path / "one" / "metadata.yaml").read_text()   # counts kept
     assert [p.name for p in (tmp_path / "one").glob("*.mcap")] == [path.name]
     counts, last = Counter(), {}
     with open(path, "rb") as f:

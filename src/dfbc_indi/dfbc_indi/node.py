@@ -3,7 +3,7 @@
 For each tick t_k it waits until the state, the imu sample and the rotor speeds stamped t_k
 have all arrived, then publishes rotor_cmd stamped t_k (the plant's lockstep key) and the
 reference it tracked on ``dfbc/reference`` (nav_msgs/Odometry: pose = reference position and
-yaw, twist in the WORLD frame (child_frame_id world_ned): linear = reference velocity,
+yaw, twist in the WORLD frame (child_frame_id map_ned): linear = reference velocity,
 angular.z = yaw rate). The plan starts at the first state's stamp.
 
 Parameters (defaults from config/dfbc.yaml; ``config_file`` picks another file): alpha, laps,
@@ -22,19 +22,23 @@ resumes with the next good state (``failsafe_cleared``).
 from __future__ import annotations
 
 import numpy as np
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import Imu, JointState
 
+from flight_ros import view
 from flight_ros.container import node_main
 from flight_ros.controller import LockstepController
 from flight_ros.messages import odom_msg, stamp_ns
 from flight_ros.params import Param
+from flight_ros.qos import LATCHED_QOS
 from quad_model import topics
 
 from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup
 from .indi import IndiGains, Measurement
 from .min_snap import TrackSpec, plan_track
 
+#: Hz of the plan's samples on dfbc/plan (a viewer's line; the controller samples it every tick)
+PLAN_RATE = 20.0
 GAIN_VECTORS = ("kp_pos", "kd_vel", "k_att", "k_rate")
 GAIN_SCALARS = ("filter_cutoff_hz", "control_period", "max_tilt_deg", "rotor_lead")
 
@@ -58,7 +62,7 @@ def _defaults():
 
 
 class DfbcNode(LockstepController):
-    PUBLISHES = (topics.ROTOR_CMD, topics.REFERENCE, topics.EVENTS)
+    PUBLISHES = (topics.ROTOR_CMD, topics.REFERENCE, topics.PLAN, topics.MARKERS, topics.EVENTS)
     SUBSCRIBES = (topics.STATE, topics.IMU, topics.ROTOR_SPEEDS)
 
     @classmethod
@@ -94,6 +98,8 @@ class DfbcNode(LockstepController):
         self.period_warned = False
         self.ended = False
         self.pub_ref = self.stream_publisher(Odometry, topics.REFERENCE)
+        self.pub_plan = self.stream_publisher(Path, topics.PLAN, LATCHED_QOS)
+        self.corners = track.corners
         self._ref = odom_msg(0, np.zeros(12), twist_body=False, child=topics.WORLD_FRAME)  # refilled each tick
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(JointState, topics.ROTOR_SPEEDS, self._on_rotors)
@@ -141,6 +147,7 @@ class DfbcNode(LockstepController):
         if first:
             self.event("dfbc_start", t, alpha=self.alpha, duration=self.ctrl.duration,
                        planned_lap_times=[round(t + v, 6) for v in self.lap_times.tolist()])
+            self.pub_plan.publish(self._plan_msg(ns))
         self._lap_events(t)
         self._clear_failsafe(ns)
         self._publish(ns, out.w_cmd)
@@ -166,6 +173,16 @@ class DfbcNode(LockstepController):
                                           f"{self.nominal_period} s the filters are designed for")
                 self.event("dfbc_period_mismatch", ns * 1e-9, period=dt)
         self.prev_tick_ns = ns
+
+    def _plan_msg(self, ns: int) -> Path:
+        """The whole plan as flown from stamp ns (its start): PLAN_RATE samples of p(alpha t)."""
+        t = np.arange(0.0, self.ctrl.duration + 1e-9, 1.0 / PLAN_RATE)
+        ref = self.trajectory.sample(t, self.alpha)
+        return view.path_msg(ns, t, ref.pos, ref.yaw)
+
+    def markers(self, ns: int):
+        """The track's corners and its closed line (a lap)."""
+        return view.waypoint_markers(ns, self.corners, closed=True, name="track")
 
     def _reference_msg(self, ns: int, ref) -> Odometry:
         x = np.zeros(12)

@@ -1,1 +1,1 @@
-"""Offline analysis of recorded flights: bag reading, metrics, plots, reports (no rclpy)."""
+"""Recorded flights, offline: bags (the crash-safe writer, reading, export, repair), metrics, plots, reports (no rclpy)."""

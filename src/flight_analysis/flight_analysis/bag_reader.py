@@ -88,7 +88,7 @@ def deserialize(raw: bytes, msgtype: str):
 # topic -> (Flight field, how a message's values become the field's row); messages of another
 # type than topics.TYPES names are counted, not decoded
 _FIELDS = {
-    topics.GROUND_TRUTH: ("truth", "odom_world"),
+    topics.GROUND_TRUTH: ("truth", "odom_body"),
     topics.STATE: ("state", "odom_body"),
     topics.IMU: ("imu", "values"),
     topics.ROTOR_SPEEDS: ("rotors", "rotors"),
@@ -122,6 +122,9 @@ def _message_fields(msg, msgtype: str):
 
 
 _NAN4 = (float("nan"),) * 4
+#: the world frame's name in bags recorded before 2026-12-20, whose ground_truth/odom carried the
+#: world-frame velocity (now the twist is in the child frame, the body, as Odometry says)
+_LEGACY_WORLD = b"world_ned"
 _SIGNED = guard.PREFIX.encode()
 
 
@@ -171,6 +174,8 @@ def _take(flight: Flight, rows: dict[str, tuple[list, list]], topic: str, msgtyp
         if key == topics.ROTOR_CMD and not frame.startswith(_SIGNED):
             attr = "cmd_unsigned"  # not the run's controller's (a rogue's), unless no command is signed
     elif kind != "values":
+        if key == topics.GROUND_TRUTH and frame == _LEGACY_WORLD:
+            attr = "truth_world"   # a bag from before the Odometry convention: the twist in the world
         if key == topics.STATE and values[7] < 0:
             return  # "no estimate yet" (the EKF before its first pose)
         values = values[:7] + values[8:]
@@ -204,7 +209,7 @@ def _finish(kind: str, v: np.ndarray) -> np.ndarray:
     return np.concatenate([v[:, 0:3], vel, euler, v[:, 10:13]], axis=1)
 
 
-def _bag_info(path: Path) -> dict:
+def bag_info(path: Path) -> dict:
     """metadata.yaml's rosbag2_bagfile_information (a malformed file: ValueError naming it)."""
     try:
         info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -239,7 +244,7 @@ DAMAGED = "<damaged chunk>"
 
 def _mcap_messages(file: Path) -> Iterator[tuple[str, str, int, bytes | int]]:
     """(topic, msgtype, log time ns, cdr) of an MCAP file in file order, up to where it is cut; a
-    chunk whose CRC does not match what was written (flight_bringup.mcap_checksums) is skipped and
+    chunk whose CRC does not match what was written (flight_analysis.mcap_checksums) is skipped and
     stands as (DAMAGED, "", its first, its last message time ns).
 
     Raises whatever the stream reader meets at a cut (EndOfFile, a short record): the caller
@@ -356,7 +361,7 @@ def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
     if not (path / "metadata.yaml").is_file():
         raise ValueError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
     out = {}
-    for t in _bag_info(path).get("topics_with_message_count") or []:
+    for t in bag_info(path).get("topics_with_message_count") or []:
         meta = t.get("topic_metadata") or {}
         out[meta.get("name", "")] = (meta.get("type", ""), int(t.get("message_count", 0)))
     return out
@@ -368,7 +373,7 @@ def raw_messages(path: str | Path, topics_: set[str], gaps: list[dict]) -> Itera
     one gap per loss appended to ``gaps``. After rosbags stops in a damaged file, messages stamped
     at or before the last one given are not given again."""
     path = Path(path)
-    info = _bag_info(path)
+    info = bag_info(path)
     last = -1
     if not _looks_damaged(path, info):
         try:
@@ -402,7 +407,7 @@ def read_flight(path: str | Path, only: set[str] | None = None, rosbags_decode: 
     path = Path(path)
     if not (path / "metadata.yaml").is_file():
         raise FileNotFoundError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
-    info = _bag_info(path)
+    info = bag_info(path)
     flight, rows = Flight(path), {}
     if not _looks_damaged(path, info):
         try:
@@ -430,9 +435,9 @@ def read_flight(path: str | Path, only: set[str] | None = None, rosbags_decode: 
         if recorded is not None:
             rows["cmd_recorded"] = recorded
         rows["cmd"] = applied
-    kinds = {**dict(_FIELDS.values()), "cmd_unsigned": "rotors", "cmd_recorded": "rotors"}
+    kinds = {**dict(_FIELDS.values()), "cmd_unsigned": "rotors", "cmd_recorded": "rotors", "truth_world": "odom_world"}
     for attr, (ts, vs) in rows.items():
         order = np.argsort(np.asarray(ts), kind="stable")
         values = _finish(kinds[attr], np.asarray(vs, dtype=float)[order])
-        setattr(flight, attr, Series(np.asarray(ts)[order], values))
+        setattr(flight, "truth" if attr == "truth_world" else attr, Series(np.asarray(ts)[order], values))
     return flight

@@ -2,7 +2,8 @@
 
     flight-analysis summary BAG [BAG ...]
     flight-analysis report BAG [BAG ...] --out out/mine
-    flight-analysis export BAG [--out DIR]        # one indexed MCAP file for Foxglove / PlotJuggler
+    flight-analysis export BAG [--out DIR]        # a copy as one indexed MCAP file (another bag)
+    flight-analysis repair BAG                    # a bag that did not finish (a crash): one file, in place
 
 Exit status: 0 done; 1 a bag cannot be read (one line names it); 3 (summary) a bag is damaged
 (segments missing, cut short or failing their checksum: the summary's GAP lines say what was lost)
@@ -31,6 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     e = sub.add_parser("export", help="copy a bag into one indexed MCAP file (for viewers that open one file)")
     e.add_argument("bag")
     e.add_argument("--out", default=None, help="new bag directory (default out/<bag name>_mcap)")
+    f = sub.add_parser("repair", help="make a bag a crash left (segments, an open file) one indexed file, in place")
+    f.add_argument("bag")
     args = ap.parse_args(argv)
     partial = False
     try:
@@ -47,6 +50,12 @@ def main(argv: list[str] | None = None) -> int:
             out = args.out or f"out/{Path(args.bag).resolve().name}_mcap"
             print(f"one-file MCAP: {export_mcap(args.bag, out, progress=True)} (open it in Foxglove or PlotJuggler; "
                   f"layout: docs/foxglove_layout.json)")
+        elif args.cmd == "repair":
+            from flight_analysis.bag_writer import merge_segments
+
+            name = merge_segments(args.bag)
+            print(f"{args.bag}: one file already, nothing to merge" if name is None else
+                  f"{args.bag}: its segments merged into {name} (every message kept; metadata.yaml lists it alone)")
         else:
             print(f"report: {report(args.bags, args.out, args.title)}")
     except (FileNotFoundError, FileExistsError, ValueError, OSError) as exc:

@@ -4,7 +4,8 @@ The recorder node (in whatever process) takes raw CDR and sends it here in batch
 writing runs on another core and never holds the flight's interpreter lock. Frames on stdin are
 a 4-byte little-endian length and a pickle: first ``{"topics": [(name, msgtype, qos), ...]}``,
 then lists of ``(topic, t_ns, data)``, optionally ``{"custom_data": {...}}``; end of input (the
-recorder closed the pipe, or died) closes the bag: every message sent is in it.
+recorder closed the pipe, or died) closes the bag: every message sent is in it, in one indexed
+file in place of the segments (``SegmentedBagWriter.finish``).
 
 The process answers on stdout, one line each: ``ok`` once the bag exists (its first
 metadata.yaml written), and ``error: <reason>`` when the storage fails (a full disk, a
@@ -140,7 +141,7 @@ class BagSink:
 
     def repair(self) -> None:
         """After the writer died: its open segment's whole chunks become a closed segment."""
-        from .bag_writer import BagWriteError, repair_open_segments
+        from flight_analysis.bag_writer import BagWriteError, repair_open_segments
 
         try:
             if repair_open_segments(self.path) and self.failed and "killed" in self.failed:
@@ -195,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGALRM, on_grace_over)
     # a file-size limit (RLIMIT_FSIZE) must end the bag like a full disk (EFBIG), not kill us
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    from .bag_writer import BagWriteError, SegmentedBagWriter, kept_segments
+    from flight_analysis.bag_writer import BagWriteError, SegmentedBagWriter, kept_segments
 
     path, storage, segment_seconds = argv[0], argv[1], float(argv[2])
     stdin = os.fdopen(sys.stdin.fileno(), "rb", buffering=1 << 16)
@@ -211,7 +212,9 @@ def main(argv: list[str] | None = None) -> int:
                     body = None if head is None else _read_exact(stdin, _LEN.unpack(head)[0])
                 finally:
                     stop["reading"] = False
-                if body is None:
+                if body is None:   # the recorder closed its pipe: the bag is done, one file
+                    if bag is not None:
+                        bag.finish()
                     break
                 frame = pickle.loads(body)
                 if isinstance(frame, list):

@@ -151,19 +151,29 @@ def _remote_subscribers(s: Scenario, proc_of: dict[str, str]) -> dict[str, tuple
             for topic, (pub, subs) in _consumers(s).items()}
 
 
+def _view_topics(s: Scenario) -> dict[str, str]:
+    """The topics for viewers (flight_ros.view; read by no node) -> their publishers, '+' between several."""
+    table = {topics.TF: "plant+ekf", topics.TF_STATIC: "plant+ekf", topics.PATH: "plant",
+             topics.ENERGY: "plant", topics.MARKERS: s.controller_node}
+    if s.controller["type"] != "gcnet":
+        table[topics.PLAN] = s.controller_node
+    return table
+
+
 def _recorded_topics(s: Scenario) -> list[str]:
     """Every topic this graph publishes (the recorder waits for each to have its publisher)."""
     names = [topics.CLOCK, topics.EVENTS, topics.GROUND_TRUTH, topics.APPLIED_CMD, *_consumers(s)]
     names.append(topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE)
+    names.extend(_view_topics(s))
     return list(dict.fromkeys(names))
 
 
 def senders(s: Scenario) -> str:
-    """The ``senders`` parameter of the run's nodes: topic=node for every signed topic, the one node
+    """The ``senders`` parameter of the run's nodes: topic=node for every signed topic, the node(s)
     (or the launcher) whose messages on it count (guard.StreamGate refuses a signed one from any other)."""
     table = {**s.publishers(), topics.CLOCK: "plant", topics.PROGRESS: "plant", topics.APPLIED_CMD: "plant",
              topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE: s.controller_node,
-             topics.START: LAUNCHER_NODE, topics.FAULT_ACK: LAUNCHER_NODE}
+             **_view_topics(s), topics.START: LAUNCHER_NODE, topics.FAULT_ACK: LAUNCHER_NODE}
     return ",".join(f"{t}={n}" for t, n in sorted(table.items()))
 
 
@@ -702,7 +712,7 @@ def _finish_bag(bag: Path, early: str | None) -> tuple[dict, list[str]]:
 
     from flight_analysis.summary import mark_interrupted, summarize_bag
 
-    from .bag_writer import BagWriteError, append_messages, read_metadata, repair_open_segments
+    from flight_analysis.bag_writer import BagWriteError, append_messages, read_metadata, repair_open_segments
 
     notes: list[str] = []
     if not (bag / "metadata.yaml").is_file():

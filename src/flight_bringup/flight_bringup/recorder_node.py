@@ -39,8 +39,8 @@ from flight_ros.qos import STREAM_QOS, bag_qos, qos_for
 from quad_model import guard, topics
 
 from .bag_sink import BagSink
-from .bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
-from .bag_writer import STORAGES
+from flight_analysis.bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
+from flight_analysis.bag_writer import STORAGES
 
 #: /clock values kept waiting for a signed plant message of their stamp (and signed stamps kept)
 CLOCK_PENDING = 256

@@ -53,7 +53,7 @@ from quad_model import topics
 from quad_model.schema import SchemaError, Section, Vec3, closest, tag, validate
 from quad_sim.sections import PlantSettings
 
-from .bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
+from flight_analysis.bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
 from quad_sim.settings import MAX_DURATION
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"

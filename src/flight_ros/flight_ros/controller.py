@@ -26,14 +26,17 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 
 from quad_model import guard, load_params, topics
 from quad_model.trim import hover_rpm
 
+from . import view
 from .join import StampJoin
 from .messages import odom_initialised, rotor_msg, rotors_from_msg, stamp_ns, state_from_odom
 from .node import FlightNode
 from .params import Param
+from .qos import LATCHED_QOS
 
 #: s, how often the input watchdog looks (steady clock)
 WATCHDOG_PERIOD = 0.02
@@ -62,6 +65,9 @@ class LockstepController(FlightNode):
         self.p = load_params()
         self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.pub_cmd = self.stream_publisher(JointState, topics.ROTOR_CMD)
+        # what a viewer draws of the controller's task (``markers``), latched, sent with the first command
+        self.pub_markers = self.stream_publisher(MarkerArray, topics.MARKERS, LATCHED_QOS)
+        self._markers_sent = False
         self._cmd = rotor_msg(0, np.zeros(4))  # refilled each tick
         self._key = guard.run_key()   # the launcher's, on an inherited pipe; b"": commands unsigned
         self.input_timeout = float(self.params["input_timeout"])
@@ -127,6 +133,10 @@ class LockstepController(FlightNode):
     def _try(self, ns: int) -> None:
         raise NotImplementedError
 
+    def markers(self, ns: int) -> MarkerArray:
+        """The controller's targets, gates or track for viewers (flight_ros.view), stamped ns."""
+        raise NotImplementedError
+
     def _publish(self, ns: int, w_rpm: np.ndarray) -> None:
         """Answer tick ns with rotor speeds w_rpm (4,) [rpm]; its inputs (and older) are dropped."""
         m = rotor_msg(ns, w_rpm, self._cmd)
@@ -134,6 +144,11 @@ class LockstepController(FlightNode):
             m.header.frame_id = guard.tag(self._key, ns, m.velocity, m.name)
         self.pub_cmd.publish(m)
         self.join.done(ns)
+        if not self._markers_sent:   # every node is up by the first tick (latched messages reach all)
+            self._markers_sent = True
+            task = self.markers(ns)
+            task.markers.extend(view.vehicle_markers(ns))
+            self.pub_markers.publish(task)
 
     def _failsafe(self, ns: int, why: str) -> None:
         """Announce the failsafe (once per episode) and answer tick ns with hover trim."""

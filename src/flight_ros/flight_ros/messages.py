@@ -104,7 +104,7 @@ def rotors_from_msg(m: JointState) -> np.ndarray:
 
 def odom_msg(ns: int, x: np.ndarray, twist_body: bool, child: str = topics.BODY_FRAME,
              out: Odometry | None = None) -> Odometry:
-    """(>=12,) state -> Odometry in world_ned; twist in body frame if twist_body else world."""
+    """(>=12,) state -> Odometry in map_ned; twist in body frame if twist_body else world."""
     m = out
     if m is None:
         m = Odometry()
@@ -152,7 +152,7 @@ def state_from_odom(m: Odometry) -> np.ndarray:
 
 
 def pose_msg(ns: int, position: np.ndarray, quat: np.ndarray, out: PoseStamped | None = None) -> PoseStamped:
-    """Position (3,) [m] and quaternion (4,) (x, y, z, w) in world_ned -> PoseStamped."""
+    """Position (3,) [m] and quaternion (4,) (x, y, z, w) in map_ned -> PoseStamped."""
     m = out
     if m is None:
         m = PoseStamped()

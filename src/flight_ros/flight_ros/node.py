@@ -347,11 +347,10 @@ class FlightNode(Node):
 
     def stream_gate(self, topic: str) -> guard.StreamGate:
         """The gate of resolved ``topic`` (made at its first use): the run's key, and the topic's
-        one sender where the launcher named it."""
+        senders where the launcher named them."""
         gate = self.stream_gates.get(topic)
         if gate is None:
-            sender = self._senders.get(topic)
-            gate = self.stream_gates[topic] = guard.StreamGate(self._event_key, topic, (sender,) if sender else ())
+            gate = self.stream_gates[topic] = guard.StreamGate(self._event_key, topic, self._senders.get(topic, ()))
         return gate
 
     def on_refused(self, topic: str, reason: str, data: bytes) -> None:

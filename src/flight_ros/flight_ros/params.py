@@ -90,14 +90,16 @@ def parse_counts(text: str) -> dict[str, int]:
     return out
 
 
-def parse_senders(text: str) -> dict[str, str]:
-    """"imu=plant,state/odom=ekf" -> {"imu": "plant", "state/odom": "ekf"} (the ``senders`` parameter)."""
+def parse_senders(text: str) -> dict[str, tuple[str, ...]]:
+    """"imu=plant,/tf=plant+ekf" -> {"imu": ("plant",), "/tf": ("plant", "ekf")} (the ``senders``
+    parameter: each topic's publishing nodes, '+' between them where a topic has several)."""
     out = {}
     for item in filter(None, (i.strip() for i in text.split(","))):
-        topic, sep, node = item.rpartition("=")
-        if not sep or not topic or not node:
-            raise ValueError(f"senders: {item!r} is not topic=node")
-        out[topic] = node
+        topic, sep, nodes = item.rpartition("=")
+        names = tuple(n for n in nodes.split("+") if n)
+        if not sep or not topic or not names:
+            raise ValueError(f"senders: {item!r} is not topic=node (or topic=node+node)")
+        out[topic] = names
     return out
 
 

@@ -16,10 +16,11 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability
 
 def qos_for(topic: str) -> QoSProfile:
     """The QoS the recorder and replay use for a topic (name with or without its leading /):
-    latched for the events, the stream QoS for the rest."""
+    latched for the events and the other latched topics (topics.LATCHED), the stream QoS for the rest."""
     from quad_model import topics
 
-    return LATCHED_QOS if topic.strip("/") == topics.EVENTS else STREAM_QOS
+    name = topic.strip("/")
+    return LATCHED_QOS if any(name == t.strip("/") for t in topics.LATCHED) else STREAM_QOS
 
 
 def bag_qos(profile: QoSProfile):

@@ -23,6 +23,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from sensor_msgs.msg import JointState
 
+from flight_ros import view
 from flight_ros.container import node_main
 from flight_ros.controller import LockstepController
 from flight_ros.messages import pose_msg, stamp_ns
@@ -52,7 +53,7 @@ class GcnetNode(LockstepController):
                                  "against onnxruntime at start; onnx: onnxruntime; auto: c where a C compiler "
                                  "exists, else onnx"),
     }
-    PUBLISHES = (topics.ROTOR_CMD, topics.TARGET, topics.EVENTS)
+    PUBLISHES = (topics.ROTOR_CMD, topics.TARGET, topics.MARKERS, topics.EVENTS)
     SUBSCRIBES = (topics.STATE, topics.ROTOR_SPEEDS, topics.MOMENT_EXT)
 
     def __init__(self):
@@ -130,6 +131,12 @@ class GcnetNode(LockstepController):
         u = self.policy.one(np.concatenate([net_in, m]) if self.policy.adaptive else net_in)
         self._clear_failsafe(ns)
         self._publish(ns, self.policy.limits.to_rpm(u))
+
+    def markers(self, ns: int):
+        """The targets (gates mode: the gates with their switch radius, closed as a lap)."""
+        gates = self.tracker.mode == "gates"
+        return view.waypoint_markers(ns, self.tracker.waypoints, closed=gates,
+                                     gate_radius=self.tracker.switch_radius if gates else 0.0)
 
     def _announce_target(self, ns: int, lap: int | None = None) -> None:
         tgt = self.tracker.target

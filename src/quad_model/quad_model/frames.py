@@ -119,3 +119,18 @@ def quat_to_euler_one(x: float, y: float, z: float, w: float) -> tuple[float, fl
     theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
     psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return phi, theta, psi
+
+
+# The fixed rotations between the graph's frames and ROS's (REP-103), as quaternions (x, y, z, w)
+# of the child frame in its parent: v_parent = R(q) v_child.
+#: map (ENU) -> map_ned: R = [[0, 1, 0], [1, 0, 0], [0, 0, -1]] (swap x and y, flip z), a half
+#: turn about (1, 1, 0) / sqrt 2
+Q_ENU_NED = (math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0)
+#: base_link_frd -> base_link (FLU): R = diag(1, -1, -1), a half turn about x
+Q_FRD_FLU = (1.0, 0.0, 0.0, 0.0)
+
+
+def ned_to_enu(p) -> np.ndarray:
+    """(..., 3) NED coordinates -> ENU: (east, north, up) = (y, x, -z)."""
+    p = np.asarray(p, dtype=float)
+    return np.stack([p[..., 1], p[..., 0], -p[..., 2]], axis=-1)

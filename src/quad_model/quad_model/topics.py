@@ -6,7 +6,7 @@ Pure strings: no rclpy here, so pure code and tests can name topics too.
 CLOCK = "/clock"
 IMU = "imu"                              # sensor_msgs/Imu, FRD specific force and gyro
 ROTOR_SPEEDS = "rotor_speeds"            # sensor_msgs/JointState, rotor_1..4, velocity rad/s
-MOCAP_POSE = "optitrack/pose"            # geometry_msgs/PoseStamped, frame world_ned
+MOCAP_POSE = "optitrack/pose"            # geometry_msgs/PoseStamped, frame map_ned
 GROUND_TRUTH = "ground_truth/odom"       # nav_msgs/Odometry, never read by the flight stack
 STATE = "state/odom"                     # nav_msgs/Odometry from the EKF, twist in body frame
 MOMENT_EXT = "moment_ext"                # geometry_msgs/Vector3Stamped [N m]
@@ -22,12 +22,30 @@ EVENTS_REFUSED = "flight/events_refused"  # std_msgs/String: events the recorder
 STREAMS_REFUSED = "flight/refused"       # std_msgs/String, JSON: stream messages the recorder refused (kept apart)
 TARGET = "controller/target"             # geometry_msgs/PoseStamped: the controller's current target
 REFERENCE = "dfbc/reference"             # nav_msgs/Odometry: the DFBC reference sample
+PLAN = "dfbc/plan"                       # nav_msgs/Path, latched: the DFBC's whole min-snap plan (frame map_ned)
+MARKERS = "flight/markers"               # visualization_msgs/MarkerArray, latched: the controller's targets,
+#                                          gates or track corners and the track line (frame map_ned)
+PATH = "flight/path"                     # nav_msgs/Path: the flown path (truth, 10 Hz samples) at 2 Hz sim
+ENERGY = "flight/energy"                 # std_msgs/Float64MultiArray [t s, E]: the energy so far, sum of
+#                                          ||u||^2 dt of the applied commands (normalized), with each applied batch
+TF = "/tf"                               # tf2_msgs/TFMessage: map_ned -> base_link_frd (the EKF's estimate),
+#                                          map_ned -> base_link_frd_truth (the plant's truth), at TF_RATE sim
+TF_STATIC = "/tf_static"                 # tf2_msgs/TFMessage, latched: map -> map_ned, FRD -> FLU bodies
 
 #: ticks per plant/applied_cmd message (0.1 s at 500 Hz: a message per tick would cost the graph ~10 %)
 APPLIED_BATCH = 50
 
-WORLD_FRAME = "world_ned"
-BODY_FRAME = "base_link_frd"
+#: Hz (sim) of the dynamic transforms on /tf (a viewer's rate; every tick would cost the graph ~5 %)
+TF_RATE = 50.0
+
+# Frames. The graph works in NED (world) and FRD (body), the Bebop's and the paper's convention;
+# ROS tools (REP-103/105) expect ENU and FLU: /tf_static relates the two (docs/topics.md)
+MAP_FRAME = "map"                        # REP-105 world frame, ENU: x east, y north, z up
+WORLD_FRAME = "map_ned"                  # the graph's world frame: x north, y east, z down
+BODY_FRAME = "base_link_frd"             # body, FRD: x forward, y right, z down (the EKF's estimate on /tf)
+BODY_FLU_FRAME = "base_link"             # the same body, REP-103 FLU: x forward, y left, z up
+TRUTH_BODY_FRAME = "base_link_frd_truth"  # the true body (the plant's), FRD
+TRUTH_BODY_FLU_FRAME = "base_link_truth"  # the true body, FLU
 ROTOR_JOINTS = ("rotor_1", "rotor_2", "rotor_3", "rotor_4")
 
 # ROS message type of each topic, for the recorder and the launcher's graph check
@@ -46,4 +64,13 @@ TYPES = {
     STREAMS_REFUSED: "std_msgs/msg/String",
     TARGET: "geometry_msgs/msg/PoseStamped",
     REFERENCE: "nav_msgs/msg/Odometry",
+    PLAN: "nav_msgs/msg/Path",
+    MARKERS: "visualization_msgs/msg/MarkerArray",
+    PATH: "nav_msgs/msg/Path",
+    ENERGY: "std_msgs/msg/Float64MultiArray",
+    TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
 }
+
+#: topics published once (or seldom) and latched: a late subscriber still gets them
+LATCHED = frozenset({EVENTS, PLAN, MARKERS, TF_STATIC})

@@ -44,11 +44,14 @@ import time
 
 import numpy as np
 import rclpy
+from nav_msgs.msg import Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from tf2_msgs.msg import TFMessage
 
 from flight_ros import messages as msgs
+from flight_ros import view
 from flight_ros.cdr import stamp_if_any
 from flight_ros.container import node_main
 from flight_ros.node import FlightNode
@@ -122,6 +125,7 @@ class PlantNode(FlightNode):
         "seed": Param(_P.seed, "seed of the sensor noise and mocap"),
         "initial_position": Param(list(_P.hover_start), "m, NED start position (hovering)"),
         "initial_yaw": Param(_P.start_yaw, "rad, start heading"),
+        "tf_rate": Param(topics.TF_RATE, "Hz (sim) of the true body's transform on /tf; 0: none"),
         "mocap_inline": Param(_P.mocap_inline, "publish optitrack/pose from this process (no mock_optitrack node)"),
         **MOCAP_PARAMETERS,
         "schema_checked": SCHEMA_CHECKED,
@@ -145,7 +149,7 @@ class PlantNode(FlightNode):
         "hold_timeout": Param(10.0, "s of wall time to wait for a fault_ack"),
     }
     PUBLISHES = (topics.CLOCK, topics.IMU, topics.ROTOR_SPEEDS, topics.GROUND_TRUTH, topics.MOCAP_POSE,
-                 topics.APPLIED_CMD, topics.EVENTS, topics.PROGRESS)
+                 topics.APPLIED_CMD, topics.EVENTS, topics.PROGRESS, topics.TF, topics.TF_STATIC, topics.PATH, topics.ENERGY)
     SUBSCRIBES = (topics.ROTOR_CMD, topics.START, topics.EVENTS, topics.FAULT_ACK)
 
     def __init__(self):
@@ -227,7 +231,8 @@ class PlantNode(FlightNode):
         self._m_clock = Clock()
         self._m_imu = msgs.imu_msg(0, np.zeros(3), np.zeros(3))
         self._m_rotors = msgs.rotor_msg(0, np.zeros(4))
-        self._m_truth = msgs.odom_msg(0, np.zeros(16), twist_body=False)
+        # the Odometry convention: pose in map_ned, twist in the child frame (the true body)
+        self._m_truth = msgs.odom_msg(0, np.zeros(16), twist_body=True, child=topics.TRUTH_BODY_FRAME)
         pub = self.stream_publisher
         self.pub_clock = pub(Clock, topics.CLOCK)
         self.pub_progress = pub(Clock, topics.PROGRESS, LATCHED_QOS)
@@ -238,6 +243,17 @@ class PlantNode(FlightNode):
         # what the analysis integrates: the command each tick flew with, not every rotor_cmd recorded
         self.pub_applied = pub(Float64MultiArray, topics.APPLIED_CMD)
         self._applied: list[float] = []
+        # the paper's E = int ||u||^2 dt of the applied commands, so far (zero-order hold, as the
+        # summary integrates them), for a viewer's plot
+        self.pub_energy = pub(Float64MultiArray, topics.ENERGY)
+        self._energy = 0.0
+        self._energy_msg = Float64MultiArray(data=[0.0, 0.0])
+        # for ROS viewers (flight_ros.view): the true body on /tf, its FLU twin and map on /tf_static
+        # (sent with the first tick, once every node is up), the flown path
+        self.pub_tf_static = pub(TFMessage, topics.TF_STATIC, LATCHED_QOS)
+        self.truth_tf = view.BodyTf(pub(TFMessage, topics.TF), topics.TRUTH_BODY_FRAME, P["tf_rate"])
+        self.trail = view.PathTrail(pub(Path, topics.PATH))
+        self._static_sent = False
         self._graph_topics = [self.resolve_topic_name(t) for t in topics.TYPES]
         self.declare_event_publisher()
         self.stream_subscription(JointState, topics.ROTOR_CMD, self._on_cmd, timed=False)
@@ -447,7 +463,14 @@ class PlantNode(FlightNode):
         self.pub_clock.publish(clock)
         if self.core.tick_index % 50 == 0:
             self.pub_progress.publish(Clock(clock=msgs.to_stamp(ns)))
-        self.pub_truth.publish(msgs.odom_msg(ns, r.truth, twist_body=False, out=self._m_truth))
+        truth = msgs.odom_msg(ns, r.truth, twist_body=True, out=self._m_truth)
+        self.pub_truth.publish(truth)
+        if not self._static_sent:
+            self._static_sent = True
+            self.pub_tf_static.publish(view.static_transforms(ns, topics.TRUTH_BODY_FRAME,
+                                                              topics.TRUTH_BODY_FLU_FRAME, with_map=True))
+        self.truth_tf.offer(ns, truth.pose.pose)
+        self.trail.offer(ns, truth.pose.pose)
 
     def _record_applied(self, ns: int, u: np.ndarray) -> None:
         """Keep tick ns's applied command (normalized (4,)); every APPLIED_BATCH ticks it goes out."""
@@ -456,6 +479,9 @@ class PlantNode(FlightNode):
         self._applied.extend((t, float(w[0]), float(w[1]), float(w[2]), float(w[3])))
         if len(self._applied) >= 5 * topics.APPLIED_BATCH:
             self._publish_applied()
+            self._energy_msg.data = [t, self._energy]   # the integral up to this tick's command
+            self.pub_energy.publish(self._energy_msg)
+        self._energy += float(u[0] * u[0] + u[1] * u[1] + u[2] * u[2] + u[3] * u[3]) * self.tick_ns * 1e-9
 
     def _publish_applied(self) -> None:
         if self._applied:

@@ -2,10 +2,12 @@
 
 Thin shell over state_estimator.ekf.MocapImuEkf. Parameters: every entry of the ``ekf`` section
 of config/estimators.yaml, declared with those defaults (``--ros-args -p name:=value`` or
-``--params-file``). Output: nav_msgs/Odometry, frame world_ned, child base_link_frd, pose in
+``--params-file``). Output: nav_msgs/Odometry, frame map_ned, child base_link_frd, pose in
 world (covariance about the world axes), twist in the BODY frame (linear = body velocity,
 angular = bias-corrected gyro); stamp = the stamp of the imu message it was computed at.
-Nothing is published before the first mocap pose has been applied.
+Nothing is published before the first mocap pose has been applied. For ROS viewers the estimate
+also goes on /tf (map_ned -> base_link_frd, at ``tf_rate``) and base_link_frd -> base_link (FLU)
+on /tf_static, with the first estimate (flight_ros.view).
 """
 from __future__ import annotations
 
@@ -14,11 +16,15 @@ import sys
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
+from tf2_msgs.msg import TFMessage
+
+from flight_ros import view
 
 from flight_ros.container import node_main
 from flight_ros.messages import all_finite, set_stamp, stamp_ns, stamp_seconds, uninitialised_odometry
 from flight_ros.node import FlightNode
 from flight_ros.params import Param, table_from_params_file
+from flight_ros.qos import LATCHED_QOS
 from quad_model import load_params, topics
 
 from .config import EKF_SECTION, default_config_path
@@ -28,23 +34,28 @@ NODE_NAME = "ekf"
 
 
 class EkfNode(FlightNode):
-    PUBLISHES = (topics.STATE, topics.EVENTS)
+    PUBLISHES = (topics.STATE, topics.EVENTS, topics.TF, topics.TF_STATIC)
     SUBSCRIBES = (topics.IMU, topics.MOCAP_POSE)
 
     @classmethod
     def parameter_table(cls) -> dict[str, Param]:
         # the one source of the defaults: config/estimators.yaml (its comments give the units)
-        return table_from_params_file(default_config_path(), EKF_SECTION)
+        return {**table_from_params_file(default_config_path(), EKF_SECTION),
+                "tf_rate": Param(topics.TF_RATE, "Hz (sim) of the estimate's transform on /tf; 0: none")}
     """The ROS shell of MocapImuEkf."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.config = EkfConfig.load(load_params().gravity, **self.params)
+        settings = dict(self.params)
+        tf_rate = settings.pop("tf_rate")
+        self.config = EkfConfig.load(load_params().gravity, **settings)
         self.ekf = MocapImuEkf(self.config)
         self._pub = self.stream_publisher(Odometry, topics.STATE)
         self._odom = Odometry()
         self._odom.header.frame_id = topics.WORLD_FRAME
         self._odom.child_frame_id = topics.BODY_FRAME
+        self._tf = view.BodyTf(self.stream_publisher(TFMessage, topics.TF), topics.BODY_FRAME, tf_rate)
+        self._pub_tf_static = self.stream_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose)
         self.report_timing_on_end()
@@ -93,7 +104,11 @@ class EkfNode(FlightNode):
         if not self._initialized_logged:
             self._initialized_logged = True
             self.get_logger().info(f"EKF initialized; first state/odom at t = {t:.4f} s")
-        self._pub.publish(self._odometry(msg, est))
+            self._pub_tf_static.publish(view.static_transforms(stamp_ns(msg.header.stamp), topics.BODY_FRAME,
+                                                               topics.BODY_FLU_FRAME, with_map=False))
+        odom = self._odometry(msg, est)
+        self._pub.publish(odom)
+        self._tf.offer(stamp_ns(odom.header.stamp), odom.pose.pose)
 
     def _work_ahead_step(self) -> bool:
         # the next pose's update and re-propagation, one sample at a time, while the process would

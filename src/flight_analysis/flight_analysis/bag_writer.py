@@ -21,6 +21,14 @@ can still be cut and closed), leaves metadata.yaml listing every segment closed 
 fault, each still readable, and raises ``BagWriteError`` with one line naming the bag, the
 problem and the segments kept; every later write raises it again. ``append_messages`` adds
 a closed segment to a finished bag (the launcher's ``end`` event of a run whose plant died).
+
+One file per finished flight: while it writes segments, the writer also writes every message to
+one more file (``.whole/``, never listed, so a reader sees only the segments). ``finish`` (the
+normal end: the recorder closed its pipe) closes that file, indexed, with its summary, lists it in
+metadata.yaml in place of the segments and deletes them: a finished flight is one .mcap and
+metadata.yaml, which Foxglove and PlotJuggler open directly. A bag that did not finish (the writer
+killed or stopped, a storage fault) keeps its segments; ``merge_segments`` (``flight-analysis
+repair``) makes one file of them afterwards.
 """
 from __future__ import annotations
 
@@ -56,6 +64,7 @@ CHUNK_SECONDS = 0.1
 CHUNK_BYTES = 256 * 1024
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _OPEN_PREFIX = ".open_"
+_WHOLE = ".whole"   # the bag's one file while it is written (finish() puts it in place of the segments)
 
 
 class BagWriteError(OSError):
@@ -119,6 +128,11 @@ class SegmentedBagWriter:
         #: per-topic messages of closed segments not in self._segments' own counts (a reopened bag's)
         self._base_counts: dict[str, int] = {}
         self._lazy_connections = False
+        #: the one-file copy (see the module doc): its rosbags Writer once the first message came
+        self._whole: Writer | None = None
+        self._whole_conns: dict[str, object] = {}
+        self._whole_start: int | None = None
+        self._whole_end: int | None = None
         #: segments listed in the metadata.yaml on disk (what a reader finds)
         self.published = 0
         #: the one-line reason once a storage fault ended the bag; None while it is healthy
@@ -138,6 +152,9 @@ class SegmentedBagWriter:
         self.topics[name] = _Topic(name, msgtype, list(qos or []))
         if self._writer is not None:
             self._add_connection(self.topics[name])
+        if self._whole is not None:
+            self._whole_conns[name] = self._whole.add_connection(name, msgtype, typestore=TYPESTORE,
+                                                                 offered_qos_profiles=self.topics[name].qos)
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         """Append one serialized message; rotates the segment when it is old enough.
@@ -154,12 +171,18 @@ class SegmentedBagWriter:
             if conn is None:   # a reopened bag's new segment holds only the topics written to it
                 conn = self._add_connection(self.topics[topic])
             self._writer.write(conn, int(t_ns), data)
+            if self.segment_seconds > 0:   # segments: the one file goes with them (module doc)
+                if self._whole is None:
+                    self._open_whole()
+                self._whole.write(self._whole_conns[topic], int(t_ns), data)
         except STORAGE_ERRORS as exc:
             self._fail(exc)
         self.topics[topic].count += 1
         self._seg_count += 1
         self._seg_start = t_ns if self._seg_start is None else min(self._seg_start, t_ns)
         self._seg_end = t_ns if self._seg_end is None else max(self._seg_end, t_ns)
+        self._whole_start = t_ns if self._whole_start is None else min(self._whole_start, t_ns)
+        self._whole_end = t_ns if self._whole_end is None else max(self._whole_end, t_ns)
         now = time.monotonic()
         if 0 < self.segment_seconds <= now - self._opened_at:
             self.flush()
@@ -226,9 +249,70 @@ class SegmentedBagWriter:
             self._fail(exc)
 
     def close(self) -> None:
-        """Close the open segment; after a storage fault, nothing more to do (no error)."""
+        """Close the open segment, keeping the segments (a bag that did not finish: see ``finish``);
+        after a storage fault, nothing more to do (no error)."""
         if not self.failed:
             self.flush()
+        self._drop_whole()
+
+    def finish(self) -> None:
+        """The normal end: close the open segment, then put the one indexed file of the whole bag
+        in place of its segments (BagWriteError on a fault: the segments stay)."""
+        self.flush()
+        if self._whole is None:
+            return
+        try:
+            self._whole.close()
+        except STORAGE_ERRORS as exc:
+            self._drop_whole()
+            self._fail(exc)
+        self._whole = None
+        try:
+            self._install_whole(self._whole_start or 0, self._whole_end or 0,
+                                {t.name: t.count for t in self.topics.values() if t.count})
+        except STORAGE_ERRORS as exc:
+            self._fail(exc)
+
+    def _install_whole(self, start: int, end: int, totals: dict[str, int]) -> str:
+        """Put the closed one-file copy (every message: ``totals`` per topic, log times start..end
+        ns) in place of the segments: listed in metadata.yaml first, the old files deleted after.
+        -> its file name."""
+        suffix = STORAGES[self.storage][1]
+        tmp = self.path / _WHOLE
+        name = f"{self.path.name}{suffix}"
+        (tmp / f"{tmp.name}{suffix}").replace(self.path / name)
+        shutil.rmtree(tmp, ignore_errors=True)
+        old = [s.path for s in self._segments if s.path != name]
+        self._base_counts = {}
+        self._segments = [_Segment(name, start, end, sum(totals.values()), totals)]
+        self._write_metadata()
+        for rel in old:
+            try:
+                os.unlink(self.path / rel)
+            except FileNotFoundError:
+                pass
+        return name
+
+    def _open_whole(self) -> None:
+        tmp = self.path / _WHOLE
+        shutil.rmtree(tmp, ignore_errors=True)
+        self._whole = Writer(tmp, version=9, storage_plugin=STORAGES[self.storage][0])
+        self._whole.open()
+        if isinstance(self._whole.storage, McapWriter):
+            checksum_chunks(self._whole.storage)
+        self._whole_conns = {t.name: self._whole.add_connection(t.name, t.msgtype, typestore=TYPESTORE,
+                                                                 offered_qos_profiles=t.qos)
+                             for t in self.topics.values()}
+
+    def _drop_whole(self) -> None:
+        """Abandon the one-file copy (a bag that did not finish keeps its segments)."""
+        whole, self._whole = self._whole, None
+        if whole is not None:
+            try:
+                whole.abort()
+            except STORAGE_ERRORS:
+                pass
+        shutil.rmtree(self.path / _WHOLE, ignore_errors=True)
 
     def _fail(self, exc: Exception, at_start: bool = False) -> None:
         """End the bag on a storage fault: drop the open segment, keep the published ones, raise.
@@ -239,6 +323,7 @@ class SegmentedBagWriter:
                 writer.abort()    # closes its file without writing an index: nothing more to write
             except STORAGE_ERRORS:
                 pass
+        self._drop_whole()
         try:
             os.unlink(self.path / "metadata.yaml.tmp")
         except OSError:
@@ -293,6 +378,7 @@ class SegmentedBagWriter:
         self._base_counts = {name: t.count for name, t in self.topics.items()}
         self._lazy_connections = True   # an appended segment stays small: only its own topics' schemas
         self._writer, self._conns = None, {}
+        self._whole, self._whole_conns, self._whole_start, self._whole_end = None, {}, None, None
         self._seg_start = self._seg_end = None
         self._seg_count = 0
         self._opened_at = self._synced_at = 0.0
@@ -398,6 +484,7 @@ def repair_open_segments(path: str | Path) -> list[str]:
     Call it only once no process writes the bag. -> the segments added (none: nothing was open).
     Raises BagWriteError (one line naming the bag) when the storage refuses even that."""
     path = Path(path)
+    shutil.rmtree(path / _WHOLE, ignore_errors=True)   # a killed writer's one-file copy: the segments count
     if not any(path.glob(f"{_OPEN_PREFIX}*")) or not (path / "metadata.yaml").is_file():
         return []
     bag = SegmentedBagWriter.reopen(path)
@@ -424,6 +511,44 @@ def append_messages(path: str | Path, messages: list[tuple[str, int, bytes]],
     if bag.failed:
         raise BagWriteError(bag.failed)
     return bag._segments[-1].path
+
+
+def merge_segments(path: str | Path) -> str | None:
+    """Make a closed bag of several segments (one that did not finish: see the module doc) one file:
+    every message of every segment (after ``repair_open_segments``), in log-time order, into one
+    indexed file listed in place of the segments. -> its name, or None when the bag is one file
+    already. Call it only once no process writes the bag. Raises BagWriteError (one line) when
+    the storage refuses it or a segment cannot be read; the segments then stay as they were."""
+    from rosbags.rosbag2 import Reader
+
+    path = Path(path)
+    repair_open_segments(path)
+    bag = SegmentedBagWriter.reopen(path)
+    if len(bag._segments) <= 1:
+        return None
+    totals: dict[str, int] = {}
+    span = [None, None]
+    try:
+        bag._open_whole()
+        with Reader(path) as reader:
+            for conn, t_ns, data in reader.messages():
+                if conn.topic not in bag._whole_conns:   # a segment's topic the metadata did not list
+                    bag.add_topic(conn.topic, conn.msgtype, conn.ext.offered_qos_profiles)
+                bag._whole.write(bag._whole_conns[conn.topic], t_ns, data)
+                totals[conn.topic] = totals.get(conn.topic, 0) + 1
+                span[0] = t_ns if span[0] is None else min(span[0], t_ns)
+                span[1] = t_ns if span[1] is None else max(span[1], t_ns)
+        bag._whole.close()
+        bag._whole = None
+        for topic, n in totals.items():
+            bag.topics[topic].count = n
+        return bag._install_whole(span[0] or 0, span[1] or 0, totals)
+    except STORAGE_ERRORS as exc:
+        bag._drop_whole()
+        raise BagWriteError(f"cannot merge bag {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    except Exception as exc:   # rosbags' reader on a damaged segment: its words, one line
+        bag._drop_whole()
+        raise BagWriteError(f"cannot merge bag {path}: {exc}") from None
 
 
 _REC = struct.Struct("<BQ")            # an MCAP record: opcode, length
