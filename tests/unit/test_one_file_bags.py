@@ -83,6 +83,8 @@ def test_repair_takes_a_killed_writers_open_segment_too(tmp_path):
     """A SIGKILLed writer leaves its open segment (``.open_N``) and its one-file copy (``.whole``):
     the open segment's whole chunks are kept, the copy is dropped, and one file holds it all."""
     w = _write(tmp_path / "flight")
+    late = 5 * 2_000_000   # a message logged at its own, earlier stamp (a mocap pose released late)
+    w.write("/imu", late, serialize_message(ros_io.imu_msg(late, np.zeros(3), np.zeros(3))))
     w._sync(0.0)   # what the writer does every CHUNK_SECONDS: the open segment's chunk reaches its file
     bag = tmp_path / "flight"
     assert (bag / ".open_2").is_dir() and (bag / ".whole").is_dir()
@@ -90,8 +92,8 @@ def test_repair_takes_a_killed_writers_open_segment_too(tmp_path):
     shutil.copytree(bag, killed)   # the files as a SIGKILL leaves them (no close, no footer)
     assert merge_segments(killed) == "killed.mcap"
     assert sorted(p.name for p in killed.iterdir()) == ["killed.mcap", "metadata.yaml"]
-    topics_read = [t for t, _, _ in _read_all(killed)]
-    assert len(topics_read) == 6 * N
+    times = [t for _, t, _ in _read_all(killed)]   # rosbags reads it, in time order
+    assert len(times) == 6 * N + 1 and times == sorted(times)
 
 
 def test_repair_names_a_bag_it_cannot_read_in_one_line(tmp_path, capsys):

@@ -12,8 +12,10 @@ listed in metadata.yaml, so no reader found it, and rosbags keeps up to 1 MiB of
 Now the open segment reaches its file in MCAP chunks at least every CHUNK_SECONDS (wall) or
 CHUNK_BYTES, and what a killed writer (a SIGKILL, its parent's death) leaves is made readable by
 ``repair_open_segments``, which whoever survives it calls (the recorder's ``BagSink``, the
-launcher): the open segment's whole chunks become one more closed segment, so the bag reads with
-plain rosbags to the last chunk that reached the file.
+launcher): the open segment's whole chunks become one more closed segment, rewritten with an index
+and in log-time order (messages are logged at their own stamps, not in arrival order, and an
+unindexed file reads only in time order), so the bag reads with plain rosbags to the last chunk
+that reached the file.
 
 Storage faults (a full disk, a directory made read-only, a file-size limit) end the bag, not the
 process: the first OSError abandons the open segment (keeping its whole chunks where the file
@@ -42,7 +44,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-
+from mcap.exceptions import McapError
+from mcap.stream_reader import CRCValidationError
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
@@ -642,5 +645,47 @@ def _close_open_segment(tmp: Path, dest: Path, storage: str
             if exc.errno not in (errno.EFBIG, errno.ENOSPC):
                 raise
             limit = end - 1    # no room for the footer: drop the last whole record, try again
+    if not closed:
+        try:
+            _index_mcap(file)
+        except (McapError, CRCValidationError):   # a chunk failing its CRC: keep the file unindexed, its CRCs as written
+            file.with_name(file.name + ".indexed").unlink(missing_ok=True)
     file.replace(dest)
     return span[0], span[1], counts, {topic: msgtype for cid, (topic, msgtype) in channels.items() if cid >= 0}
+
+
+def _index_mcap(file: Path) -> None:
+    """Rewrite a cut-and-footed MCAP file (no summary) as an indexed one, messages in log-time
+    order: the recorder logs each message at its own stamp, so arrival order is not time order,
+    and readers (rosbags) take an unindexed file only in time order. Chunks keep their CRCs."""
+    from mcap.records import Channel, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import CompressionType, Writer as McapFileWriter
+
+    header, schemas, channels, metadata, messages = None, {}, {}, [], []
+    with open(file, "rb") as f:
+        for record in StreamReader(f, validate_crcs=True).records:
+            if isinstance(record, Header):
+                header = record
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Metadata):
+                metadata.append(record)
+            elif isinstance(record, Message):
+                messages.append(record)
+    messages.sort(key=lambda m: m.log_time)
+    tmp = file.with_name(file.name + ".indexed")
+    with open(tmp, "wb") as out:
+        w = McapFileWriter(out, chunk_size=CHUNK_BYTES, compression=CompressionType.NONE)
+        w.start(header.profile if header else "ros2", header.library if header else "")
+        schema_ids = {sid: w.register_schema(sc.name, sc.encoding, sc.data) for sid, sc in schemas.items()}
+        channel_ids = {cid: w.register_channel(ch.topic, ch.message_encoding, schema_ids.get(ch.schema_id, 0),
+                                               dict(ch.metadata)) for cid, ch in channels.items()}
+        for m in messages:
+            w.add_message(channel_ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
+        for md in metadata:
+            w.add_metadata(md.name, dict(md.metadata))
+        w.finish()
+    tmp.replace(file)
