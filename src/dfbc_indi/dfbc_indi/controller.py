@@ -85,12 +85,53 @@ def measurement_from_state(x: np.ndarray, params: BebopParams, force_scale: floa
 
 
 class BatchPolicy:
-    """BatchSimulator policy: one DfbcController per vehicle, perfect sensing.
+    """BatchSimulator policy: the DFBC of every vehicle, perfect sensing, stepped as one batch
+    (``batch.BatchDfbc``, to the bit what one ``DfbcController.step`` per vehicle gives).
 
-    ``params`` and ``force_scale`` are the plant's (one for all, or one per vehicle), so that the
-    accelerometer reads what the plant's specific force really is (an added mass scales it, a
-    thrust-coefficient gap changes it). Records every reference sample.
+    ``controllers``: a list of DfbcControllers (one trajectory and gains; their tables and t0 are
+    taken, a t0 left None is set to the first call's time; their own trackers are not stepped)
+    or a BatchDfbc. ``params`` and ``force_scale`` are the plant's (one for all, a list, or one
+    BebopParams with (B,) array fields), so that the accelerometer reads what the plant's
+    specific force really is (an added mass scales it, a thrust-coefficient gap changes it).
+    Records every reference sample.
     """
+
+    def __init__(self, controllers: "list[DfbcController] | BatchDfbc", params: BebopParams | list[BebopParams],
+                 force_scale: float | np.ndarray = 1.0):
+        from .batch import BatchDfbc, SensingParams
+
+        if isinstance(controllers, BatchDfbc):
+            self.controllers: list[DfbcController] = []
+            self.batch = controllers
+        else:
+            self.controllers = list(controllers)
+            self.batch = BatchDfbc.from_controllers(self.controllers)
+        n = self.batch.n
+        self.params = params if isinstance(params, list) else [params] * n
+        self.sensing = SensingParams.of(params, n)
+        self.force_scale = np.broadcast_to(np.asarray(force_scale, dtype=float), (n,))
+        self.log_t: list[float] = []
+        self.log_ref: list[np.ndarray] = []     # (B, 3) reference positions
+        self.saturated_steps = 0
+        self._t0_open = [c for c in self.controllers if c.t0 is None]
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        if x.shape[0] != self.batch.n:
+            raise ValueError(f"policy holds {self.batch.n} controllers, got {x.shape[0]} states")
+        out = self.batch.step_state(t, x, self.sensing, self.force_scale)
+        if self._t0_open:     # what DfbcController.step would have set
+            for c in self._t0_open:
+                c.t0 = float(t)
+            self._t0_open = []
+        self.saturated_steps += int(np.count_nonzero(out.saturated))
+        self.log_t.append(t)
+        self.log_ref.append(out.ref_pos)
+        return out.u
+
+
+class LoopPolicy:
+    """The per-vehicle path BatchPolicy replaces: one ``DfbcController.step`` per vehicle and
+    tick (kept as the reference for tests and benchmarks; same interface)."""
 
     def __init__(self, controllers: list[DfbcController], params: BebopParams | list[BebopParams],
                  force_scale: float | np.ndarray = 1.0):

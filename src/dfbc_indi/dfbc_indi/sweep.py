@@ -24,7 +24,7 @@ from quad_model import BatchSimulator, Disturbance, load_params
 from quad_model.params import BebopParams
 from quad_model.trim import hover_state
 
-from .controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
+from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup, LoopPolicy
 from .indi import IndiGains
 from .min_snap import MinSnapTrajectory
 
@@ -94,7 +94,8 @@ def fly(trajectory: MinSnapTrajectory, params: BebopParams, gains: IndiGains, al
     lim = params.limits(ROTOR_LIMITS)
     scale = params.mass / (params.mass + spec.weight_mass) if weight else 1.0
     ctrl = DfbcController(trajectory, params, lim, gains, alpha, t0=0.0)
-    policy = BatchPolicy([ctrl], params, force_scale=scale)
+    # one vehicle: the per-vehicle step (a batch of one costs ~3x more; same bits either way)
+    policy = LoopPolicy([ctrl], params, force_scale=scale)
     dist = Disturbance(moment=np.asarray(spec.weight_moment, float), force_scale=scale) if weight else None
     planned = trajectory.lap_times(alpha)[:spec.laps_flown]
     duration = float(planned[-1])

@@ -332,7 +332,8 @@ def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray)
     flown until the slowest vehicle's last planned lap (dfbc.yaml's laps_flown) -> (result,
     planned (B,) end times [s], stacked plant, sweep spec). Each vehicle is judged only to its
     own planned end."""
-    from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
+    from dfbc_indi.batch import BatchDfbc
+    from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcSetup
     from dfbc_indi.sweep import SweepSpec
     from quad_model import BatchSimulator, Disturbance, load_params
 
@@ -343,8 +344,8 @@ def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray)
     lim = p.limits(ROTOR_LIMITS)
     st = BatchPlant.stack(plants, 1)
     B = len(plants)
-    ctrls = [DfbcController(traj, p, lim, setup.gains, a, t0=0.0) for a in alphas]
-    inner = BatchPolicy(ctrls, [st.vehicle(b) for b in range(B)], st.force_scale)
+    # every vehicle's DFBC in one vectorized step (one reference table per distinct alpha)
+    inner = BatchPolicy(BatchDfbc(traj, p, lim, setup.gains, alphas, t0=0.0), st.params, st.force_scale)
     path = st.command_path(B)
     planned = np.array([traj.lap_times(a)[spec.laps_flown - 1] for a in alphas])
     sim = BatchSimulator(st.params, lim, dt=spec.sim_dt, backend=simulator())
