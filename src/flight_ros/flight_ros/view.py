@@ -55,6 +55,7 @@ class BodyTf:
         self.pub = publisher
         self.period_ns = int(round(1e9 / rate)) if rate > 0 else 0
         self._last_slot = -1
+        self.child = child
         self._tf = transform(0, topics.WORLD_FRAME, child, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
         self._msg = TFMessage(transforms=[self._tf])
 
@@ -68,7 +69,7 @@ class BodyTf:
             return
         self._last_slot = ns // self.period_ns
         p, o = pose.position, pose.orientation
-        transform(ns, "", "", (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), self._tf)
+        transform(ns, topics.WORLD_FRAME, self.child, (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), self._tf)
         self.pub.publish(self._msg)
 
 
