@@ -3,6 +3,7 @@
     flight-run hover_square                      # a scenario of config/scenarios
     flight-run my_flight.yaml --out bags --name test1
     flight-run hover_square --set duration=8 --set seed=3
+    flight-run hover_square --live               # and watch it in Foxglove at ws://127.0.0.1:8765
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import yaml
 
 from flight_analysis.summary import format_summary
 
+from . import live_sink
 from .launcher import EXIT_BAD_INPUT, EXIT_CRASHED, EXIT_FINISHED, LaunchError, RunFailed, RunInterrupted, run_scenario
 from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, load_scenario
 
@@ -21,7 +23,7 @@ EXIT_CODES = """exit status:
   0    the flight ended by its scenario's rule (its duration flown) without a crash
   1    the flight ended by its scenario's rule with a crash
   2    bad input, refused before anything flew: the scenario or --set, the output directory, a
-       run name already taken
+       run name already taken, a --live port in use
   3    the run failed or ended early: a node's death (on_death: end), a process of the run
        killed or stopped by a signal, the bag writer's death or a storage fault (full disk,
        file-size limit, I/O error), the graph not coming up, the wall-time limit
@@ -51,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compose", choices=ARRANGEMENTS, default=None,
                     help="process arrangement: all nodes in one container (default), the tick chain in one "
                          "container and the recorder apart, or one process per node")
+    ap.add_argument("--live", nargs="?", type=int, const=live_sink.DEFAULT_PORT, default=None, metavar="PORT",
+                    help=f"stream the flight as it flies to Foxglove (WebSocket, ws://127.0.0.1:PORT, default "
+                         f"{live_sink.DEFAULT_PORT}; in Foxglove: Open connection); best-effort, off the tick's path")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     ap.add_argument("--list", action="store_true", help="list the scenarios and exit")
     args = ap.parse_args(argv)
@@ -65,12 +70,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flight-run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
+    overrides = None
+    if args.live is not None:
+        if not 0 < args.live < 65536:
+            print(f"flight-run: --live {args.live} is not a port (1..65535)", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        if live_sink.port_in_use(args.live):   # refused before anything starts (the recorder checks again)
+            print(f"flight-run: {live_sink.in_use_line(args.live)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        overrides = {"recorder": {"live_port": args.live}}
+        print(live_sink.banner(args.live), file=sys.stderr)
+
     def show(result) -> None:
         print(json.dumps(result.summary, indent=2) if args.json else format_summary(result.summary))
         print(f"logs and parameters: {result.run_dir}")
 
     try:
-        result = run_scenario(scenario, args.out, args.name, compose=args.compose)
+        result = run_scenario(scenario, args.out, args.name, compose=args.compose, param_overrides=overrides)
     except ScenarioError as exc:   # e.g. a model that does not fit the scenario, found at start
         print(f"flight-run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

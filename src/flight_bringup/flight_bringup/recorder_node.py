@@ -35,12 +35,13 @@ from flight_ros.container import node_main
 from flight_ros.messages import end_event, json_event, stamp_ns
 from flight_ros.node import FlightNode
 from flight_ros.params import Param
-from flight_ros.qos import STREAM_QOS, bag_qos, qos_for
+from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos, qos_for
 from quad_model import guard, topics
 
 from .bag_sink import BagSink
 from flight_analysis.bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
 from flight_analysis.bag_writer import STORAGES
+from .live_sink import LiveSink, banner
 
 #: /clock values kept waiting for a signed plant message of their stamp (and signed stamps kept)
 CLOCK_PENDING = 256
@@ -69,6 +70,8 @@ class RecorderNode(FlightNode):
         "expect_timing": Param("", "comma-separated nodes whose timing events, once all in, end the drain "
                                    "after TIMING_QUIET s (set by the launcher); empty: drain_seconds"),
         "stop_on_end": Param(True, "finish after the plant's end event (false: run until Ctrl-C)"),
+        "live_port": Param(0, "> 0: stream every recorded topic to Foxglove at ws://127.0.0.1:PORT as it "
+                              "flies (best-effort, flight_bringup.live_sink); 0: no live view"),
     }
     PUBLISHES = (topics.EVENTS,)
     SUBSCRIBES = tuple(topics.TYPES)
@@ -107,8 +110,22 @@ class RecorderNode(FlightNode):
         entries.append((self._streams_refused_topic, topics.TYPES[topics.STREAMS_REFUSED],
                         [bag_qos(qos_for(topics.EVENTS))]))
         self._refused_kept: dict[str, int] = {}
+        # the live view (optional) first: a port in use is refused (LiveSinkError, one line) before
+        # any bag is made; it gets the bag's batches, best-effort (see _flush)
+        port = int(P["live_port"])
+        if not 0 <= port <= 65535:
+            raise ValueError(f"recorder: live_port {port} is not a port (0: no live view, 1..65535)")
+        latched = [self.resolve_topic_name(n) for n in names if qos_for(n) is LATCHED_QOS]
+        self.live = LiveSink(port, entries, latched) if port else None
         # raises BagSinkError (an OSError, one line) when the bag cannot be made: refused at start
-        self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
+        try:
+            self.sink = BagSink(path, storage, float(P["segment_seconds"]), entries)
+        except BaseException:
+            if self.live is not None:
+                self.live.close()
+            raise
+        if self.live is not None:
+            self.get_logger().info(banner(port))
         self._fault_logged = False
         self._events_gate = guard.EventGate(guard.run_key())   # the bag's own check (apart from _on_event's)
         # /clock cannot carry a tag (a bounded type: guard.StreamSigner's trailer would not fit), so
@@ -248,6 +265,8 @@ class RecorderNode(FlightNode):
             self.max_batch = max(self.max_batch, len(self._batch))
             self.batches += 1
             self.sink.send(self._batch)
+            if self.live is not None:   # best-effort: dropped (counted) rather than waited for
+                self.live.send(self._batch)
             self._batch.clear()
             self._log_fault()
         self._batch_at = time.monotonic()
@@ -300,8 +319,14 @@ class RecorderNode(FlightNode):
         if streams and not self.sink.failed:
             self.event_seq_into_bag("streams_refused", counts=streams, kept=dict(self._refused_kept))
         self._flush()
-        rc = self.sink.close({"recorder_messages": str(self.sink.sent), "recorder_dropped": "0",
-                              "recorder_batches": str(self.batches), "recorder_max_batch": str(self.max_batch)})
+        custom = {"recorder_messages": str(self.sink.sent), "recorder_dropped": "0",
+                  "recorder_batches": str(self.batches), "recorder_max_batch": str(self.max_batch)}
+        live = ""
+        if self.live is not None:
+            self.live.close()
+            live = f"; {self.live.summary()}"
+            custom.update(live_batches=str(self.live.batches), live_dropped=str(self.live.dropped))
+        rc = self.sink.close(custom)
         if self.sink.failed:
             self._log_fault()
         elif rc != 0:
@@ -309,7 +334,10 @@ class RecorderNode(FlightNode):
                                     f"(exit code {rc}); the closed segments are kept")
         else:
             self.get_logger().info(f"bag {self.sink.path}: {self.sink.sent} messages in {self.batches} batches, "
-                                   "none dropped")
+                                   f"none dropped{live}")
+            live = ""
+        if live:
+            self.get_logger().info(live.removeprefix("; "))
 
 
 def main(args=None) -> int:
