@@ -80,14 +80,14 @@ def test_a_bag_that_did_not_finish_keeps_its_segments_and_repair_merges_them(tmp
 
 
 def test_repair_takes_a_killed_writers_open_segment_too(tmp_path):
-    """A SIGKILLed writer leaves its open segment (``.open_N``) and its one-file copy (``.whole``):
-    the open segment's whole chunks are kept, the copy is dropped, and one file holds it all."""
+    """A SIGKILLed writer leaves its open segment (``.open_N``), unindexed and out of time order:
+    its whole chunks are kept, indexed, and one file holds it all."""
     w = _write(tmp_path / "flight")
     late = 5 * 2_000_000   # a message logged at its own, earlier stamp (a mocap pose released late)
     w.write("/imu", late, serialize_message(ros_io.imu_msg(late, np.zeros(3), np.zeros(3))))
     w._sync(0.0)   # what the writer does every CHUNK_SECONDS: the open segment's chunk reaches its file
     bag = tmp_path / "flight"
-    assert (bag / ".open_2").is_dir() and (bag / ".whole").is_dir()
+    assert (bag / ".open_2").is_dir()
     killed = tmp_path / "killed"
     shutil.copytree(bag, killed)   # the files as a SIGKILL leaves them (no close, no footer)
     assert merge_segments(killed) == "killed.mcap"

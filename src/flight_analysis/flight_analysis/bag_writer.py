@@ -24,13 +24,15 @@ fault, each still readable, and raises ``BagWriteError`` with one line naming th
 problem and the segments kept; every later write raises it again. ``append_messages`` adds
 a closed segment to a finished bag (the launcher's ``end`` event of a run whose plant died).
 
-One file per finished flight: while it writes segments, the writer also writes every message to
-one more file (``.whole/``, never listed, so a reader sees only the segments). ``finish`` (the
-normal end: the recorder closed its pipe) closes that file, indexed, with its summary, lists it in
-metadata.yaml in place of the segments and deletes them: a finished flight is one .mcap and
-metadata.yaml, which Foxglove and PlotJuggler open directly. A bag that did not finish (the writer
-killed or stopped, a storage fault) keeps its segments; ``merge_segments`` (``flight-analysis
-repair``) makes one file of them afterwards.
+One file per finished flight: ``finish`` (the normal end: the recorder closed its pipe) merges the
+closed segments into one indexed file, lists it in metadata.yaml in place of them and deletes them:
+a finished flight is one .mcap and metadata.yaml, which Foxglove and PlotJuggler open directly.
+MCAP segments are merged chunk by chunk, the bytes copied as they are (CRCs included) and only the
+index and summary written anew (``_concat_mcap``: ~0.1 s for a 20 s flight, nothing during the
+flight); segments that do not share their channels (a reopened bag's), or sqlite3 ones, are
+rewritten message by message. A bag that did not finish (the writer killed or stopped, a storage
+fault) keeps its segments; ``merge_segments`` (``flight-analysis repair``) makes one file of them
+afterwards.
 """
 from __future__ import annotations
 
@@ -67,7 +69,7 @@ CHUNK_SECONDS = 0.1
 CHUNK_BYTES = 256 * 1024
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _OPEN_PREFIX = ".open_"
-_WHOLE = ".whole"   # the bag's one file while it is written (finish() puts it in place of the segments)
+_MERGED = ".merged"   # the one file while it is made (finish, merge_segments), before it replaces the segments
 
 
 class BagWriteError(OSError):
@@ -131,11 +133,6 @@ class SegmentedBagWriter:
         #: per-topic messages of closed segments not in self._segments' own counts (a reopened bag's)
         self._base_counts: dict[str, int] = {}
         self._lazy_connections = False
-        #: the one-file copy (see the module doc): its rosbags Writer once the first message came
-        self._whole: Writer | None = None
-        self._whole_conns: dict[str, object] = {}
-        self._whole_start: int | None = None
-        self._whole_end: int | None = None
         #: segments listed in the metadata.yaml on disk (what a reader finds)
         self.published = 0
         #: the one-line reason once a storage fault ended the bag; None while it is healthy
@@ -155,9 +152,6 @@ class SegmentedBagWriter:
         self.topics[name] = _Topic(name, msgtype, list(qos or []))
         if self._writer is not None:
             self._add_connection(self.topics[name])
-        if self._whole is not None:
-            self._whole_conns[name] = self._whole.add_connection(name, msgtype, typestore=TYPESTORE,
-                                                                 offered_qos_profiles=self.topics[name].qos)
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         """Append one serialized message; rotates the segment when it is old enough.
@@ -174,18 +168,12 @@ class SegmentedBagWriter:
             if conn is None:   # a reopened bag's new segment holds only the topics written to it
                 conn = self._add_connection(self.topics[topic])
             self._writer.write(conn, int(t_ns), data)
-            if self.segment_seconds > 0:   # segments: the one file goes with them (module doc)
-                if self._whole is None:
-                    self._open_whole()
-                self._whole.write(self._whole_conns[topic], int(t_ns), data)
         except STORAGE_ERRORS as exc:
             self._fail(exc)
         self.topics[topic].count += 1
         self._seg_count += 1
         self._seg_start = t_ns if self._seg_start is None else min(self._seg_start, t_ns)
         self._seg_end = t_ns if self._seg_end is None else max(self._seg_end, t_ns)
-        self._whole_start = t_ns if self._whole_start is None else min(self._whole_start, t_ns)
-        self._whole_end = t_ns if self._whole_end is None else max(self._whole_end, t_ns)
         now = time.monotonic()
         if 0 < self.segment_seconds <= now - self._opened_at:
             self.flush()
@@ -256,66 +244,49 @@ class SegmentedBagWriter:
         after a storage fault, nothing more to do (no error)."""
         if not self.failed:
             self.flush()
-        self._drop_whole()
 
     def finish(self) -> None:
-        """The normal end: close the open segment, then put the one indexed file of the whole bag
-        in place of its segments (BagWriteError on a fault: the segments stay)."""
+        """The normal end: close the open segment, then put one indexed file of the whole bag in place
+        of its segments (BagWriteError on a fault: the segments stay)."""
         self.flush()
-        if self._whole is None:
-            return
-        try:
-            self._whole.close()
-        except STORAGE_ERRORS as exc:
-            self._drop_whole()
-            self._fail(exc)
-        self._whole = None
-        try:
-            self._install_whole(self._whole_start or 0, self._whole_end or 0,
-                                {t.name: t.count for t in self.topics.values() if t.count})
-        except STORAGE_ERRORS as exc:
-            self._fail(exc)
+        if self._segments and [s.path for s in self._segments] != [self._one_file_name()]:
+            try:
+                self._merge()
+            except STORAGE_ERRORS as exc:
+                (self.path / _MERGED).unlink(missing_ok=True)
+                self._fail(exc)
 
-    def _install_whole(self, start: int, end: int, totals: dict[str, int]) -> str:
-        """Put the closed one-file copy (every message: ``totals`` per topic, log times start..end
-        ns) in place of the segments: listed in metadata.yaml first, the old files deleted after.
-        -> its file name."""
-        suffix = STORAGES[self.storage][1]
-        tmp = self.path / _WHOLE
-        name = f"{self.path.name}{suffix}"
-        (tmp / f"{tmp.name}{suffix}").replace(self.path / name)
-        shutil.rmtree(tmp, ignore_errors=True)
-        old = [s.path for s in self._segments if s.path != name]
+    def _one_file_name(self) -> str:
+        """The name of a finished bag's one file: the bag's (bags/x/x.mcap)."""
+        return f"{self.path.name}{STORAGES[self.storage][1]}"
+
+    def _merge(self) -> str:
+        """Merge the closed segments into one file named for the bag, listed alone in metadata.yaml
+        (old files deleted after it is listed) -> its name. One segment is linked, not copied."""
+        files = [self.path / seg.path for seg in self._segments]
+        tmp = self.path / _MERGED
+        tmp.unlink(missing_ok=True)
+        if len(files) == 1:
+            os.link(files[0], tmp)
+            totals = {t.name: t.count for t in self.topics.values() if t.count}
+        else:
+            totals = _concat_mcap(files, tmp) if self.storage == "mcap" else None
+            if totals is None:
+                totals = _rewrite(self.path, tmp, self.storage)
+        start = min((seg.start_ns for seg in self._segments if seg.count), default=0)
+        end = max((seg.end_ns for seg in self._segments if seg.count), default=0)
+        name = self._one_file_name()
+        tmp.replace(self.path / name)
+        old = [seg.path for seg in self._segments if seg.path != name]
+        for topic, n in totals.items():
+            if topic in self.topics:
+                self.topics[topic].count = n
         self._base_counts = {}
         self._segments = [_Segment(name, start, end, sum(totals.values()), totals)]
         self._write_metadata()
         for rel in old:
-            try:
-                os.unlink(self.path / rel)
-            except FileNotFoundError:
-                pass
+            (self.path / rel).unlink(missing_ok=True)
         return name
-
-    def _open_whole(self) -> None:
-        tmp = self.path / _WHOLE
-        shutil.rmtree(tmp, ignore_errors=True)
-        self._whole = Writer(tmp, version=9, storage_plugin=STORAGES[self.storage][0])
-        self._whole.open()
-        if isinstance(self._whole.storage, McapWriter):
-            checksum_chunks(self._whole.storage)
-        self._whole_conns = {t.name: self._whole.add_connection(t.name, t.msgtype, typestore=TYPESTORE,
-                                                                 offered_qos_profiles=t.qos)
-                             for t in self.topics.values()}
-
-    def _drop_whole(self) -> None:
-        """Abandon the one-file copy (a bag that did not finish keeps its segments)."""
-        whole, self._whole = self._whole, None
-        if whole is not None:
-            try:
-                whole.abort()
-            except STORAGE_ERRORS:
-                pass
-        shutil.rmtree(self.path / _WHOLE, ignore_errors=True)
 
     def _fail(self, exc: Exception, at_start: bool = False) -> None:
         """End the bag on a storage fault: drop the open segment, keep the published ones, raise.
@@ -326,7 +297,6 @@ class SegmentedBagWriter:
                 writer.abort()    # closes its file without writing an index: nothing more to write
             except STORAGE_ERRORS:
                 pass
-        self._drop_whole()
         try:
             os.unlink(self.path / "metadata.yaml.tmp")
         except OSError:
@@ -381,7 +351,6 @@ class SegmentedBagWriter:
         self._base_counts = {name: t.count for name, t in self.topics.items()}
         self._lazy_connections = True   # an appended segment stays small: only its own topics' schemas
         self._writer, self._conns = None, {}
-        self._whole, self._whole_conns, self._whole_start, self._whole_end = None, {}, None, None
         self._seg_start = self._seg_end = None
         self._seg_count = 0
         self._opened_at = self._synced_at = 0.0
@@ -487,7 +456,7 @@ def repair_open_segments(path: str | Path) -> list[str]:
     Call it only once no process writes the bag. -> the segments added (none: nothing was open).
     Raises BagWriteError (one line naming the bag) when the storage refuses even that."""
     path = Path(path)
-    shutil.rmtree(path / _WHOLE, ignore_errors=True)   # a killed writer's one-file copy: the segments count
+    (path / _MERGED).unlink(missing_ok=True)   # a merge a kill cut short: the segments still hold it all
     if not any(path.glob(f"{_OPEN_PREFIX}*")) or not (path / "metadata.yaml").is_file():
         return []
     bag = SegmentedBagWriter.reopen(path)
@@ -518,40 +487,135 @@ def append_messages(path: str | Path, messages: list[tuple[str, int, bytes]],
 
 def merge_segments(path: str | Path) -> str | None:
     """Make a closed bag of several segments (one that did not finish: see the module doc) one file:
-    every message of every segment (after ``repair_open_segments``), in log-time order, into one
-    indexed file listed in place of the segments. -> its name, or None when the bag is one file
-    already. Call it only once no process writes the bag. Raises BagWriteError (one line) when
-    the storage refuses it or a segment cannot be read; the segments then stay as they were."""
-    from rosbags.rosbag2 import Reader
-
+    every message of every segment (after ``repair_open_segments``) in one indexed file listed in
+    place of the segments. -> its name, or None when the bag is one file already. Call it only once
+    no process writes the bag. Raises BagWriteError (one line) when the storage refuses it or a
+    segment cannot be read; the segments then stay as they were."""
     path = Path(path)
     repair_open_segments(path)
     bag = SegmentedBagWriter.reopen(path)
     if len(bag._segments) <= 1:
         return None
-    totals: dict[str, int] = {}
-    span = [None, None]
     try:
-        bag._open_whole()
-        with Reader(path) as reader:
-            for conn, t_ns, data in reader.messages():
-                if conn.topic not in bag._whole_conns:   # a segment's topic the metadata did not list
-                    bag.add_topic(conn.topic, conn.msgtype, conn.ext.offered_qos_profiles)
-                bag._whole.write(bag._whole_conns[conn.topic], t_ns, data)
-                totals[conn.topic] = totals.get(conn.topic, 0) + 1
-                span[0] = t_ns if span[0] is None else min(span[0], t_ns)
-                span[1] = t_ns if span[1] is None else max(span[1], t_ns)
-        bag._whole.close()
-        bag._whole = None
-        for topic, n in totals.items():
-            bag.topics[topic].count = n
-        return bag._install_whole(span[0] or 0, span[1] or 0, totals)
-    except STORAGE_ERRORS as exc:
-        bag._drop_whole()
-        raise BagWriteError(f"cannot merge bag {path}: {getattr(exc, 'strerror', None) or exc}") from None
-    except Exception as exc:   # rosbags' reader on a damaged segment: its words, one line
-        bag._drop_whole()
-        raise BagWriteError(f"cannot merge bag {path}: {exc}") from None
+        return bag._merge()
+    except Exception as exc:   # the storage, or rosbags' reader on a damaged segment: one line
+        (path / _MERGED).unlink(missing_ok=True)
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise BagWriteError(f"cannot merge bag {path}: {reason}") from None
+
+
+def _concat_mcap(files: list[Path], dest: Path) -> dict[str, int] | None:
+    """MCAP segment files (closed, indexed) -> one file ``dest`` holding all their chunks, copied as
+    they are (records, message indexes, CRCs), with a new chunk index, statistics and summary.
+    -> messages per topic; None (nothing written) when the files do not share their channels
+    and schemas (same ids, same definitions), which the chunks' records rely on."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.reader import make_reader
+    from mcap.records import ChunkIndex, DataEnd, Footer, Header, Opcode, Statistics, SummaryOffset
+
+    summaries = []
+    for file in files:
+        with open(file, "rb") as f:
+            summary = make_reader(f).get_summary()
+        if summary is None or summary.statistics is None:
+            return None
+        summaries.append(summary)
+    schemas, channels = {}, {}
+    for summary in summaries:
+        for sid, sc in summary.schemas.items():
+            if schemas.setdefault(sid, sc) != sc:
+                return None
+        for cid, ch in summary.channels.items():
+            if channels.setdefault(cid, ch) != ch:
+                return None
+    counts: dict[int, int] = {}
+    starts, ends, indexes = [], [], []
+    with open(dest, "wb") as out:
+        out.write(_MCAP_MAGIC)
+        head = RecordBuilder()
+        Header(profile="ros2", library="flight_analysis.bag_writer (merged rosbags segments)").write(head)
+        out.write(head.end())
+        for file, summary in zip(files, summaries):
+            st = summary.statistics
+            for cid, n in st.channel_message_counts.items():
+                counts[cid] = counts.get(cid, 0) + n
+            if st.message_count:
+                starts.append(st.message_start_time)
+                ends.append(st.message_end_time)
+            with open(file, "rb") as f:
+                for ci in summary.chunk_indexes:
+                    f.seek(ci.chunk_start_offset)
+                    span = f.read(ci.chunk_length + ci.message_index_length)   # the chunk and its indexes
+                    shift = out.tell() - ci.chunk_start_offset
+                    out.write(span)
+                    indexes.append(ChunkIndex(
+                        message_start_time=ci.message_start_time, message_end_time=ci.message_end_time,
+                        chunk_start_offset=ci.chunk_start_offset + shift, chunk_length=ci.chunk_length,
+                        message_index_offsets={c: o + shift for c, o in ci.message_index_offsets.items()},
+                        message_index_length=ci.message_index_length, compression=ci.compression,
+                        compressed_size=ci.compressed_size, uncompressed_size=ci.uncompressed_size))
+        # no "rosbag2" metadata record: the bag's metadata.yaml describes the merged file
+        rec = RecordBuilder()
+        DataEnd(data_section_crc=0).write(rec)
+        out.write(rec.end())
+        summary_start = out.tell()
+        sb = RecordBuilder()
+        groups = []
+
+        def group(opcode, records) -> None:
+            begin = sb.count
+            for r in records:
+                r.write(sb)
+            if sb.count > begin:
+                groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                            group_length=sb.count - begin))
+
+        group(Opcode.SCHEMA, [schemas[k] for k in sorted(schemas)])
+        group(Opcode.CHANNEL, [channels[k] for k in sorted(channels)])
+        group(Opcode.STATISTICS, [Statistics(
+            message_count=sum(counts.values()), schema_count=len(schemas), channel_count=len(channels),
+            attachment_count=0, metadata_count=0, chunk_count=len(indexes),
+            message_start_time=min(starts, default=0), message_end_time=max(ends, default=0),
+            channel_message_counts=dict(sorted(counts.items())))])
+        group(Opcode.CHUNK_INDEX, indexes)
+        offsets_at = summary_start + sb.count
+        for g in groups:
+            g.write(sb)
+        out.write(sb.end())
+        foot = RecordBuilder()
+        Footer(summary_start=summary_start, summary_offset_start=offsets_at, summary_crc=0).write(foot)
+        out.write(foot.end())
+        out.write(_MCAP_MAGIC)
+    return {channels[cid].topic: n for cid, n in counts.items() if n}
+
+
+def _rewrite(bag: Path, dest: Path, storage: str) -> dict[str, int]:
+    """Every message of bag (any segments) into one new file ``dest`` through rosbags, in log-time
+    order -> messages per topic."""
+    from rosbags.rosbag2 import Reader
+
+    out = bag / f"{_MERGED}_bag"
+    shutil.rmtree(out, ignore_errors=True)
+    totals: dict[str, int] = {}
+    writer = Writer(out, version=9, storage_plugin=STORAGES[storage][0])
+    writer.open()
+    if isinstance(writer.storage, McapWriter):
+        checksum_chunks(writer.storage)
+    try:
+        conns = {}
+        with Reader(bag) as reader:
+            for c in reader.connections:
+                if c.topic not in conns:
+                    conns[c.topic] = writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE,
+                                                           offered_qos_profiles=c.ext.offered_qos_profiles)
+            for c, t_ns, data in reader.messages():
+                writer.write(conns[c.topic], t_ns, data)
+                totals[c.topic] = totals.get(c.topic, 0) + 1
+        writer.close()
+        (out / f"{out.name}{STORAGES[storage][1]}").replace(dest)
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    return totals
 
 
 _REC = struct.Struct("<BQ")            # an MCAP record: opcode, length
