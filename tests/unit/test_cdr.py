@@ -13,7 +13,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 RNG = np.random.default_rng(7)
-FRAMES = ["", "a", "ab", "abc", "base_link_frd", "world_ned", "x" * 13]
+FRAMES = ["", "a", "ab", "abc", "base_link_frd", "map_ned", "x" * 13]
 
 
 def _samples():
@@ -105,3 +105,37 @@ def test_only_the_stream_types_have_a_fast_decoder():
 def test_the_stamp_is_read_from_the_bytes_alone(msg):
     stamp = msg.clock if isinstance(msg, Clock) else msg.header.stamp
     assert cdr.leading_stamp_ns(cdr.serialize(msg)) == m.stamp_ns(stamp)
+
+
+def _view_samples():
+    """The view's types (flight_ros.view): TFMessage and Path, of 0..3 entries, every frame length."""
+    from tf2_msgs.msg import TFMessage
+
+    from flight_ros import view
+
+    for i, frame in enumerate(FRAMES):
+        ns = int(RNG.integers(0, 10**12))
+        tfs = [view.transform(ns + k, frame, frame[::-1] + "c" * k, RNG.normal(size=3), RNG.normal(size=4))
+               for k in range(i % 4)]
+        yield TFMessage(transforms=tfs)
+        path = view.path_msg(ns, np.arange(i % 4) * 0.1, RNG.normal(size=(i % 4, 3)), RNG.normal(size=i % 4))
+        path.header.frame_id = frame
+        for ps in path.poses:
+            ps.header.frame_id = frame[: i % 5]
+        yield path
+
+
+@pytest.mark.parametrize("msg", list(_view_samples()), ids=lambda x: type(x).__name__)
+def test_the_view_types_encode_as_rclpy_does(msg):
+    data = cdr.serialize(msg)
+    assert type(msg) in cdr._BY_TYPE   # the fast encoder, not rclpy's fallback
+    assert _equal(deserialize_message(data, type(msg)), msg)
+    assert 0 <= len(serialize_message(msg)) - len(data) <= 8
+    msgtype = "tf2_msgs/msg/TFMessage" if hasattr(msg, "transforms") else "nav_msgs/msg/Path"
+    TYPESTORE.deserialize_cdr(data, msgtype)
+    # the recorder's log time: a Path's header stamp, a TFMessage's first transform's (None: empty)
+    stamp = cdr.stamp_reader(msgtype)(data)
+    if hasattr(msg, "transforms"):
+        assert stamp == (m.stamp_ns(msg.transforms[0].header.stamp) if msg.transforms else None)
+    else:
+        assert stamp == m.stamp_ns(msg.header.stamp)

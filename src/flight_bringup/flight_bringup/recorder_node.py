@@ -148,7 +148,7 @@ class RecorderNode(FlightNode):
             elif name == topics.EVENTS:
                 write = self._events_writer(write, self._writer_for(self._refused_topic))
             self.stream_subscription(msg_class(msgtype), name, write, qos_for(name), raw=True,
-                                     intra=name not in topics.SHARED, batched=stream)
+                                     intra=stream, batched=stream)
         # the bag's receive times: sim time, from /clock whether or not /clock is recorded
         # (timed: its stamps give the recorder's work a tick to count to)
         if topics.CLOCK not in names:

@@ -88,6 +88,30 @@ def _vector3_stamped(m) -> bytes:
     return _ENCAPSULATION + body + _D3.pack(v.x, v.y, v.z)
 
 
+def _tf_message(m) -> bytes:
+    """tf2_msgs/TFMessage: a sequence of TransformStamped (the view's /tf, one or a few each)."""
+    body = bytearray(_U32.pack(len(m.transforms)))
+    for t in m.transforms:
+        body += _pad(len(body), 4) + _header(t.header)
+        body += _pad(len(body), 4) + _string(t.child_frame_id)
+        body += _pad(len(body), 8)
+        tr, r = t.transform.translation, t.transform.rotation
+        body += _D7.pack(tr.x, tr.y, tr.z, r.x, r.y, r.z, r.w)
+    return _ENCAPSULATION + bytes(body)
+
+
+def _path(m) -> bytes:
+    """nav_msgs/Path: a header and a sequence of PoseStamped (the view's flown path and plan)."""
+    body = bytearray(_header(m.header))
+    body += _pad(len(body), 4) + _U32.pack(len(m.poses))
+    for ps in m.poses:
+        body += _pad(len(body), 4) + _header(ps.header)
+        body += _pad(len(body), 8)
+        p, q = ps.pose.position, ps.pose.orientation
+        body += _D7.pack(p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+    return _ENCAPSULATION + bytes(body)
+
+
 def _float64_seq(body: bytearray, values) -> None:
     body += _pad(len(body), 4) + _U32.pack(len(values))
     if len(values):
@@ -123,12 +147,13 @@ def _joint_state(m) -> bytes:
 
 def _encoders() -> dict[type, Callable]:
     from geometry_msgs.msg import PoseStamped, Vector3Stamped
-    from nav_msgs.msg import Odometry
+    from nav_msgs.msg import Odometry, Path
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu, JointState
+    from tf2_msgs.msg import TFMessage
 
     return {Clock: _clock, Imu: _imu, Odometry: _odometry, PoseStamped: _pose_stamped,
-            Vector3Stamped: _vector3_stamped, JointState: _joint_state}
+            Vector3Stamped: _vector3_stamped, JointState: _joint_state, TFMessage: _tf_message, Path: _path}
 
 
 _BY_TYPE = _encoders()

@@ -7,8 +7,10 @@ serialized once per message. The DDS publisher still exists (the graph shows it)
 too whenever a subscriber outside the process is matched. Received messages are shared between
 the subscribers of one process: treat them as read-only.
 
-A subscription is local when its topic has a publisher in the same container; otherwise it is
-a plain DDS subscription (e.g. a composed estimator fed by ``replay`` from another process).
+A subscription is local when its topic has a publisher in the same container and every node that
+publishes it in the run (the ``senders`` the launcher names) is a node of the container; otherwise
+it is a plain DDS subscription (e.g. a composed estimator fed by ``replay`` from another process,
+or the recorder's /tf when the EKF, one of its two publishers, runs apart).
 """
 from __future__ import annotations
 
@@ -45,31 +47,36 @@ class IntraProcessBus:
         self.dds_always = dds_always
         self.queue: deque[tuple[Callable[[Any], None], Any]] = deque()
         self.publishers: set[str] = set()   # topics with a publisher in this process
+        self.nodes: set[str] = set()        # the names of this container's nodes
         self.subscribers: dict[str, list[tuple[Callable[[Any], None], bool]]] = {}
-        # (topic, callback, raw, make_dds) of subscriptions made before finalize()
-        self._requests: list[tuple[str, Callable[[Any], None], bool, Callable[[], None]]] = []
+        # (topic, callback, raw, make_dds, senders) of subscriptions made before finalize()
+        self._requests: list[tuple] = []
         self.finalized = False
 
     def add_publisher(self, topic: str) -> None:
         self.publishers.add(topic)
 
+    def add_node(self, name: str) -> None:
+        self.nodes.add(name)
+
     def request_subscription(self, topic: str, callback: Callable[[Any], None], raw: bool,
-                             make_dds: Callable[[], None]) -> None:
+                             make_dds: Callable[[], None], senders: tuple[str, ...] = ()) -> None:
         """Route ``topic`` to ``callback`` locally if a local publisher exists once every node is
-        built (``finalize``); otherwise ``make_dds()`` creates the DDS subscription."""
+        built (``finalize``) and all of the topic's ``senders`` are nodes here; otherwise
+        ``make_dds()`` creates the DDS subscription."""
         if self.finalized:
-            self._route(topic, callback, raw, make_dds)
+            self._route(topic, callback, raw, make_dds, senders)
         else:
-            self._requests.append((topic, callback, raw, make_dds))
+            self._requests.append((topic, callback, raw, make_dds, senders))
 
     def finalize(self) -> None:
         self.finalized = True
-        for topic, callback, raw, make_dds in self._requests:
-            self._route(topic, callback, raw, make_dds)
+        for request in self._requests:
+            self._route(*request)
         self._requests.clear()
 
-    def _route(self, topic: str, callback, raw: bool, make_dds) -> None:
-        if topic in self.publishers:
+    def _route(self, topic: str, callback, raw: bool, make_dds, senders: tuple[str, ...] = ()) -> None:
+        if topic in self.publishers and self.nodes.issuperset(senders):
             self.subscribers.setdefault(topic, []).append((callback, raw))
         else:
             make_dds()

@@ -220,6 +220,8 @@ class FlightNode(Node):
         self._stream_inputs: set[str] = set()   # a respawned node's input streams ...
         self._heard: set[str] = set()           # ... and those a message has come on
         self.bus = intra.current_bus()
+        if self.bus is not None:
+            self.bus.add_node(self.get_name())
         self.tick_timer = TickTimer()
         self._warn_counts: dict[str, int] = {}
         self._pub_event: StreamPublisher | None = None
@@ -328,7 +330,7 @@ class FlightNode(Node):
         if self.bus is None or not intra:
             make_dds()
         else:
-            self.bus.request_subscription(resolved, callback, raw, make_dds)
+            self.bus.request_subscription(resolved, callback, raw, make_dds, self._senders.get(resolved, ()))
 
     def _gated(self, topic: str, inner: Callable[[bytes], None]) -> Callable[[bytes], None]:
         """``inner`` behind this topic's gate: it gets the payload of messages the run's processes

@@ -72,9 +72,5 @@ TYPES = {
     TF_STATIC: "tf2_msgs/msg/TFMessage",
 }
 
-#: topics that nodes of several processes publish: on DDS even inside a container (the container's
-#: intra-process delivery serves a topic from its one local publisher)
-SHARED = frozenset({EVENTS, TF, TF_STATIC})
-
 #: topics published once (or seldom) and latched: a late subscriber still gets them
 LATCHED = frozenset({EVENTS, PLAN, MARKERS, TF_STATIC})

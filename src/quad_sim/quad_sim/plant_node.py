@@ -250,8 +250,8 @@ class PlantNode(FlightNode):
         self._energy_msg = Float64MultiArray(data=[0.0, 0.0])
         # for ROS viewers (flight_ros.view): the true body on /tf, its FLU twin and map on /tf_static
         # (sent with the first tick, once every node is up), the flown path
-        self.pub_tf_static = pub(TFMessage, topics.TF_STATIC, LATCHED_QOS, intra=False)   # topics.SHARED
-        self.truth_tf = view.BodyTf(pub(TFMessage, topics.TF, intra=False), topics.TRUTH_BODY_FRAME, P["tf_rate"])
+        self.pub_tf_static = pub(TFMessage, topics.TF_STATIC, LATCHED_QOS)
+        self.truth_tf = view.BodyTf(pub(TFMessage, topics.TF), topics.TRUTH_BODY_FRAME, P["tf_rate"])
         self.trail = view.PathTrail(pub(Path, topics.PATH))
         self._static_sent = False
         self._graph_topics = [self.resolve_topic_name(t) for t in topics.TYPES]

@@ -54,9 +54,8 @@ class EkfNode(FlightNode):
         self._odom = Odometry()
         self._odom.header.frame_id = topics.WORLD_FRAME
         self._odom.child_frame_id = topics.BODY_FRAME
-        # on DDS whatever the arrangement: the plant publishes them too (topics.SHARED)
-        self._tf = view.BodyTf(self.stream_publisher(TFMessage, topics.TF, intra=False), topics.BODY_FRAME, tf_rate)
-        self._pub_tf_static = self.stream_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS, intra=False)
+        self._tf = view.BodyTf(self.stream_publisher(TFMessage, topics.TF), topics.BODY_FRAME, tf_rate)
+        self._pub_tf_static = self.stream_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
         self.stream_subscription(Imu, topics.IMU, self._on_imu)
         self.stream_subscription(PoseStamped, topics.MOCAP_POSE, self._on_pose)
         self.report_timing_on_end()
