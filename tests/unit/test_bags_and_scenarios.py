@@ -142,7 +142,7 @@ def test_writer_process_makes_one_indexed_file_and_keeps_every_message(tmp_path)
                    for i in range(50)])
     assert sink.close({"recorder_dropped": "0"}) == 0
     files = sorted(p.name for p in (tmp_path / "one").iterdir())
-    assert files == ["metadata.yaml", "one_0.mcap"]
+    assert files == ["metadata.yaml", "one.mcap"]
     with Reader(tmp_path / "one") as r:
         assert r.message_count == 1000 == sum(1 for _ in r.messages())
     assert "recorder_dropped" in (tmp_path / "one" / "metadata.yaml").read_text()
