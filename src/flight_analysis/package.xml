@@ -7,9 +7,15 @@
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>quad_model</exec_depend>
+  <exec_depend>dfbc_indi</exec_depend>
+  <exec_depend>flight_ros</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>state_estimator</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

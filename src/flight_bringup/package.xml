@@ -7,7 +7,6 @@
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>quad_model</exec_depend>
@@ -17,6 +16,17 @@
   <exec_depend>dfbc_indi</exec_depend>
   <exec_depend>flight_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>flight_analysis</exec_depend>
+  <exec_depend>gcnet_training</exec_depend>
+  <exec_depend>python3-annotated-types</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-foxglove-sdk</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -7,11 +7,11 @@
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>quad_model</exec_depend>
   <exec_depend>flight_ros</exec_depend>
-  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-onnxruntime</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

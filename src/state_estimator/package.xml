@@ -7,9 +7,7 @@
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>quad_model</exec_depend>
-  <exec_depend>quad_sim</exec_depend>
   <exec_depend>flight_ros</exec_depend>
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
