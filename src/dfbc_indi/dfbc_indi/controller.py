@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +18,9 @@ from quad_model.state import ATT, POS, RATES, ROTORS, VEL
 from .indi import IndiGains, IndiTracker, Measurement, ReferencePoint, TrackerOutput
 from .min_snap import (MinSnapTrajectory, PlannerOptions, TrackSpec, load_config, plan_track,
                        planner_from_config, track_from_config)
+
+if TYPE_CHECKING:
+    from .batch import BatchDfbc
 
 ROTOR_LIMITS = "waypoint"     # the DFBC flies the waypoint problem's 3000..12000 rpm
 
