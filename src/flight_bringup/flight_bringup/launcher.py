@@ -28,7 +28,6 @@ processes die with the launcher, even a SIGKILLed one (``flight_bringup.lifetime
 """
 from __future__ import annotations
 
-import errno
 import fcntl
 import json
 import os
@@ -51,7 +50,7 @@ from quad_model import guard, topics
 
 from .fault_runner import FaultRunner, NodeDied
 from .lifetime import RUN_FDS_ENV, die_with_parent
-from .scenario import ARRANGEMENTS, CONTROLLERS, Scenario, load_scenario
+from .scenario import ARRANGEMENTS, Scenario, load_scenario
 
 EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf_node",
                "moment_estimator": "moment_estimator", "gcnet_controller": "gcnet_controller",

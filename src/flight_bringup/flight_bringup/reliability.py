@@ -31,7 +31,7 @@ from quad_model.schema import Section, validate
 from quad_sim.settings import MAX_DURATION
 
 from .launcher import LaunchError, run_scenario
-from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
+from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, load_scenario
 
 RELIABILITY_FILE = SCENARIO_DIR.parent / "reliability.yaml"
 PERIOD = 0.002

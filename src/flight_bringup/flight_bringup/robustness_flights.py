@@ -478,7 +478,7 @@ def fly_weight_points(keys: list[tuple[str, float]], alphas: list[float], seed_s
     per point the outcome of each alpha, the largest alpha that finishes, the first that fails
     and how, and its rotors' saturation at the upper limit (which rotor, for how long)."""
     from dfbc_indi.controller import ROTOR_LIMITS
-    from quad_model import hover_state, load_params
+    from quad_model import load_params
 
     p = load_params()
     lim = p.limits(ROTOR_LIMITS)

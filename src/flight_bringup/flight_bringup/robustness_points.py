@@ -45,7 +45,7 @@ def pooled(points: list[dict], confidence: float = 0.95) -> list[dict]:
         if "k" in p:
             groups.setdefault((p["controller"], p["axis"], p["value"]), []).append(p)
     out = []
-    for key, recs in groups.items():
+    for recs in groups.values():
         recs = sorted(recs, key=lambda r: r.get("seed_set", 0))
         k, n = sum(r["k"] for r in recs), sum(r["n"] for r in recs)
         merged = dict(recs[0])

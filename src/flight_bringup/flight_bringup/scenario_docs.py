@@ -37,7 +37,7 @@ def _type_name(tp) -> str:
         return " or ".join(names) + (" (optional)" if type(None) in args else "")
     if origin is list:
         inner = args[0] if args else None
-        return "list of numbers" if inner == float else f"list of {_type_name(inner)}"
+        return "list of numbers" if inner is float else f"list of {_type_name(inner)}"
     if origin is dict:
         return f"mapping of {_type_name(args[1]) if args else 'values'}"
     if isinstance(tp, type) and issubclass(tp, BaseModel):
@@ -57,7 +57,7 @@ def _range(field) -> str:
                 bound = getattr(m, attr)
                 parts.append(f"{sym} {int(bound) if float(bound).is_integer() else round(bound, 4)}")
     lo, hi = _lengths(meta)
-    if lo != hi or typing.get_origin(_strip(ann)) is not list or typing.get_args(_strip(ann))[0] != float:
+    if lo != hi or typing.get_origin(_strip(ann)) is not list or typing.get_args(_strip(ann))[0] is not float:
         if lo is not None and lo > 1:
             parts.append(f"at least {lo} entries")
         if hi is not None:
