@@ -180,7 +180,7 @@ def write_card(name: str, run: Path, eval_dir: Path, models_dir: Path,
              f"patience {rec['config']['lr_patience']}), batch {rec['config']['batch_size']}, MSE loss, "
              f"seed {rec['config']['seed']}",
              f"- framework versions: {', '.join(f'{k} {v}' for k, v in rec['versions'].items())}", "",
-             *([f"Test MSE by dataset (best weights): "
+             *(["Test MSE by dataset (best weights): "
                 + ", ".join(f"`{k}` {v:.3e}" for k, v in by_ds.items())
                 + f"; over all test splits together {float(rec['test_mse']):.3e}.", ""] if len(by_ds) > 1 else []),
              f"**Test MSE {mse:.3e}**{' on the full-box test split' if len(by_ds) > 1 else ''} (paper: 3e-4): "

@@ -6,7 +6,6 @@ system delivers it.
 """
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
