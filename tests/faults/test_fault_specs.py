@@ -6,7 +6,6 @@ import math
 import numpy as np
 import pytest
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import JointState
 
 from flight_analysis.fault_summary import fault_summary
 from flight_bringup.scenario import ScenarioError, load_scenario

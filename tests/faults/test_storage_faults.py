@@ -270,7 +270,7 @@ def test_one_file_bag_cut_short_reads_its_intact_chunks(tmp_path):
     w.close()
     f = bag / "one_0.mcap"
     f.write_bytes(f.read_bytes()[: int(f.stat().st_size * 0.8)])
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017 (any refusal by rosbags will do: which one is rosbags' business)
         with Reader(bag) as r:
             list(r.messages())
     sm = summarize_bag(bag)

@@ -144,7 +144,7 @@ def test_estimator_nodes(tmp_path, monkeypatch, ros_domain):
         assert set(uninit) == {t for t in ticks if t < expected_first}
         expected = {t for t in ticks if t >= expected_first} - {ticks[NAN_TICK]}
         assert set(odom) == expected
-        for t, m in odom.items():
+        for m in odom.values():
             assert m.header.frame_id == topics.WORLD_FRAME and m.child_frame_id == topics.BODY_FRAME
             pos = np.array([m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z])
             assert np.allclose(pos, POSITION, atol=2e-3)

@@ -68,7 +68,7 @@ def test_nan_state_triggers_the_failsafe(domain):
         assert len(cmds) == 10, f"{len(cmds)} commands for 10 ticks"
         assert node_proc.poll() is None, "the controller died on a NaN state"
         trim = rpm_to_rad_s(hover_rpm(p))
-        for ns, w in cmds[5:]:
+        for _ns, w in cmds[5:]:
             np.testing.assert_allclose(w, trim, rtol=1e-9)
         assert all(np.all(np.isfinite(w)) for _, w in cmds)
         assert any(e.get("event") == "failsafe" for e in events)

@@ -43,7 +43,9 @@ def test_free_fall_at_minimum_rotor_speed(params):
     assert dx[5] > 0  # below hover thrust it falls (NED z grows)
 
 
-def _moments(params, w, w_dot=np.zeros(4), vb=np.zeros(3), r=0.0):
+def _moments(params, w, w_dot=None, vb=None, r=0.0):
+    w_dot = np.zeros(4) if w_dot is None else w_dot
+    vb = np.zeros(3) if vb is None else vb
     return model_moments(np.asarray(w, float), np.asarray(w_dot, float), vb, r, params)
 
 

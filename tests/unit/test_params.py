@@ -1,5 +1,7 @@
 """The parameter file loads, matches SPEC section 1, and bad files are refused by key."""
 
+import dataclasses
+
 import pytest
 import yaml
 
@@ -17,7 +19,7 @@ def test_spec_values_at_full_precision(params):
 
 
 def test_params_are_immutable(params):
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         params.kw = 1.0
     with pytest.raises(TypeError):
         params.rotor_limits["hover"] = None

@@ -4,7 +4,6 @@ and spot-check differences, and the sag curve's figures."""
 import json
 
 import numpy as np
-import pytest
 
 from flight_bringup.robustness_flights import (hover_states, outcomes, point_rng, steady_offset,
                                                track_start_states)

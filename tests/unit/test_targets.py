@@ -56,7 +56,7 @@ def test_gate_switch_within_radius_and_laps():
     tr = TargetTracker(CORNERS, "gates", switch_radius=1.2)
     x = np.zeros(16)
     laps = []
-    for lap in range(2):
+    for _lap in range(2):
         for k in range(4):
             x[0:3] = np.array(CORNERS[k]) + [0.5, 0.5, 0.0]
             ch = tr.update(0.0, x)
