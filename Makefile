@@ -31,8 +31,10 @@ demo: $(VENV)/.interfaces
 	$(BIN)/flight-experiment run headline --fresh --out bags --reports out/reports
 
 # the suite runs on every core (pytest-xdist, a module per worker at a time), then the tests that judge
-# wall-clock timing alone (collected from the files that mark some: collecting all takes ~8 s)
+# wall-clock timing alone (collected from the files that mark some: collecting all takes ~8 s); ruff
+# (ruff.toml) first, so a lint finding fails it before any test runs
 test: $(VENV)/.train
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest tests -n auto --dist loadscope -m "not exclusive"
 	$(BIN)/python -m pytest $$(grep -rl "mark.exclusive" tests) -m exclusive
 
