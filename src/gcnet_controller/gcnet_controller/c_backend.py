@@ -2,7 +2,7 @@
 
 The library is one translation unit: the exported header and source as ``gcnet-export --c``
 writes them, then a few host entry points (below) that the policy calls (the node per tick) with
-ctypes. It is built by ``quad_model.kernels.build`` (the plant's and the estimators' compiled
+ctypes. It is built and loaded by ``quad_model.compiled`` (the plant's and the estimators' compiled
 kernels use it too: cached per source hash under ``$XDG_CACHE_HOME/gcnet_flight/kernels``,
 built atomically), so a model compiles once per machine (~0.3 s here); a later start writes
 the C again (~0.06 s) to find its library by hash, and loads it.
@@ -17,10 +17,10 @@ than PROBE_TOL is refused.
 """
 from __future__ import annotations
 
-import ctypes
 from pathlib import Path
 
 import numpy as np
+from quad_model.compiled import CFunction, load
 
 from .c_export import N_OUT, CExport, UnsupportedModel, export, forward_text, _logistic_text
 
@@ -32,6 +32,17 @@ class CBackendError(RuntimeError):
     """The C backend cannot serve this model here (no compiler, a failed build, a disagreement)."""
 
 
+VARIANTS = ("plain", "fused")
+HAS_FUSED = CFunction("int gcnet_host_has_fused(void)")
+
+
+def _host_functions(v: str) -> tuple[CFunction, CFunction, CFunction]:
+    """The host entry points of variant v: one, batch, repeat."""
+    return (CFunction(f"int gcnet_host_one_{v}(const double *x, float *u)"),
+            CFunction(f"void gcnet_host_batch_{v}(const float *x, float *u, long n)"),
+            CFunction(f"void gcnet_host_repeat_{v}(const float *x, float *u, long reps)"))
+
+
 def _host_text(ex: CExport) -> str:
     """The host entry points appended to the exported source (not part of the export)."""
     n, fn = ex.net.n_in, ex.macro.lower()
@@ -40,11 +51,12 @@ def _host_text(ex: CExport) -> str:
     fused_logistic = _logistic_text("host_logistic_fused", "__builtin_fmaf", "static GCNET_HOST_FUSED") \
         if ex.net.uses_logistic else ""
     variants = []
-    for v, net in (("plain", fn), ("fused", "host_net_fused")):
+    for v, net in zip(VARIANTS, (fn, "host_net_fused")):
+        one, batch, repeat = _host_functions(v)
         variants.append(f"""
 /* float64 state (the node's) -> u: 1 for an entry beyond float32's range or NaN (the caller
    names it the slow way; the comparisons keep the conversion defined), 2 for a non-finite u */
-int gcnet_host_one_{v}(const double *x, float *u)
+{one}
 {{
   float xf[{n}];
   int i;
@@ -58,14 +70,14 @@ int gcnet_host_one_{v}(const double *x, float *u)
 }}
 
 /* n float32 states (n, {n}) -> u (n, {N_OUT}) */
-void gcnet_host_batch_{v}(const float *x, float *u, long n)
+{batch}
 {{
   long r;
   for (r = 0; r < n; ++r) {net}(x + r * {n}, u + r * {N_OUT});
 }}
 
 /* the network on one state reps times: its time in a pure C loop (bench_inference) */
-void gcnet_host_repeat_{v}(const float *x, float *u, long reps)
+{repeat}
 {{
   long r;
   for (r = 0; r < reps; ++r) {net}(x, u);
@@ -84,7 +96,7 @@ void gcnet_host_repeat_{v}(const float *x, float *u, long reps)
 #define GCNET_HOST_HAS_FUSED() 0
 #endif
 
-int gcnet_host_has_fused(void) {{ return GCNET_HOST_HAS_FUSED(); }}
+{HAS_FUSED} {{ return GCNET_HOST_HAS_FUSED(); }}
 
 {fused_logistic}
 {fused_net}{''.join(variants)}"""
@@ -94,28 +106,17 @@ class CNetwork:
     """One model's compiled C: ``one`` (the node's per-tick call), ``batch``, ``repeat``."""
 
     def __init__(self, ex: CExport, variant: str | None = None):
-        from quad_model.kernels import build
-
         self.export = ex
         src = ex.host_source() + _host_text(ex)
+        functions = {v: _host_functions(v) for v in VARIANTS}
         try:
-            lib = build(src, name=f"gcnet_{ex.name}")
+            lib = load(src, f"gcnet_{ex.name}", HAS_FUSED, *[f for fs in functions.values() for f in fs])
         except (OSError, RuntimeError) as exc:
             raise CBackendError(str(exc).splitlines()[0]) from None
-        self.library: Path = lib
-        dll = ctypes.CDLL(str(lib))
-        self._dll = dll
-        self.has_fused = bool(dll.gcnet_host_has_fused())
-        vp, c_long = ctypes.c_void_p, ctypes.c_long
-        self._fns = {}
-        for v in ("plain", "fused"):
-            one = getattr(dll, f"gcnet_host_one_{v}")
-            one.argtypes, one.restype = [vp, vp], ctypes.c_int
-            batch = getattr(dll, f"gcnet_host_batch_{v}")
-            batch.argtypes, batch.restype = [vp, vp, c_long], None
-            rep = getattr(dll, f"gcnet_host_repeat_{v}")
-            rep.argtypes, rep.restype = [vp, vp, c_long], None
-            self._fns[v] = (one, batch, rep)
+        self.library: Path = lib.path
+        self._dll = lib.dll
+        self.has_fused = bool(lib.gcnet_host_has_fused())
+        self._fns = {v: tuple(getattr(lib, f.name) for f in fs) for v, fs in functions.items()}
         self.n_in = ex.net.n_in
         # the per-tick call's buffers: fixed addresses, passed as plain ints (the cheapest ctypes call)
         self.xin = np.zeros(self.n_in, dtype=np.float64)

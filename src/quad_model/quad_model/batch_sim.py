@@ -20,8 +20,8 @@ from typing import Callable
 
 import numpy as np
 
+from .compiled import try_compiled
 from .crash import CRASH_NONE, CrashMonitor, CrashRules
-from .kernels import compiling_enabled
 from .dynamics import state_derivative
 from .integrators import INTEGRATORS
 from .params import BebopParams, RotorLimits
@@ -208,11 +208,6 @@ def _compiled_kernel(limits: RotorLimits, rules: CrashRules, integrator: str, th
     """-> (the compiled batch loop, '') or (None, why not)."""
     if integrator != "rk4":
         return None, f"the compiled loop integrates with rk4, not {integrator}"
-    if not compiling_enabled():
-        return None, "FLIGHT_COMPILED=0"
     from .batch_kernel import batch_kernel
 
-    try:
-        return batch_kernel(limits, rules, threads), ""
-    except (OSError, RuntimeError) as exc:
-        return None, str(exc).splitlines()[0]
+    return try_compiled(lambda: batch_kernel(limits, rules, threads), off="FLIGHT_COMPILED=0")
