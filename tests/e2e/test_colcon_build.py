@@ -20,7 +20,7 @@ def test_colcon_build_installs_executables(tmp_path, monkeypatch):
         for exe in exes:
             assert (tmp_path / "install" / pkg / "lib" / pkg / exe).is_file(), f"{pkg}/{exe} not installed"
         assert (tmp_path / "install" / pkg / "share" / pkg / "package.xml").is_file()
-    assert (tmp_path / "install" / "quad_model" / "share" / "quad_model" / "config" / "bebop.yaml").is_file()
+    assert (tmp_path / "install" / "quad_model" / "share" / "quad_model" / "config" / "vehicles" / "bebop.yaml").is_file()
 
     # `ros2 run <pkg> <exe>` on a full install: the package prefix from the ament index, then the
     # executable in <prefix>/lib/<pkg>/ (ros2run's lookup); each answers --help and exits 0

@@ -34,12 +34,12 @@ def _write(tmp_path, mutate):
 
 
 @pytest.mark.parametrize("mutate, words", [
-    (lambda d: d.pop("kq"), ["missing", "'kq'"]),
-    (lambda d: d.update(kqq=1.0), ["unknown", "'kqq'"]),
-    (lambda d: d.update(kp="fast"), ["'kp'", "number"]),
-    (lambda d: d.update(tau=True), ["'tau'", "number"]),
-    (lambda d: d.update(Ix=-1.0), ["'Ix'", "positive"]),
-    (lambda d: d.update(kz=float("nan")), ["'kz'", "finite"]),
+    (lambda d: d.pop("kq"), ["kq: required key missing"]),
+    (lambda d: d.update(kqq=1.0), ["kqq: unknown key", "did you mean"]),
+    (lambda d: d.update(kp="fast"), ["kp:", "number", "'fast'"]),
+    (lambda d: d.update(tau=True), ["tau:", "number"]),
+    (lambda d: d.update(Ix=-1.0), ["Ix:", "greater than 0", "-1.0"]),
+    (lambda d: d.update(kz=float("nan")), ["kz:", "finite"]),
     (lambda d: d["rotor_limits"].update(hover=[9000.0, 5000.0]), ["rotor_limits.hover"]),
     (lambda d: d["rotor_limits"].update(hover=[5000.0]), ["rotor_limits.hover"]),
 ])
@@ -50,6 +50,7 @@ def test_bad_entries_name_the_key(tmp_path, mutate, words):
     for word in words:
         assert word in str(err.value)
     assert str(path) in str(err.value)
+    assert "\n" not in str(err.value)
 
 
 def test_malformed_yaml_and_missing_file(tmp_path):

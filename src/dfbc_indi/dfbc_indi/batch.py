@@ -27,7 +27,7 @@ import numpy as np
 
 from quad_model.dynamics import rotation_entries
 from quad_model.filters import ButterworthLowPass
-from quad_model.params import BebopParams, RotorLimits
+from quad_model.params import VehicleParams, RotorLimits
 
 from .indi import S_PITCH, S_ROLL, S_YAW, IndiGains, IndiTracker
 from .min_snap import MinSnapTrajectory
@@ -120,7 +120,7 @@ class SensingParams:
 
     @classmethod
     def of(cls, params, n: int) -> "SensingParams":
-        """One BebopParams (fields floats or (B,) arrays) or a list of n of them."""
+        """One VehicleParams (fields floats or (B,) arrays) or a list of n of them."""
         if isinstance(params, (list, tuple)):
             if len(params) != n:
                 raise ValueError(f"{len(params)} params for {n} vehicles")
@@ -161,7 +161,7 @@ class BatchDfbc:
     (same filters, same previous-step state, same reference samples), to the bit.
     """
 
-    def __init__(self, trajectory: MinSnapTrajectory, params: BebopParams | list[BebopParams],
+    def __init__(self, trajectory: MinSnapTrajectory, params: VehicleParams | list[VehicleParams],
                  limits: RotorLimits | list[RotorLimits], gains: IndiGains | None = None,
                  alpha=1.0, t0=None, n: int | None = None, _tables: dict | None = None):
         sizes = {len(v) for v in (params, limits) if isinstance(v, (list, tuple))}
@@ -269,7 +269,7 @@ class BatchDfbc:
     def step_state(self, t: float, x: np.ndarray, plant, force_scale=1.0) -> BatchOutput:
         """Perfect sensing of the (B, 16) true states (controller.measurement_from_state: the
         accelerometer reads the specific force of ``plant``'s coefficients, a SensingParams or
-        BebopParams, times force_scale) -> ``step``."""
+        VehicleParams, times force_scale) -> ``step``."""
         x = np.asarray(x, dtype=float)
         if not isinstance(plant, SensingParams):
             plant = SensingParams.of(plant, self.n)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from quad_model.dynamics import specific_force
-from quad_model.params import BebopParams, RotorLimits
+from quad_model.params import VehicleParams, RotorLimits
 from quad_model.state import ATT, POS, RATES, ROTORS, VEL
 
 from .indi import IndiGains, IndiTracker, Measurement, ReferencePoint, TrackerOutput
@@ -49,7 +49,7 @@ class DfbcController:
     """Tracks ``trajectory`` time-scaled by ``alpha`` from the start time t0 (set by the first
     ``step`` unless given): the reference at time t is the plan's p(alpha (t - t0))."""
 
-    def __init__(self, trajectory: MinSnapTrajectory, params: BebopParams, limits: RotorLimits,
+    def __init__(self, trajectory: MinSnapTrajectory, params: VehicleParams, limits: RotorLimits,
                  gains: IndiGains | None = None, alpha: float = 1.0, t0: float | None = None):
         if not alpha > 0:
             raise ValueError(f"alpha must be positive, got {alpha}")
@@ -82,7 +82,7 @@ class DfbcController:
         return self.tracker.step(t, m, ref), ref
 
 
-def measurement_from_state(x: np.ndarray, params: BebopParams, force_scale: float = 1.0) -> Measurement:
+def measurement_from_state(x: np.ndarray, params: VehicleParams, force_scale: float = 1.0) -> Measurement:
     """Perfect sensing of one (16,) true state; the accelerometer reads the true specific force."""
     f = specific_force(x, params, force_scale)
     return Measurement(x[POS].copy(), x[VEL].copy(), x[ATT].copy(), x[RATES].copy(), f, x[ROTORS].copy())
@@ -95,12 +95,12 @@ class BatchPolicy:
     ``controllers``: a list of DfbcControllers (one trajectory and gains; their tables and t0 are
     taken, a t0 left None is set to the first call's time; their own trackers are not stepped)
     or a BatchDfbc. ``params`` and ``force_scale`` are the plant's (one for all, a list, or one
-    BebopParams with (B,) array fields), so that the accelerometer reads what the plant's
+    VehicleParams with (B,) array fields), so that the accelerometer reads what the plant's
     specific force really is (an added mass scales it, a thrust-coefficient gap changes it).
     Records every reference sample.
     """
 
-    def __init__(self, controllers: "list[DfbcController] | BatchDfbc", params: BebopParams | list[BebopParams],
+    def __init__(self, controllers: "list[DfbcController] | BatchDfbc", params: VehicleParams | list[VehicleParams],
                  force_scale: float | np.ndarray = 1.0):
         from .batch import BatchDfbc, SensingParams
 
@@ -137,7 +137,7 @@ class LoopPolicy:
     """The per-vehicle path BatchPolicy replaces: one ``DfbcController.step`` per vehicle and
     tick (kept as the reference for tests and benchmarks; same interface)."""
 
-    def __init__(self, controllers: list[DfbcController], params: BebopParams | list[BebopParams],
+    def __init__(self, controllers: list[DfbcController], params: VehicleParams | list[VehicleParams],
                  force_scale: float | np.ndarray = 1.0):
         self.controllers = controllers
         self.params = params if isinstance(params, list) else [params] * len(controllers)

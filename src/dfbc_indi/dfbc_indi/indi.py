@@ -29,7 +29,7 @@ import numpy as np
 
 from quad_model.dynamics import rotation_entries
 from quad_model.filters import ButterworthLowPass
-from quad_model.params import BebopParams, RotorLimits
+from quad_model.params import VehicleParams, RotorLimits
 
 # rotor sign patterns of the moments (SPEC section 1): 1 FL, 2 FR, 3 BR, 4 BL
 S_ROLL = np.array([1.0, -1.0, -1.0, 1.0])
@@ -174,7 +174,7 @@ def _vee(m: np.ndarray) -> np.ndarray:
 class IndiTracker:
     """Cascaded INDI of the module docstring; one instance per vehicle (it holds filter state)."""
 
-    def __init__(self, params: BebopParams, limits: RotorLimits, gains: IndiGains | None = None):
+    def __init__(self, params: VehicleParams, limits: RotorLimits, gains: IndiGains | None = None):
         self.p = params
         self.lim = limits
         self.g = gains or IndiGains()

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_model import BatchSimulator, Disturbance, load_params
-from quad_model.params import BebopParams
+from quad_model.params import VehicleParams
 from quad_model.trim import hover_state
 
 from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup, LoopPolicy
@@ -88,7 +88,7 @@ class FlightResult:
     series: dict = field(default_factory=dict, repr=False)   # t (K,), x (K, 16), u (K, 4), ref (K, 3), E (K,)
 
 
-def fly(trajectory: MinSnapTrajectory, params: BebopParams, gains: IndiGains, alpha: float,
+def fly(trajectory: MinSnapTrajectory, params: VehicleParams, gains: IndiGains, alpha: float,
         spec: SweepSpec, weight: bool, keep_series: bool = False) -> FlightResult:
     """Fly spec.laps_flown laps of ``trajectory`` at ``alpha`` in the batch simulator."""
     lim = params.limits(ROTOR_LIMITS)

@@ -29,7 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from quad_model import BebopParams, hover_rpm, load_params
+from quad_model import VehicleParams, hover_rpm, load_params
 from quad_model.dynamics import rhs_components
 from quad_model.params import RotorLimits
 from quad_model.state import NX
@@ -60,7 +60,7 @@ WARM_IPOPT_OPTIONS: dict[str, Any] = {"warm_start_init_point": "yes", "warm_star
                                       "mu_init": 1e-4}
 
 
-def symbolic_dynamics(p: BebopParams, lim: RotorLimits) -> ca.Function:
+def symbolic_dynamics(p: VehicleParams, lim: RotorLimits) -> ca.Function:
     """CasADi Function f(x (16,) rpm units, u (4,), m_ext (3,) N m) -> dx/dt (16,), from quad_model."""
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
@@ -104,7 +104,7 @@ class OCPSolution:
 class EnergyOptimalOCP:
     """Minimum-energy, free-time OCP of one scenario with N Hermite-Simpson intervals."""
 
-    def __init__(self, scenario: Scenario | str, N: int = DEFAULT_N, params: BebopParams | None = None,
+    def __init__(self, scenario: Scenario | str, N: int = DEFAULT_N, params: VehicleParams | None = None,
                  T_bounds: tuple[float, float] = DEFAULT_T_BOUNDS,
                  max_violation: float = DEFAULT_MAX_VIOLATION) -> None:
         if isinstance(scenario, str):

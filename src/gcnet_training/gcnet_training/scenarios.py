@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from quad_model import BebopParams, load_params
+from quad_model import VehicleParams, load_params
 from quad_model.config_files import find_config
 from quad_model.params import RotorLimits
 from quad_model.state import M_EXT_NAMES, NX, NX_ADAPTIVE, STATE_NAMES
@@ -162,7 +162,7 @@ def _region_box(box: dict, regions, region: str, where: str, source: str,
     return {**box, **part}, key
 
 
-def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source: str = "<scenarios>",
+def scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, source: str = "<scenarios>",
                           region: str = FULL_REGION) -> Scenario:
     """Validate one scenario of a parsed scenarios file (``data`` is the whole file's mapping).
 
@@ -245,7 +245,7 @@ def scenario_from_mapping(name: str, data: Mapping, params: BebopParams, source:
                     region=region, target_min_vx=min_vx)
 
 
-def load_scenario(name: str, params: BebopParams | None = None,
+def load_scenario(name: str, params: VehicleParams | None = None,
                   path: str | os.PathLike | None = None, region: str = FULL_REGION) -> Scenario:
     """The named scenario ('hover_nominal', 'hover_adaptive', 'waypoint_adaptive') from the YAML,
     with the sampling box of ``region`` ('full' or one of the scenario's ``regions``)."""

@@ -24,7 +24,7 @@ from .compiled import try_compiled
 from .crash import CRASH_NONE, CrashMonitor, CrashRules
 from .dynamics import state_derivative
 from .integrators import INTEGRATORS
-from .params import BebopParams, RotorLimits
+from .params import VehicleParams, RotorLimits
 from .state import NX
 
 BACKENDS = ("numpy", "compiled", "auto")
@@ -80,7 +80,7 @@ class BatchSimulator:
     (compiled where it can be, else numpy); threads: the compiled loop's threads (default
     FLIGHT_THREADS, else 1: parallel runs are processes, one a core)."""
 
-    def __init__(self, params: BebopParams, limits: RotorLimits, dt: float = 1e-3,
+    def __init__(self, params: VehicleParams, limits: RotorLimits, dt: float = 1e-3,
                  crash_rules: CrashRules | None = None, integrator: str = "rk4", backend: str = "numpy",
                  threads: int | None = None):
         if not dt > 0.0:

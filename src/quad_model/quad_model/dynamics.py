@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .params import BebopParams, RotorLimits
+from .params import VehicleParams, RotorLimits
 from .state import NX, NX_ADAPTIVE
 
 NUMPY_OPS = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan)
@@ -33,7 +33,7 @@ def rotation_entries(phi, theta, psi, ops=NUMPY_OPS) -> list[list[Any]]:
     ]
 
 
-def body_forces(vb: Sequence, w: Sequence, p: BebopParams) -> list[Any]:
+def body_forces(vb: Sequence, w: Sequence, p: VehicleParams) -> list[Any]:
     """Specific force F in the body frame [m/s^2] from body velocity [m/s] and rotor speeds [rpm]."""
     wsum = w[0] + w[1] + w[2] + w[3]
     w2sum = w[0] ** 2 + w[1] ** 2 + w[2] ** 2 + w[3] ** 2
@@ -42,7 +42,7 @@ def body_forces(vb: Sequence, w: Sequence, p: BebopParams) -> list[Any]:
             -p.kw * w2sum - p.kz * vb[2] * wsum - p.kh * (vb[0] ** 2 + vb[1] ** 2)]
 
 
-def body_moments(w: Sequence, w_dot: Sequence, vb: Sequence, r, p: BebopParams) -> list[Any]:
+def body_moments(w: Sequence, w_dot: Sequence, vb: Sequence, r, p: VehicleParams) -> list[Any]:
     """Modeled moments M [N m] from rotor speeds [rpm], their rates [rpm/s], body velocity, yaw rate."""
     w1, w2, w3, w4 = (wi ** 2 for wi in w)
     return [p.kp * (w1 - w2 - w3 + w4) + p.kpv * vb[1],
@@ -51,7 +51,7 @@ def body_moments(w: Sequence, w_dot: Sequence, vb: Sequence, r, p: BebopParams) 
             + p.kr2 * (-w_dot[0] + w_dot[1] - w_dot[2] + w_dot[3]) - p.krr * r]
 
 
-def rigid_body_moments(om: Sequence, dom: Sequence, p: BebopParams) -> list[Any]:
+def rigid_body_moments(om: Sequence, dom: Sequence, p: VehicleParams) -> list[Any]:
     """Moments [N m] that body rates om (3,) [rad/s] changing at dom (3,) [rad/s^2] take:
     I dom + om x I om (the inverse of rhs_components' angular acceleration, diagonal inertia)."""
     P, Q, R = om
@@ -61,7 +61,7 @@ def rigid_body_moments(om: Sequence, dom: Sequence, p: BebopParams) -> list[Any]
             p.Iz * dR + (p.Iy - p.Ix) * P * Q]
 
 
-def rhs_components(x: Sequence, u: Sequence, p: BebopParams, lim: RotorLimits,
+def rhs_components(x: Sequence, u: Sequence, p: VehicleParams, lim: RotorLimits,
                    m_ext: Sequence = (0.0, 0.0, 0.0), force_scale: Any = 1.0,
                    ops=NUMPY_OPS) -> list[Any]:
     """Time derivative of the 16 nominal state components.
@@ -90,7 +90,7 @@ def rhs_components(x: Sequence, u: Sequence, p: BebopParams, lim: RotorLimits,
     return [vx, vy, vz, *dv, *deuler, *domega, *w_dot]
 
 
-def state_derivative(x: np.ndarray, u: np.ndarray, p: BebopParams, lim: RotorLimits,
+def state_derivative(x: np.ndarray, u: np.ndarray, p: VehicleParams, lim: RotorLimits,
                      m_ext: np.ndarray | None = None, force_scale: Any = 1.0) -> np.ndarray:
     """(..., 16) or (..., 19) state, (..., 4) command -> state derivative of the same shape.
 
@@ -133,7 +133,7 @@ def _single_derivative(x, u, p, lim, m_ext, force_scale) -> np.ndarray:
     return np.array(d).reshape(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]) + (len(xl),))
 
 
-def specific_force(x: np.ndarray, p: BebopParams, force_scale: Any = 1.0) -> np.ndarray:
+def specific_force(x: np.ndarray, p: VehicleParams, force_scale: Any = 1.0) -> np.ndarray:
     """(..., >=16) state -> (..., 3) body specific force [m/s^2] (what an ideal accelerometer reads)."""
     xc = np.moveaxis(np.asarray(x, dtype=float), -1, 0)
     R = rotation_entries(*xc[6:9])
@@ -141,7 +141,7 @@ def specific_force(x: np.ndarray, p: BebopParams, force_scale: Any = 1.0) -> np.
     return np.stack([force_scale * f for f in body_forces(vb, xc[12:16], p)], axis=-1)
 
 
-def model_moments(w: np.ndarray, w_dot: np.ndarray, vb: np.ndarray, r, p: BebopParams) -> np.ndarray:
+def model_moments(w: np.ndarray, w_dot: np.ndarray, vb: np.ndarray, r, p: VehicleParams) -> np.ndarray:
     """(..., 4) rpm, (..., 4) rpm/s, (..., 3) body velocity, (...) yaw rate -> (..., 3) moments [N m]."""
     m = body_moments(np.moveaxis(np.asarray(w, float), -1, 0), np.moveaxis(np.asarray(w_dot, float), -1, 0),
                      np.moveaxis(np.asarray(vb, float), -1, 0), r, p)

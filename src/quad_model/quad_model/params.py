@@ -1,7 +1,9 @@
-"""Bebop model parameters: loaded from the one YAML file, validated, immutable.
+"""Vehicle model parameters: loaded from one vehicle file, validated, immutable.
 
-The numbers live only in ``config/bebop.yaml`` (SPEC section 1). ``load_params()`` finds that
-file in the source tree, in an installed ``share/quad_model/config`` or at a given path.
+The numbers live only in ``config/vehicles/<name>.yaml`` (SPEC section 1; the schema is
+:class:`quad_model.vehicle.VehicleFile`). ``load_params()`` loads the Bebop's, ``load_params(vehicle=
+"crazyflie")`` another shipped vehicle's, ``load_params(path)`` any file; each is found in the source
+tree or in an installed ``share/quad_model/config/vehicles``.
 """
 from __future__ import annotations
 
@@ -17,7 +19,10 @@ import yaml
 
 from .config_files import find_config
 
-PARAMS_FILE_NAME = "bebop.yaml"
+#: the vehicle of ``load_params()`` without arguments
+DEFAULT_VEHICLE = "bebop"
+#: where vehicle files are, below a package's config/
+VEHICLES_DIR = "vehicles"
 
 
 class ParameterError(ValueError):
@@ -45,8 +50,12 @@ class RotorLimits:
 
 
 @dataclass(frozen=True)
-class BebopParams:
-    """Identified Bebop 1 coefficients; all k's act on rotor speeds in rpm (SPEC section 1)."""
+class VehicleParams:
+    """One vehicle's model coefficients; all k's act on rotor speeds in rpm (SPEC section 1).
+
+    ``name`` and ``content_hash`` say which vehicle file they came from (a ``dataclasses.replace``d
+    copy, e.g. the plant's disturbed coefficients, keeps them: a disturbance changes the plant, not
+    the vehicle a model is made for)."""
 
     gravity: float
     kx: float
@@ -67,6 +76,8 @@ class BebopParams:
     tau: float
     mass: float
     rotor_limits: Mapping[str, RotorLimits]
+    name: str = "unnamed"
+    content_hash: str = ""
 
     @property
     def inertia(self):
@@ -85,71 +96,75 @@ class BebopParams:
             ) from None
 
 
-_SCALAR_KEYS = tuple(f.name for f in fields(BebopParams) if f.name != "rotor_limits")
-_POSITIVE_KEYS = ("gravity", "kx", "ky", "kw", "kz", "kh", "Ix", "Iy", "Iz", "kp", "kq",
-                  "kr1", "kr2", "krr", "tau", "mass")
+#: the model's numbers (every field but the limits and the vehicle's identity)
+_SCALAR_KEYS = tuple(f.name for f in fields(VehicleParams) if f.name not in ("rotor_limits", "name", "content_hash"))
+
+
+def vehicles_dir() -> Path:
+    """The folder of the shipped vehicle files (the source tree's, else an installed one)."""
+    return vehicle_path(DEFAULT_VEHICLE).parent
+
+
+def vehicle_names() -> list[str]:
+    """The shipped vehicles, by name (the stems of config/vehicles/*.yaml)."""
+    return sorted(p.stem for p in vehicles_dir().glob("*.yaml"))
+
+
+def vehicle_path(name: str) -> Path:
+    """The file of the shipped vehicle ``name``; an unknown name is refused with the closest one."""
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ParameterError(f"vehicle: not a vehicle name, got {name!r}")
+    try:
+        return find_config("quad_model", f"{VEHICLES_DIR}/{name}.yaml", __file__, ParameterError)
+    except ParameterError:
+        if name == DEFAULT_VEHICLE:
+            raise
+        from .schema import closest
+
+        known = vehicle_names()
+        raise ParameterError(f"vehicle: no vehicle named {name!r}; {closest(name, known)} "
+                             f"(shipped: {', '.join(known)})") from None
 
 
 def default_params_path() -> Path:
-    """Where bebop.yaml is: the source tree, else an installed share/quad_model/config."""
-    return find_config("quad_model", PARAMS_FILE_NAME, __file__, ParameterError)
+    """Where the default vehicle's file (config/vehicles/bebop.yaml) is."""
+    return vehicle_path(DEFAULT_VEHICLE)
 
 
-def _number(raw: Any, key: str, source: str) -> float:
-    # bool is an int subclass in Python; "true" for a coefficient is a typo, not 1.0
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-        raise ParameterError(f"{source}: key {key!r} must be a number, got {raw!r}")
-    value = float(raw)
-    if not math.isfinite(value):
-        raise ParameterError(f"{source}: key {key!r} must be finite, got {raw!r}")
-    return value
+def params_from_mapping(data: Any, source: str = "<mapping>") -> VehicleParams:
+    """Validate a parsed vehicle file into VehicleParams; errors are one line naming the source,
+    the key path and the value (quad_model.vehicle.VehicleFile)."""
+    from .schema import validate
+    from .vehicle import VehicleFile, content_hash
 
-
-def params_from_mapping(data: Any, source: str = "<mapping>") -> BebopParams:
-    """Validate a parsed YAML mapping into BebopParams; errors name the source and key."""
     if not isinstance(data, dict):
         raise ParameterError(f"{source}: top level must be a mapping of parameter names, got {type(data).__name__}")
-    expected = set(_SCALAR_KEYS) | {"rotor_limits"}
-    missing = sorted(expected - set(data))
-    extra = sorted(set(data) - expected)
-    if missing:
-        raise ParameterError(f"{source}: missing key(s) {', '.join(map(repr, missing))}")
-    if extra:
-        raise ParameterError(f"{source}: unknown key(s) {', '.join(map(repr, extra))}")
-    values = {key: _number(data[key], key, source) for key in _SCALAR_KEYS}
-    for key in _POSITIVE_KEYS:
-        if values[key] <= 0.0:
-            raise ParameterError(f"{source}: key {key!r} must be positive, got {values[key]}")
-    raw_limits = data["rotor_limits"]
-    if not isinstance(raw_limits, dict) or not raw_limits:
-        raise ParameterError(f"{source}: key 'rotor_limits' must map names to [w_min, w_max]")
-    limits = {}
-    for name, pair in raw_limits.items():
-        key = f"rotor_limits.{name}"
-        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-            raise ParameterError(f"{source}: key {key!r} must be [w_min, w_max], got {pair!r}")
-        lo, hi = (_number(v, key, source) for v in pair)
-        try:
-            limits[str(name)] = RotorLimits(lo, hi)
-        except ParameterError as exc:
-            raise ParameterError(f"{source}: key {key!r}: {exc}") from None
-    return BebopParams(**values, rotor_limits=MappingProxyType(limits))
+    vf = validate(VehicleFile, data, source, error=ParameterError)
+    limits = {str(k): RotorLimits(float(lo), float(hi)) for k, (lo, hi) in vf.rotor_limits.items()}
+    return VehicleParams(**{k: float(getattr(vf, k)) for k in _SCALAR_KEYS},
+                         rotor_limits=MappingProxyType(limits), name=vf.name, content_hash=content_hash(vf))
 
 
-def load_params(path: str | os.PathLike | None = None) -> BebopParams:
-    """Load and validate a parameter file (default: the project's bebop.yaml)."""
-    file = Path(path) if path is not None else default_params_path()
-    if path is None:
-        return _load_default(str(file))
-    return _load_file(file)
+def load_params(path: str | os.PathLike | None = None, vehicle: str | None = None) -> VehicleParams:
+    """Load and validate a vehicle file: ``path``, else the shipped vehicle ``vehicle``, else the
+    Bebop (config/vehicles/bebop.yaml). A shipped vehicle's file must carry its own name."""
+    if path is not None and vehicle is not None:
+        raise ParameterError(f"load_params: give a path or a vehicle name, not both ({path}, {vehicle!r})")
+    if path is not None:
+        return _load_file(Path(path))
+    name = DEFAULT_VEHICLE if vehicle is None else vehicle
+    return _load_shipped(name, str(vehicle_path(name)))
 
 
-@lru_cache(maxsize=4)
-def _load_default(file: str) -> BebopParams:
-    return _load_file(Path(file))
+@lru_cache(maxsize=8)
+def _load_shipped(name: str, file: str) -> VehicleParams:
+    p = _load_file(Path(file))
+    if p.name != name:
+        raise ParameterError(f"{file}: name: the file of vehicle {name!r} names itself {p.name!r}")
+    return p
 
 
-def _load_file(file: Path) -> BebopParams:
+def _load_file(file: Path) -> VehicleParams:
     try:
         text = file.read_text()
     except OSError as exc:
@@ -157,5 +172,11 @@ def _load_file(file: Path) -> BebopParams:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ParameterError(f"{file}: malformed YAML: {exc}") from None
+        raise ParameterError(f"{file}: malformed YAML: {' '.join(str(exc).split())}") from None
     return params_from_mapping(data, str(file))
+
+
+# Transitional: kernels.py, batch_kernel.py (quad_model), quad_sim/plant.py and
+# state_estimator/moment_kernel.py still import this name; they are being refactored elsewhere.
+# Delete this line once they import VehicleParams (grep -rn BebopParams src tests bench).
+BebopParams = VehicleParams

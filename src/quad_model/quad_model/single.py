@@ -8,10 +8,10 @@ from __future__ import annotations
 from typing import Sequence
 
 from .dynamics import MATH_OPS, body_forces, rhs_components, rotation_entries
-from .params import BebopParams, RotorLimits
+from .params import VehicleParams, RotorLimits
 
 
-def rk4_step_one(x: Sequence[float], u: Sequence[float], p: BebopParams, lim: RotorLimits,
+def rk4_step_one(x: Sequence[float], u: Sequence[float], p: VehicleParams, lim: RotorLimits,
                  m_ext: Sequence[float], force_scale: float, dt: float) -> list[float]:
     """One RK4 step of dt [s] for a 16-state list with command u (4,) and external moment [N m]."""
     def f(s):
@@ -30,6 +30,6 @@ def body_velocity_one(x: Sequence[float]) -> list[float]:
     return [R[0][i] * x[3] + R[1][i] * x[4] + R[2][i] * x[5] for i in range(3)]
 
 
-def specific_force_one(x: Sequence[float], p: BebopParams, force_scale: float = 1.0) -> list[float]:
+def specific_force_one(x: Sequence[float], p: VehicleParams, force_scale: float = 1.0) -> list[float]:
     """Body specific force [m/s^2] of a state list (what an ideal accelerometer reads)."""
     return [force_scale * f for f in body_forces(body_velocity_one(x), x[12:16], p)]

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_model.params import BebopParams, RotorLimits
+from quad_model.params import VehicleParams, RotorLimits
 
 
 class ConfigError(ValueError):
@@ -39,7 +39,8 @@ def validate(model, data: Any, source: str, prefix: str):
         raise ConfigError(str(exc)) from None
 
 #: the bebop.yaml coefficients ``model_scale`` may scale (not the limits, gravity or the mass)
-SCALABLE = tuple(sorted({f.name for f in dataclasses.fields(BebopParams)} - {"rotor_limits", "gravity", "mass"}))
+SCALABLE = tuple(sorted({f.name for f in dataclasses.fields(VehicleParams)}
+                         - {"rotor_limits", "gravity", "mass", "name", "content_hash"}))
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,7 @@ class DisturbanceConfig:
 
         return validate(Disturbances, data, source, key).config()
 
-    def plant_params(self, nominal: BebopParams) -> BebopParams:
+    def plant_params(self, nominal: VehicleParams) -> VehicleParams:
         """The plant's own parameter set: the nominal one with model_scale factors applied."""
         unknown = sorted(set(self.model_scale) - set(SCALABLE))
         if unknown:
@@ -75,7 +76,7 @@ class DisturbanceConfig:
         """The largest normalized command the rotors reach with the battery sag (1 without)."""
         return float(limits.to_u(limits.w_max * (1.0 - self.battery_sag))) if self.battery_sag else 1.0
 
-    def force_scale(self, nominal: BebopParams) -> float:
+    def force_scale(self, nominal: VehicleParams) -> float:
         """Specific-force factor of the added mass: m / (m + m_weight)."""
         return nominal.mass / (nominal.mass + self.weight_mass)
 

@@ -33,7 +33,7 @@ from typing import Callable
 
 import numpy as np
 
-from quad_model.params import BebopParams, RotorLimits
+from quad_model.params import VehicleParams, RotorLimits
 
 from .disturbances import DisturbanceConfig
 
@@ -121,7 +121,7 @@ class BatchPlant:
     (params' coefficients as (B,) arrays, which the dynamics broadcast), so a whole map flies in
     one run of the batch simulator, whose cost is per step, not per vehicle."""
 
-    params: BebopParams
+    params: VehicleParams
     force_scale: float | np.ndarray
     moment: np.ndarray
     u_max: float | np.ndarray
@@ -140,7 +140,7 @@ class BatchPlant:
                    rep([pl.cmd_delay_ticks for pl in plants]).astype(int))
 
     @classmethod
-    def from_overrides(cls, overrides: dict, nominal: BebopParams, limits: RotorLimits) -> "BatchPlant":
+    def from_overrides(cls, overrides: dict, nominal: VehicleParams, limits: RotorLimits) -> "BatchPlant":
         """The plant of a scenario's ``disturbances`` overrides (what the ROS plant would fly)."""
         d = DisturbanceConfig.from_mapping((overrides or {}).get("disturbances"))
         extra = sorted(set(overrides or {}) - {"disturbances"})
@@ -152,13 +152,13 @@ class BatchPlant:
     def command_path(self, batch: int) -> "CommandPath":
         return CommandPath(self, batch)
 
-    def vehicle(self, b: int) -> BebopParams:
+    def vehicle(self, b: int) -> VehicleParams:
         """The plant coefficients of vehicle b of a stacked plant (scalars)."""
         return dataclasses.replace(self.params, **{f.name: float(np.asarray(getattr(self.params, f.name)).ravel()[b])
                                                     for f in dataclasses.fields(self.params)
                                                     if np.ndim(getattr(self.params, f.name)) == 1})
 
-    def unmodeled_moment(self, nominal: BebopParams, x: np.ndarray) -> np.ndarray:
+    def unmodeled_moment(self, nominal: VehicleParams, x: np.ndarray) -> np.ndarray:
         """(B, 16) states -> (B, 3) [N m]: the moment the nominal model does not explain at these
         states, as the graph's moment estimator measures it (I_nominal dOmega/dt - M_model), with
         the plant's I dOmega/dt = M_plant + M_external: I_n / I_p (M_p + M_e) - M_n. Rotor

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from quad_model import BebopParams, model_moments
+from quad_model import VehicleParams, model_moments
 from quad_model.filters import ButterworthLowPass, butter_lowpass_sos
 
 from .config import MOMENT_SECTION, ConfigError, dataclass_from_mapping, node_parameters, require_positive
@@ -72,7 +72,7 @@ class MomentSample(NamedTuple):
 class MomentEstimator:
     """Online M_ext estimate from gyro, rotor speeds and body velocity at the IMU rate."""
 
-    def __init__(self, params: BebopParams, config: MomentEstimatorConfig, compiled: bool | None = None):
+    def __init__(self, params: VehicleParams, config: MomentEstimatorConfig, compiled: bool | None = None):
         """``compiled``: each sample in C (None: where a C compiler is at hand, unless
         FLIGHT_COMPILED=0) or in numpy and floats (False); the same results (moment_kernel)."""
         self.params = params
@@ -127,7 +127,7 @@ class MomentEstimator:
         return MomentSample(m_ext, m_meas, m_model)
 
 
-def _moments(y: np.ndarray, dy: np.ndarray, inertia: np.ndarray, params: BebopParams):
+def _moments(y: np.ndarray, dy: np.ndarray, inertia: np.ndarray, params: VehicleParams):
     """(N, 10) filtered (gyro, rpm, vB) and their derivatives -> (M_ext, M_measured, M_model), each (N, 3)."""
     om, dom = y[:, 0:3], dy[:, 0:3]
     m_meas = inertia * dom + np.cross(om, inertia * om)
@@ -136,7 +136,7 @@ def _moments(y: np.ndarray, dy: np.ndarray, inertia: np.ndarray, params: BebopPa
 
 
 def offline_moment_estimate(t: np.ndarray, gyro: np.ndarray, rpm: np.ndarray, v_body: np.ndarray,
-                            params: BebopParams, cutoff_hz: float = OFFLINE_CUTOFF_HZ,
+                            params: VehicleParams, cutoff_hz: float = OFFLINE_CUTOFF_HZ,
                             order: int = OFFLINE_ORDER) -> MomentSample:
     """Zero-phase M_ext of a whole flight: t (N,) [s] uniformly sampled, gyro (N, 3) [rad/s],
     rpm (N, 4), v_body (N, 3) [m/s] -> MomentSample of (N, 3) arrays [N m]."""

@@ -15,7 +15,7 @@ import numpy as np
 
 from scipy.spatial.transform import Rotation
 
-from quad_model import BatchSimulator, BebopParams, Disturbance, hover_rpm, hover_state
+from quad_model import BatchSimulator, VehicleParams, Disturbance, hover_rpm, hover_state
 from quad_model.dynamics import specific_force
 from quad_model.frames import body_velocity, euler_to_quat, rotation_matrix
 from quad_model.params import RotorLimits
@@ -48,7 +48,7 @@ def hover_at(position=(0.0, 0.0, -1.5)) -> Reference:
     return lambda t: (p, z, z, 0.0)
 
 
-def pilot(params: BebopParams, lim: RotorLimits, reference: Reference,
+def pilot(params: VehicleParams, lim: RotorLimits, reference: Reference,
           moment_feedforward: Callable[[float], np.ndarray] | None = None):
     """Policy (t, x (1, 16)) -> u (1, 4): position PD -> attitude PD -> moments -> rotor mixing.
 
@@ -100,7 +100,7 @@ class Flight:
     m_ext: np.ndarray   # (K, 3) [N m] external moment acting at each sample
 
 
-def fly(params: BebopParams, reference: Reference, duration: float, limits: str = "hover",
+def fly(params: VehicleParams, reference: Reference, duration: float, limits: str = "hover",
         m_ext: Callable[[float], np.ndarray] | None = None, feedforward: bool = True,
         dt: float = 1e-3) -> Flight:
     """Fly the pilot along ``reference`` for ``duration`` [s]; ``m_ext(t)`` (3,) [N m] is applied
@@ -130,7 +130,7 @@ class ImuSamples:
     index: np.ndarray  # (N,) index into the flight's samples
 
 
-def synthesize_imu(flight: Flight, params: BebopParams, rng: np.random.Generator, rate: float = 500.0,
+def synthesize_imu(flight: Flight, params: VehicleParams, rng: np.random.Generator, rate: float = 500.0,
                    accel_noise_std: float = 0.05, gyro_noise_std: float = 0.003, rpm_noise_std: float = 10.0,
                    accel_bias=(0.15, -0.1, 0.2), gyro_bias=(0.01, -0.02, 0.015)) -> ImuSamples:
     """IMU and rotor speed samples every 1/rate [s] on the flight's grid, with noise and constant bias.

@@ -1,6 +1,10 @@
-# Parrot Bebop 1 model of Ferede et al. (SPEC section 1). The one source of these numbers:
-# every part of the project (plant, OCP, controllers, tests) loads them from here.
-# All k coefficients act on rotor speeds in rpm; the model is mass-normalized (forces in m/s^2).
+# Parrot Bebop 1: the identified model of Ferede et al. (SPEC section 1; paper/000_*.txt). The one source
+# of these numbers: every part of the project (plant, OCP, controllers, tests) loads them from here.
+# Schema: quad_model.vehicle.VehicleFile (docs/model.md, "Your own quadrotor: the vehicle file").
+# All k coefficients act on rotor speeds in rpm; forces are mass-normalized (specific forces, m/s^2),
+# moments are in N m and act with the inertia below.
+name: bebop
+description: Parrot Bebop 1, identified by Ferede et al. (End-to-end neural network based optimal quadcopter control)
 gravity: 9.81            # m/s^2, NED +z
 kx: 1.07933887e-05       # 1/(rpm s)      body-x drag per summed rotor speed
 ky: 9.65250793e-06       # 1/(rpm s)
