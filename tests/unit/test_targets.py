@@ -75,3 +75,37 @@ def test_bad_target_configs():
         TargetTracker(CORNERS, "race")
     with pytest.raises(ValueError, match="two waypoints"):
         TargetTracker(CORNERS[:1], "gates")
+
+
+def test_batch_targets_give_what_one_tracker_per_vehicle_gives_to_the_bit():
+    """B vehicles wandering about the track (random walks through the gates' radii): the batch's
+    switches, laps and network inputs equal those of one TargetTracker each, bit for bit."""
+    from gcnet_controller.targets import BatchTargets
+
+    rng = np.random.default_rng(3)
+    B, steps = 24, 3000
+    corners = np.array(CORNERS)
+    trackers = [TargetTracker(corners, "gates", switch_radius=1.2) for _ in range(B)]
+    batch = BatchTargets(corners, B, switch_radius=1.2)
+    x = np.zeros((B, 16))
+    x[:, 0:3] = corners[3] + rng.normal(scale=0.5, size=(B, 3))
+    x[:, 3:6] = rng.normal(size=(B, 3))
+    laps_seen = 0
+    for k in range(steps):
+        # each vehicle heads for its current gate with noise, so that it passes gates and laps
+        goal = corners[batch.index]
+        x[:, 0:3] += 0.02 * (goal - x[:, 0:3]) / np.linalg.norm(goal - x[:, 0:3], axis=1)[:, None] * 5
+        x[:, 0:3] += rng.normal(scale=0.01, size=(B, 3))
+        x[:, 3:6] = rng.normal(size=(B, 3))
+        x[:, 6:9] = rng.uniform(-4, 4, size=(B, 3))
+        x[:, 9:] = rng.normal(size=(B, 7))
+        laps = batch.update(x)
+        one = np.array([(lambda u: -1 if u.lap is None else u.lap)(tr.update(k * 0.002, x[b]))
+                        for b, tr in enumerate(trackers)])
+        np.testing.assert_array_equal(laps, one)
+        np.testing.assert_array_equal(batch.index, [tr.index for tr in trackers])
+        inp = batch.network_input(x)
+        ref = np.stack([tr.network_input(x[b]) for b, tr in enumerate(trackers)])
+        assert np.array_equal(inp, ref), k   # to the bit, not to a tolerance
+        laps_seen += int((laps >= 1).sum())
+    assert laps_seen > 0 and batch.passes.min() > 4

@@ -263,7 +263,7 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int,
     the tracker counts the last lap (within its radius of the first corner)."""
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy
-    from gcnet_controller.targets import TargetTracker
+    from gcnet_controller.targets import BatchTargets
     from gcnet_training.evaluate import GRAPH_PERIOD
     from quad_model import BatchSimulator, Disturbance, load_params
     from quad_model.crash import CrashRules
@@ -280,7 +280,7 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int,
         x0 = point_starts([(rng_axis or a, v) for a, v in keys], seeds, seed_set,
                           lambda k, rng: track_start_states(k, p, rng))
     corners = np.array(track_corners())
-    trackers = [TargetTracker(corners, "gates") for _ in range(B)]
+    targets = BatchTargets(corners, B)   # what a TargetTracker per vehicle gives, to the bit
     path = st.command_path(B)
     lap_t = np.full(B, np.nan)
     energy = np.zeros(B)
@@ -289,11 +289,9 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int,
     lag = estimator_lag(B)
 
     def control(t: float, x: np.ndarray) -> np.ndarray:
-        inp = np.empty((B, 16))
-        for b, tr in enumerate(trackers):
-            if tr.update(t, x[b]).lap == TRACK_LAPS and np.isnan(lap_t[b]):
-                lap_t[b] = t
-            inp[b] = tr.network_input(x[b])
+        done = (targets.update(x) == TRACK_LAPS) & np.isnan(lap_t)
+        lap_t[done] = t
+        inp = targets.network_input(x)
         m = lag(st.unmodeled_moment(p, x))
         u = np.asarray(policy(np.hstack([inp, m]) if policy.adaptive else inp), dtype=float)
         flying = np.isnan(lap_t)

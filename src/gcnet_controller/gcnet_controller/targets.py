@@ -7,6 +7,12 @@ Two modes over a list of waypoints g_0..g_{n-1} (NED, m):
   along the direction from g_{k-1} to g_k (the approach, as in the OCP's sampling box), so the
   position, velocity and yaw are rotated into it. Within ``switch_radius`` of g_k the next
   gate becomes the origin and the frame turns with the track (90 deg on a rectangle).
+
+``TargetTracker`` serves one vehicle (the graph's node), ``BatchTargets`` B of them at once (the
+robustness sweep's batches). Both compute with the same element-wise operations in the same order
+(no BLAS dot or matrix product, whose summation order and fused multiply-adds differ from written
+sums in the last bit; the frames' cos and sin from one table), so a batch gives, to the bit, what
+one tracker per vehicle gives (tests/unit/test_targets.py).
 """
 from __future__ import annotations
 
@@ -46,6 +52,9 @@ class TargetTracker:
         self.passes = 0
         d = w - np.roll(w, 1, axis=0)  # approach direction into each gate, from the previous one
         self.headings = np.arctan2(d[:, 1], d[:, 0])
+        # each frame's rotation world -> frame, from math's cos and sin (what BatchTargets uses too)
+        self.cos_h = np.array([math.cos(h) for h in self.headings])
+        self.sin_h = np.array([math.sin(h) for h in self.headings])
 
     @property
     def target(self) -> np.ndarray:
@@ -65,7 +74,9 @@ class TargetTracker:
                 self.index = new
                 return TargetUpdate(new, (int(t // (self.period * n))) if new == 0 else None)
             return TargetUpdate()
-        if np.linalg.norm(x[0:3] - self.target) < self.switch_radius:
+        g = self.target
+        dx, dy, dz = float(x[0]) - g[0], float(x[1]) - g[1], float(x[2]) - g[2]
+        if math.sqrt(dx * dx + dy * dy + dz * dz) < self.switch_radius:
             passed = self.index
             self.index = (self.index + 1) % n
             self.passes += 1
@@ -82,9 +93,52 @@ class TargetTracker:
             out[0:3] -= self.target
             out[8] = math.remainder(x[8], 2.0 * math.pi)
             return out
-        c, s = math.cos(yaw), math.sin(yaw)
-        rz_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world -> frame
-        out[0:3] = rz_t @ (x[0:3] - self.target)
-        out[3:6] = rz_t @ x[3:6]
+        c, s = self.cos_h[self.index], self.sin_h[self.index]
+        g = self.target
+        dx, dy = out[0] - g[0], out[1] - g[1]
+        out[0], out[1], out[2] = c * dx + s * dy, -s * dx + c * dy, out[2] - g[2]   # world -> frame
+        vx, vy = out[3], out[4]
+        out[3], out[4] = c * vx + s * vy, -s * vx + c * vy
         out[8] = math.remainder(x[8] - yaw, 2.0 * math.pi)
+        return out
+
+
+class BatchTargets:
+    """Gate-mode targets of B vehicles on one track: ``TargetTracker``'s steps on arrays (B,), to the
+    bit what B trackers give. ``index`` (B,) the current gate, ``passes`` (B,) gates passed."""
+
+    def __init__(self, waypoints: np.ndarray, batch: int, switch_radius: float = 1.2):
+        self.one = TargetTracker(waypoints, "gates", switch_radius=switch_radius)   # checks and tables
+        self.index = np.zeros(batch, dtype=int)
+        self.passes = np.zeros(batch, dtype=int)
+
+    def update(self, x: np.ndarray) -> np.ndarray:
+        """World states x (B, >= 3): switch the vehicles within the radius of their gate -> (B,) the
+        lap each just completed (as TargetUpdate.lap), -1 where none did."""
+        one, n = self.one, len(self.one.waypoints)
+        g = one.waypoints[self.index]
+        dx, dy, dz = x[:, 0] - g[:, 0], x[:, 1] - g[:, 1], x[:, 2] - g[:, 2]
+        hit = np.sqrt(dx * dx + dy * dy + dz * dz) < one.switch_radius
+        passed = self.index.copy()
+        self.index = np.where(hit, (self.index + 1) % n, self.index)
+        self.passes = self.passes + hit
+        return np.where(hit & (passed == 0) & (self.passes > 1), (self.passes - 1) // n, -1)
+
+    def network_input(self, x: np.ndarray) -> np.ndarray:
+        """World states (B, 16) -> states in each vehicle's gate frame (B, 16)."""
+        one = self.one
+        out = np.array(x[:, :16], dtype=float)
+        g = one.waypoints[self.index]
+        yaw = one.headings[self.index]
+        c, s = one.cos_h[self.index], one.sin_h[self.index]
+        dx, dy, dz = out[:, 0] - g[:, 0], out[:, 1] - g[:, 1], out[:, 2] - g[:, 2]
+        vx, vy = out[:, 3].copy(), out[:, 4].copy()
+        head_on = yaw == 0.0   # the tracker's shortcut there: the world's frame, shifted
+        out[:, 0] = np.where(head_on, dx, c * dx + s * dy)
+        out[:, 1] = np.where(head_on, dy, -s * dx + c * dy)
+        out[:, 2] = dz
+        out[:, 3] = np.where(head_on, vx, c * vx + s * vy)
+        out[:, 4] = np.where(head_on, vy, -s * vx + c * vy)
+        two_pi = 2.0 * math.pi
+        out[:, 8] = [math.remainder(a - h, two_pi) for a, h in zip(x[:, 8].tolist(), yaw.tolist())]
         return out
