@@ -3,7 +3,6 @@ from .batch_sim import BatchResult, BatchSimulator, Disturbance
 from .crash import CrashRules
 from .dynamics import model_moments, specific_force, state_derivative
 from .params import ParameterError, RotorLimits, VehicleParams, load_params, vehicle_names
-from .params import BebopParams  # noqa: F401  transitional, for state_estimator.moment_kernel (end of params.py)
 from .trim import hover_command, hover_rpm, hover_state
 
 __all__ = ["BatchResult", "BatchSimulator", "Disturbance", "CrashRules", "model_moments",

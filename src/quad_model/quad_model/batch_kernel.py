@@ -26,7 +26,7 @@ import numpy as np
 from .crash import CRASH_ARENA, CRASH_GROUND, CRASH_NONE, CRASH_NONFINITE, CRASH_TILT, CrashRules
 from .compiled import CFunction, Library, Tape, c_header, load
 from .kernels import LIMIT_FIELDS, NX, PARAM_FIELDS, rhs_c, rk4_c
-from .params import BebopParams, RotorLimits
+from .params import VehicleParams, RotorLimits
 
 #: the crash reasons as the kernel codes them (index = code)
 REASONS = (CRASH_NONE, CRASH_TILT, CRASH_ARENA, CRASH_GROUND, CRASH_NONFINITE)
@@ -173,7 +173,7 @@ class BatchKernel:
                                 float(rules.arena_center[0]), float(rules.arena_center[1]),
                                 rules.arena_half_size if aa else 0.0, rules.max_tilt, rules.tilt_hold + 1e-12])
 
-    def param_table(self, params: BebopParams, batch: int) -> tuple[np.ndarray, int]:
+    def param_table(self, params: VehicleParams, batch: int) -> tuple[np.ndarray, int]:
         """(rows, stride): the kernel's prm array, one row for all vehicles (stride 0) or one per
         vehicle where a stacked plant holds (B,) coefficients."""
         vals = [np.asarray(getattr(params, f), dtype=float) for f in PARAM_FIELDS]

@@ -16,7 +16,7 @@ from typing import Callable, Sequence
 
 from .compiled import CFunction, Tape, addresses, c_assign, c_header, c_ops, load, select
 from .dynamics import MATH_OPS, rhs_components
-from .params import BebopParams, RotorLimits
+from .params import VehicleParams, RotorLimits
 from .single import rk4_step_one
 
 #: parameter fields rhs_components reads, in the order of the compiled function's prm array
@@ -77,7 +77,7 @@ class CompiledRk4:
     """``step(x, u, m_ext, force_scale, dt)`` of ``rk4_step_one`` for fixed p and lim, in C.
     x: 16 floats, u: 4 normalized commands, m_ext: 3 [N m]; returns the 16 floats dt later."""
 
-    def __init__(self, lib, p: BebopParams, lim: RotorLimits):
+    def __init__(self, lib, p: VehicleParams, lim: RotorLimits):
         self._fn = lib.flight_rk4
         D = ctypes.c_double
         self._x, self._u, self._m, self._out = (D * NX)(), (D * 4)(), (D * 3)(), (D * NX)()
@@ -93,7 +93,7 @@ class CompiledRk4:
         return self._out[:]
 
 
-def rk4_stepper(p: BebopParams, lim: RotorLimits) -> tuple[Callable[..., list[float]], str]:
+def rk4_stepper(p: VehicleParams, lim: RotorLimits) -> tuple[Callable[..., list[float]], str]:
     """-> (step(x, u, m_ext, force_scale, dt), what it is): the compiled step where a C compiler
     is at hand (and FLIGHT_COMPILED is not 0), else ``rk4_step_one`` with p and lim bound."""
     def python(x, u, m_ext, force_scale, dt):

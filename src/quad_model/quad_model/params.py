@@ -174,9 +174,3 @@ def _load_file(file: Path) -> VehicleParams:
     except yaml.YAMLError as exc:
         raise ParameterError(f"{file}: malformed YAML: {' '.join(str(exc).split())}") from None
     return params_from_mapping(data, str(file))
-
-
-# Transitional: kernels.py, batch_kernel.py (quad_model), quad_sim/plant.py and
-# state_estimator/moment_kernel.py still import this name; they are being refactored elsewhere.
-# Delete this line once they import VehicleParams (grep -rn BebopParams src tests bench).
-BebopParams = VehicleParams

@@ -13,7 +13,7 @@ import numpy as np
 from quad_model.crash import CRASH_NONE, CrashMonitor, CrashRules
 from quad_model.kernels import rk4_stepper
 from quad_model.single import body_velocity_one, specific_force_one
-from quad_model.params import BebopParams, RotorLimits
+from quad_model.params import VehicleParams, RotorLimits
 from quad_model.state import NX
 
 from .disturbances import DisturbanceConfig, DisturbanceState
@@ -36,7 +36,7 @@ class Readings:
 class PlantCore:
     """One simulated vehicle. ``step(u)`` advances one tick; ``readings()`` gives its sensors."""
 
-    def __init__(self, params: BebopParams, limits: RotorLimits, x0: np.ndarray,
+    def __init__(self, params: VehicleParams, limits: RotorLimits, x0: np.ndarray,
                  physics_dt: float = 1e-3, substeps: int = 2,
                  disturbances: DisturbanceConfig | None = None,
                  sensors: SensorConfig | None = None, crash_rules: CrashRules | None = None,

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from quad_model import BebopParams
+from quad_model import VehicleParams
 from quad_model.dynamics import body_moments, rigid_body_moments
 from quad_model.filters import ButterworthLowPass
 from quad_model.compiled import CFunction, Tape, addresses, c_header, c_operand, load, select
@@ -37,7 +37,7 @@ def _moments(y, dy, p) -> tuple[list, list]:
     return m_meas, m_model
 
 
-def python_step(lp: ButterworthLowPass, params: BebopParams) -> Step:
+def python_step(lp: ButterworthLowPass, params: VehicleParams) -> Step:
     """The reference step on ``lp``: numpy for the filter, Python floats for the moments."""
     last: list[np.ndarray | None] = [None]
 
@@ -51,7 +51,7 @@ def python_step(lp: ButterworthLowPass, params: BebopParams) -> Step:
     return step
 
 
-def c_source(params: BebopParams, sections: int) -> str:
+def c_source(params: VehicleParams, sections: int) -> str:
     """The C source of ``moment_step`` for these parameters and this many filter sections."""
     tape = Tape()
     p = SimpleNamespace(**{f: float(getattr(params, f)) for f in _PARAM_FIELDS})
@@ -107,7 +107,7 @@ class CompiledStep:
         return o[0:3], o[3:6], o[6:9]
 
 
-def moment_step(lp: ButterworthLowPass, params: BebopParams, compiled: bool | None = None) -> tuple[Step, str]:
+def moment_step(lp: ButterworthLowPass, params: VehicleParams, compiled: bool | None = None) -> tuple[Step, str]:
     """-> (step, what it is): compiled where a C compiler is at hand (``compiled`` None: unless
     FLIGHT_COMPILED=0; False: Python), else ``python_step``; the same results."""
     return select(lambda: CompiledStep(load(c_source(params, len(lp.coefficients)), "moment_step", MOMENT_STEP), lp),
