@@ -379,7 +379,8 @@ def _dfbc_judge(res, planned: np.ndarray, alphas: list[float], u_max, spec) -> d
     traj = _track()
     t = res.t
     B = len(alphas)
-    ref = np.stack([traj.sample(t, a).pos for a in alphas], axis=1)               # (K, B, 3)
+    plans = {a: traj.sample(t, a).pos for a in set(alphas)}   # one sampling per alpha, not per vehicle
+    ref = np.stack([plans[a] for a in alphas], axis=1)                            # (K, B, 3)
     err = np.linalg.norm(res.x[:, :, 0:3] - ref, axis=2)                          # (K, B)
     crashed = res.crashed & (res.crash_time <= planned + 1e-9)
     end = np.where(crashed, res.crash_time, planned)
