@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_model.dynamics import rotation_entries
-from quad_model.filters import ButterworthLowPass
+from quad_model.filters import ButterworthLowPass, run_sections
 from quad_model.params import VehicleParams, RotorLimits
 
 from .indi import S_PITCH, S_ROLL, S_YAW, IndiGains, IndiTracker
@@ -360,12 +360,7 @@ class BatchDfbc:
         if new.any():
             z[:, :, new, :] = self._zi_unit[:, :, None, None] * x[None, None, new, :]
             self._started[:] = True
-        for i, (b0, b1, b2, a1, a2) in enumerate(self._coefs):
-            y = b0 * x + z[i, 0]
-            z[i, 0] = b1 * x - a1 * y + z[i, 1]
-            z[i, 1] = b2 * x - a2 * y
-            x = y
-        return x
+        return run_sections(self._coefs, z, x)
 
     def _limit_tilt(self, t_vec: np.ndarray) -> np.ndarray:
         """IndiTracker._limit_tilt per vehicle."""

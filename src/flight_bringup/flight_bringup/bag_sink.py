@@ -35,7 +35,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .lifetime import die_with_parent, run_fds
+from .lifetime import die_with_parent, end_child, run_fds
 
 _LEN = struct.Struct("<I")
 _F_SETPIPE_SZ = 1031        # Linux: a 1 MiB pipe holds ~0.5 s of a flight's messages
@@ -123,15 +123,7 @@ class BagSink:
         """Send the last frames, close the pipe, wait for the bag to be closed; -> exit code."""
         if custom_data:
             self._frame({"custom_data": custom_data})
-        try:
-            self.proc.stdin.close()
-        except OSError:
-            pass
-        try:
-            rc = self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            rc = self.proc.wait()
+        rc = end_child(self.proc, timeout)
         if rc != 0 and not self.failed:
             self._answer(0.0)   # a fault while closing the last segment is told on stdout, like any other
         self.proc.stdout.close()

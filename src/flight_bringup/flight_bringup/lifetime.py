@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import subprocess
 import sys
 from typing import Callable
 
@@ -56,3 +57,17 @@ def run_fds() -> tuple[int, ...]:
             continue
         out.append(fd)
     return tuple(out)
+
+
+def end_child(proc: subprocess.Popen, timeout: float) -> int:
+    """End a child that reads our stdin pipe (the bag writer, the live view): close the pipe (its
+    end of input), wait ``timeout`` s for it to exit, else kill it. -> its exit code."""
+    try:
+        proc.stdin.close()
+    except OSError:
+        pass
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()

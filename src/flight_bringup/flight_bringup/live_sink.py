@@ -42,7 +42,7 @@ import sys
 import time
 from collections import deque
 
-from .lifetime import die_with_parent, run_fds
+from .lifetime import die_with_parent, end_child, run_fds
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -184,15 +184,7 @@ class LiveSink:
         self.dropped_messages += self._pending_n
 
     def _end(self, timeout: float) -> int:
-        try:
-            self.proc.stdin.close()
-        except OSError:
-            pass
-        try:
-            rc = self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            rc = self.proc.wait()
+        rc = end_child(self.proc, timeout)
         self.proc.stdout.close()
         return rc
 

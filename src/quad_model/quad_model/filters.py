@@ -113,9 +113,16 @@ class ButterworthLowPass:
         if x.shape != (self.channels,):
             raise ValueError(f"filter expects shape ({self.channels},), got {x.shape}")
         z = self._z if self._z is not None else self.start(x)
-        for i, (b0, b1, b2, a1, a2) in enumerate(self._coefs):
-            y = b0 * x + z[i, 0]
-            z[i, 0] = b1 * x - a1 * y + z[i, 1]
-            z[i, 1] = b2 * x - a2 * y
-            x = y
-        return x
+        return run_sections(self._coefs, z, x)
+
+
+def run_sections(coefs, z: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """One sample x through second-order sections (transposed direct form II): ``coefs`` rows
+    (b0, b1, b2, a1, a2), states ``z`` (sections, 2, ...) updated in place, x of the states'
+    trailing shape (one vehicle's channels, or a batch's (B, channels)). -> the filtered sample."""
+    for i, (b0, b1, b2, a1, a2) in enumerate(coefs):
+        y = b0 * x + z[i, 0]
+        z[i, 0] = b1 * x - a1 * y + z[i, 1]
+        z[i, 1] = b2 * x - a2 * y
+        x = y
+    return x
