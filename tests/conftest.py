@@ -12,8 +12,10 @@ def params():
     return load_params()
 
 
-def _constant_model(path, u_const: float, variant="nominal", task="hover", lim=(5000.0, 10000.0)):
-    """An ONNX model with the full metadata that always commands u_const on every rotor."""
+def _constant_model(path, u_const: float, variant="nominal", task="hover", lim=(5000.0, 10000.0),
+                    vehicle: str | None = None, vehicle_hash: str | None = None):
+    """An ONNX model with the full metadata that always commands u_const on every rotor;
+    ``vehicle`` / ``vehicle_hash``: the metadata's (None: no such key, as the shipped models)."""
     from onnx import TensorProto, helper, numpy_helper
 
     import onnx
@@ -37,6 +39,7 @@ def _constant_model(path, u_const: float, variant="nominal", task="hover", lim=(
             "variant": variant, "task": task, "scenario": f"{task}_{variant}",
             "rotor_limits": json.dumps({"name": task, "w_min": lim[0], "w_max": lim[1]}),
             "dataset_manifest_sha256": "0" * 64, "test_mse": "0"}
+    meta.update({k: v for k, v in (("vehicle", vehicle), ("vehicle_hash", vehicle_hash)) if v is not None})
     for k, v in meta.items():
         e = model.metadata_props.add()
         e.key, e.value = k, v
@@ -47,8 +50,8 @@ def _constant_model(path, u_const: float, variant="nominal", task="hover", lim=(
 
 @pytest.fixture(scope="session")
 def constant_model():
-    """constant_model(path, u_const, variant, task, lim) -> GcnetPolicy of a valid model file
-    that commands u_const on every rotor whatever its input."""
+    """constant_model(path, u_const, variant, task, lim, vehicle, vehicle_hash) -> GcnetPolicy of a
+    valid model file that commands u_const on every rotor whatever its input."""
     return _constant_model
 
 

@@ -96,3 +96,8 @@ def test_wrong_model_is_refused_at_start(tmp_path, domain):
                         "-p", "rotor_limits:=hover", "-p", "mode:=gates"], env=env, capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "3000..12000" in r.stderr and "5000..10000" in r.stderr, r.stderr
+    # a model made for another vehicle than the node's (the shipped ones are the Bebop's), in one line
+    r = subprocess.run([BIN / "gcnet_controller", "--ros-args", "-p", "model:=hover_nominal",
+                        "-p", "vehicle:=crazyflie"], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and ("model hover_nominal.onnx was made for vehicle bebop (hash unknown), this flight "
+                                  "flies crazyflie (hash ") in r.stderr, r.stderr

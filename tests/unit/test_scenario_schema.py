@@ -27,6 +27,10 @@ BAD = [
     (GOOD + "seed: 1.5\n", ["seed: input should be a valid integer"]),
     (GOOD + "seed: true\n", ["seed: input should be a valid integer, got True"]),
     (GOOD + "rotor_limits: fast\n", ["rotor_limits: input should be 'hover' or 'waypoint'"]),
+    (GOOD + "vehicle: bebp\n", ["vehicle: not a shipped vehicle; did you mean 'bebop'? (shipped: bebop, crazyflie), "
+                                "got 'bebp'"]),
+    (GOOD + "vehicle: crazyflie\n", ["controller.model: model hover_nominal.onnx was made for vehicle bebop "
+                                     "(hash unknown), this flight flies crazyflie (hash "]),
     (GOOD + "physics_rate: 750\n", ["physics_rate: must be an integer multiple of control_rate (500 Hz)"]),
     (GOOD + "control_rate: .inf\n", ["control_rate: input should be a finite number"]),
     (GOOD + "cmd_timeout: 0\n", ["cmd_timeout: input should be greater than 0"]),

@@ -15,6 +15,7 @@ from gcnet_training.ocp import EnergyOptimalOCP
 from gcnet_training.scenario_info import scenario_info
 from gcnet_training.scenarios import load_scenario
 from gcnet_training.train import BEST, CHECKPOINT, LOSS_CURVE, TrainConfig, TrainingData, load_best, train
+from quad_model import load_params
 
 N_TRAJ = 16
 N_INTERVALS = 12   # coarse collocation: enough for a learning check, ~0.1 s per solve
@@ -117,7 +118,10 @@ def test_export_parity_and_metadata(small_data, tmp_path):
     assert json.loads(props["rotor_limits"]) == {"name": "hover", "w_min": 5000.0, "w_max": 10000.0}
     assert float(props["test_mse"]) == pytest.approx(rec["test_mse"])
     assert meta["variant"] == "nominal" and meta["task"] == "hover"
-    pol = GcnetPolicy.load(path, expect_variant="nominal", expect_task="hover")
+    # the vehicle it was made for, by name and content hash (a flight of another refuses it)
+    bebop = load_params()
+    assert (props["vehicle"], props["vehicle_hash"]) == ("bebop", bebop.content_hash)
+    pol = GcnetPolicy.load(path, expect_variant="nominal", expect_task="hover", expect_vehicle=bebop)
     x = small_data.x_test[:50]
     with torch.no_grad():
         ref = net(torch.from_numpy(x.astype(np.float32))).numpy()

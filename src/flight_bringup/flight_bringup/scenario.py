@@ -11,9 +11,10 @@ parameters of each node of the graph (written to a --params-file by the launcher
     base: defaults                # optional: merged under this file (config/defaults.yaml)
     name: hover_square            # defaults to the file name
     description: text
+    vehicle: bebop                # the vehicle flown: a shipped vehicle file (quad_model config/vehicles)
     duration: 20.0                # sim seconds
     seed: 1
-    rotor_limits: hover           # a set of bebop.yaml
+    rotor_limits: hover           # a set of the vehicle's file
     control_rate: 500.0           # Hz: sensors, estimator and controller
     physics_rate: 1000.0          # Hz: plant integration
     lockstep: true
@@ -46,10 +47,11 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from flight_ros.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
-from quad_model import topics
+from quad_model import topics, vehicle_names
+from quad_model.params import DEFAULT_VEHICLE
 from quad_model.schema import SchemaError, Section, Vec3, closest, tag, validate
 from quad_sim.sections import PlantSettings
 
@@ -63,7 +65,7 @@ NOISE_KEYS = {"sensors": ("accel_noise", "gyro_noise", "rotor_noise"), "mocap": 
 ARRANGEMENTS = ("all", "chain", "separate")
 #: node parameters the launcher sets itself: a scenario may not
 LAUNCHER_PARAMETERS = {"faults", "start_after", "expect_subscribers", "rotor_limits", "model",
-                       "targets", "mode", "switch_period", "corners"}
+                       "targets", "mode", "switch_period", "corners", "vehicle"}
 
 
 class ScenarioError(SchemaError):
@@ -112,6 +114,9 @@ class ScenarioModel(PlantSettings):
 
     name: str | None = Field(None, min_length=1, description="run name prefix (default: the file name)")
     description: str = Field("", description="one line for flight-run --list")
+    vehicle: str = Field(DEFAULT_VEHICLE, description="the vehicle flown: a shipped vehicle file (quad_model "
+                         "config/vehicles/<name>.yaml); the plant, estimators and controller load its parameters, "
+                         "and a model made for another vehicle is refused")
     estimator: Estimator = Field(Estimator(), description="estimator parameters")
     controller: Annotated[Union[GcnetControl, DfbcControl], Field(discriminator="type")] = Field(
         description="the controller that flies")
@@ -121,6 +126,14 @@ class ScenarioModel(PlantSettings):
     compose: Literal[ARRANGEMENTS] = Field("all", description="process arrangement")
     faults: list[dict[str, Any]] = Field([], description="faults flown on purpose (docs/scenarios.md, Faults)")
     on_death: dict[str, str] = Field({}, description="node -> end | continue | respawn")
+
+    @field_validator("vehicle")
+    @classmethod
+    def _shipped_vehicle(cls, v: str) -> str:
+        known = vehicle_names()
+        if v not in known:
+            raise ValueError(f"not a shipped vehicle; {closest(v, known)} (shipped: {', '.join(known)})")
+        return v
 
 
 class _NoiseScale(Section):
@@ -214,13 +227,15 @@ class Scenario:
             "disturbances": dist, "sensors": m.sensors.model_dump(), "mocap": mocap,
             "schema_checked": True,   # checked here: the plant's process need not load the schema
         }
-        params = {"plant": plant, "ekf": dict(m.estimator.ekf), "recorder": {}}
+        # every node that loads the model parameters flies the scenario's vehicle
+        plant["vehicle"] = m.vehicle
+        params = {"plant": plant, "ekf": {**m.estimator.ekf, "vehicle": m.vehicle}, "recorder": {}}
         if not self.mocap_inline:
             params["mock_optitrack"] = {"seed": m.seed, "mocap": mocap, "schema_checked": True}
         if self.adaptive:
-            params["moment_estimator"] = dict(m.estimator.moment)
+            params["moment_estimator"] = {**m.estimator.moment, "vehicle": m.vehicle}
         c = self.controller
-        ctrl = dict(c["params"])
+        ctrl = {**c["params"], "vehicle": m.vehicle}
         if c["type"] == "gcnet":
             ctrl.update(model=c["model"], rotor_limits=m.rotor_limits, targets=[v for t in c["targets"] for v in t])
             ctrl.update({k: c[k] for k in ("mode", "switch_period") if c[k] is not None})
@@ -295,19 +310,21 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Sc
     return scenario_from_mapping(raw, source, default_name=path.stem)
 
 
-def _check_model(c: dict, limits: str, source: str) -> bool:
-    """The model's metadata against the scenario: its rotor limits must be the plant's, a waypoint
-    model passes gates and a hover model holds timed targets; -> whether it is adaptive (and the
-    moment estimator runs)."""
+def _check_model(c: dict, limits: str, source: str, vehicle: str = DEFAULT_VEHICLE) -> bool:
+    """The model's metadata against the scenario: it must be made for the scenario's vehicle (see
+    gcnet_controller.policy.check_vehicle), its rotor limits must be the plant's, a waypoint model
+    passes gates and a hover model holds timed targets; -> whether it is adaptive (and the moment
+    estimator runs)."""
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy, ModelError
     from quad_model import load_params
 
+    params = load_params(vehicle=vehicle)
     try:
-        policy = GcnetPolicy.load(model_path(str(c["model"])))
+        policy = GcnetPolicy.load(model_path(str(c["model"])), expect_vehicle=params)
     except (ModelError, FileNotFoundError, OSError) as exc:
         raise _fail(source, "controller.model", " ".join(str(exc).split())) from None
-    plant = load_params().limits(limits)
+    plant = params.limits(limits)
     m = policy.limits
     if not (math.isclose(m.w_min, plant.w_min) and math.isclose(m.w_max, plant.w_max)):
         raise _fail(source, "controller.model", f"model {c['model']} commands {m.w_min:g}..{m.w_max:g} rpm, the plant "
@@ -389,7 +406,7 @@ def check_node_parameters(values: dict[str, Any], node: str, key: str, source: s
             raise _fail(source, where, f"{why}, got {value!r}")
 
 
-def _check_estimators(est: Estimator, adaptive: bool, source: str) -> None:
+def _check_estimators(est: Estimator, adaptive: bool, source: str, vehicle: str = DEFAULT_VEHICLE) -> None:
     """The estimator sections as their nodes will take them (names, types, then the cores' ranges)."""
     from quad_model import load_params
     from state_estimator.config import ConfigError
@@ -399,7 +416,7 @@ def _check_estimators(est: Estimator, adaptive: bool, source: str) -> None:
     check_node_parameters(est.ekf, "ekf", "estimator.ekf", source)
     check_node_parameters(est.moment, "moment_estimator", "estimator.moment", source)
     try:
-        EkfConfig.load(load_params().gravity, **est.ekf)
+        EkfConfig.load(load_params(vehicle=vehicle).gravity, **est.ekf)
     except ConfigError as exc:
         raise _fail(source, "estimator.ekf", str(exc)) from None
     if adaptive or est.moment:
@@ -437,10 +454,16 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
             ctrl["targets"] = track_corners(model.track_offset)
         if ctrl["mode"] is None:
             ctrl["mode"] = _node_table(node)["mode"].default
-        adaptive = _check_model(ctrl, model.rotor_limits, source)
-    elif "alpha" in ctrl["params"] and not ctrl["params"]["alpha"] > 0:
-        raise _fail(source, "controller.params.alpha", f"must be positive, got {ctrl['params']['alpha']!r}")
-    _check_estimators(model.estimator, adaptive, source)
+        adaptive = _check_model(ctrl, model.rotor_limits, source, model.vehicle)
+    else:
+        from dfbc_indi.controller import GAINS_VEHICLE
+
+        if model.vehicle != GAINS_VEHICLE:
+            raise _fail(source, "vehicle", f"the DFBC's gains (dfbc_indi dfbc.yaml) are the {GAINS_VEHICLE}'s; it flies "
+                                           f"no other vehicle yet, got {model.vehicle!r}")
+        if "alpha" in ctrl["params"] and not ctrl["params"]["alpha"] > 0:
+            raise _fail(source, "controller.params.alpha", f"must be positive, got {ctrl['params']['alpha']!r}")
+    _check_estimators(model.estimator, adaptive, source, model.vehicle)
     s = Scenario(name=model.name or default_name, source=source, raw=raw, model=model, controller=ctrl,
                  adaptive=adaptive)
     try:

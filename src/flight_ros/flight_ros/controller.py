@@ -28,14 +28,14 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from quad_model import guard, load_params, topics
+from quad_model import guard, topics
 from quad_model.trim import hover_rpm
 
 from . import view
 from .join import StampJoin
 from .messages import odom_initialised, rotor_msg, rotors_from_msg, stamp_ns, state_from_odom
 from .node import FlightNode
-from .params import Param
+from .params import VEHICLE_PARAMETERS, Param, load_vehicle
 from .qos import LATCHED_QOS
 
 #: s, how often the input watchdog looks (steady clock)
@@ -48,11 +48,13 @@ KIND_TOPICS = {"state": topics.STATE, "rotors": topics.ROTOR_SPEEDS, "moment": t
 
 class LockstepController(FlightNode):
     """Subclasses subscribe their other inputs (``self.join.add`` then ``self._try(ns)``) and
-    implement ``_try(ns)``: compute tick ns if ``join.complete(ns)``. ``p``: the Bebop parameters;
+    implement ``_try(ns)``: compute tick ns if ``join.complete(ns)``. ``p``: the model parameters of the
+    ``vehicle`` parameter's vehicle;
     ``hover_cmd_rpm`` (4,): the hover-trim speed of the failsafe and of uninitialised ticks."""
 
     BASE_PARAMETERS = {
         **FlightNode.BASE_PARAMETERS,
+        **VEHICLE_PARAMETERS,
         "input_timeout": Param(0.5, "s of wall time a tick waits for its missing inputs before the failsafe "
                                      "answers it"),
     }
@@ -62,7 +64,7 @@ class LockstepController(FlightNode):
         self.join = StampJoin(("state", *kinds))
         self.last_state_ns = -1
         self.failsafe_active = False
-        self.p = load_params()
+        self.p = load_vehicle(self.params)
         self.hover_cmd_rpm = np.full(4, hover_rpm(self.p))
         self.pub_cmd = self.stream_publisher(JointState, topics.ROTOR_CMD)
         # what a viewer draws of the controller's task (``markers``), latched, sent with the first command

@@ -124,3 +124,32 @@ def help_text(prog: str, summary: str, table: dict[str, Param], publishes: tuple
     for name, p in table.items():
         lines.append(f"  {name:{width}s}  {p.default!r:>22}  {'[live] ' if p.live else ''}{p.help}")
     return "\n".join(lines)
+
+
+def _vehicle_param() -> Param:
+    from quad_model.params import DEFAULT_VEHICLE
+
+    return Param(DEFAULT_VEHICLE, "the vehicle whose model parameters this node uses: a shipped vehicle file of "
+                                  "quad_model (config/vehicles/<name>.yaml; set by the launcher from the scenario's "
+                                  "vehicle key)")
+
+
+#: the one declaration of ``vehicle``, the parameter of every node that loads the model
+#: parameters (plant, ekf, moment_estimator, the controllers): add ``VEHICLE_PARAMETERS`` to a table
+VEHICLE_PARAMETERS = {"vehicle": _vehicle_param()}
+
+
+def load_vehicle(params: dict[str, Any], params_file: str = ""):
+    """The model parameters a node's ``vehicle`` parameter names, or those of
+    ``params_file`` (a path wins over the default name; a path and another name: refused in one
+    line) -> quad_model.VehicleParams; quad_model.ParameterError names what is wrong."""
+    from quad_model import load_params
+    from quad_model.params import DEFAULT_VEHICLE, ParameterError
+
+    name = params["vehicle"]
+    if not params_file:
+        return load_params(vehicle=name)
+    if name != DEFAULT_VEHICLE:
+        raise ParameterError(f"parameters params_file and vehicle: give a parameter file or a vehicle name, "
+                             f"not both ({params_file}, {name!r})")
+    return load_params(params_file)

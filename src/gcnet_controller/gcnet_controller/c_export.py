@@ -38,7 +38,8 @@ from .onnx_reader import OnnxModel
 SUPPORTED = ("Add", "Constant", "Div", "Gemm", "Identity", "LeakyRelu", "MatMul", "Mul", "Relu",
              "Sigmoid", "Sub", "Tanh")
 N_OUT = 4
-#: the vehicle every shipped model was trained for, unless the model's metadata names another
+#: the vehicle every shipped model was trained for, unless the model's metadata names another (what
+#: an earlier gcnet-export wrote as metadata ``vehicle``; policy.model_vehicle reads it as the Bebop)
 DEFAULT_VEHICLE = "Parrot Bebop 1: the identified model of quad_model (config/bebop.yaml, docs/model.md)"
 GENERATOR = "gcnet_controller.c_export"
 
@@ -528,6 +529,9 @@ def _header(ex_name: str, stem: str, net: Network, meta: dict, sha: str, onnx_fi
              " *   axis by minus the target yaw (position first made relative to the target).\n") if waypoint else ""
     acts = ", ".join(f"{v} {k}" for k, v in net.activations.items())
     vehicle = meta.get("vehicle", DEFAULT_VEHICLE)
+    if re.fullmatch(r"[a-z][a-z0-9_]*", vehicle):   # a vehicle's name (metadata vehicle, vehicle_hash)
+        vehicle = (f"{vehicle} (quad_model config/vehicles/{vehicle}.yaml, content hash "
+                   f"{meta.get('vehicle_hash') or 'unknown'})")
     costs = (f" *   {_fmt_int(net.macs)} multiply-adds (the worst case: zero inputs of a layer are skipped),\n"
              f" *   {_fmt_int(net.other_flops)} other adds / elementwise operations, {acts}.\n"
              f" *   Flash: {_fmt_int(net.flash_bytes)} bytes of weights and constants (static const float),\n"

@@ -47,7 +47,7 @@ class GcnetNode(LockstepController):
         "switch_period": Param(4.0, "s between target switches (timed)"),
         "switch_radius": Param(1.2, "m, gate radius (gates)"),
         "stale_after": Param(0.004, "s, a state older than this when a tick's rotor speeds arrive: failsafe"),
-        "rotor_limits": Param("", "the plant's rotor limits (hover / waypoint of bebop.yaml): a model made for "
+        "rotor_limits": Param("", "the plant's rotor limits (hover / waypoint of the vehicle's file): a model made for "
                                   "others is refused; empty: not checked"),
         "backend": Param("auto", "c: the model's graph as C (gcnet-export --c), compiled once and cached, checked "
                                  "against onnxruntime at start; onnx: onnxruntime; auto: c where a C compiler "
@@ -61,7 +61,9 @@ class GcnetNode(LockstepController):
         super().__init__("gcnet_controller", ())
         P = self.params
         plant_limits = self.p.limits(P["rotor_limits"]) if P["rotor_limits"] else None
-        self.policy = GcnetPolicy.load(model_path(P["model"]), expect_limits=plant_limits, backend=P["backend"])
+        # a model made for another vehicle than this node's ``vehicle`` is refused (policy.check_vehicle)
+        self.policy = GcnetPolicy.load(model_path(P["model"]), expect_limits=plant_limits, backend=P["backend"],
+                                       expect_vehicle=self.p)
         flat = list(P["targets"])
         if len(flat) % 3:
             raise ValueError("parameter targets must hold x, y, z triples")

@@ -19,7 +19,7 @@ from typing import Mapping
 import numpy as np
 import onnxruntime as ort
 
-from quad_model import RotorLimits
+from quad_model import RotorLimits, VehicleParams
 from quad_model.state import M_EXT_NAMES, M_EXT_UNITS, NX, NX_ADAPTIVE, STATE_NAMES, STATE_UNITS
 
 FORMAT_VERSION = "1"
@@ -40,6 +40,9 @@ REQUIRED_METADATA = (
     "test_mse",
 )
 OUTPUT_NAMES = ("u1", "u2", "u3", "u4")
+#: the vehicle of a model whose metadata names none (every shipped model predates the ``vehicle``
+#: and ``vehicle_hash`` keys): the Bebop, its file's hash unknown, so accepted for a Bebop flight only
+LEGACY_VEHICLE = "bebop"
 BACKENDS = ("auto", "c", "onnx")
 
 
@@ -72,16 +75,48 @@ class ModelInfo:
     task: str
     limits: RotorLimits
     input_names: tuple[str, ...]
+    vehicle: str = LEGACY_VEHICLE
+    vehicle_hash: str = ""   # "": unknown (a model from before the key)
+
+
+def model_vehicle(path: str, meta: Mapping[str, str]) -> tuple[str, str]:
+    """(vehicle name, content hash or "" for unknown) a model's metadata says it was made for; a
+    model without the ``vehicle`` key is the Bebop's (LEGACY_VEHICLE), hash unknown."""
+    import re
+
+    from quad_model.vehicle import NAME_PATTERN
+
+    from .c_export import DEFAULT_VEHICLE as legacy_text   # what an earlier export wrote (prose)
+
+    name = meta.get("vehicle", LEGACY_VEHICLE)
+    if name == legacy_text:
+        name = LEGACY_VEHICLE
+    if not re.match(NAME_PATTERN, name):
+        raise ModelError(f"{path}: metadata vehicle {name!r} is not a vehicle name")
+    return name, meta.get("vehicle_hash", "")
+
+
+def check_vehicle(path: str, vehicle: str, vehicle_hash: str, flight: VehicleParams) -> None:
+    """Refuse (ModelError, one line) a model made for another vehicle than ``flight``'s: another
+    name, or the same name with another content hash (both known: the vehicle file changed)."""
+    same_file = not vehicle_hash or not flight.content_hash or vehicle_hash == flight.content_hash
+    if vehicle == flight.name and same_file:
+        return
+    made = f"hash {vehicle_hash}" if vehicle_hash else "hash unknown"
+    raise ModelError(f"model {Path(path).name} was made for vehicle {vehicle} ({made}), this flight flies "
+                     f"{flight.name} (hash {flight.content_hash or 'unknown'})")
 
 
 def check_metadata(path: str, meta: Mapping[str, str], input_shapes: list, output_shapes: list,
                    expect_variant: str | None = None, expect_task: str | None = None,
                    expect_limits: RotorLimits | None = None,
-                   expect_n_inputs: int | None = None) -> ModelInfo:
+                   expect_n_inputs: int | None = None,
+                   expect_vehicle: VehicleParams | None = None) -> ModelInfo:
     """The checks every backend (and the C export) makes of a model: its metadata keys and
     values, one (batch, n_inputs) input and one (batch, 4) output tensor, and what the caller
-    expects. ``input_shapes`` / ``output_shapes``: one shape (a sequence of dims, int or a
-    name) per tensor. ModelError names the first mismatch or missing key."""
+    expects (``expect_vehicle``: the vehicle flown; a model made for another is refused, see
+    :func:`check_vehicle`). ``input_shapes`` / ``output_shapes``: one shape (a sequence of dims,
+    int or a name) per tensor. ModelError names the first mismatch or missing key."""
     missing = [k for k in REQUIRED_METADATA if k not in meta]
     if missing:
         raise ModelError(f"{path}: missing metadata key(s) {missing}; a G&CNet model must carry "
@@ -94,6 +129,9 @@ def check_metadata(path: str, meta: Mapping[str, str], input_shapes: list, outpu
         raise ModelError(f"{path}: metadata variant {variant!r} is not one of {list(VARIANTS)}")
     if task not in TASKS:
         raise ModelError(f"{path}: metadata task {task!r} is not one of {list(TASKS)}")
+    vehicle, vehicle_hash = model_vehicle(path, meta)
+    if expect_vehicle is not None:
+        check_vehicle(path, vehicle, vehicle_hash, expect_vehicle)
     if expect_variant is not None and variant != expect_variant:
         raise ModelError(f"{path}: model variant is {variant!r}, expected {expect_variant!r}")
     if expect_task is not None and task != expect_task:
@@ -136,7 +174,7 @@ def check_metadata(path: str, meta: Mapping[str, str], input_shapes: list, outpu
             or not math.isclose(limits.w_max, expect_limits.w_max)):
         raise ModelError(f"{path}: model rotor limits {limits.w_min:g}..{limits.w_max:g} rpm, "
                          f"expected {expect_limits.w_min:g}..{expect_limits.w_max:g} rpm")
-    return ModelInfo(n_inputs, variant, task, limits, names)
+    return ModelInfo(n_inputs, variant, task, limits, names, vehicle, vehicle_hash)
 
 
 def c_compiler_available() -> bool:
@@ -175,8 +213,10 @@ class GcnetPolicy:
     @classmethod
     def load(cls, path: str | os.PathLike, expect_variant: str | None = None,
              expect_task: str | None = None, expect_limits: RotorLimits | None = None,
-             expect_n_inputs: int | None = None, backend: str = "onnx") -> "GcnetPolicy":
-        """Open an ONNX model and check it; ModelError names the first mismatch or missing key.
+             expect_n_inputs: int | None = None, backend: str = "onnx",
+             expect_vehicle: VehicleParams | None = None) -> "GcnetPolicy":
+        """Open an ONNX model and check it; ModelError names the first mismatch or missing key
+        (``expect_vehicle``: the vehicle flown, whose model this must be).
 
         ``backend``: 'onnx', 'c', or 'auto' ('c' where a C compiler exists, else 'onnx'; a C
         build or check that fails falls back to 'onnx' and ``backend_note`` says why). The
@@ -198,7 +238,7 @@ class GcnetPolicy:
         meta = dict(session.get_modelmeta().custom_metadata_map)
         inputs, outputs = session.get_inputs(), session.get_outputs()
         info = check_metadata(path, meta, [i.shape for i in inputs], [o.shape for o in outputs],
-                              expect_variant, expect_task, expect_limits, expect_n_inputs)
+                              expect_variant, expect_task, expect_limits, expect_n_inputs, expect_vehicle)
         pol = cls(path, session, info.n_inputs, info.variant, info.task, info.limits,
                   info.input_names, meta, inputs[0].name, outputs[0].name)
         if backend == "auto" and not c_compiler_available():
@@ -214,6 +254,11 @@ class GcnetPolicy:
                     raise ModelError(f"{path}: backend c: {exc}") from None
                 pol.backend_note = f"onnxruntime (auto: the C backend failed: {exc})"
         return pol
+
+    @property
+    def vehicle(self) -> tuple[str, str]:
+        """(name, content hash or "" for unknown) of the vehicle the model was made for."""
+        return model_vehicle(self.path, self.metadata)
 
     @property
     def adaptive(self) -> bool:

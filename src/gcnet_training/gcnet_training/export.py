@@ -2,7 +2,8 @@
 
 The exported graph maps the raw state (B, n_inputs) in SPEC order and units to u (B, 4) in
 [0, 1]. It uses torch's legacy TorchScript exporter (no onnxscript, weights inside the file;
-FINDINGS). The metadata keys are those gcnet_controller.policy.REQUIRED_METADATA demands, plus
+FINDINGS). The metadata keys are those gcnet_controller.policy.REQUIRED_METADATA demands, the
+vehicle it was made for (``vehicle``, ``vehicle_hash``: name and content hash of its file), plus
 provenance (dataset size, training time, framework versions, normalization statistics).
 
 Run: gcnet-export runs/hover_nominal --out src/gcnet_controller/gcnet_controller/models/hover_nominal.onnx
@@ -23,8 +24,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gcnet_controller.c_export import DEFAULT_VEHICLE
 from gcnet_controller.policy import FORMAT_VERSION, OUTPUT_NAMES, GcnetPolicy
+from quad_model import load_params
 
 from .core_install import training_command
 from .scenario_info import scenario_info
@@ -45,6 +46,8 @@ def build_metadata(rec: dict) -> dict[str, str]:
     """metadata_props (str -> str) of a best.pt record."""
     info = scenario_info(rec["scenario"])
     lim = info.limits()
+    # the vehicle the datasets and training used (the default one: training takes no other yet)
+    vehicle = load_params()
     model_state = rec["model"]
     return {
         "gcnet_format": FORMAT_VERSION,
@@ -55,7 +58,9 @@ def build_metadata(rec: dict) -> dict[str, str]:
         "output_meaning": "normalized rotor command u in [0,1]; rpm = w_min + (w_max - w_min) u",
         "input_frame": "state relative to the target: NED position, world velocity, ZYX Euler, "
                        "FRD body rates, rotor speeds rpm (1 FL, 2 FR, 3 BR, 4 BL), M_ext FRD",
-        "vehicle": DEFAULT_VEHICLE,   # what the network flies (the C export's header names it)
+        # what the network flies: a flight of another vehicle refuses it (gcnet_controller.policy.check_vehicle)
+        "vehicle": vehicle.name,
+        "vehicle_hash": vehicle.content_hash,
         "variant": info.variant,
         "task": info.task,
         "scenario": info.name,

@@ -55,10 +55,10 @@ from flight_ros import view
 from flight_ros.cdr import stamp_if_any
 from flight_ros.container import node_main
 from flight_ros.node import FlightNode
-from flight_ros.params import Param
+from flight_ros.params import VEHICLE_PARAMETERS, Param, load_vehicle
 from flight_ros.qos import LATCHED_QOS, STREAM_QOS
 from flight_ros.timing import CommandLatency, TickTimer, TimingHistogram, stats_ms
-from quad_model import guard, load_params, topics
+from quad_model import guard, topics
 from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
 from quad_model.units import rpm_to_rad_s
@@ -113,8 +113,11 @@ def _gids_by_key(endpoints: dict[str, dict[tuple[str, str], set[bytes]]]) -> dic
 
 class PlantNode(FlightNode):
     PARAMETERS = {
-        "params_file": Param("", "Bebop parameter YAML; empty: quad_model's bebop.yaml"),
-        "rotor_limits": Param(_P.rotor_limits, "rotor speed limits of bebop.yaml: hover (5000..10000 rpm) or waypoint"),
+        **VEHICLE_PARAMETERS,
+        "params_file": Param("", "a vehicle file (path) to fly instead of the shipped one that vehicle names "
+                                  "(vehicle left at its default); empty: vehicle's"),
+        "rotor_limits": Param(_P.rotor_limits, "rotor speed limit set of the vehicle's file: hover (Bebop 5000..10000 "
+                                               "rpm) or waypoint"),
         "physics_rate": Param(_P.physics_rate, "Hz, RK4 integration rate (an integer multiple of control_rate)"),
         "control_rate": Param(_P.control_rate, "Hz, sensor and command rate"),
         "lockstep": Param(_P.lockstep, "wait for each tick's rotor_cmd (false: pace ticks to the wall clock)"),
@@ -155,7 +158,7 @@ class PlantNode(FlightNode):
     def __init__(self):
         super().__init__("plant")
         P = self.params
-        self.p = load_params(P["params_file"] or None)
+        self.p = load_vehicle(P, P["params_file"])
         self.lim = self.p.limits(P["rotor_limits"])
         physics_rate, control_rate = P["physics_rate"], P["control_rate"]
         substeps = int(round(physics_rate / control_rate))

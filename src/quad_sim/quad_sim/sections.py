@@ -155,7 +155,7 @@ class PlantSettings(Section):
     duration: float = Field(DEFAULTS.duration, gt=0.0, le=MAX_DURATION, description="s of sim time to fly")
     seed: int = Field(DEFAULTS.seed, ge=0, le=2**31 - 1, description="seed of the sensor noise and the mocap")
     rotor_limits: Literal["hover", "waypoint"] = Field(DEFAULTS.rotor_limits, description="rotor speed limit set of "
-                                                                                          "bebop.yaml")
+                                                                                          "the vehicle's file")
     control_rate: float = Field(DEFAULTS.control_rate, gt=0.0, le=10000.0, description="Hz: sensors, estimator and "
                                                                                        "controller")
     physics_rate: float = Field(DEFAULTS.physics_rate, gt=0.0, le=100000.0, description="Hz: RK4 integration, an "

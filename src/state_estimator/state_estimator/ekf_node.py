@@ -23,9 +23,9 @@ from flight_ros import view
 from flight_ros.container import node_main
 from flight_ros.messages import all_finite, set_stamp, stamp_ns, stamp_seconds, uninitialised_odometry
 from flight_ros.node import FlightNode
-from flight_ros.params import Param, table_from_params_file
+from flight_ros.params import VEHICLE_PARAMETERS, Param, load_vehicle, table_from_params_file
 from flight_ros.qos import LATCHED_QOS
-from quad_model import load_params, topics
+from quad_model import topics
 
 from .config import EKF_SECTION, default_config_path
 from .ekf import EkfConfig, EkfEstimate, InputRejected, MocapImuEkf
@@ -41,14 +41,16 @@ class EkfNode(FlightNode):
     def parameter_table(cls) -> dict[str, Param]:
         # the one source of the defaults: config/estimators.yaml (its comments give the units)
         return {**table_from_params_file(default_config_path(), EKF_SECTION),
-                "tf_rate": Param(topics.TF_RATE, "Hz (sim) of the estimate's transform on /tf; 0: none")}
+                "tf_rate": Param(topics.TF_RATE, "Hz (sim) of the estimate's transform on /tf; 0: none"),
+                **VEHICLE_PARAMETERS}
     """The ROS shell of MocapImuEkf."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
         settings = dict(self.params)
         tf_rate = settings.pop("tf_rate")
-        self.config = EkfConfig.load(load_params().gravity, **settings)
+        vehicle = load_vehicle({"vehicle": settings.pop("vehicle")})
+        self.config = EkfConfig.load(vehicle.gravity, **settings)
         self.ekf = MocapImuEkf(self.config)
         self._pub = self.stream_publisher(Odometry, topics.STATE)
         self._odom = Odometry()

@@ -19,8 +19,8 @@ from flight_ros.container import node_main
 from flight_ros.join import StampJoin
 from flight_ros.messages import all_finite, rotors_from_msg, stamp_ns, vector_msg
 from flight_ros.node import FlightNode
-from flight_ros.params import Param, table_from_params_file
-from quad_model import load_params, topics
+from flight_ros.params import VEHICLE_PARAMETERS, Param, load_vehicle, table_from_params_file
+from quad_model import topics
 
 from .config import MOMENT_SECTION, default_config_path
 from .ekf import InputRejected
@@ -36,13 +36,15 @@ class MomentEstimatorNode(FlightNode):
     @classmethod
     def parameter_table(cls) -> dict[str, Param]:
         # the one source of the defaults: config/estimators.yaml (its comments give the units)
-        return table_from_params_file(default_config_path(), MOMENT_SECTION)
+        return {**table_from_params_file(default_config_path(), MOMENT_SECTION), **VEHICLE_PARAMETERS}
     """The ROS shell of MomentEstimator, with the per-stamp join of its three inputs."""
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        self.config = MomentEstimatorConfig.load(**self.params)
-        self.estimator = MomentEstimator(load_params(), self.config)
+        settings = dict(self.params)
+        vehicle = load_vehicle({"vehicle": settings.pop("vehicle")})
+        self.config = MomentEstimatorConfig.load(**settings)
+        self.estimator = MomentEstimator(vehicle, self.config)
         self._join = StampJoin(("gyro", "rpm", "vb"))
         self._pub = self.stream_publisher(Vector3Stamped, topics.MOMENT_EXT)
         self._out = vector_msg(0, (0.0, 0.0, 0.0))  # refilled each tick
