@@ -29,15 +29,14 @@ import fcntl
 import os
 import pickle
 import signal
-import struct
 import select
 import subprocess
 import sys
 from pathlib import Path
 
+from . import pipe_frames
 from .lifetime import die_with_parent, end_child, run_fds
 
-_LEN = struct.Struct("<I")
 _F_SETPIPE_SZ = 1031        # Linux: a 1 MiB pipe holds ~0.5 s of a flight's messages
 _PIPE_SIZE = 1 << 20
 START_TIMEOUT_S = 30.0      # the writer process's start (an interpreter and rosbags: ~0.5 s)
@@ -101,9 +100,9 @@ class BagSink:
     def _frame(self, obj) -> None:
         if self.failed:
             return
-        data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+        data = pipe_frames.encode(obj)
         try:
-            self.proc.stdin.write(_LEN.pack(len(data)) + data)
+            self.proc.stdin.write(data)
             self.proc.stdin.flush()
         except OSError:
             # the writer ended: its stdout says why (a storage fault), or it died without a word
@@ -153,16 +152,6 @@ class _Stopped(Exception):
     """The writer's stop grace (after SIGINT/SIGTERM) is over."""
 
 
-def _read_exact(f, n: int) -> bytes | None:
-    buf = b""
-    while len(buf) < n:
-        chunk = f.read(n - len(buf))
-        if not chunk:
-            return None
-        buf += chunk
-    return buf
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 3:
@@ -200,8 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                     raise _Stopped
                 stop["reading"] = True
                 try:
-                    head = _read_exact(stdin, _LEN.size)
-                    body = None if head is None else _read_exact(stdin, _LEN.unpack(head)[0])
+                    body = pipe_frames.read_body(stdin)
                 finally:
                     stop["reading"] = False
                 if body is None:   # the recorder closed its pipe: the bag is done, one file

@@ -36,17 +36,16 @@ import pickle
 import select
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import time
 from collections import deque
 
+from . import pipe_frames
 from .lifetime import die_with_parent, end_child, run_fds
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
-_LEN = struct.Struct("<I")
 _F_SETPIPE_SZ = 1031
 _PIPE_SIZE = 1 << 20        # ~0.5 s of a flight's messages
 START_TIMEOUT_S = 30.0
@@ -118,7 +117,7 @@ class LiveSink:
             pass
         try:
             # blocking: the process reads it first
-            self.proc.stdin.write(_frame({"topics": list(topics), "latched": sorted(self._latched)}))
+            self.proc.stdin.write(pipe_frames.encode({"topics": list(topics), "latched": sorted(self._latched)}))
         except OSError:
             pass   # it ended: its answer says why
         answer = self._answer(START_TIMEOUT_S)
@@ -147,7 +146,7 @@ class LiveSink:
             return
         if self._carry:
             batch, self._carry = self._carry + batch, []
-        self._pending, self._pending_n = memoryview(_frame(batch)), len(batch)
+        self._pending, self._pending_n = memoryview(pipe_frames.encode(batch)), len(batch)
         self.batches += 1
         self.messages += len(batch)
         self._push()
@@ -196,21 +195,6 @@ class LiveSink:
         return words + (f"; {self.failed}" if self.failed else "")
 
 
-def _frame(obj) -> bytes:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    return _LEN.pack(len(data)) + data
-
-
-def _read_exact(f, n: int) -> bytes | None:
-    buf = b""
-    while len(buf) < n:
-        chunk = f.read(n - len(buf))
-        if not chunk:
-            return None
-        buf += chunk
-    return buf
-
-
 class _Stopped(Exception):
     """SIGINT or SIGTERM: the live view ends now."""
 
@@ -250,8 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     stdin = os.fdopen(sys.stdin.fileno(), "rb", buffering=1 << 16)
     server = None
     try:
-        head = _read_exact(stdin, _LEN.size)
-        body = None if head is None else _read_exact(stdin, _LEN.unpack(head)[0])
+        body = pipe_frames.read_body(stdin)
         if body is None:
             return 0
         start = pickle.loads(body)
@@ -282,8 +265,7 @@ def main(argv: list[str] | None = None) -> int:
                 for name, _, qos in topics if name in latched}
         _say("ok")
         while True:
-            head = _read_exact(stdin, _LEN.size)
-            body = None if head is None else _read_exact(stdin, _LEN.unpack(head)[0])
+            body = pipe_frames.read_body(stdin)
             if body is None:
                 return 0   # the recorder closed the pipe (or died)
             while subscribed:   # a viewer came since the last batch: it gets what is latched
