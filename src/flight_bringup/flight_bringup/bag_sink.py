@@ -206,13 +206,13 @@ def main(argv: list[str] | None = None) -> int:
                     for name, msgtype, qos in frame["topics"]:
                         bag.add_topic(name, msgtype, qos)
                     bag.write_metadata()   # the topics listed from the start: a bag of a killed writer reads
-                    _say("ok")
+                    pipe_frames.say("ok")
                 elif "custom_data" in frame:
                     bag.custom_data.update(frame["custom_data"])
         except _Stopped:
             if bag is not None:
                 bag.close()
-                _say(f"error: cannot write bag {path}: the writer process was stopped by {stop['signal']} "
+                pipe_frames.say(f"error: cannot write bag {path}: the writer process was stopped by {stop['signal']} "
                      f"({kept_segments(bag.published)})")
             return 1
         finally:
@@ -221,21 +221,12 @@ def main(argv: list[str] | None = None) -> int:
                 bag.close()   # whatever ended the loop; a no-op once a storage fault ended the bag
     except BagWriteError as exc:
         # one line for the recorder to show; the bag keeps every segment closed before the fault
-        _say(f"error: {exc}")
+        pipe_frames.say(f"error: {exc}")
         return 1
     except OSError as exc:   # not the bag's storage (e.g. our stdin): still one line, no traceback
-        _say(f"error: cannot write bag {path}: {exc.strerror or exc}")
+        pipe_frames.say(f"error: cannot write bag {path}: {exc.strerror or exc}")
         return 1
     return 0
-
-
-def _say(line: str) -> None:
-    """One answer line to the recorder (stdout is its pipe; a closed one is no reason for a traceback)."""
-    try:
-        sys.stdout.write(line + "\n")
-        sys.stdout.flush()
-    except OSError:
-        pass
 
 
 if __name__ == "__main__":

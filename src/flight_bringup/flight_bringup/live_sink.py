@@ -199,14 +199,6 @@ class _Stopped(Exception):
     """SIGINT or SIGTERM: the live view ends now."""
 
 
-def _say(line: str) -> None:
-    try:
-        sys.stdout.write(line + "\n")
-        sys.stdout.flush()
-    except OSError:
-        pass
-
-
 def schemas(msgtypes) -> dict[str, bytes]:
     """msgtype -> its ROS 2 message definition with its dependencies' (rosbag2 MCAP's schema data)."""
     from rosbags.typesys import Stores, get_typestore
@@ -257,13 +249,13 @@ def main(argv: list[str] | None = None) -> int:
         try:
             server = foxglove.start_server(name=SERVER_NAME, host=HOST, port=port, server_listener=Listener())
         except RuntimeError as exc:
-            _say(f"error: {in_use_line(port)}" if "in use" in str(exc)
+            pipe_frames.say(f"error: {in_use_line(port)}" if "in use" in str(exc)
                  else f"error: live view cannot serve on {url(port)}: {str(exc).removeprefix('FoxgloveError: ')}")
             return 1
         # latched topics: their last messages (the QoS depth), for viewers that subscribe later
         kept = {name: deque(maxlen=max(1, max((q.depth for q in qos), default=1)))
                 for name, _, qos in topics if name in latched}
-        _say("ok")
+        pipe_frames.say("ok")
         while True:
             body = pipe_frames.read_body(stdin)
             if body is None:

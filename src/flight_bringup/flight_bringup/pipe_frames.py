@@ -1,9 +1,11 @@
-"""The frames a recorder sends its child processes (the bag writer, the live view) on their stdin:
-a 4-byte little-endian length, then a pickle of that many bytes."""
+"""The pipes between a recorder and its child processes (the bag writer, the live view): frames on
+the child's stdin (a 4-byte little-endian length, then a pickle of that many bytes), answer lines
+on its stdout."""
 from __future__ import annotations
 
 import pickle
 import struct
+import sys
 
 _LEN = struct.Struct("<I")
 
@@ -28,3 +30,13 @@ def _read_exact(f, n: int) -> bytes | None:
             return None
         buf += chunk
     return buf
+
+
+def say(line: str) -> None:
+    """One answer line to the recorder (a child's stdout is its pipe; a closed one is no reason for a
+    traceback)."""
+    try:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
+    except OSError:
+        pass
