@@ -1,7 +1,7 @@
 """The vehicle a flight flies: the scenario's ``vehicle`` key, the nodes' ``vehicle`` parameter, a
 model's metadata naming its vehicle, and a model made for another vehicle refused in one line
-(issue 30, item 1). No Crazyflie flies in the graph here: the DFBC has the Bebop's gains only and
-no Crazyflie network exists; the Crazyflie's plant model is checked on its own."""
+(issue 30, item 1). No Crazyflie network exists; the DFBC flies it with dfbc.yaml's gains (here in
+the batch simulator; in the graph: tests/graph/test_crazyflie_flight.py)."""
 import numpy as np
 import pytest
 import yaml
@@ -51,11 +51,26 @@ def test_a_scenario_may_not_set_the_vehicle_as_a_node_parameter():
     assert "controller.params.vehicle: not a parameter of gcnet_controller" in _one_line(e)
 
 
-def test_the_dfbc_flies_the_bebop_only():
-    with pytest.raises(ScenarioError) as e:
-        load_scenario("track_dfbc", {"vehicle": "crazyflie"})
-    msg = _one_line(e)
-    assert "vehicle: the DFBC's gains" in msg and "'crazyflie'" in msg
+def test_the_dfbc_flies_the_crazyflie_with_the_same_gains():
+    """Two laps of the half-size track in the batch simulator (perfect sensing), alpha 1: the
+    Crazyflie's model, dfbc.yaml's gains, within 2 cm of the plan, no rotor saturated."""
+    import dataclasses
+
+    from dfbc_indi.controller import DfbcSetup
+    from dfbc_indi.min_snap import TrackSpec, plan_track
+    from dfbc_indi.sweep import SweepSpec, fly
+
+    s = load_scenario("track_dfbc_crazyflie")
+    assert s.node_parameters()["dfbc_indi"]["vehicle"] == "crazyflie"
+    setup = DfbcSetup.load()
+    tr = setup.track
+    corners = np.array(s.node_parameters()["dfbc_indi"]["corners"]).reshape(-1, 3)
+    np.testing.assert_allclose(corners[:, :2], tr.corners[:, :2] / 2)   # its scale: half the Bebop's
+    traj = plan_track(TrackSpec(corners, tr.laps, tr.total_time, tr.start_yaw, tr.first_yaw, tr.yaw_step),
+                      setup.planner)
+    spec = dataclasses.replace(SweepSpec.from_mapping(setup.raw.get("sweep")), laps_flown=2)
+    r = fly(traj, CRAZYFLIE, setup.gains, 1.0, spec, weight=False)
+    assert r.outcome == "finished" and r.max_error < 0.02 and r.saturated_fraction == 0.0
 
 
 # -- the model's vehicle

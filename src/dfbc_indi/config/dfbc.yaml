@@ -21,6 +21,8 @@ planner:
   start_zero_derivatives: 3   # v, a, jerk zero at the start: from rest with zero body rates
   allocation: optimized   # all segment times optimized for least snap under the fixed total time
 tracker:
+  # desired accelerations per error: with INDI's inversion of the vehicle's own model (its vehicle
+  # file) the same gains serve every vehicle of this model (the Crazyflie: track_dfbc_crazyflie)
   kp_pos: [10.0, 10.0, 10.0]     # 1/s^2
   kd_vel: [6.0, 6.0, 6.0]        # 1/s
   k_att: [12.0, 12.0, 6.0]       # 1/s

@@ -25,10 +25,6 @@ if TYPE_CHECKING:
 ROTOR_LIMITS = "waypoint"     # the DFBC flies the waypoint problem's 3000..12000 rpm
 
 
-#: the vehicle whose gains config/dfbc.yaml holds: the DFBC flies no other yet (no gains per vehicle)
-GAINS_VEHICLE = "bebop"
-
-
 @dataclass
 class DfbcSetup:
     """Everything dfbc.yaml describes: the track, planner options and tracker gains."""

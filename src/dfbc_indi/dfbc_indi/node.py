@@ -33,7 +33,7 @@ from flight_ros.params import Param
 from flight_ros.qos import LATCHED_QOS
 from quad_model import topics
 
-from .controller import GAINS_VEHICLE, ROTOR_LIMITS, DfbcController, DfbcSetup
+from .controller import ROTOR_LIMITS, DfbcController, DfbcSetup
 from .indi import IndiGains, Measurement
 from .min_snap import TrackSpec, plan_track
 
@@ -72,9 +72,6 @@ class DfbcNode(LockstepController):
     def __init__(self):
         super().__init__("dfbc_indi", ("imu", "rotors"))
         P = self.params
-        if self.p.name != GAINS_VEHICLE:
-            raise ValueError(f"parameter vehicle: the DFBC's gains (dfbc.yaml) are the {GAINS_VEHICLE}'s; it flies no "
-                             f"other vehicle yet, got {self.p.name!r}")
         setup = DfbcSetup.load(P["config_file"] or None)
         tr = setup.track
         # a config_file other than the package's gives the defaults of whatever was not set

@@ -456,11 +456,6 @@ def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario"
             ctrl["mode"] = _node_table(node)["mode"].default
         adaptive = _check_model(ctrl, model.rotor_limits, source, model.vehicle)
     else:
-        from dfbc_indi.controller import GAINS_VEHICLE
-
-        if model.vehicle != GAINS_VEHICLE:
-            raise _fail(source, "vehicle", f"the DFBC's gains (dfbc_indi dfbc.yaml) are the {GAINS_VEHICLE}'s; it flies "
-                                           f"no other vehicle yet, got {model.vehicle!r}")
         if "alpha" in ctrl["params"] and not ctrl["params"]["alpha"] > 0:
             raise _fail(source, "controller.params.alpha", f"must be positive, got {ctrl['params']['alpha']!r}")
     _check_estimators(model.estimator, adaptive, source, model.vehicle)
