@@ -44,6 +44,17 @@ for t, T in types.items():
 pub = {t: node.create_publisher(T, "/" + t, qos) for t, T in types.items()}
 while any(node.count_publishers("/" + t) < 2 for t in ("state/odom", "imu", "rotor_cmd")):   # the run's and its own
     rclpy.spin_once(node, timeout_sec=0.05)
+# and until every reader of the run has matched these writers (for 0.5 s): what is sent then reaches
+# all of them (discovery takes 0.07 s or ~2.6 s at random), so each forgery is counted where it lands
+since, t_wait = None, time.time()
+while time.time() - t_wait < 20:
+    rclpy.spin_once(node, timeout_sec=0.05)
+    if all(pub[t].get_subscription_count() >= node.count_subscribers("/" + t) - 1 for t in types):
+        since = since or time.time()
+        if time.time() - since > 0.5:
+            break
+    else:
+        since = None
 print("ready", flush=True)
 t0 = time.time()
 while len(got["state/odom"]) < 150 and time.time() - t0 < 60:   # the flight is on (0.3 s of it)
@@ -90,11 +101,14 @@ send("clock", got["clock"][-1])                                      # a genuine
 sent += 8
 flood = serialize_message(Imu())
 t1 = time.perf_counter()
-for k in range(1500):                                                # 5000 a second: 10x the ticks
+# 400 at 2000 a second (4x the ticks): within the readers' depth-1000 queues even while one stalls
+# (a bigger flood overflows a stalled reader's keep-last queue and costs genuine messages too: a
+# denial of service, not an injection; docs/security.md, "Not covered")
+for k in range(400):
     send("imu", flood)
-    while time.perf_counter() < t1 + (k + 1) / 5000:
+    while time.perf_counter() < t1 + (k + 1) / 2000:
         pass
-print("sent", sent + 1500, flush=True)
+print("sent", sent + 400, flush=True)
 try:
     rclpy.spin(node)
 except Exception:
@@ -106,11 +120,16 @@ except Exception:
 def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
     # one process per node (as ros2 run users start them), and composed (the default): there the
     # streams between the nodes never touch DDS, and the plant's DDS watch counts foreign commands
-    s = load_scenario("hover_point", {"duration": 1.5, "compose": compose})
+    # the flood (1,500 imu at 5 kHz) on a loaded 2-core machine can hold a tick past the controller's
+    # 0.5 s input watchdog, whose failsafe would change the commands for a reason other than a forgery:
+    # a longer watchdog keeps the comparison about what the gates let through
+    s = load_scenario("hover_point", {"duration": 1.5, "compose": compose, "record": {"refused_kept": 100},
+                                      "controller": {"params": {"input_timeout": 5.0}}})
     clean, attacked, said = clean_and_attacked(s, tmp_path, INTRUDER, "ready")
-    assert said == "sent 1568"
+    assert said == "sent 468"
     a, b = clean.summary, attacked.summary
     assert b["end"] == a["end"] == "duration" and b["timing"]["ticks"] == a["timing"]["ticks"]
+    assert a["failsafes"] == b["failsafes"] == 0, (a["failsafes"], b["failsafes"])
     fa, fb = (read_flight(r.bag, only={"cmd", "state"}) for r in (clean, attacked))
     assert np.array_equal(fa.cmd.v, fb.cmd.v) and np.array_equal(fa.cmd.t, fb.cmd.t)
     assert np.array_equal(fa.state.v, fb.state.v) and np.array_equal(fa.state.t, fb.state.t)
@@ -124,12 +143,12 @@ def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
         return
     assert r["/state/odom"].get("unsigned") == 20 and r["/state/odom"].get("replay") == 1, r
     assert r["/state/odom"].get("bad tag") == 2, r                  # restamped, own key
-    assert r["/imu"].get("unsigned") == 1520 and r["/optitrack/pose"].get("unsigned") == 20, r
+    assert r["/imu"].get("unsigned") == 420 and r["/optitrack/pose"].get("unsigned") == 20, r
     assert r["/rotor_speeds"].get("bad tag") == 1 and r["/rotor_cmd"].get("bad tag") == 2, r
     assert r["/clock"] == {"off-tick": 1, "replay": 1}, r
     assert "ekf" in b["streams_refused"]["/imu"]["by"] and "plant" in b["streams_refused"]["/rotor_cmd"]["by"]
     assert b["commands"]["refused"]["foreign"] == 2                 # the plant's own count of commands
     kept = fb.counts.get("/flight/refused")
-    assert kept == 1000 + 20 + 23 + 1 + 2 + 2, kept                 # a flood is counted, its first 1000 kept
+    assert kept == 100 + 20 + 23 + 1 + 2 + 2, kept                  # the flood (420) counted, its first 100 kept
     head = format_summary(b).splitlines()[:10]
     assert any(ln.startswith("REFUSED /state/odom: 20 unsigned") for ln in head), head

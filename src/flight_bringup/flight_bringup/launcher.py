@@ -489,7 +489,7 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         raise BadInput(f"cannot create run directory {run_dir}: {exc.strerror or exc}") from None
     params = s.node_parameters()
     params["recorder"].update(topics=_recorded_topics(s), bag=str(bag.resolve()), storage=s.record.storage,
-                              segment_seconds=s.record.segment_seconds,
+                              segment_seconds=s.record.segment_seconds, refused_kept=s.record.refused_kept,
                               # every node but the plant reports its compute time once it has seen the end
                               expect_timing=",".join([n for n in s.nodes if n != "plant"] + ["recorder"]))
     run_senders = senders(s)

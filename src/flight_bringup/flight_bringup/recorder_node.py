@@ -39,14 +39,12 @@ from flight_ros.qos import LATCHED_QOS, STREAM_QOS, bag_qos, qos_for
 from quad_model import guard, topics
 
 from .bag_sink import BagSink
-from flight_analysis.bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
+from flight_analysis.bag_defaults import DEFAULT_REFUSED_KEPT, DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
 from flight_analysis.bag_writer import STORAGES
 from .live_sink import LiveSink, banner
 
 #: /clock values kept waiting for a signed plant message of their stamp (and signed stamps kept)
 CLOCK_PENDING = 256
-#: refused stream messages of one topic written to flight/refused (a flood is counted, not all kept)
-REFUSED_KEPT = 1000
 # a batch goes to the writer when it holds this many messages or is this old [s]
 BATCH_MESSAGES = 512
 BATCH_SECONDS = 0.05
@@ -69,6 +67,8 @@ class RecorderNode(FlightNode):
         "drain_seconds": Param(0.5, "s without messages after the plant's end event before finishing"),
         "expect_timing": Param("", "comma-separated nodes whose timing events, once all in, end the drain "
                                    "after TIMING_QUIET s (set by the launcher); empty: drain_seconds"),
+        "refused_kept": Param(DEFAULT_REFUSED_KEPT, "refused stream messages of one topic kept on flight/refused "
+                                                    "(a flood is counted, not all kept)"),
         "stop_on_end": Param(True, "finish after the plant's end event (false: run until Ctrl-C)"),
         "live_port": Param(0, "> 0: stream every recorded topic to Foxglove at ws://127.0.0.1:PORT as it "
                               "flies (best-effort, flight_bringup.live_sink); 0: no live view"),
@@ -110,6 +110,7 @@ class RecorderNode(FlightNode):
         entries.append((self._streams_refused_topic, topics.TYPES[topics.STREAMS_REFUSED],
                         [bag_qos(qos_for(topics.EVENTS))]))
         self._refused_kept: dict[str, int] = {}
+        self.refused_cap = int(P["refused_kept"])
         # the live view (optional) first: a port in use is refused (LiveSinkError, one line) before
         # any bag is made; it gets the bag's batches, best-effort (see _flush)
         port = int(P["live_port"])
@@ -232,11 +233,11 @@ class RecorderNode(FlightNode):
 
     def on_refused(self, topic: str, reason: str, data: bytes) -> None:
         """A stream message no process of the run signed: into flight/refused (JSON: topic, reason,
-        its stamp where it has one, its bytes in base64; the first REFUSED_KEPT of a topic), never
+        its stamp where it has one, its bytes in base64; the first ``refused_kept`` of a topic), never
         onto its topic, so that no figure reads it; counted by its gate."""
         super().on_refused(topic, reason, data)
         kept = self._refused_kept.get(topic, 0)
-        if kept >= REFUSED_KEPT:
+        if kept >= self.refused_cap:
             return
         self._refused_kept[topic] = kept + 1
         text = json.dumps({"topic": topic, "reason": reason, "stamp_ns": stamp_if_any(data),

@@ -55,7 +55,7 @@ from quad_model.params import DEFAULT_VEHICLE
 from quad_model.schema import SchemaError, Section, Vec3, closest, tag, validate
 from quad_sim.sections import PlantSettings
 
-from flight_analysis.bag_defaults import DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
+from flight_analysis.bag_defaults import DEFAULT_REFUSED_KEPT, DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
 from quad_sim.settings import MAX_DURATION
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
@@ -107,6 +107,8 @@ class Record(Section):
     storage: Literal["mcap", "sqlite3"] = Field(DEFAULT_STORAGE, description="rosbag2 storage plugin")
     segment_seconds: float = Field(DEFAULT_SEGMENT_SECONDS, ge=0.0, le=MAX_DURATION,
                                    description="s of wall time per closed segment file; 0: one indexed file")
+    refused_kept: int = Field(DEFAULT_REFUSED_KEPT, ge=0, le=1_000_000,
+                              description="refused stream messages of one topic kept on flight/refused (all are counted)")
 
 
 class ScenarioModel(PlantSettings):
