@@ -94,6 +94,10 @@ def test_a_malformed_rules_file_is_one_line_naming_the_key(tmp_path):
     bad.write_text(text.replace("min: 0.95, max: 1.05", "min: 1.05, max: 0.95"))
     with pytest.raises(SchemaError, match=r"last_finishing_alpha.max: must be >= min \(1.05\)"):
         load_verdicts(bad)
+    # a range of steps that ends before it starts would fly an empty sag curve: refused too
+    bad.write_text(text.replace("sag_percent: {start: 0, step: 1, max: 40}", "sag_percent: {start: 40, step: 1, max: 0}"))
+    with pytest.raises(SchemaError, match=r"sag_curve.sag_percent.max: must be >= start \(40\)"):
+        load_verdicts(bad)
 
 
 def test_claim_5_as_it_is_names_the_fitted_sag_and_the_gcnet_margin():

@@ -26,10 +26,10 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field
 from pydantic import Field as PydField
 
-from quad_model.schema import Section, validate
+from quad_model.schema import Section, not_below, validate
 
 from flight_analysis.summary import ended_by_rule
 
@@ -59,13 +59,7 @@ class Sweep(Section):
     step: float = Field(gt=0.0, description="the step between values")
     max: float = Field(description="the last value at most")
 
-    @field_validator("max", mode="after")
-    @classmethod
-    def _order(cls, v: float, info: ValidationInfo) -> float:
-        start = info.data.get("start")
-        if start is not None and v < start:
-            raise ValueError(f"must be >= start ({start:g})")
-        return v
+    _order = not_below("max", "start")
 
 
 class FlightEntry(Section):

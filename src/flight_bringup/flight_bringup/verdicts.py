@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field
 
-from quad_model.schema import SchemaError, Section, Vec3, validate
+from quad_model.schema import SchemaError, Section, Vec3, not_below, validate
 
 from .scenario import SCENARIO_DIR
 
@@ -31,13 +31,7 @@ class Range(Section):
     min: float
     max: float
 
-    @field_validator("max", mode="after")
-    @classmethod
-    def _order(cls, v: float, info: ValidationInfo) -> float:
-        lo = info.data.get("min")
-        if lo is not None and v < lo:
-            raise ValueError(f"must be >= min ({lo:g})")
-        return v
+    _order = not_below("max", "min")
 
 
 class Steps(Section):
@@ -46,6 +40,8 @@ class Steps(Section):
     start: float
     step: float = Field(gt=0.0)
     max: float
+
+    _order = not_below("max", "start")
 
     def values(self) -> list[float]:
         n = int(round((self.max - self.start) / self.step)) + 1

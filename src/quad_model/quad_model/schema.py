@@ -13,7 +13,7 @@ from __future__ import annotations
 import difflib
 from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
 #: a 3-vector of finite numbers (a YAML list of three)
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -33,6 +33,17 @@ class Section(BaseModel):
 M = TypeVar("M", bound=BaseModel)
 #: the tags of tagged unions (values of a ``type`` field), which pydantic puts in error locations
 _TAGS: set[str] = set()
+
+
+def not_below(field: str, lower: str):
+    """A validator for a Section: ``field`` must be >= the (already validated) field ``lower``
+    (an interval's max and its min, a range of steps' max and its start)."""
+    def check(cls, v: float, info: ValidationInfo) -> float:
+        lo = info.data.get(lower)
+        if lo is not None and v < lo:
+            raise ValueError(f"must be >= {lower} ({lo:g})")
+        return v
+    return field_validator(field, mode="after")(classmethod(check))
 
 
 def tag(*values: str) -> Any:
