@@ -120,9 +120,9 @@ except Exception:
 def test_forged_streams_change_nothing_and_are_counted(tmp_path, compose):
     # one process per node (as ros2 run users start them), and composed (the default): there the
     # streams between the nodes never touch DDS, and the plant's DDS watch counts foreign commands
-    # the flood (1,500 imu at 5 kHz) on a loaded 2-core machine can hold a tick past the controller's
-    # 0.5 s input watchdog, whose failsafe would change the commands for a reason other than a forgery:
-    # a longer watchdog keeps the comparison about what the gates let through
+    # the flood on a loaded 2-core machine can hold a tick past the controller's 0.5 s input
+    # watchdog, whose failsafe would change the commands for a reason other than a forgery: a longer
+    # watchdog keeps the comparison about what the gates let through
     s = load_scenario("hover_point", {"duration": 1.5, "compose": compose, "record": {"refused_kept": 100},
                                       "controller": {"params": {"input_timeout": 5.0}}})
     clean, attacked, said = clean_and_attacked(s, tmp_path, INTRUDER, "ready")
