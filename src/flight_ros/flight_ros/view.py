@@ -60,7 +60,7 @@ class BodyTf:
         self._msg = TFMessage(transforms=[self._tf])
 
     def due(self, ns: int) -> bool:
-        """True when a transform stamped ns would be published (read nothing else before asking)."""
+        """True when a transform stamped ns would be published (a division: every tick asks)."""
         return self.period_ns > 0 and ns // self.period_ns > self._last_slot
 
     def offer(self, ns: int, pose: Pose) -> None:
