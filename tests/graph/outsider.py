@@ -20,7 +20,9 @@ def run_domain(pid: int) -> int:
 @contextlib.contextmanager
 def outsider(code: str, ready: str):
     """Yields ``start(procs)``, an ``on_started`` for run_scenario: it starts ``code`` (Python) on
-    the run's domain and waits until it prints ``ready``; the process is stopped on leaving."""
+    the run's domain and waits until it prints ``ready``; the process is stopped on leaving: SIGTERM,
+    then SIGKILL after 5 s (one left alive on a domain that a later run draws would attack that run
+    too, and its forgeries would be counted there)."""
     started: list[subprocess.Popen] = []
 
     def start(procs: dict) -> None:
@@ -35,7 +37,11 @@ def outsider(code: str, ready: str):
     finally:
         for p in started:
             p.terminate()
-            p.wait(10)
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
 
 
 def clean_and_attacked(s, tmp_path, code: str, ready: str) -> tuple[RunResult, RunResult, str]:
