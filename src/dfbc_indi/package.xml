@@ -6,6 +6,7 @@
   <description>DFBC baseline: minimum-snap trajectories (pure) tracked by cascaded INDI (pure), and a thin rclpy node.</description>
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>quad_model</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -22,6 +22,9 @@ setup(
             "dfbc_indi = dfbc_indi.node:main",
             "dfbc-sweep = dfbc_indi.sweep:main",
         ],
+        "flight_stack.controllers": [
+            "dfbc = dfbc_indi.scenario_section:DfbcControl",
+        ],
         "flight_ros.nodes": [
             "dfbc_indi = dfbc_indi.node:DfbcNode",
         ],

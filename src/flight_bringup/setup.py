@@ -27,6 +27,7 @@ setup(
             "flight-experiment = flight_bringup.experiments:main",
             "flight-reliability = flight_bringup.reliability:main",
             "flight-robustness = flight_bringup.robustness:main",
+            "flight-new-controller = flight_bringup.new_controller:main",
         ],
         "flight_ros.nodes": [
             "recorder = flight_bringup.recorder_node:RecorderNode",

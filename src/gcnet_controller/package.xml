@@ -7,6 +7,7 @@
   <maintainer email="dev@gcnet-flight.invalid">gcnet-flight developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>quad_model</exec_depend>
   <exec_depend>flight_ros</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

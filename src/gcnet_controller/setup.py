@@ -22,6 +22,9 @@ setup(
         "console_scripts": [
             "gcnet_controller = gcnet_controller.node:main",
         ],
+        "flight_stack.controllers": [
+            "gcnet = gcnet_controller.scenario_section:GcnetControl",
+        ],
         "flight_ros.nodes": [
             "gcnet_controller = gcnet_controller.node:GcnetNode",
         ],

@@ -33,6 +33,7 @@ import json
 import os
 import random
 import select
+import shutil
 import signal
 import stat
 import subprocess
@@ -51,10 +52,8 @@ from quad_model import guard, topics
 from .fault_runner import FaultRunner, NodeDied
 from .lifetime import RUN_FDS_ENV, die_with_parent
 from .scenario import ARRANGEMENTS, Scenario, load_scenario
+from .wiring import executable
 
-EXECUTABLES = {"plant": "plant", "mock_optitrack": "mock_optitrack", "ekf": "ekf_node",
-               "moment_estimator": "moment_estimator", "gcnet_controller": "gcnet_controller",
-               "dfbc_indi": "dfbc_indi", "recorder": "recorder", "rogue_commander": "rogue_commander"}
 CONTAINER = "flight_container"
 #: the launcher's own node: the sender of flight/start and flight/fault_ack
 LAUNCHER_NODE = "flight_launcher"
@@ -130,49 +129,25 @@ class RunInterrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
-def _consumers(s: Scenario) -> dict[str, tuple[str, list[str]]]:
-    """topic -> (publisher node, subscriber nodes) of this graph (the recorder is added later)."""
-    ctrl = s.controller_node
-    moment = ["moment_estimator"] if s.adaptive else []
-    subs = {topics.IMU: ["ekf", *moment] + (["dfbc_indi"] if ctrl == "dfbc_indi" else []),
-            topics.ROTOR_SPEEDS: [ctrl, *moment],
-            topics.GROUND_TRUTH: [] if s.mocap_inline else ["mock_optitrack"],
-            topics.MOCAP_POSE: ["ekf"], topics.STATE: [ctrl, *moment], topics.ROTOR_CMD: ["plant"],
-            topics.MOMENT_EXT: [ctrl]}
-    return {topic: (pub, subs[topic]) for topic, pub in s.publishers().items()}
-
-
 def _remote_subscribers(s: Scenario, proc_of: dict[str, str]) -> dict[str, tuple[str, list[str]]]:
-    """topic -> (publisher node, its subscribers in other processes, the recorder included): the
-    ones DDS must match (each node subscribes its own reader; those in the publisher's container
-    are served intra-process)."""
+    """Stream topic -> (publisher node, its subscribers in other processes, the recorder included):
+    the ones DDS must match (each node subscribes its own reader; those in the publisher's
+    container are served intra-process)."""
     return {topic: (pub, [n for n in [*subs, "recorder"] if proc_of[n] != proc_of[pub]])
-            for topic, (pub, subs) in _consumers(s).items()}
-
-
-def _view_topics(s: Scenario) -> dict[str, str]:
-    """The topics for viewers (flight_ros.view; read by no node) -> their publishers, '+' between several."""
-    table = {topics.TF: "plant+ekf", topics.TF_STATIC: "plant+ekf", topics.PATH: "plant",
-             topics.ENERGY: "plant", topics.MARKERS: s.controller_node}
-    if s.controller["type"] != "gcnet":
-        table[topics.PLAN] = s.controller_node
-    return table
+            for topic, (pub, subs) in s.wiring.consumers().items()}
 
 
 def _recorded_topics(s: Scenario) -> list[str]:
-    """Every topic this graph publishes (the recorder waits for each to have its publisher)."""
-    names = [topics.CLOCK, topics.EVENTS, topics.GROUND_TRUTH, topics.APPLIED_CMD, *_consumers(s)]
-    names.append(topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE)
-    names.extend(_view_topics(s))
-    return list(dict.fromkeys(names))
+    """Every topic this graph's nodes publish (``Wiring.recorded``; the recorder waits for each to
+    have its publisher), ``name=pkg/msg/Type`` for one outside quad_model.topics.TYPES."""
+    return [t if t in topics.TYPES else f"{t}={s.wiring.types[t]}" for t in s.wiring.recorded()]
 
 
 def senders(s: Scenario) -> str:
     """The ``senders`` parameter of the run's nodes: topic=node for every signed topic, the node(s)
-    (or the launcher) whose messages on it count (guard.StreamGate refuses a signed one from any other)."""
-    table = {**s.publishers(), topics.CLOCK: "plant", topics.PROGRESS: "plant", topics.APPLIED_CMD: "plant",
-             topics.TARGET if s.controller["type"] == "gcnet" else topics.REFERENCE: s.controller_node,
-             **_view_topics(s), topics.START: LAUNCHER_NODE, topics.FAULT_ACK: LAUNCHER_NODE}
+    (or the launcher) whose messages on it count (guard.StreamGate refuses a signed one from any
+    other): what each node declares it publishes (``Wiring.senders``), the launcher's go and acks."""
+    table = {**s.wiring.senders(), topics.START: LAUNCHER_NODE, topics.FAULT_ACK: LAUNCHER_NODE}
     return ",".join(f"{t}={n}" for t, n in sorted(table.items()))
 
 
@@ -298,10 +273,14 @@ def _open_lock(path: Path) -> int | None:
 
 
 def _bin(name: str) -> str:
+    """The executable ``name``: next to this Python (the venv's), else on PATH (a plug-in installed elsewhere)."""
     path = Path(sys.executable).parent / name
-    if not path.exists():
-        raise LaunchError(f"executable {name!r} not found next to {sys.executable}; is the package installed?")
-    return str(path)
+    if path.exists():
+        return str(path)
+    found = shutil.which(name)
+    if found is None:
+        raise LaunchError(f"executable {name!r} not found next to {sys.executable} or on PATH; is its package installed?")
+    return found
 
 
 class _Graph:
@@ -330,7 +309,7 @@ class _Graph:
             dds = [] if "recorder" in nodes and not self.dds_always else ["--dds-always"]
             cmd = [_bin(CONTAINER), "--nodes", ",".join(nodes), *dds, "--ros-args", "--params-file", str(params_file)]
         else:
-            cmd = [_bin(EXECUTABLES[nodes[0]]), "--ros-args", "-r", f"__node:={nodes[0]}",
+            cmd = [_bin(executable(nodes[0])), "--ros-args", "-r", f"__node:={nodes[0]}",
                    "--params-file", str(params_file)]
         cmd += list(extra_args)
         if proc in os.environ.get("FLIGHT_PROFILE", "").split(","):

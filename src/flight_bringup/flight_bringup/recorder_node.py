@@ -62,7 +62,7 @@ class RecorderNode(FlightNode):
     PARAMETERS = {
         "bag": Param("", "the rosbag2 directory to write (must not exist); empty: bags/flight_<date>_<time>"),
         "storage": Param(DEFAULT_STORAGE, "mcap or sqlite3"),
-        "topics": Param(list(topics.TYPES), "topics to record"),
+        "topics": Param(list(topics.TYPES), "topics to record: a name of quad_model.topics, or name=pkg/msg/Type"),
         "segment_seconds": Param(DEFAULT_SEGMENT_SECONDS, "s of wall time per closed segment file; 0: one indexed file at the end"),
         "drain_seconds": Param(0.5, "s without messages after the plant's end event before finishing"),
         "expect_timing": Param("", "comma-separated nodes whose timing events, once all in, end the drain "
@@ -82,15 +82,22 @@ class RecorderNode(FlightNode):
         P = self.params
         path = P["bag"] or time.strftime("bags/flight_%Y%m%d_%H%M%S")
         storage = P["storage"]
-        names = list(P["topics"])
+        types = dict(topics.TYPES)
+        names = []
+        for entry in P["topics"]:   # "name" (a topic of quad_model.topics) or "name=pkg/msg/Type"
+            name, _, typ = str(entry).partition("=")
+            if typ:
+                types[name] = typ
+            names.append(name)
         self.drain = P["drain_seconds"]
         self.expect_timing = {n.strip() for n in P["expect_timing"].split(",") if n.strip()}
         self.timing_seen: set[str] = set()
         self.stop_on_end = P["stop_on_end"]
         names = [n for n in names if n not in (topics.EVENTS_REFUSED, topics.STREAMS_REFUSED)]   # ours, added below
-        unknown = [n for n in names if n not in topics.TYPES]
+        unknown = [n for n in names if n not in types]
         if unknown:
-            raise ValueError(f"recorder: no known type for topic(s) {unknown}; known: {sorted(topics.TYPES)}")
+            raise ValueError(f"recorder: no known type for topic(s) {unknown}; known: {sorted(topics.TYPES)} "
+                             "(another topic: name=pkg/msg/Type)")
         self.now_ns = 0   # sim time of the latest /clock: the bag's receive time
         self.end_seen_at: float | None = None
         self.last_msg_at = time.monotonic()
@@ -100,7 +107,7 @@ class RecorderNode(FlightNode):
         self.max_batch = 0
         if storage not in STORAGES:
             raise ValueError(f"unknown bag storage {storage!r}; use one of {sorted(STORAGES)}")
-        entries = [(self.resolve_topic_name(n), topics.TYPES[n], [bag_qos(qos_for(n))]) for n in names]
+        entries = [(self.resolve_topic_name(n), types[n], [bag_qos(qos_for(n))]) for n in names]
         if topics.EVENTS in names:   # refused events are kept apart, for the record, never as events
             self._refused_topic = self.resolve_topic_name(topics.EVENTS_REFUSED)
             entries.append((self._refused_topic, topics.TYPES[topics.EVENTS_REFUSED],

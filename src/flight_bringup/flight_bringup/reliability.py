@@ -28,7 +28,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
 from quad_model.schema import Section, validate
-from quad_sim.settings import MAX_DURATION
+from quad_model.schema import MAX_DURATION
 
 from .launcher import LaunchError, run_scenario
 from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, load_scenario

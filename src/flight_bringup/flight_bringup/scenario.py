@@ -44,22 +44,23 @@ import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import Field, field_validator
 
 from flight_ros.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
-from quad_model import topics, vehicle_names
+from quad_model import vehicle_names
+from quad_model.controller_plugin import ControllerError, ControllerSection, Flight, controller_sections
 from quad_model.params import DEFAULT_VEHICLE
-from quad_model.schema import SchemaError, Section, Vec3, closest, tag, validate
+from quad_model.schema import MAX_DURATION, SchemaError, Section, Vec3, closest, validate
 from quad_sim.sections import PlantSettings
 
+from .wiring import SUPPLIERS, Wiring, WiringError, graph_wiring
+
 from flight_analysis.bag_defaults import DEFAULT_REFUSED_KEPT, DEFAULT_SEGMENT_SECONDS, DEFAULT_STORAGE
-from quad_sim.settings import MAX_DURATION
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
-CONTROLLERS = {"gcnet": "gcnet_controller", "dfbc": "dfbc_indi"}
 #: what ``noise_scale`` multiplies: the noise standard deviations (not the biases) of each section
 NOISE_KEYS = {"sensors": ("accel_noise", "gyro_noise", "rotor_noise"), "mocap": ("position_noise", "attitude_noise_deg")}
 ARRANGEMENTS = ("all", "chain", "separate")
@@ -77,28 +78,6 @@ class Estimator(Section):
 
     ekf: dict[str, Any] = Field({}, description="EKF parameters (see docs/nodes.md, ekf)")
     moment: dict[str, Any] = Field({}, description="moment estimator parameters (docs/nodes.md, moment_estimator)")
-
-
-class GcnetControl(Section):
-    """The G&CNet controller."""
-
-    type: tag("gcnet") = Field(description="gcnet")
-    model: str = Field(min_length=1, description="a shipped model name or an .onnx path")
-    mode: Literal["timed", "gates"] | None = Field(None, description="timed: next target every switch_period; gates: "
-                                                                       "on reaching a gate (absent: the node's default)")
-    targets: Annotated[list[Vec3], Field(min_length=1, max_length=10000)] | Literal["track"] = Field(
-        description="m, NED waypoints [[x, y, z], ...], or 'track' for the track's corners")
-    switch_period: float | None = Field(None, gt=0.0, le=MAX_DURATION, description="s between targets (timed)")
-    params: dict[str, Any] = Field({}, description="more parameters of gcnet_controller (docs/nodes.md)")
-
-
-class DfbcControl(Section):
-    """The DFBC baseline (minimum-snap plan + INDI)."""
-
-    type: tag("dfbc") = Field(description="dfbc")
-    laps_flown: int | None = Field(None, ge=1, le=100, description="fly this many laps of the plan (sets the "
-                                                                    "duration when the scenario does not)")
-    params: dict[str, Any] = Field({}, description="more parameters of dfbc_indi (docs/nodes.md), e.g. alpha")
 
 
 class Record(Section):
@@ -120,8 +99,8 @@ class ScenarioModel(PlantSettings):
                          "config/vehicles/<name>.yaml); the plant, estimators and controller load its parameters, "
                          "and a model made for another vehicle is refused")
     estimator: Estimator = Field(Estimator(), description="estimator parameters")
-    controller: Annotated[Union[GcnetControl, DfbcControl], Field(discriminator="type")] = Field(
-        description="the controller that flies")
+    controller: dict[str, Any] = Field(description="the controller that flies (its section is checked by its "
+                                       "plug-in: quad_model.controller_plugin)")
     record: Record = Field(Record(), description="the bag")
     track_offset: Annotated[list[Vec3], Field(max_length=16)] = Field(
         [], description="m, shifts of the track's corners [[dx, dy, dz], ...]")
@@ -152,6 +131,9 @@ class Scenario:
     raw: dict
     model: ScenarioModel
     controller: dict
+    section: ControllerSection | None = None
+    flight: Flight | None = None
+    wiring: Wiring | None = None
     adaptive: bool = False
     faults: list[Fault] = field(default_factory=list)
     on_death: dict[str, str] = field(default_factory=dict)
@@ -172,34 +154,21 @@ class Scenario:
         """m, NED: the scenario's start, else the flight's first waypoint (hovering there)."""
         if self.model.start.position is not None:
             return list(self.model.start.position)
-        if self.controller["type"] == "gcnet":
-            return [float(v) for v in self.controller["targets"][0]]
-        return track_corners(self.model.track_offset)[0]
+        return self.section.start_position(self.flight)
 
     @property
     def nodes(self) -> list[str]:
-        """The node processes of the graph, by node name (the recorder comes on top)."""
-        names = ["plant"]
-        if not self.mocap_inline:
-            names.append("mock_optitrack")
-        names.append("ekf")
-        if self.adaptive:
-            names.append("moment_estimator")
-        names.append(CONTROLLERS[self.controller["type"]])
-        return names
+        """The nodes of the graph in start order (the recorder comes on top): read from the
+        nodes' declarations (``wiring``)."""
+        return list(self.wiring.nodes)
 
     @property
     def controller_node(self) -> str:
-        return CONTROLLERS[self.controller["type"]]
+        return self.section.NODE
 
     def publishers(self) -> dict[str, str]:
-        """Topic -> the node of this graph that publishes it (the streams between nodes)."""
-        table = {topics.IMU: "plant", topics.ROTOR_SPEEDS: "plant", topics.GROUND_TRUTH: "plant",
-                 topics.MOCAP_POSE: "plant" if self.mocap_inline else "mock_optitrack",
-                 topics.STATE: "ekf", topics.ROTOR_CMD: self.controller_node}
-        if self.adaptive:
-            table[topics.MOMENT_EXT] = "moment_estimator"
-        return table
+        """Stream topic -> the node of this graph that publishes it (``Wiring.streams``)."""
+        return self.wiring.streams()
 
     @property
     def isolated(self) -> list[str]:
@@ -208,6 +177,19 @@ class Scenario:
 
     def node_parameters(self) -> dict[str, dict[str, Any]]:
         """ROS parameters per node name (nested mappings become dotted names in a params file)."""
+        params = self._parameters([*self.nodes, "recorder"])
+        pubs = self.publishers()
+        for node in params:
+            mine = [f for f in self.faults if f.kind in ("drop", "corrupt") and pubs[f.topic] == node]
+            if mine:
+                params[node]["faults"] = encode(mine)
+        holds = process_actions(self.faults)
+        if holds:
+            params["plant"]["hold_at"] = [t for t, _, _ in holds]
+        return params
+
+    def _parameters(self, nodes: list[str]) -> dict[str, dict[str, Any]]:
+        """The scenario's parameters of each of ``nodes`` (those the scenario has any for), faults apart."""
         m = self.model
         # no node reads the ROS clock: each takes its time from the stamps of its inputs (the
         # recorder from the /clock messages it records), so no node subscribes /clock for it
@@ -231,28 +213,12 @@ class Scenario:
         }
         # every node that loads the model parameters flies the scenario's vehicle
         plant["vehicle"] = m.vehicle
-        params = {"plant": plant, "ekf": {**m.estimator.ekf, "vehicle": m.vehicle}, "recorder": {}}
-        if not self.mocap_inline:
-            params["mock_optitrack"] = {"seed": m.seed, "mocap": mocap, "schema_checked": True}
-        if self.adaptive:
-            params["moment_estimator"] = {**m.estimator.moment, "vehicle": m.vehicle}
-        c = self.controller
-        ctrl = {**c["params"], "vehicle": m.vehicle}
-        if c["type"] == "gcnet":
-            ctrl.update(model=c["model"], rotor_limits=m.rotor_limits, targets=[v for t in c["targets"] for v in t])
-            ctrl.update({k: c[k] for k in ("mode", "switch_period") if c[k] is not None})
-        elif m.track_offset:  # the DFBC plans its own track: give it the shifted corners
-            ctrl["corners"] = [float(v) for corner in track_corners(m.track_offset) for v in corner]
-        params[self.controller_node] = ctrl
-        pubs = self.publishers()
-        for node in params:
-            mine = [f for f in self.faults if f.kind in ("drop", "corrupt") and pubs[f.topic] == node]
-            if mine:
-                params[node]["faults"] = encode(mine)
-        holds = process_actions(self.faults)
-        if holds:
-            plant["hold_at"] = [t for t, _, _ in holds]
-        return params
+        params = {"plant": plant, "mock_optitrack": {"seed": m.seed, "mocap": mocap, "schema_checked": True},
+                  "ekf": {**m.estimator.ekf, "vehicle": m.vehicle},
+                  "moment_estimator": {**m.estimator.moment, "vehicle": m.vehicle}, "recorder": {},
+                  self.controller_node: {**self.section.params, **self.section.node_parameters(self.flight),
+                                         "vehicle": m.vehicle}}
+        return {n: params[n] for n in nodes if n in params}
 
 
 def track_corners(offset: list | None = None) -> list[list[float]]:
@@ -310,33 +276,6 @@ def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Sc
             raise _fail(source, "base", f"no base file {base_path}, got {base!r}")
         raw = _deep_merge(_read_yaml(base_path, str(base_path)) or {}, raw)
     return scenario_from_mapping(raw, source, default_name=path.stem)
-
-
-def _check_model(c: dict, limits: str, source: str, vehicle: str = DEFAULT_VEHICLE) -> bool:
-    """The model's metadata against the scenario: it must be made for the scenario's vehicle (see
-    gcnet_controller.policy.check_vehicle), its rotor limits must be the plant's, a waypoint model
-    passes gates and a hover model holds timed targets; -> whether it is adaptive (and the moment
-    estimator runs)."""
-    from gcnet_controller.models import model_path
-    from gcnet_controller.policy import GcnetPolicy, ModelError
-    from quad_model import load_params
-
-    params = load_params(vehicle=vehicle)
-    try:
-        policy = GcnetPolicy.load(model_path(str(c["model"])), expect_vehicle=params)
-    except (ModelError, FileNotFoundError, OSError) as exc:
-        raise _fail(source, "controller.model", " ".join(str(exc).split())) from None
-    plant = params.limits(limits)
-    m = policy.limits
-    if not (math.isclose(m.w_min, plant.w_min) and math.isclose(m.w_max, plant.w_max)):
-        raise _fail(source, "controller.model", f"model {c['model']} commands {m.w_min:g}..{m.w_max:g} rpm, the plant "
-                                                f"of this scenario (rotor_limits: {limits}) {plant.w_min:g}..{plant.w_max:g} rpm")
-    mode = c["mode"]
-    want = "gates" if policy.task == "waypoint" else "timed"
-    if mode != want:
-        raise _fail(source, "controller.mode", f"model {c['model']} is a {policy.task} model, which flies mode {want}, "
-                                               f"not {mode}")
-    return policy.adaptive
 
 
 def _deep_merge(base: dict, top: dict) -> dict:
@@ -429,40 +368,43 @@ def _check_estimators(est: Estimator, adaptive: bool, source: str, vehicle: str 
 
 
 def scenario_from_mapping(raw: dict, source: str, default_name: str = "scenario") -> Scenario:
-    """A scenario mapping (``base`` already merged) -> the validated Scenario; raises ScenarioError."""
+    """A scenario mapping (``base`` already merged) -> the validated Scenario; raises ScenarioError.
+    The controller section is checked by its plug-in (quad_model.controller_plugin), the graph read
+    from the nodes' declarations (``wiring``)."""
     raw = _scale_noise(raw, source)
     c = raw.get("controller")
     if c is None:
         raise _fail(source, "controller", "required key missing")
-    if not isinstance(c, dict) or c.get("type") not in CONTROLLERS:
+    try:
+        sections = controller_sections()
+    except ControllerError as exc:
+        raise _fail(source, "controller.type", str(exc)) from None
+    if not isinstance(c, dict) or c.get("type") not in sections:
         got = c.get("type") if isinstance(c, dict) else c
-        raise _fail(source, "controller.type", f"must be one of {sorted(CONTROLLERS)}, got {got!r}")
-    if c["type"] == "dfbc" and "laps_flown" in c and "duration" not in raw and \
-            validate(DfbcControl, c, source, "controller", ScenarioError).laps_flown is not None:
-        # fly exactly laps_flown laps of the time-scaled plan (+1 s to settle at the end)
-        from dfbc_indi.controller import DfbcSetup
-
-        track = DfbcSetup.load().track
-        alpha = (c.get("params") or {}).get("alpha", 1.0)
-        if isinstance(alpha, (int, float)) and not isinstance(alpha, bool) and alpha > 0:
-            raw = {**raw, "duration": float(c["laps_flown"]) * track.total_time / track.laps / alpha + 1.0}
+        raise _fail(source, "controller.type", f"must be one of {sorted(sections)}, got {got!r}")
+    section = validate(sections[c["type"]], c, source, "controller", ScenarioError)
+    if "duration" not in raw:
+        duration = section.default_duration()
+        if duration is not None:
+            raw = {**raw, "duration": duration}
     model = validate(ScenarioModel, raw, source, error=ScenarioError)
-    ctrl = model.controller.model_dump()
-    node = CONTROLLERS[ctrl["type"]]
-    check_node_parameters(ctrl["params"], node, "controller.params", source)
-    adaptive = False
-    if ctrl["type"] == "gcnet":
-        if ctrl["targets"] == "track":
-            ctrl["targets"] = track_corners(model.track_offset)
-        if ctrl["mode"] is None:
-            ctrl["mode"] = _node_table(node)["mode"].default
-        adaptive = _check_model(ctrl, model.rotor_limits, source, model.vehicle)
-    else:
-        if "alpha" in ctrl["params"] and not ctrl["params"]["alpha"] > 0:
-            raise _fail(source, "controller.params.alpha", f"must be positive, got {ctrl['params']['alpha']!r}")
-    _check_estimators(model.estimator, adaptive, source, model.vehicle)
-    s = Scenario(name=model.name or default_name, source=source, raw=raw, model=model, controller=ctrl,
-                 adaptive=adaptive)
+    node = section.NODE
+    check_node_parameters(section.params, node, "controller.params", source)
+    flight = Flight(vehicle=model.vehicle, rotor_limits=model.rotor_limits,
+                    corners=tuple(tuple(c) for c in track_corners(model.track_offset)),
+                    track_shifted=bool(model.track_offset), duration=model.duration)
+    try:
+        section = section.resolved(flight, {k: p.default for k, p in _node_table(node).items()})
+    except ControllerError as exc:
+        raise _fail(source, f"controller.{exc.key}", " ".join(str(exc).split())) from None
+    s = Scenario(name=model.name or default_name, source=source, raw=raw, model=model,
+                 controller=section.model_dump(), section=section, flight=flight)
+    try:
+        s.wiring = graph_wiring(node, s._parameters([*SUPPLIERS, node]))
+    except WiringError as exc:
+        raise _fail(source, "controller", str(exc)) from None
+    s.adaptive = "moment_estimator" in s.wiring.nodes
+    _check_estimators(model.estimator, s.adaptive, source, model.vehicle)
     try:
         s.faults = parse_faults(raw.get("faults"), s.duration, s.nodes, s.publishers())
         s.on_death = parse_on_death(raw.get("on_death"), s.nodes)

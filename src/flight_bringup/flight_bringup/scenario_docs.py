@@ -8,9 +8,11 @@ import typing
 import annotated_types as at
 from pydantic import BaseModel
 
-from quad_sim.settings import MAX_DURATION
+from quad_model.schema import MAX_DURATION
 
-from .scenario import DfbcControl, GcnetControl, ScenarioModel
+from quad_model.controller_plugin import controller_sections
+
+from .scenario import ScenarioModel
 
 
 def _lengths(meta) -> tuple[int | None, int | None]:
@@ -84,8 +86,10 @@ def _rows(model: type[BaseModel], prefix: str = "") -> list[str]:
         key = f"{prefix}{name}"
         sub = field.annotation if isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel) else None
         if name == "controller" and not prefix:
-            rows.append(f"| `controller` | section | required | | {field.description}: one of the two below |")
-            for cls in (GcnetControl, DfbcControl):
+            sections = controller_sections()
+            rows.append(f"| `controller` | section | required | | {field.description}: one of the "
+                        f"{len(sections)} below |")
+            for cls in sections.values():
                 rows += _rows(cls, f"controller ({cls.model_fields['type'].description}).")
             continue
         tp = typing.Annotated[field.annotation, *field.metadata] if field.metadata else field.annotation

@@ -52,6 +52,9 @@ class LockstepController(FlightNode):
     ``vehicle`` parameter's vehicle;
     ``hover_cmd_rpm`` (4,): the hover-trim speed of the failsafe and of uninitialised ticks."""
 
+    # what every controller does (a subclass adds its own): the command, the viewers' markers, events
+    PUBLISHES = (topics.ROTOR_CMD, topics.MARKERS, topics.EVENTS)
+    SUBSCRIBES = (topics.STATE,)
     BASE_PARAMETERS = {
         **FlightNode.BASE_PARAMETERS,
         **VEHICLE_PARAMETERS,

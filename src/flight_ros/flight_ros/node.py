@@ -194,10 +194,24 @@ class FlightNode(Node):
     }
     PUBLISHES: tuple[str, ...] = ()
     SUBSCRIBES: tuple[str, ...] = ()
+    #: the message type ("pkg/msg/Type") of each topic this node adds to the graph's
+    #: (quad_model.topics.TYPES has the rest): the recorder records them too
+    TYPES: dict[str, str] = {}
+    #: the console script that runs this node alone (ros2 run, the launcher's one process per
+    #: node); None: the node's entry point name
+    EXECUTABLE: str | None = None
 
     @classmethod
     def parameter_table(cls) -> dict[str, Param]:
         return cls.PARAMETERS
+
+    @classmethod
+    def streams(cls, params: dict[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """(topics published, topics subscribed) by this node when it is given ``params`` (the
+        launcher's parameters of it; absent ones take their defaults): the declarations the
+        bring-up reads the graph's wiring from. A node whose streams depend on its parameters
+        overrides this; by default ``PUBLISHES`` and ``SUBSCRIBES``."""
+        return cls.PUBLISHES, cls.SUBSCRIBES
 
     @classmethod
     def help(cls, prog: str) -> str:

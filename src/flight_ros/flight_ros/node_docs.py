@@ -9,9 +9,6 @@ from quad_model import topics
 
 from .container import registered_nodes
 
-# executable name of each node (``ros2 run <package> <executable>``)
-EXECUTABLES = {"ekf": "ekf_node"}
-
 
 HEADER = """# Nodes
 
@@ -70,7 +67,7 @@ def render() -> str:
         cls = ep.load()
         pkg = ep.value.split(".")[0]
         doc = (sys.modules[cls.__module__].__doc__ or "").strip().split("\n\n")[0]
-        lines += [f"## {name}", "", f"`ros2 run {pkg} {EXECUTABLES.get(name, name)}`, or `{name}` in a "
+        lines += [f"## {name}", "", f"`ros2 run {pkg} {cls.EXECUTABLE or name}`, or `{name}` in a "
                   f"`flight_container --nodes ...`", "", " ".join(doc.split()), ""]
         for title, names in (("Publishes", cls.PUBLISHES), ("Subscribes", cls.SUBSCRIBES)):
             if names:

@@ -33,7 +33,7 @@ from quad_model import topics
 from quad_model.frames import euler_to_quat
 
 from .models import model_path
-from .policy import GcnetPolicy, ModelError
+from .policy import GcnetPolicy, ModelError, model_is_adaptive
 from .targets import TargetTracker
 
 _NO_MOMENT = np.zeros(3)   # M_ext of a nominal model's tick (never written to)
@@ -55,6 +55,12 @@ class GcnetNode(LockstepController):
     }
     PUBLISHES = (topics.ROTOR_CMD, topics.TARGET, topics.MARKERS, topics.EVENTS)
     SUBSCRIBES = (topics.STATE, topics.ROTOR_SPEEDS, topics.MOMENT_EXT)
+
+    @classmethod
+    def streams(cls, params: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        # moment_ext only for an adaptive model (its metadata says)
+        adaptive = model_is_adaptive(str(params.get("model", cls.PARAMETERS["model"].default)))
+        return cls.PUBLISHES, tuple(t for t in cls.SUBSCRIBES if adaptive or t != topics.MOMENT_EXT)
 
     def __init__(self):
         # the model decides which inputs a tick needs: an adaptive one takes moment_ext too

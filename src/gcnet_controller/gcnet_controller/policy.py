@@ -9,6 +9,7 @@ REQUIRED_METADATA) and that matches what the caller expects.
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -332,3 +333,12 @@ class GcnetPolicy:
         io.bind_ortvalue_output(self._output, ort.OrtValue.ortvalue_from_numpy(self._out))
         self._io = io
         return io
+
+
+@functools.lru_cache(maxsize=64)
+def model_is_adaptive(model: str) -> bool:
+    """Whether a model (shipped name or .onnx path) takes the moment estimate (its metadata's
+    variant): what decides the controller node's subscriptions (``GcnetNode.streams``)."""
+    from .models import model_path
+
+    return GcnetPolicy.load(model_path(model)).adaptive

@@ -15,6 +15,8 @@ from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
+#: s of sim time: the longest flight a scenario may ask for (an hour; a typo like 1e9 is refused)
+MAX_DURATION = 3600.0
 #: a 3-vector of finite numbers (a YAML list of three)
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 

@@ -72,5 +72,9 @@ TYPES = {
     TF_STATIC: "tf2_msgs/msg/TFMessage",
 }
 
+#: the streams of the tick chain: what nodes act on, each from one node of the graph (signed over
+#: DDS, guard.StreamSigner; the targets of drop / corrupt faults); the bring-up wires a graph by them
+STREAMS = (IMU, ROTOR_SPEEDS, GROUND_TRUTH, MOCAP_POSE, STATE, ROTOR_CMD, MOMENT_EXT)
+
 #: topics published once (or seldom) and latched: a late subscriber still gets them
 LATCHED = frozenset({EVENTS, PLAN, MARKERS, TF_STATIC})

@@ -155,6 +155,12 @@ class PlantNode(FlightNode):
                  topics.APPLIED_CMD, topics.EVENTS, topics.PROGRESS, topics.TF, topics.TF_STATIC, topics.PATH, topics.ENERGY)
     SUBSCRIBES = (topics.ROTOR_CMD, topics.START, topics.EVENTS, topics.FAULT_ACK)
 
+    @classmethod
+    def streams(cls, params: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        # optitrack/pose from this process only with the mocap inline (else mock_optitrack's)
+        inline = params.get("mocap_inline", cls.PARAMETERS["mocap_inline"].default)
+        return tuple(t for t in cls.PUBLISHES if inline or t != topics.MOCAP_POSE), cls.SUBSCRIBES
+
     def __init__(self):
         super().__init__("plant")
         P = self.params

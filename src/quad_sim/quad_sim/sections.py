@@ -15,12 +15,12 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
 from quad_model.crash import CrashRules
-from quad_model.schema import Section, Vec3, closest
+from quad_model.schema import MAX_DURATION, Section, Vec3, closest
 
 from .disturbances import SCALABLE, DisturbanceConfig
 from .mocap import MocapConfig
 from .sensors import SensorConfig
-from .settings import DEFAULTS, MAX_DURATION
+from .settings import DEFAULTS
 
 _D, _S, _M, _C = DisturbanceConfig(), SensorConfig(), MocapConfig(), CrashRules()
 

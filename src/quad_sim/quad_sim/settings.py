@@ -5,9 +5,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-#: s of sim time: the longest flight a scenario may ask for (an hour; a typo like 1e9 is refused)
-MAX_DURATION = 3600.0
-
 
 @dataclass(frozen=True)
 class PlantDefaults:

@@ -35,6 +35,7 @@ NODE_NAME = "ekf"
 
 class EkfNode(FlightNode):
     PUBLISHES = (topics.STATE, topics.EVENTS, topics.TF, topics.TF_STATIC)
+    EXECUTABLE = "ekf_node"
     SUBSCRIBES = (topics.IMU, topics.MOCAP_POSE)
 
     @classmethod
