@@ -51,6 +51,7 @@ def test_a_controller_made_from_the_template_flies_in_the_graph(tmp_path, monkey
     end = np.linalg.norm(f.truth.v[-1, 0:3] - [0.0, 0.0, -1.5])
     assert start > 0.5 and end < 0.25, (start, end)
     assert f.counts.get("/flight/markers") == 1 and "/moment_ext" not in f.counts
+    assert f.counts.get("/hold_controller/target") == 1          # a topic of its own type, recorded
     # the package's own test of its law (no ROS) passes as made
     t = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(pkg / "test")],
                        capture_output=True, text=True, cwd=tmp_path)

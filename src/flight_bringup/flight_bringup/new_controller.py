@@ -56,7 +56,8 @@ def create(name: str, parent: Path, type_: str | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="flight-new-controller", description=__doc__.splitlines()[0].split(": ", 1)[1])
+    ap = argparse.ArgumentParser(prog="flight-new-controller", description="a new controller package from the template "
+                                 "(docs/adding_a_controller.md)")
     ap.add_argument("name", help="the package (and node) name, e.g. my_controller")
     ap.add_argument("--dir", default=".", help="where to make it (default: here)")
     ap.add_argument("--type", default=None, help="the scenario's controller type (default: NAME without _controller)")

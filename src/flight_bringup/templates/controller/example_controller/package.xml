@@ -9,6 +9,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>flight_ros</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>quad_model</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>quad_sim</test_depend>
