@@ -3,7 +3,7 @@ run, for B = 1, 100, 1000, 10000 at dt = 1 ms, RK4, a hover-trim policy at the g
 
 The compiled loop is shown on one thread (its default: sweeps run a process per core) and on
 every core of this process. ``--sweep`` also flies representative robustness-sweep batches
-(``flight_bringup.robustness_flights.fly_points``: hover, DFBC and track points of the thrust
+(``flight_campaigns.robustness_flights.fly_points``: hover, DFBC and track points of the thrust
 coefficient axis) with FLIGHT_BATCH_SIM=numpy and =compiled, one after the other.
 
 Prints figures only; never a pass/fail verdict. Only same-run ratios compare (this machine's
@@ -57,7 +57,7 @@ def plant_table(sizes: list[int]) -> None:
 
 def sweep_batches() -> None:
     """Robustness-sweep batches as the sweep flies them, numpy then compiled (same run)."""
-    from flight_bringup.robustness_flights import fly_points
+    from flight_campaigns.robustness_flights import fly_points
 
     cases = (("hover_nominal", [("kw", v) for v in (-10, 0, 10, 20)], 100),
              ("dfbc_alpha_1.0", [("kw", -10)], 5),

@@ -20,7 +20,7 @@ AXES = ["kw", "moment"]
 def main() -> None:
     from distributed import LocalCluster
 
-    from flight_bringup.robustness import sweep
+    from flight_campaigns.robustness import sweep
 
     quiet = (lambda _line: None)
     strip = (lambda points: [{k: v for k, v in p.items() if k != "wall_s"} for p in points])

@@ -12,16 +12,12 @@
   <exec_depend>quad_model</exec_depend>
   <exec_depend>quad_sim</exec_depend>
   <exec_depend>state_estimator</exec_depend>
-  <exec_depend>gcnet_controller</exec_depend>
   <exec_depend>dfbc_indi</exec_depend>
   <exec_depend>flight_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>flight_analysis</exec_depend>
-  <exec_depend>gcnet_training</exec_depend>
   <exec_depend>python3-annotated-types</exec_depend>
-  <exec_depend>python3-distributed</exec_depend>
   <exec_depend>python3-foxglove-sdk</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

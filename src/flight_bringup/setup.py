@@ -24,9 +24,6 @@ setup(
             "replay = flight_bringup.replay_node:main",
             "rogue_commander = flight_bringup.rogue_node:main",
             "flight-run = flight_bringup.cli:main",
-            "flight-experiment = flight_bringup.experiments:main",
-            "flight-reliability = flight_bringup.reliability:main",
-            "flight-robustness = flight_bringup.robustness:main",
             "flight-new-controller = flight_bringup.new_controller:main",
         ],
         "flight_ros.nodes": [

@@ -7,7 +7,8 @@ ROOT = Path(__file__).resolve().parents[2]
 EXPECTED = {"quad_model": ["bebop_batch_sim"], "flight_ros": ["flight_container"], "quad_sim": ["plant", "mock_optitrack"],
             "state_estimator": ["ekf_node", "moment_estimator"], "gcnet_controller": ["gcnet_controller"],
             "dfbc_indi": ["dfbc_indi"], "flight_bringup": ["recorder", "replay", "flight-run"],
-            "flight_analysis": ["flight-analysis"], "gcnet_training": ["gcnet-dataset", "gcnet-train"]}
+            "flight_analysis": ["flight-analysis"], "gcnet_training": ["gcnet-dataset", "gcnet-train"],
+            "flight_campaigns": ["flight-experiment", "flight-reliability", "flight-robustness"]}
 
 
 def test_colcon_build_installs_executables(tmp_path, monkeypatch):

@@ -32,7 +32,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from flight_analysis.bag_reader import read_flight
-from flight_analysis.experiments import _flights
+from flight_analysis.experiment_reports import _flights
 from flight_analysis.summary import ended_by_rule, summarize_bag
 from flight_bringup.launcher import DomainLease, lock_dir
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from flight_bringup.reliability import fly_case, judge, load_matrix
+from flight_campaigns.reliability import fly_case, judge, load_matrix
 
 MATRIX = load_matrix()["cases"]
 

@@ -2,7 +2,7 @@
 at their first crash, and a second run resumes from the recorded flights without flying again."""
 import json
 
-from flight_bringup.experiments import run_experiments
+from flight_campaigns.experiments import run_experiments
 
 EXPS = {"tiny": {"description": "a lone hover and a DFBC alpha sweep that crashes near alpha 2.5",
                  "flights": {"hover": {"scenario": "hover_point", "set": {"duration": 1.0}},

@@ -4,7 +4,7 @@ position and heading) agree with the batch simulator flown from the same start."
 import pytest
 
 from flight_analysis.intervals import difference
-from flight_bringup.robustness_spot import spot_check
+from flight_campaigns.robustness_spot import spot_check
 
 
 @pytest.mark.parametrize("value, expect", [(0.02, 1), (0.1, 0)])

@@ -2,8 +2,8 @@
 config/verdicts.yaml, which it prints beside each verdict; figures a rule must not pass do not."""
 import pytest
 
-from flight_analysis.experiments import claims, sag_claim_lines
-from flight_bringup.verdicts import load_verdicts, verdicts
+from flight_analysis.experiment_reports import claims, sag_claim_lines
+from flight_campaigns.verdicts import load_verdicts, verdicts
 from quad_model.schema import SchemaError
 
 RULES = verdicts().claims

@@ -67,8 +67,8 @@ def test_a_sweep_resumes_reads_the_tolerated_range_and_flies_the_same_on_dask(tm
     is read; and the same sweep on a 2-worker Dask LocalCluster gives the same figures."""
     from distributed import LocalCluster
 
-    from flight_bringup.robustness import sweep
-    from flight_bringup.robustness_points import pooled, tolerated
+    from flight_campaigns.robustness import sweep
+    from flight_campaigns.robustness_points import pooled, tolerated
 
     lines = []
     kw = dict(n=3, values={"moment": [0.0, 0.1]}, window=1.0, seed_sets=2)
@@ -112,7 +112,7 @@ def test_the_estimator_loop_flies_with_the_ekf_and_loses_it_past_the_apply_delay
     """The graph's loop without ROS: with the default 10 ms mocap latency the hover network
     reaches its target from 0.3 m away; at 40 ms, beyond the EKF's 20 ms apply delay, every pose
     comes too late, the EKF never starts and the vehicle hovers on trim where it began."""
-    from flight_bringup.estimated_loop import fly_estimated
+    from flight_campaigns.estimated_loop import fly_estimated
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy
     from gcnet_training.evaluate import CRASH_RULES
@@ -129,7 +129,7 @@ def test_the_estimator_loop_flies_with_the_ekf_and_loses_it_past_the_apply_delay
 
 
 def test_spot_points_pick_the_safe_the_edge_points_and_the_first_past_the_range():
-    from flight_bringup.robustness_spot import spot_points
+    from flight_campaigns.robustness_spot import spot_points
 
     pts = [{"controller": "c", "axis": "kw", "value": v, "success": s, "interval": [s - 0.01, s]}
            for v, s in ((-25, 0.2), (-20, 0.95), (-10, 1.0), (0, 1.0), (10, 1.0), (20, 0.5), (25, 0.0))]
@@ -146,7 +146,7 @@ def test_spot_points_pick_the_safe_the_edge_points_and_the_first_past_the_range(
 
 
 def test_the_fifth_claim_search_adds_each_gap_to_the_side_weight():
-    from flight_bringup.robustness_flights import _longest_run, side_weight, with_side_weight
+    from flight_campaigns.robustness_flights import _longest_run, side_weight, with_side_weight
 
     w = side_weight()["disturbances"]["side_weight"]
     both = with_side_weight("battery_sag", 10)["disturbances"]

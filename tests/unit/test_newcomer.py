@@ -97,7 +97,7 @@ def test_demo_and_ad_hoc_runs_write_only_to_ignored_folders():
     r = subprocess.run(["git", "check-ignore", *probes], cwd=ROOT, capture_output=True, text=True)
     assert sorted(r.stdout.split()) == sorted(probes)
     # the defaults of the commands that write reports
-    assert 'default="out/reports"' in (ROOT / "src/flight_bringup/flight_bringup/experiments.py").read_text()
+    assert 'default="out/reports"' in (ROOT / "src/flight_campaigns/flight_campaigns/experiments.py").read_text()
     assert 'default="out/flights"' in (ROOT / "src/flight_analysis/flight_analysis/cli.py").read_text()
 
 

@@ -1,4 +1,4 @@
-"""The fault matrix's "as defined" verdict (flight_bringup.reliability.verdict), fed synthetic
+"""The fault matrix's "as defined" verdict (flight_campaigns.reliability.verdict), fed synthetic
 records: for each expected outcome one that must pass and the ways it must fail; and every case of
 config/reliability.yaml named by a test that flies it."""
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from flight_bringup.reliability import load_matrix, streams_cell, verdict, write_report
+from flight_campaigns.reliability import load_matrix, streams_cell, verdict, write_report
 
 TESTS = Path(__file__).resolve().parents[1]
 GOOD_EV = {"readable": True, "lost": 0, "identical": None}

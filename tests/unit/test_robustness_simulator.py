@@ -2,7 +2,7 @@
 and give the numpy loop's figures."""
 import pytest
 
-from flight_bringup.robustness_flights import fly_points, simulator
+from flight_campaigns.robustness_flights import fly_points, simulator
 
 
 def test_sweep_flights_fly_compiled_by_default_with_numpy_s_figures(monkeypatch):

@@ -5,10 +5,10 @@ import json
 
 import numpy as np
 
-from flight_bringup.robustness_flights import (hover_states, outcomes, point_rng, steady_offset,
+from flight_campaigns.robustness_flights import (hover_states, outcomes, point_rng, steady_offset,
                                                track_start_states)
-from flight_bringup.robustness_points import crossings, pooled, tolerated
-from flight_bringup.verdicts import verdicts
+from flight_campaigns.robustness_points import crossings, pooled, tolerated
+from flight_campaigns.verdicts import verdicts
 from quad_model import hover_state, load_params
 
 
@@ -67,7 +67,7 @@ def test_seed_sets_pool_and_keep_their_spread():
 
 
 def test_the_report_prints_intervals_spot_differences_and_the_sag_curve(tmp_path):
-    from flight_bringup.robustness_report import write_report
+    from flight_campaigns.robustness_report import write_report
 
     raw = [_pt(v, k, c=c, axis="kw", s=s) for c in ("hover_nominal", "hover_adaptive") for s in (0, 1)
            for v, k in ((-10, 150), (0, 200), (10, 196))]
@@ -97,7 +97,7 @@ def test_the_report_prints_intervals_spot_differences_and_the_sag_curve(tmp_path
 def test_the_sag_search_flies_alphas_ascending_until_one_fails():
     """With the side weight, the DFBC finishes 0.70 and 0.75 without a sag (nothing fails, both
     flown), and under 30 % sag already fails at 0.70: the search stops after its first block."""
-    from flight_bringup.robustness_sag import ALPHA_BLOCK, fly_dfbc_sag
+    from flight_campaigns.robustness_sag import ALPHA_BLOCK, fly_dfbc_sag
 
     ok = fly_dfbc_sag(0, 1, [0.7, 0.75])
     assert [a["alpha"] for a in ok["alphas"]] == [0.7, 0.75] and ok["first_failing_alpha"] is None

@@ -201,8 +201,8 @@ BAD_FILES = [
 
 @pytest.mark.parametrize("loader, text, words", BAD_FILES, ids=[f"{b[0]}-{i}" for i, b in enumerate(BAD_FILES)])
 def test_a_bad_experiments_or_reliability_file_is_refused_in_one_line(tmp_path, loader, text, words):
-    from flight_bringup.experiments import load_experiments
-    from flight_bringup.reliability import load_matrix
+    from flight_campaigns.experiments import load_experiments
+    from flight_campaigns.reliability import load_matrix
 
     path = tmp_path / f"{loader}.yaml"
     path.write_text(text)

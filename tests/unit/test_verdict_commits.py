@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-RULES = "src/flight_bringup/config/verdicts.yaml"
+RULES = "src/flight_campaigns/config/verdicts.yaml"
 
 
 def _git(*args: str) -> str:
@@ -28,7 +28,7 @@ def test_the_check_catches_a_rule_changed_with_its_figures():
 
 @pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git").exists(), reason="not a git checkout")
 def test_every_commit_of_the_rules_leaves_the_reports_alone():
-    shas = _git("log", "--format=%H", "--", RULES).split()
+    shas = _git("log", "--follow", "--format=%H", "--", RULES).split()   # across its move from flight_bringup
     commits = [(s, _git("log", "-1", "--format=%B", s), _git("show", "--name-only", "--format=", s).split())
                for s in shas]
     assert commits_breaking_the_rule(commits) == []

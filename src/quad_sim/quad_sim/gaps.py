@@ -19,7 +19,7 @@ Axes (value -> what changes in the plant only; the controllers keep the nominal 
     noise        factor on every sensor and mocap noise std             the scenario's noise_scale
 
 The last two act through the state estimator (``estimator=True``): they are flown in the
-graph's loop with the EKF and the moment estimator (``flight_bringup.estimated_loop``), not in
+graph's loop with the EKF and the moment estimator (``flight_campaigns.estimated_loop``), not in
 the batch simulator's true-state loop.
 
 Pure (no rclpy).

@@ -79,8 +79,8 @@ def _spot_hover(controller: str, axis: str, value: float, x0: np.ndarray, out: P
     from quad_model import load_params
 
     from .estimated_loop import fly_estimated
-    from .launcher import run_scenario
-    from .scenario import load_scenario
+    from flight_bringup.launcher import run_scenario
+    from flight_bringup.scenario import load_scenario
 
     a = AXES[axis]
     model = HOVER_CONTROLLERS[controller]
@@ -116,8 +116,8 @@ def _spot_track(controller: str, axis: str, value: float, x0: np.ndarray, out: P
     from dfbc_indi.sweep import SweepSpec
     from flight_analysis.bag_reader import read_flight
 
-    from .launcher import run_scenario
-    from .scenario import load_scenario
+    from flight_bringup.launcher import run_scenario
+    from flight_bringup.scenario import load_scenario
 
     over = AXES[axis].overrides(value)
     if controller in TRACK_CONTROLLERS:

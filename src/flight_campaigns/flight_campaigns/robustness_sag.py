@@ -148,7 +148,7 @@ def load_sag(out: Path) -> dict[str, list[dict]]:
 
 
 def curve(sag: dict[str, list[dict]]) -> dict | None:
-    """The sag curve's figures for the claims page (flight_analysis.experiments.sag_claim_lines):
+    """The sag curve's figures for the claims page (flight_analysis.experiment_reports.sag_claim_lines):
     the sags (those the DFBC and the G&CNet both flew), the DFBC's first failing alpha at each,
     and the G&CNet's first failing sag (its finishing rate below sag_curve.criterion)."""
     rule = verdicts().sag_curve

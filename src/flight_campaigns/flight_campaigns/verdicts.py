@@ -16,10 +16,10 @@ import yaml
 from pydantic import Field
 
 from quad_model.schema import SchemaError, Section, Vec3, not_below, validate
+from . import CONFIG_DIR
 
-from .scenario import SCENARIO_DIR
 
-VERDICTS_FILE = SCENARIO_DIR.parent / "verdicts.yaml"
+VERDICTS_FILE = CONFIG_DIR / "verdicts.yaml"
 #: what an energy integral is computed from: the applied commands or the measured rotor speeds
 Energy = Literal["commands", "rotor_speeds"]
 ENERGY_WORDS = {"commands": "of the applied commands", "rotor_speeds": "of the measured rotor speeds"}

@@ -4,7 +4,7 @@
 # fault's failsafe cleared), end (the run ends with an error naming the dead node, bag kept),
 # continue (the flight goes on without the dead node, in the failsafe or degraded: to its end
 # or to a crash), unchanged (lockstep streams identical to the case named by `compare`); what each
-# must show is flight_bringup.reliability.verdict. A case flies in the scenario's arrangement (all:
+# must show is flight_campaigns.reliability.verdict. A case flies in the scenario's arrangement (all:
 # one container) unless its `set` names another (`compose: separate`: a process per node).
 hover: &hover {duration: 3.0}
 cases:

@@ -30,10 +30,11 @@ from pydantic import BaseModel, ConfigDict, Field
 from quad_model.schema import Section, validate
 from quad_model.schema import MAX_DURATION
 
-from .launcher import LaunchError, run_scenario
-from .scenario import ARRANGEMENTS, SCENARIO_DIR, ScenarioError, load_scenario
+from flight_bringup.launcher import LaunchError, run_scenario
+from flight_bringup.scenario import ARRANGEMENTS, ScenarioError, load_scenario
+from . import CONFIG_DIR
 
-RELIABILITY_FILE = SCENARIO_DIR.parent / "reliability.yaml"
+RELIABILITY_FILE = CONFIG_DIR / "reliability.yaml"
 PERIOD = 0.002
 STREAMS = ("imu", "rotors", "truth", "state", "cmd")
 #: the soak's per-tick streams, as recorded topics
@@ -383,11 +384,11 @@ def write_report(matrix: dict, out: Path, reports: Path) -> Path:
     tried = [r for r in rows if r["fault"] != "none"]
     lines = ["# Reliability: faults flown on purpose, and a soak", "",
              f"Made by `flight-reliability run` / `flight-reliability report --reports {reports}` from the bags in "
-             f"`{out}` (cases and soak: `src/flight_bringup/config/reliability.yaml`). Every flight is the real graph "
+             f"`{out}` (cases and soak: `src/flight_campaigns/config/reliability.yaml`). Every flight is the real graph "
              "in lockstep, in the arrangement its row names (all: one container, each faulted node and a rogue "
              "commander in a process of its own; separate: every node in its own process); what each fault does and "
              "each node's defined answer to it is in docs/scenarios.md (Faults), what each case must show to be "
-             "'as defined' in `flight_bringup.reliability.verdict`.", "",
+             "'as defined' in `flight_campaigns.reliability.verdict`.", "",
              f"**{len(tried)} faults tried, {sum(r['ok'] for r in tried)} handled as defined**, "
              f"{sum((r['lost_before_fault'] or 0) for r in tried)} messages lost before a fault, "
              f"{sum(r['bag_readable'] for r in rows)} of {len(rows)} bags readable to their end.", "",

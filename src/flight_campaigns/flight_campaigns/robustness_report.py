@@ -311,7 +311,7 @@ def write_report(points: list[dict], reports: Path, spots: list[dict] | None = N
     lines = ["# Robustness maps: how large a reality gap each controller survives", "",
              "Made by `flight-robustness sweep` / `flight-robustness report --reports reports` (batch simulator, "
              "graph's 500 Hz control; the gap axes and their plants: `quad_sim.gaps`; method and limits: "
-             "`flight_bringup.robustness`). The rules below are fixed in `src/flight_bringup/config/verdicts.yaml` "
+             "`flight_campaigns.robustness`). The rules below are fixed in `src/flight_campaigns/config/verdicts.yaml` "
              "before the flights they judge; a rule changes only in a commit of its own that says why, never in the "
              "same commit as these figures (docs/verdicts.md).", "",
              f"- Maps: {rule.text()}.",

@@ -1,6 +1,6 @@
 """The flights of the robustness maps (``flight-robustness``): one function per kind of
 controller flies many points of its maps in one run and returns their figures (JSON-ready).
-What each controller flies and how it is judged: ``flight_bringup.robustness``.
+What each controller flies and how it is judged: ``flight_campaigns.robustness``.
 
 The batch flights fly the compiled batch simulator where it can be built
 (``quad_model.batch_kernel``, the numpy loop's results), else numpy; FLIGHT_BATCH_SIM
@@ -206,7 +206,7 @@ def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]],
     from quad_model import hover_state, load_params
 
     from .estimated_loop import fly_estimated
-    from .scenario import load_scenario
+    from flight_bringup.scenario import load_scenario
 
     p = load_params()
     starts = point_starts(keys, n, seed_set, lambda k, rng: hover_states(k, policy.adaptive, rng=rng))
@@ -268,7 +268,7 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int,
     from quad_model import BatchSimulator, Disturbance, load_params
     from quad_model.crash import CrashRules
 
-    from .scenario import load_scenario, track_corners
+    from flight_bringup.scenario import load_scenario, track_corners
 
     policy = GcnetPolicy.load(model_path(TRACK_CONTROLLERS[controller]))
     p = load_params()
@@ -461,7 +461,7 @@ def with_side_weight(axis: str, value: float) -> dict:
     mass, plus the gap (an added-mass gap adds to the weight's mass)."""
     import copy
 
-    from .scenario import _deep_merge
+    from flight_bringup.scenario import _deep_merge
 
     weight = copy.deepcopy(side_weight())
     gap = AXES[axis].overrides(value)

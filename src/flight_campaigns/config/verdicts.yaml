@@ -1,6 +1,6 @@
 # Pre-registered verdict rules: how each claim of the paper is judged (reports/README.md, made by
 # flight-experiment report all) and how the robustness maps and the sag curve judge a point
-# (reports/robustness_maps.md, made by flight-robustness report). Schema: flight_bringup.verdicts.
+# (reports/robustness_maps.md, made by flight-robustness report). Schema: flight_campaigns.verdicts.
 #
 # These rules are fixed before the flights they judge. A rule changes only in a commit of its own
 # whose message says why, never in the same commit as the figures it judges (docs/verdicts.md).

@@ -11,7 +11,7 @@ rule (its duration, or a crash: ``flight_analysis.summary.ended_by_rule``) is no
 so an interrupted run continues where it stopped. A flight that ended early (a node's death, a
 storage fault, a signal) is marked failed, never reported, and flown again by the next ``run``
 (which then exits 3 while any is left). ``run`` ends with the experiment's report
-(flight_analysis.experiments).
+(flight_analysis.experiment_reports).
 """
 from __future__ import annotations
 
@@ -33,10 +33,11 @@ from quad_model.schema import Section, not_below, validate
 
 from flight_analysis.summary import ended_by_rule
 
-from .launcher import EXIT_BAD_INPUT, EXIT_FAILED, LaunchError, RunFailed, RunInterrupted, run_scenario
-from .scenario import SCENARIO_DIR, ScenarioError, _deep_merge, load_scenario
+from flight_bringup.launcher import EXIT_BAD_INPUT, EXIT_FAILED, LaunchError, RunFailed, RunInterrupted, run_scenario
+from flight_bringup.scenario import ScenarioError, _deep_merge, load_scenario
+from . import CONFIG_DIR
 
-EXPERIMENTS_FILE = SCENARIO_DIR.parent / "experiments.yaml"
+EXPERIMENTS_FILE = CONFIG_DIR / "experiments.yaml"
 
 
 @dataclass
@@ -313,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flight-experiment: unknown experiment(s) {unknown}; known: {list(exps)}", file=sys.stderr)
         return 2
     out, reports = Path(args.out), Path(args.reports)
-    from flight_analysis.experiments import report_experiments
+    from flight_analysis.experiment_reports import report_experiments
 
     t_all = time.monotonic()
     unfinished: FlightsFailed | None = None

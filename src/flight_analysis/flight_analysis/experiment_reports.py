@@ -232,7 +232,7 @@ def weight_verdict(r: dict, rule) -> tuple[str, bool | None]:
 def claims(facts: dict, rules) -> list[str]:
     """The paper's claims next to what the flights show (text from the figures, never assumed),
     each judged by its pre-registered rule (``rules``: verdicts.yaml's claims section,
-    ``flight_bringup.verdicts.Claims``), which the row prints beside its verdict."""
+    ``flight_campaigns.verdicts.Claims``), which the row prints beside its verdict."""
     out = ["| # | paper | our flights | rule (config/verdicts.yaml) | agrees? |", "|---|---|---|---|---|"]
     h = facts.get("hover_square", {})
 
@@ -292,7 +292,7 @@ SAG_CURVE_FILE = Path("robustness_maps") / "sag_curve.json"
 
 
 def sag_claim_lines(curve: dict) -> list[str]:
-    """Claim 5 said as it is, from the sag curve (``flight_bringup.robustness_sag``): which battery
+    """Claim 5 said as it is, from the sag curve (``flight_campaigns.robustness_sag``): which battery
     sags make the DFBC with the side weight first fail at the paper's alpha, that this sag is
     fitted, and the G&CNet's margin to its own first failing sag."""
     paper = curve["paper_first_failing_alpha"]
@@ -351,7 +351,7 @@ def report_experiments(names: list[str], exps: dict, out: Path, reports: Path, r
     facts_file.write_text(json.dumps(facts_all, indent=2, default=float))
     text = ["# The paper's claims against our flights", "",
             "Every figure below comes from the recorded bags (`flight-experiment report all` rebuilds it). Each "
-            "verdict comes from the rule printed beside it, fixed in `src/flight_bringup/config/verdicts.yaml` "
+            "verdict comes from the rule printed beside it, fixed in `src/flight_campaigns/config/verdicts.yaml` "
             "before the flights it judges; a rule changes only in a commit of its own that says why, never in "
             "the same commit as the figures it judges (docs/verdicts.md).", ""]
     text += claims(facts_all, rules) + [""]
