@@ -46,6 +46,17 @@ def die_with_parent(sig: int = signal.SIGTERM) -> Callable[[], None] | None:
     return preexec
 
 
+def pool_worker_dies_with(parent: int) -> None:
+    """A process pool's ``initializer`` (``initargs=(os.getpid(),)``): the worker gets SIGTERM when
+    the pool's owner ``parent`` ends, even by SIGKILL, instead of computing on as an orphan (a
+    sweep's worker outlives a killed sweep by its whole batch otherwise); it exits at once when
+    the owner is already gone."""
+    if _prctl is not None:
+        _prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != parent:
+        os._exit(1)
+
+
 def run_fds() -> tuple[int, ...]:
     """The run's descriptors this process inherited (RUN_FDS_ENV), those still open, for pass_fds."""
     out = []

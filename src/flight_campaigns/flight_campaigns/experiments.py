@@ -35,6 +35,7 @@ from flight_analysis.summary import ended_by_rule
 
 from flight_bringup.launcher import EXIT_BAD_INPUT, EXIT_FAILED, LaunchError, RunFailed, RunInterrupted, run_scenario
 from flight_bringup.scenario import ScenarioError, _deep_merge, load_scenario
+from flight_bringup.lifetime import pool_worker_dies_with
 from . import CONFIG_DIR
 
 EXPERIMENTS_FILE = CONFIG_DIR / "experiments.yaml"
@@ -243,7 +244,8 @@ def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> d
             settle(si, k, s)
             report(streams[si][k], s, time.monotonic() - t0)
     else:
-        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=pool_worker_dies_with,
+                                    initargs=(os.getpid(),)) as pool:
             running: dict[cf.Future, tuple[int, int]] = {}
             try:
                 while True:

@@ -60,6 +60,7 @@ import time
 from pathlib import Path
 
 from quad_sim.gaps import AXES
+from flight_bringup.lifetime import pool_worker_dies_with
 
 from .robustness_flights import (CONTROLLERS, DFBC_CONTROLLERS, HOVER_CONTROLLERS, TRACK_CONTROLLERS,
                                  WEIGHT_ALPHAS, WEIGHT_CONTROLLER, WEIGHT_GAPS, WINDOW, fly_points)
@@ -143,7 +144,8 @@ def sweep(out: Path, controllers: list[str], axes: list[str], n: int, jobs: int 
         for c, keys, s in runs:
             land(fly_points(c, keys, count[c], window, s))
     else:
-        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=pool_worker_dies_with,
+                                    initargs=(os.getpid(),)) as pool:
             futs = [pool.submit(fly_points, c, keys, count[c], window, s) for c, keys, s in runs]
             for fut in cf.as_completed(futs):
                 land(fut.result())

@@ -14,12 +14,14 @@ Pure (no rclpy).
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 from flight_analysis.intervals import wilson
+from flight_bringup.lifetime import pool_worker_dies_with
 
 from .robustness_flights import TRACK_CONTROLLERS, point_rng, track_start_states
 from .verdicts import verdicts
@@ -135,7 +137,8 @@ def sag_sweep(out: Path, starts: int, jobs: int = 1, sags: list[float] | None = 
         for s in todo:
             land(fly_dfbc_sag(s, starts, alphas))
     else:
-        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=pool_worker_dies_with,
+                                    initargs=(os.getpid(),)) as pool:
             for fut in cf.as_completed([pool.submit(fly_dfbc_sag, s, starts, alphas) for s in todo]):
                 land(fut.result())
     return [dfbc[s] for s in sags], [gcnet[s] for s in sags]
