@@ -1,6 +1,6 @@
 """The fault matrix: graph flights with faults flown on purpose, judged from their bags.
 
-Each fault of flight_ros.faults is flown at least once: the failsafe (or the plant's own, when
+Each fault of quad_model.faults is flown at least once: the failsafe (or the plant's own, when
 the controller is the one gone) must fire within one control period of the fault, the flight end
 or recover as its policy says, the bag be readable to the end with the fault recorded, and
 nothing published before the fault be missing from it.

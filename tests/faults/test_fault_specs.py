@@ -9,7 +9,7 @@ from nav_msgs.msg import Odometry
 
 from flight_analysis.fault_summary import fault_summary
 from flight_bringup.scenario import ScenarioError, load_scenario
-from flight_ros.faults import TopicFaults, corrupt, decode, encode, parse_faults, process_actions
+from quad_model.faults import TopicFaults, corrupt, decode, encode, parse_faults, process_actions
 from flight_ros.join import StampJoin
 from flight_ros.messages import rotor_msg, stamp_ns
 from quad_model import guard

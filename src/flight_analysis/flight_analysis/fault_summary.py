@@ -9,7 +9,7 @@ counts (plant), ``node_died`` / ``respawned`` (launcher).
 """
 from __future__ import annotations
 
-from flight_ros.faults import Fault
+from quad_model.faults import Fault
 
 #: s, a failsafe later than this after a fault's end is not counted as the fault's doing
 ATTRIBUTION_WINDOW = 0.5

@@ -21,7 +21,7 @@ import subprocess
 import threading
 import time
 
-from flight_ros.faults import process_actions
+from quad_model.faults import process_actions
 from flight_ros.messages import EventSigner, end_event
 from flight_ros.node import SignedPublisher
 

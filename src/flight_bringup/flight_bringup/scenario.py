@@ -34,7 +34,7 @@ parameters of each node of the graph (written to a --params-file by the launcher
       params: {...}               # extra parameters of the controller node
     record: {storage: mcap, segment_seconds: 1.0}   # 0: one indexed file for the whole flight
     compose: all                  # process arrangement: all | chain | separate (flight_bringup.launcher)
-    faults:                       # faults flown on purpose (flight_ros.faults): kill, freeze, starve a
+    faults:                       # faults flown on purpose (quad_model.faults): kill, freeze, starve a
       - {kind: kill, node: ekf, at: 1.0, signal: SIGKILL}   # node; drop, corrupt a topic; a rogue commander
     on_death: {ekf: respawn}      # node -> end (default) | continue | respawn
 """
@@ -49,7 +49,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, field_validator
 
-from flight_ros.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
+from quad_model.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
 from quad_model import vehicle_names
 from quad_model.controller_plugin import ControllerError, ControllerSection, Flight, controller_sections
 from quad_model.params import DEFAULT_VEHICLE

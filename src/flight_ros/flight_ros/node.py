@@ -8,7 +8,7 @@ DDS otherwise; wall time spent in its callbacks summed per tick (``tick_timer.su
 
 Parameters every FlightNode takes (``BASE_PARAMETERS``), set by the launcher: ``faults``
 (the drop / corrupt faults of the topics this node publishes, applied at the source, see
-``flight_ros.faults``) and ``start_after`` (a respawned node: it ignores inputs stamped before
+``quad_model.faults``) and ``start_after`` (a respawned node: it ignores inputs stamped before
 it); a third, ``expect_subscribers``, tells a respawned node how many subscribers its streams
 must have matched before it says it is ready.
 
@@ -33,7 +33,7 @@ from quad_model import guard, topics
 
 from . import intra
 from .cdr import MalformedMessage, deserializer, leading_stamp_ns, serialize
-from .faults import TopicFaults, decode
+from quad_model.faults import TopicFaults, decode
 from .messages import EventSigner, end_event, stamp_ns
 from .params import Param, declare_table, help_text, parse_counts, parse_senders, read_only_reason
 from .qos import LATCHED_QOS, STREAM_QOS
