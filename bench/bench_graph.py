@@ -89,10 +89,10 @@ def host_speed(repeats: int = 3) -> float:
     every step compiled): across versions, compare ``reference_speed``."""
     from quad_model import load_params
     from state_estimator import EkfConfig, MocapImuEkf
-    from state_estimator.synthetic_flight import feed_ekf, figure_eight, fly, synthesize_imu, synthesize_mocap
+    from state_estimator.synthetic_flight import feed_ekf, figure_eight, fly_reference, synthesize_imu, synthesize_mocap
 
     p = load_params()
-    fl = fly(p, figure_eight(), 1.0)
+    fl = fly_reference(p, figure_eight(), 1.0)
     rng = np.random.default_rng(0)
     imu, mocap = synthesize_imu(fl, p, rng), synthesize_mocap(fl, rng, latency=0.01)
     best = 0.0

@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 
 from gcnet_training.dataset import DEFAULT_WALK_STEP, walk_states  # noqa: E402
 from gcnet_training.ocp import EnergyOptimalOCP  # noqa: E402
-from gcnet_training.scenarios import load_scenario  # noqa: E402
+from gcnet_training.scenarios import load_ocp_scenario  # noqa: E402
 
 FN_KEYS = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g", "t_wall_nlp_hess_l")
 
@@ -84,7 +84,7 @@ def main() -> None:
     ap.add_argument("--walk-step", type=float, default=DEFAULT_WALK_STEP, help="random-walk step [box widths]")
     ap.add_argument("--one-worker-only", action="store_true", help="skip the 2-worker run")
     a = ap.parse_args()
-    load_scenario(a.scenario)
+    load_ocp_scenario(a.scenario)
     print(f"OCP benchmark: {a.scenario}, N={a.N}, {a.n} warm-started solves per worker, walk step {a.walk_step}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     one = run_walk((a.scenario, a.N, 0, a.n, a.walk_step))

@@ -22,7 +22,7 @@ from gcnet_controller.models import MODEL_DIR, SHIPPED, model_path
 from gcnet_controller.policy import GcnetPolicy, ModelError, expected_inputs
 from gcnet_training.export import main as export_main
 from gcnet_training.model_card import main as ship_main
-from gcnet_training.scenarios import load_scenario
+from gcnet_training.scenarios import load_ocp_scenario
 from quad_model import load_params
 from quad_model.trim import hover_rpm
 
@@ -44,7 +44,7 @@ def _ort(path) -> ort.InferenceSession:
 def _box(name: str, n: int = N_BOX, seed: int = 7) -> np.ndarray:
     """(n, n_inputs) float32 states drawn uniformly from the model's training box."""
     meta = {p.key: p.value for p in onnx.load(str(model_path(name))).metadata_props}
-    return load_scenario(meta["scenario"]).sample_uniform(np.random.default_rng(seed), n).astype(np.float32)
+    return load_ocp_scenario(meta["scenario"]).sample_uniform(np.random.default_rng(seed), n).astype(np.float32)
 
 
 def _strict_library(h: Path, c: Path, tmp: Path, extra: tuple[str, ...] = ()) -> ctypes.CDLL:

@@ -13,7 +13,7 @@ from gcnet_training import ocp as ocp_module
 from gcnet_training.dataset import (DatasetError, generate, is_test, iter_shards, load_samples,
                                     load_trajectories, read_manifest, walk_states)
 from gcnet_training.dataset_cli import main as cli_main
-from gcnet_training.scenarios import ScenarioError, load_scenario
+from gcnet_training.scenarios import OcpScenarioError, load_ocp_scenario
 
 N_TEST = 20
 REF = dict(scenario="hover_adaptive", N=N_TEST, shard_size=2, seed=7)
@@ -41,7 +41,7 @@ def _assert_same_trajectories(a, b):
 
 
 def test_walk_is_deterministic_in_the_box_and_covers_it():
-    sc = load_scenario("waypoint_adaptive")
+    sc = load_ocp_scenario("waypoint_adaptive")
     a = walk_states(sc, 3, 5, 3000)
     np.testing.assert_array_equal(a, walk_states(sc, 3, 5, 3000))
     assert not np.array_equal(a[:10], walk_states(sc, 3, 6, 10))
@@ -163,7 +163,7 @@ def test_failed_solves_are_recorded_and_never_sampled(tmp_path, monkeypatch):
 
 
 def test_bad_requests_give_clear_errors(reference, tmp_path):
-    with pytest.raises(ScenarioError, match="unknown scenario 'hover_fast'"):
+    with pytest.raises(OcpScenarioError, match="unknown scenario 'hover_fast'"):
         generate("hover_fast", 10, tmp_path / "a", progress=False)
     for count in (0, -3, 2.5, True):
         with pytest.raises(DatasetError, match="count must be an integer >= 1"):
@@ -231,7 +231,7 @@ def test_near_region_dataset_joins_the_full_one_in_training(reference, tmp_path)
     from gcnet_training.train import load_training_data
 
     near = tmp_path / "near"
-    generate(load_scenario("hover_adaptive", region="near"), 20, near, workers=1, seed=8, N=N_TEST,
+    generate(load_ocp_scenario("hover_adaptive", region="near"), 20, near, workers=1, seed=8, N=N_TEST,
              shard_size=10, progress=False)
     m = read_manifest(near)
     assert m["region"] == "near" and m["box"]["x"] == [-0.6, 0.6]
@@ -269,7 +269,7 @@ def test_repeat_weighs_a_dataset_in_training_but_not_in_the_test_split(reference
     from gcnet_training.train import load_training_data
 
     near = tmp_path / "near_r"
-    generate(load_scenario("hover_adaptive", region="near"), 10, near, workers=1, seed=9, N=N_TEST,
+    generate(load_ocp_scenario("hover_adaptive", region="near"), 10, near, workers=1, seed=9, N=N_TEST,
              shard_size=10, progress=False)
     plain = load_training_data([reference, near])
     heavy = load_training_data([reference, near], repeat=[1, 3])

@@ -4,7 +4,7 @@ import pytest
 
 from quad_model.frames import rotation_matrix
 from state_estimator import ConfigError, EkfConfig, InputRejected, MocapImuEkf
-from state_estimator.synthetic_flight import (attitude_error, feed_ekf, figure_eight, fly, synthesize_imu,
+from state_estimator.synthetic_flight import (attitude_error, feed_ekf, figure_eight, fly_reference, synthesize_imu,
                                               synthesize_mocap)
 
 SETTLE = 1.0            # s: the filter starts from v = 0 and zero biases
@@ -14,7 +14,7 @@ DROPOUT = (5.0, 5.5)    # s
 @pytest.fixture(scope="module")
 def flight(params):
     """8 s figure eight (~1.3 m/s, up to ~20 deg tilt) with IMU bias and noise, mocap at 120 Hz, 10 ms late."""
-    fl = fly(params, figure_eight(), 8.0)
+    fl = fly_reference(params, figure_eight(), 8.0)
     rng = np.random.default_rng(7)
     imu = synthesize_imu(fl, params, rng)
     mocap = synthesize_mocap(fl, rng, latency=0.01)

@@ -4,7 +4,7 @@ import pytest
 
 from flight_bringup.scenario import load_scenario
 from quad_model import hover_command, hover_state, load_params
-from quad_sim.disturbances import ConfigError, DisturbanceConfig
+from quad_sim.disturbances import PlantConfigError, DisturbanceConfig
 from quad_sim.gaps import AXES, BatchPlant
 from quad_sim.plant import PlantCore
 
@@ -54,9 +54,9 @@ def test_plant_core_caps_commands_by_the_battery_and_delays_them():
     assert np.allclose(late[2:], free[:-2])                  # the same response, two ticks later
     capped = rotors(DisturbanceConfig.from_mapping({"battery_sag": 0.2}), [1.0] * 400)
     assert capped[-1] == pytest.approx(0.8 * lim.w_max, rel=1e-3)
-    with pytest.raises(ConfigError, match="disturbances.battery_sag: input should be less than 1"):
+    with pytest.raises(PlantConfigError, match="disturbances.battery_sag: input should be less than 1"):
         DisturbanceConfig.from_mapping({"battery_sag": 1.5})
-    with pytest.raises(ConfigError, match="disturbances.cmd_delay_ticks: input should be a valid integer"):
+    with pytest.raises(PlantConfigError, match="disturbances.cmd_delay_ticks: input should be a valid integer"):
         DisturbanceConfig.from_mapping({"cmd_delay_ticks": 1.5})
 
 

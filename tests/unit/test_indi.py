@@ -7,7 +7,7 @@ from quad_model.trim import hover_command, hover_state
 
 from dfbc_indi.controller import ROTOR_LIMITS, BatchPolicy, DfbcController, DfbcSetup
 from dfbc_indi.indi import S_PITCH, S_ROLL, S_YAW, IndiGains, IndiTracker, ReferencePoint, TrackerConfigError
-from dfbc_indi.sweep import SweepSpec, fly
+from dfbc_indi.sweep import SweepSpec, fly_dfbc
 
 SETUP = DfbcSetup.load()
 SPEC = SweepSpec.from_mapping(SETUP.raw.get("sweep"))
@@ -82,7 +82,7 @@ def _check_flight(r, rmse_max=0.05, err_max=0.15):
 
 
 def test_tracks_four_laps_at_alpha_one(params, plan):
-    r = fly(plan, params, SETUP.gains, 1.0, SPEC, weight=False, keep_series=True)
+    r = fly_dfbc(plan, params, SETUP.gains, 1.0, SPEC, weight=False, keep_series=True)
     _check_flight(r)
     assert r.saturated_fraction == 0.0
     # lap marks follow the plan, energy grows over the flight
@@ -95,7 +95,7 @@ def test_tracks_four_laps_at_alpha_one(params, plan):
 
 
 def test_tracks_with_the_side_weight_at_alpha_08(params, plan):
-    r = fly(plan, params, SETUP.gains, 0.8, SPEC, weight=True)
+    r = fly_dfbc(plan, params, SETUP.gains, 0.8, SPEC, weight=True)
     _check_flight(r)
 
 

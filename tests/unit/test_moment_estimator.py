@@ -5,7 +5,7 @@ import pytest
 from quad_model.frames import body_velocity
 from state_estimator import ConfigError, InputRejected
 from state_estimator.moment_estimator import MomentEstimator, MomentEstimatorConfig, offline_moment_estimate
-from state_estimator.synthetic_flight import figure_eight, fly, hover_at, synthesize_imu
+from state_estimator.synthetic_flight import figure_eight, fly_reference, hover_at, synthesize_imu
 
 M_EXT = np.array([0.03, -0.02, 0.005])   # N m, inside the adaptive training box
 T_STEP = 1.0                             # s, the disturbance switches on in hover
@@ -25,7 +25,7 @@ def _online(params, imu, vb, config=None):
 @pytest.fixture(scope="module")
 def step_flight(params):
     """Hover at 1.5 m; a constant external moment acts from T_STEP on (the pilot holds hover against it)."""
-    fl = fly(params, hover_at(), 3.0, m_ext=lambda t: M_EXT if t >= T_STEP else np.zeros(3))
+    fl = fly_reference(params, hover_at(), 3.0, m_ext=lambda t: M_EXT if t >= T_STEP else np.zeros(3))
     return fl, *_sensors(params, fl, seed=0)
 
 
@@ -46,7 +46,7 @@ def test_converges_to_injected_moment_within_1s(params, step_flight):
 
 
 def test_zero_mismatch_in_dynamic_flight_stays_near_zero(params):
-    fl = fly(params, figure_eight(), 4.0)
+    fl = fly_reference(params, figure_eight(), 4.0)
     imu, vb = _sensors(params, fl, seed=1)
     _, m = _online(params, imu, vb)
     s = imu.t >= 0.5

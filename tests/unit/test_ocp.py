@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gcnet_training.ocp import EnergyOptimalOCP, symbolic_dynamics
-from gcnet_training.scenarios import ScenarioError, load_scenario, read_scenarios_file, scenario_from_mapping
+from gcnet_training.scenarios import OcpScenarioError, load_ocp_scenario, read_scenarios_file, ocp_scenario_from_mapping
 from quad_model import hover_command, hover_rpm, hover_state, state_derivative
 
 N_TEST = 20  # small grids keep the tests fast; the transcription is the same at N = 100
@@ -165,8 +165,8 @@ def test_bad_inputs_give_clear_errors(ocps):
         ocps["hover_nominal"].solve(np.full(16, np.nan))
     with pytest.raises(ValueError, match="N"):
         EnergyOptimalOCP("hover_nominal", 1)
-    with pytest.raises(ScenarioError, match="unknown scenario 'hover'"):
-        load_scenario("hover")
+    with pytest.raises(OcpScenarioError, match="unknown scenario 'hover'"):
+        load_ocp_scenario("hover")
 
 
 def _broken(mutate):
@@ -191,23 +191,23 @@ def _broken(mutate):
     (lambda d: d["targets"]["hover"].update(min_vx=1.0), r"targets.hover.min_vx' does not apply"),
 ])
 def test_bad_scenario_boxes_name_the_key(params, mutate, message):
-    with pytest.raises(ScenarioError, match=message):
-        scenario_from_mapping("hover_nominal", _broken(mutate), params, "test.yaml")
+    with pytest.raises(OcpScenarioError, match=message):
+        ocp_scenario_from_mapping("hover_nominal", _broken(mutate), params, "test.yaml")
 
 
 def test_waypoint_speed_floor_is_checked_and_recorded(params):
     data = _broken(lambda d: d["targets"]["waypoint"].update(min_vx=-1))
-    with pytest.raises(ScenarioError, match=r"targets.waypoint.min_vx' must be in \[0, 10\]"):
-        scenario_from_mapping("waypoint_adaptive", data, params, "test.yaml")
-    w = load_scenario("waypoint_adaptive")
+    with pytest.raises(OcpScenarioError, match=r"targets.waypoint.min_vx' must be in \[0, 10\]"):
+        ocp_scenario_from_mapping("waypoint_adaptive", data, params, "test.yaml")
+    w = load_ocp_scenario("waypoint_adaptive")
     assert w.target_dict() == {"kind": "waypoint", "psi": pytest.approx(math.pi / 4), "min_vx": 1.0}
-    assert "min_vx" not in load_scenario("hover_nominal").target_dict()
+    assert "min_vx" not in load_ocp_scenario("hover_nominal").target_dict()
 
 
 def test_scenarios_follow_spec_section_2():
-    h = load_scenario("hover_adaptive")
-    w = load_scenario("waypoint_adaptive")
-    n = load_scenario("hover_nominal")
+    h = load_ocp_scenario("hover_adaptive")
+    w = load_ocp_scenario("waypoint_adaptive")
+    n = load_ocp_scenario("hover_nominal")
     assert (n.nx, h.nx, w.nx) == (16, 19, 19)
     assert (h.limits.w_min, h.limits.w_max, w.limits.w_min, w.limits.w_max) == (5000, 10000, 3000, 12000)
     assert h.box_dict()["phi"] == pytest.approx([-2 * math.pi / 9, 2 * math.pi / 9])
@@ -218,17 +218,17 @@ def test_scenarios_follow_spec_section_2():
 
 
 def test_near_region_is_a_smaller_box_of_the_same_problem():
-    full = load_scenario("hover_adaptive")
-    near = load_scenario("hover_adaptive", region="near")
+    full = load_ocp_scenario("hover_adaptive")
+    near = load_ocp_scenario("hover_adaptive", region="near")
     assert near.region == "near" and full.region == "full"
     assert (near.name, near.target, near.limits, near.nx) == (full.name, full.target, full.limits, full.nx)
     assert np.all(near.box_low >= full.box_low) and np.all(near.box_high <= full.box_high)
     assert np.all(near.box_high[:3] <= 0.6)                          # around the target
     np.testing.assert_array_equal(near.box_low[16:], full.box_low[16:])   # M_ext: the whole range
-    with pytest.raises(ScenarioError, match="unknown region 'far'.*known: \\['full', 'near', 'rest'\\]"):
-        load_scenario("hover_nominal", region="far")
-    with pytest.raises(ScenarioError, match="unknown region 'near' of scenario 'waypoint_adaptive'"):
-        load_scenario("waypoint_adaptive", region="near")
+    with pytest.raises(OcpScenarioError, match="unknown region 'far'.*known: \\['full', 'near', 'rest'\\]"):
+        load_ocp_scenario("hover_nominal", region="far")
+    with pytest.raises(OcpScenarioError, match="unknown region 'near' of scenario 'waypoint_adaptive'"):
+        load_ocp_scenario("waypoint_adaptive", region="near")
 
 
 @pytest.mark.parametrize("mutate, message", [
@@ -242,5 +242,5 @@ def test_near_region_is_a_smaller_box_of_the_same_problem():
     (lambda d: d["scenarios"]["hover_nominal"].update(regions=[1, 2]), r"regions' must map"),
 ])
 def test_bad_regions_name_the_key(params, mutate, message):
-    with pytest.raises(ScenarioError, match=message):
-        scenario_from_mapping("hover_nominal", _broken(mutate), params, "test.yaml", region="near")
+    with pytest.raises(OcpScenarioError, match=message):
+        ocp_scenario_from_mapping("hover_nominal", _broken(mutate), params, "test.yaml", region="near")

@@ -7,7 +7,7 @@ import pytest
 from gcnet_training.dataset import INITIAL_STATES_NAME, DatasetError, generate, iter_shards, read_manifest
 from gcnet_training.onpolicy import failing_starts, visited_states
 from gcnet_training.onpolicy_dataset import generate_onpolicy
-from gcnet_training.scenarios import load_scenario
+from gcnet_training.scenarios import load_ocp_scenario
 from quad_model import hover_command, hover_state
 
 N_TEST = 20
@@ -44,7 +44,7 @@ def test_visited_states_follow_the_flights(params, tmp_path, constant_model):
 
 
 def test_given_initial_states_make_a_dataset(tmp_path):
-    sc = load_scenario("hover_nominal")
+    sc = load_ocp_scenario("hover_nominal")
     x0 = sc.sample_uniform(np.random.default_rng(4), 3)
     out = tmp_path / "given"
     m = generate(sc, 3, out, workers=1, N=N_TEST, shard_size=2, progress=False, initial_states=x0,
@@ -85,7 +85,7 @@ def test_box_starts_solve_the_fresh_draws_and_their_flights(tmp_path, hovering):
     m = generate_onpolicy(model, src, flights=3, per_flight=1, out=out, workers=1, seed=5, N=N_TEST,
                           shard_size=6, progress=False, start="box", log=lambda s: None)
     states = np.load(out / INITIAL_STATES_NAME)
-    sc = load_scenario("hover_nominal")
+    sc = load_ocp_scenario("hover_nominal")
     draws = sc.sample_uniform(np.random.default_rng(5), 3)
     starts = [i for i in range(len(states)) if any(np.array_equal(states[i], d) for d in draws)]
     assert len(starts) == 3 and starts[0] == 0 and 3 <= m["count"] <= 6
@@ -116,7 +116,7 @@ def test_failure_starts_keep_only_draws_whose_flights_fail(tmp_path, hovering):
     m = generate_onpolicy(model, src, flights=2, per_flight=1, out=out, workers=1, seed=6, N=N_TEST,
                           shard_size=4, progress=False, start="failures", candidates=5, log=logs.append)
     states = np.load(out / INITIAL_STATES_NAME)
-    draws = load_scenario("hover_nominal").sample_uniform(np.random.default_rng(6), 5)
+    draws = load_ocp_scenario("hover_nominal").sample_uniform(np.random.default_rng(6), 5)
     starts = [d for d in draws if any(np.array_equal(s, d) for s in states)]
     assert len(starts) == 2 and np.array_equal(starts[0], draws[0]) and np.array_equal(starts[1], draws[1])
     assert m["walk"]["source"]["candidates"] == 5 and 2 <= m["count"] <= 4

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from quad_model import BatchSimulator, Disturbance, hover_command, hover_state
-from quad_sim.disturbances import ConfigError, DisturbanceConfig, DisturbanceState
+from quad_sim.disturbances import PlantConfigError, DisturbanceConfig, DisturbanceState
 from quad_sim.mocap import MocapConfig, MocapCore
 from quad_sim.plant import PlantCore
 from quad_sim.sensors import SensorConfig
@@ -68,13 +68,13 @@ def test_model_scale_and_bad_disturbances(params):
     cfg = DisturbanceConfig.from_mapping({"model_scale": {"kw": 0.95, "tau": 1.5}})
     pp = cfg.plant_params(params)
     assert pp.kw == pytest.approx(0.95 * params.kw) and pp.tau == pytest.approx(0.09)
-    with pytest.raises(ConfigError, match="'kww'"):
+    with pytest.raises(PlantConfigError, match="'kww'"):
         DisturbanceConfig.from_mapping({"model_scale": {"kww": 1.0}}).plant_params(params)
-    with pytest.raises(ConfigError, match="constant_moment"):
+    with pytest.raises(PlantConfigError, match="constant_moment"):
         DisturbanceConfig.from_mapping({"constant_moment": [1, 2]})
-    with pytest.raises(ConfigError, match="disturbances.wind: unknown key"):
+    with pytest.raises(PlantConfigError, match="disturbances.wind: unknown key"):
         DisturbanceConfig.from_mapping({"wind": 3})
-    with pytest.raises(ConfigError, match="side_weight.mass"):
+    with pytest.raises(PlantConfigError, match="side_weight.mass"):
         DisturbanceConfig.from_mapping({"side_weight": {"mass": "heavy"}})
 
 
@@ -94,8 +94,8 @@ def test_mocap_rate_latency_dropouts():
 
 
 def test_mocap_config_errors():
-    with pytest.raises(ConfigError, match=r"mocap.dropouts: window 0: the end must come after the start"):
+    with pytest.raises(PlantConfigError, match=r"mocap.dropouts: window 0: the end must come after the start"):
         MocapConfig.from_mapping({"dropouts": [[1.0, 0.5]]})
-    with pytest.raises(ConfigError, match="rate"):
+    with pytest.raises(PlantConfigError, match="rate"):
         MocapConfig.from_mapping({"rate": 0})
     assert MocapConfig.from_mapping({"attitude_noise_deg": 0.2}).attitude_noise == pytest.approx(math.radians(0.2))

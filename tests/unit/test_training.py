@@ -13,7 +13,7 @@ from gcnet_training.export import export_onnx, parity_error
 from gcnet_training.network import GcNet
 from gcnet_training.ocp import EnergyOptimalOCP
 from gcnet_training.scenario_info import scenario_info
-from gcnet_training.scenarios import load_scenario
+from gcnet_training.scenarios import load_ocp_scenario
 from gcnet_training.train import BEST, CHECKPOINT, LOSS_CURVE, TrainConfig, TrainingData, load_best, train
 from quad_model import load_params
 
@@ -28,7 +28,7 @@ def small_data() -> TrainingData:
     Built in memory in the dataset's sample layout (node and midpoint samples of each
     trajectory, split by trajectory) rather than through shards on disk.
     """
-    scen = load_scenario("hover_nominal")
+    scen = load_ocp_scenario("hover_nominal")
     ocp = EnergyOptimalOCP(scen, N=N_INTERVALS)
     x0s = scen.sample_uniform(np.random.default_rng(3), N_TRAJ)
     sols = [ocp.solve(x0) for x0 in x0s]
@@ -141,7 +141,7 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path, constant_model):
     """A hover-command policy holds a vehicle resting at the target (success, exact energy) and
     never brings one 1 m away there (failure); a waypoint flight through the origin along the
     heading passes, one beside it does not."""
-    from gcnet_training.evaluate import fly
+    from gcnet_training.evaluate import fly_policy
     from quad_model import hover_command, hover_state
 
     lim = params.limits("hover")
@@ -149,7 +149,7 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path, constant_model):
     pol = constant_model(tmp_path / "h.onnx", uh)
     x0 = np.stack([hover_state(params), hover_state(params, position=(1.0, 0.0, 0.0))])
     T = np.array([0.5, 0.5])
-    m = fly(pol, x0, T, E_opt=np.array([1.0, 1.0]), n_plot=2)
+    m = fly_policy(pol, x0, T, E_opt=np.array([1.0, 1.0]), n_plot=2)
     assert m.success.tolist() == [True, False]
     assert not m.crashed.any()
     np.testing.assert_allclose(m.energy, 4 * uh ** 2 * 0.5, rtol=1e-2)
@@ -166,7 +166,7 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path, constant_model):
     x0[2, 5] = -0.5    # climbing at 19.5 deg: the course is still along the heading
     x0[3, 3:5] = [1.2, 0.8]   # 11 deg off the heading: course error
     x0 = np.hstack([x0, np.zeros((4, 3))])
-    m = fly(wp, x0, np.full(4, 0.3), np.ones(4), m_ext=np.zeros((4, 3)), n_plot=4)
+    m = fly_policy(wp, x0, np.full(4, 0.3), np.ones(4), m_ext=np.zeros((4, 3)), n_plot=4)
     assert m.success.tolist() == [True, False, True, False]
     # 0.18 m to the sphere at 1.41 m/s; a constant command later tilts over, after the pass
     assert 0.1 < m.arrival[0] < 0.16 and np.isnan(m.arrival[1])
@@ -177,13 +177,13 @@ def test_evaluation_criteria_on_known_flights(params, tmp_path, constant_model):
 
 def test_evaluation_report_breaks_success_down_by_held_out_source(params, tmp_path, constant_model):
     """Correlated walk states and independent fresh draws are reported apart, each with its count."""
-    from gcnet_training.evaluate import HeldOut, fly, write_report
+    from gcnet_training.evaluate import HeldOut, fly_policy, write_report
     from quad_model import hover_command, hover_state
 
     pol = constant_model(tmp_path / "h.onnx", float(hover_command(params, params.limits("hover"))))
     x0 = np.stack([hover_state(params), hover_state(params, position=(1.0, 0.0, 0.0)), hover_state(params)])
     held = HeldOut(x0, np.full(3, 0.5), np.ones(3), np.array(["fresh", "fresh", "test-split"], dtype=object))
-    results = {"nominal model, no M_ext": fly(pol, held.x0, held.T_opt, held.E_opt, n_plot=3)}
+    results = {"nominal model, no M_ext": fly_policy(pol, held.x0, held.T_opt, held.E_opt, n_plot=3)}
     metrics = write_report(tmp_path / "eval", tmp_path / "h.onnx", "hover_nominal", held, results)
     per = metrics["by_source"]["nominal model, no M_ext"]
     assert per["fresh"] == {"n": 2, "success_fraction": 0.5, "crashes": 0}
@@ -195,7 +195,7 @@ def test_evaluation_report_breaks_success_down_by_held_out_source(params, tmp_pa
 def test_unsolved_box_draws_give_a_large_sample_success_rate(params, tmp_path, constant_model):
     """Flown, not solved: a policy that only hovers fails every uniform draw of the box, and the
     report and the model card's metrics say so."""
-    from gcnet_training.evaluate import HeldOut, fly, unsolved_draw_check, write_report
+    from gcnet_training.evaluate import HeldOut, fly_policy, unsolved_draw_check, write_report
     from quad_model import hover_command, hover_state
 
     model = tmp_path / "h.onnx"
@@ -203,7 +203,7 @@ def test_unsolved_box_draws_give_a_large_sample_success_rate(params, tmp_path, c
     u = unsolved_draw_check(model, "hover_nominal", 6, window=1.0, seed=3)
     assert u["n"] == 6 and u["failures"] == 6 and u["success_fraction"] == 0.0 and u["window_s"] == 1.0
     held = HeldOut(hover_state(params)[None], np.full(1, 0.5), np.ones(1), np.array(["fresh"], dtype=object))
-    results = {"nominal model, no M_ext": fly(pol, held.x0, held.T_opt, held.E_opt, n_plot=1)}
+    results = {"nominal model, no M_ext": fly_policy(pol, held.x0, held.T_opt, held.E_opt, n_plot=1)}
     metrics = write_report(tmp_path / "eval", model, "hover_nominal", held, results, unsolved=u)
     assert metrics["unsolved_draws"] == u
     assert "On 6 further uniform draws of the box (seed 3)" in (tmp_path / "eval" / "report.md").read_text()

@@ -58,7 +58,7 @@ def test_the_dfbc_flies_the_crazyflie_with_the_same_gains():
 
     from dfbc_indi.controller import DfbcSetup
     from dfbc_indi.min_snap import TrackSpec, plan_track
-    from dfbc_indi.sweep import SweepSpec, fly
+    from dfbc_indi.sweep import SweepSpec, fly_dfbc
 
     s = load_scenario("track_dfbc_crazyflie")
     assert s.node_parameters()["dfbc_indi"]["vehicle"] == "crazyflie"
@@ -69,7 +69,7 @@ def test_the_dfbc_flies_the_crazyflie_with_the_same_gains():
     traj = plan_track(TrackSpec(corners, tr.laps, tr.total_time, tr.start_yaw, tr.first_yaw, tr.yaw_step),
                       setup.planner)
     spec = dataclasses.replace(SweepSpec.from_mapping(setup.raw.get("sweep")), laps_flown=2)
-    r = fly(traj, CRAZYFLIE, setup.gains, 1.0, spec, weight=False)
+    r = fly_dfbc(traj, CRAZYFLIE, setup.gains, 1.0, spec, weight=False)
     assert r.outcome == "finished" and r.max_error < 0.02 and r.saturated_fraction == 0.0
 
 

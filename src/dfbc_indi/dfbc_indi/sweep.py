@@ -88,7 +88,7 @@ class FlightResult:
     series: dict = field(default_factory=dict, repr=False)   # t (K,), x (K, 16), u (K, 4), ref (K, 3), E (K,)
 
 
-def fly(trajectory: MinSnapTrajectory, params: VehicleParams, gains: IndiGains, alpha: float,
+def fly_dfbc(trajectory: MinSnapTrajectory, params: VehicleParams, gains: IndiGains, alpha: float,
         spec: SweepSpec, weight: bool, keep_series: bool = False) -> FlightResult:
     """Fly spec.laps_flown laps of ``trajectory`` at ``alpha`` in the batch simulator."""
     lim = params.limits(ROTOR_LIMITS)
@@ -153,7 +153,7 @@ def run_sweep(setup: DfbcSetup, spec: SweepSpec, weights=(False, True), progress
         key = "weight" if weight else "nominal"
         runs = []
         for alpha in spec.alphas():
-            r = fly(trajectory, params, setup.gains, alpha, spec, weight)
+            r = fly_dfbc(trajectory, params, setup.gains, alpha, spec, weight)
             runs.append(r)
             progress(_line(r))
             if r.outcome == "crashed" or (stop_on == "failure" and not r.finished):

@@ -140,7 +140,7 @@ def failed(summary: dict) -> bool:
     return not ended_by_rule(summary)
 
 
-def fly(f: FlightSpec, out: Path, progress: bool = True) -> dict:
+def fly_spec(f: FlightSpec, out: Path, progress: bool = True) -> dict:
     """Fly one flight unless it was flown to its end before; returns the summary (of a failed
     flight too: ``failed(summary)``, ``summary["interrupted"]`` says why). A signal to this
     process (RunInterrupted) stops the flight and goes on up."""
@@ -180,7 +180,7 @@ def experiment_flights(name: str, exps: dict) -> list[list[FlightSpec]]:
 
 def _fly_quietly(f: FlightSpec, out: Path) -> tuple[dict, float]:
     t0 = time.monotonic()
-    return fly(f, out, progress=False), time.monotonic() - t0
+    return fly_spec(f, out, progress=False), time.monotonic() - t0
 
 
 def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> dict[str, list[tuple[FlightSpec, dict]]]:
@@ -240,7 +240,7 @@ def run_experiments(names: list[str], exps: dict, out: Path, jobs: int = 1) -> d
         while (job := next_flight()) is not None:
             si, k = job
             t0 = time.monotonic()
-            s = fly(streams[si][k], out)
+            s = fly_spec(streams[si][k], out)
             settle(si, k, s)
             report(streams[si][k], s, time.monotonic() - t0)
     else:

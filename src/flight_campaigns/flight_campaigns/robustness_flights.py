@@ -58,9 +58,9 @@ def point_rng(seed_set: int, axis: str, value: float) -> np.random.Generator:
 def hover_states(n: int, adaptive: bool, seed: int = SEED, rng: np.random.Generator | None = None) -> np.ndarray:
     """(n, 16) initial states from the near region of the hover box, drawn with ``rng`` (default:
     a generator seeded with ``seed``)."""
-    from gcnet_training.scenarios import load_scenario
+    from gcnet_training.scenarios import load_ocp_scenario
 
-    sc = load_scenario("hover_adaptive" if adaptive else "hover_nominal", region="near")
+    sc = load_ocp_scenario("hover_adaptive" if adaptive else "hover_nominal", region="near")
     return sc.sample_uniform(np.random.default_rng(seed) if rng is None else rng, n)[:, :16]
 
 
@@ -96,7 +96,7 @@ def steady_offset(final_error: np.ndarray, final_speed: np.ndarray) -> np.ndarra
 
 
 class _Recorder:
-    """A policy as ``gcnet_training.evaluate.fly`` calls it (every attribute the policy's), which
+    """A policy as ``gcnet_training.evaluate.fly_policy`` calls it (every attribute the policy's), which
     also records, per vehicle, how many control ticks a rotor command reached the plant's
     reachable limit u_max (a command at or above it is flown as u_max), and the last input's
     position and velocity (one control period before the end)."""
@@ -128,7 +128,7 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
     the batch simulator's cost is mostly per step, so stacking points is what makes a map cheap."""
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy
-    from gcnet_training.evaluate import fly
+    from gcnet_training.evaluate import fly_policy
     from quad_model import load_params
 
     if controller in DFBC_CONTROLLERS:
@@ -150,7 +150,7 @@ def fly_points(controller: str, keys: list[tuple[str, float]], n: int, window: f
     st = BatchPlant.stack(plants, n)
     rec = _Recorder(policy, st.u_max, len(x0))
     t0 = time.perf_counter()
-    m = fly(rec, x0, np.full(len(x0), window), np.ones(len(x0)), plant=st,
+    m = fly_policy(rec, x0, np.full(len(x0), window), np.ones(len(x0)), plant=st,
             moment_lag=estimator_lag(len(x0)), backend=simulator())
     wall = round((time.perf_counter() - t0) / len(keys), 2)
     out = []

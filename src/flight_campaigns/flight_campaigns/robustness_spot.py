@@ -75,7 +75,7 @@ def _spot_hover(controller: str, axis: str, value: float, x0: np.ndarray, out: P
     from flight_analysis.bag_reader import read_flight
     from gcnet_controller.models import model_path
     from gcnet_controller.policy import GcnetPolicy
-    from gcnet_training.evaluate import CRASH_RULES, HOVER_TAIL, fly
+    from gcnet_training.evaluate import CRASH_RULES, HOVER_TAIL, fly_policy
     from quad_model import load_params
 
     from .estimated_loop import fly_estimated
@@ -96,7 +96,7 @@ def _spot_hover(controller: str, axis: str, value: float, x0: np.ndarray, out: P
         batch = {"success": bool(hover_verdicts(res.t, res.truth, res.crashed)[0]), "crashed": bool(res.crashed[0])}
     else:
         plant = BatchPlant.from_overrides(a.overrides(value), p, policy.limits)
-        m = fly(policy, x0[None], np.full(1, WINDOW), np.ones(1), plant=plant, moment_lag=estimator_lag(1))
+        m = fly_policy(policy, x0[None], np.full(1, WINDOW), np.ones(1), plant=plant, moment_lag=estimator_lag(1))
         batch = {"success": bool(m.success[0]), "crashed": bool(m.crashed[0])}
     run = run_scenario(s, out, _fresh(out, f"{controller}_{axis}_{value:g}_{i}"), progress=False)
     fl = read_flight(run.bag, only={"truth"})

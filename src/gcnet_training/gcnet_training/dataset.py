@@ -39,7 +39,7 @@ import numpy as np
 from quad_model import load_params
 
 from .ocp_settings import DEFAULT_N
-from .scenarios import Scenario, ScenarioError, load_scenario
+from .scenarios import OcpScenario, OcpScenarioError, load_ocp_scenario
 
 if TYPE_CHECKING:  # CasADi: imported where a solve needs it, so readers work in the core install
     from .ocp import EnergyOptimalOCP, OCPSolution
@@ -58,7 +58,7 @@ class DatasetError(ValueError):
 
 
 # ------------------------------------------------------------------------ sampling
-def walk_states(scenario: Scenario, seed: int, shard_index: int, count: int,
+def walk_states(scenario: OcpScenario, seed: int, shard_index: int, count: int,
                 step: float = DEFAULT_WALK_STEP) -> np.ndarray:
     """(count, nx) initial states: reflected Gaussian random walk in the box, from (seed, shard).
 
@@ -107,7 +107,7 @@ def is_test(traj_id, manifest: dict) -> np.ndarray:
 class ShardTask:
     """Everything a worker needs to make one shard (picklable, self-contained)."""
 
-    scenario: Scenario
+    scenario: OcpScenario
     N: int
     seed: int
     shard_index: int
@@ -127,7 +127,7 @@ def _worker_init(queue, parent_pid) -> None:
     _progress_queue, _parent_pid = queue, parent_pid
 
 
-def _ocp_for(scenario: Scenario, N: int) -> EnergyOptimalOCP:
+def _ocp_for(scenario: OcpScenario, N: int) -> EnergyOptimalOCP:
     from .ocp import EnergyOptimalOCP
 
     cache = getattr(_local, "ocps", None)
@@ -271,7 +271,7 @@ def model_parameters(params) -> dict[str, float]:
     return {f.name: getattr(params, f.name) for f in fields(params) if f.name != "rotor_limits"}
 
 
-def plan_manifest(scenario: Scenario, count: int, seed: int, N: int, shard_size: int,
+def plan_manifest(scenario: OcpScenario, count: int, seed: int, N: int, shard_size: int,
                   walk_step: float, given: dict | None = None) -> dict[str, Any]:
     """The identity part of a dataset's manifest (what defines its content).
 
@@ -335,7 +335,7 @@ def _existing_shards(out: Path, manifest: dict, old: dict | None, tasks: dict[in
     return list(kept.values())
 
 
-def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, workers: int = 2, seed: int = 0,
+def generate(scenario: str | OcpScenario, count: int, out: str | os.PathLike, workers: int = 2, seed: int = 0,
              N: int = DEFAULT_N, shard_size: int = DEFAULT_SHARD_SIZE, walk_step: float = DEFAULT_WALK_STEP,
              scheduler: str | None = None, progress: bool = True,
              initial_states: np.ndarray | None = None, source: dict | None = None) -> dict:
@@ -350,7 +350,7 @@ def generate(scenario: str | Scenario, count: int, out: str | os.PathLike, worke
     from . import ocp  # noqa: F401  CasADi before anything is created (core install: one line, no folder)
 
     if isinstance(scenario, str):
-        scenario = load_scenario(scenario)
+        scenario = load_ocp_scenario(scenario)
     given = None
     if initial_states is not None:
         initial_states = np.ascontiguousarray(initial_states, dtype=np.float64)
@@ -553,6 +553,6 @@ def load_samples(path: str | os.PathLike, split: str = "train", only_success: bo
             np.repeat(tr["traj_id"].astype(np.int64), K))
 
 
-__all__ = ["DatasetError", "ScenarioError", "ShardTask", "generate", "is_test", "iter_shards",
+__all__ = ["DatasetError", "OcpScenarioError", "ShardTask", "generate", "is_test", "iter_shards",
            "load_samples", "load_trajectories", "plan_manifest", "read_manifest", "solve_shard", "verify_shard",
            "walk_states"]

@@ -19,7 +19,7 @@ import sys
 from .core_install import training_command
 from .dataset import DEFAULT_SHARD_SIZE, DEFAULT_WALK_STEP, DatasetError, generate
 from .ocp_settings import DEFAULT_N
-from .scenarios import FULL_REGION, ScenarioError, load_scenario
+from .scenarios import FULL_REGION, OcpScenarioError, load_ocp_scenario
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -77,8 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "generate":
             try:
-                scenario = load_scenario(args.scenario, region=args.region)
-            except ScenarioError as exc:
+                scenario = load_ocp_scenario(args.scenario, region=args.region)
+            except OcpScenarioError as exc:
                 raise DatasetError(str(exc)) from None
             m = generate(scenario, args.count, args.out, workers=args.workers, seed=args.seed, N=args.N,
                          shard_size=args.shard_size, walk_step=args.walk_step, scheduler=args.scheduler,
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             report = summarize_dataset(args.path, args.plots)
             print(json.dumps(report, indent=1) if args.json else report["text"])
             return 0
-    except (DatasetError, ScenarioError, ValueError) as exc:
+    except (DatasetError, OcpScenarioError, ValueError) as exc:
         print(f"gcnet-dataset: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -41,7 +41,7 @@ from quad_model import BatchSimulator, CrashRules, Disturbance, load_params
 from quad_model.state import NX
 
 from .scenario_info import scenario_info
-from .scenarios import load_scenario
+from .scenarios import load_ocp_scenario
 
 # problem frame: the target is at the origin, so the 0 m NED floor of the default rules would be
 # the target height; a floor 3 m below it and a 10 m arena half-size keep the rules meaningful
@@ -134,7 +134,7 @@ def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100
     """
     from .ocp import EnergyOptimalOCP
 
-    scen = load_scenario(scenario_name)
+    scen = load_ocp_scenario(scenario_name)
     x_all = scen.sample_uniform(np.random.default_rng(seed), n)
     done = {"x0": np.zeros((0, scen.nx)), "T": np.zeros(0), "energy": np.zeros(0),
             "success": np.zeros(0, dtype=bool)}
@@ -240,7 +240,7 @@ class FlightMetrics:
         return d
 
 
-def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarray,
+def fly_policy(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarray,
         m_ext: np.ndarray | None = None, feed_m_ext: bool = True, dt: float = 1e-3,
         n_plot: int = 25, plant=None, moment_lag=None, backend: str = "numpy") -> FlightMetrics:
     """Fly (B, 16) states x0 under ``policy``; m_ext (B, 3) [N m] is a real disturbance.
@@ -337,7 +337,7 @@ def fly(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np.ndarra
 
 
 def fly_unsolved(policy: GcnetPolicy, x0: np.ndarray, window: float) -> FlightMetrics:
-    """Fly (B, nx) states that have no optimal solution yet, judged as by ``fly``.
+    """Fly (B, nx) states that have no optimal solution yet, judged as by ``fly_policy``.
 
     window [s] stands in for the optimal times (hover: the hold must start by window + 2 s;
     waypoint: a crash counts up to window + 0.25 s unless the pass came first): with the
@@ -349,7 +349,7 @@ def fly_unsolved(policy: GcnetPolicy, x0: np.ndarray, window: float) -> FlightMe
     if x0.ndim != 2 or x0.shape[1] != policy.n_inputs:
         raise ValueError(f"x0 must be (B, {policy.n_inputs}), got {x0.shape}")
     B = len(x0)
-    return fly(policy, x0, np.full(B, float(window)), np.ones(B),
+    return fly_policy(policy, x0, np.full(B, float(window)), np.ones(B),
                x0[:, NX:NX + 3] if policy.adaptive else None)
 
 
@@ -363,7 +363,7 @@ def unsolved_draw_check(model: str | os.PathLike, scenario_name: str, n: int, wi
     info = scenario_info(scenario_name)
     pol = GcnetPolicy.load(model, expect_variant=info.variant, expect_task=info.task,
                            expect_limits=info.limits())
-    x0 = load_scenario(scenario_name).sample_uniform(np.random.default_rng(seed), n)
+    x0 = load_ocp_scenario(scenario_name).sample_uniform(np.random.default_rng(seed), n)
     m = fly_unsolved(pol, x0, window)
     return {"n": int(n), "seed": int(seed), "window_s": float(window),
             "success_fraction": float(np.mean(m.success)), "failures": int(np.sum(~m.success)),
@@ -378,15 +378,15 @@ def evaluate(model: str | os.PathLike, held: HeldOut, scenario_name: str,
                            expect_limits=info.limits())
     out: dict[str, FlightMetrics] = {}
     if not info.adaptive:
-        out["nominal model, no M_ext"] = fly(pol, held.x0, held.T_opt, held.E_opt)
+        out["nominal model, no M_ext"] = fly_policy(pol, held.x0, held.T_opt, held.E_opt)
         return out
     m_ext = held.x0[:, NX:NX + 3]
-    out["adaptive model, M_ext known"] = fly(pol, held.x0, held.T_opt, held.E_opt, m_ext)
+    out["adaptive model, M_ext known"] = fly_policy(pol, held.x0, held.T_opt, held.E_opt, m_ext)
     if contrast_model is not None:
         nom = GcnetPolicy.load(contrast_model, expect_variant="nominal", expect_task=info.task,
                                expect_limits=info.limits())
-        out["nominal model, same M_ext"] = fly(nom, held.x0, held.T_opt, held.E_opt, m_ext)
-    out["adaptive model fed M_ext = 0, same M_ext"] = fly(pol, held.x0, held.T_opt, held.E_opt,
+        out["nominal model, same M_ext"] = fly_policy(nom, held.x0, held.T_opt, held.E_opt, m_ext)
+    out["adaptive model fed M_ext = 0, same M_ext"] = fly_policy(pol, held.x0, held.T_opt, held.E_opt,
                                                           m_ext, feed_m_ext=False)
     return out
 

@@ -35,7 +35,7 @@ from quad_model.params import RotorLimits
 from quad_model.state import NX
 
 from .ocp_settings import DEFAULT_N
-from .scenarios import Scenario, load_scenario
+from .scenarios import OcpScenario, load_ocp_scenario
 
 CASADI_OPS = SimpleNamespace(sin=ca.sin, cos=ca.cos, tan=ca.tan)
 # rotor speeds ~1e4 rpm: scaled to ~1 inside the NLP (unscaled: 4x the iterations, FINDINGS.md)
@@ -104,11 +104,11 @@ class OCPSolution:
 class EnergyOptimalOCP:
     """Minimum-energy, free-time OCP of one scenario with N Hermite-Simpson intervals."""
 
-    def __init__(self, scenario: Scenario | str, N: int = DEFAULT_N, params: VehicleParams | None = None,
+    def __init__(self, scenario: OcpScenario | str, N: int = DEFAULT_N, params: VehicleParams | None = None,
                  T_bounds: tuple[float, float] = DEFAULT_T_BOUNDS,
                  max_violation: float = DEFAULT_MAX_VIOLATION) -> None:
         if isinstance(scenario, str):
-            scenario = load_scenario(scenario)
+            scenario = load_ocp_scenario(scenario)
         if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 2:
             raise ValueError(f"N (number of collocation intervals) must be an integer >= 2, got {N!r}")
         if not 0.0 < T_bounds[0] < T_bounds[1]:
@@ -214,7 +214,7 @@ class EnergyOptimalOCP:
         return self.describe_options(self.scenario, self.N, self.T_bounds, self.max_violation)
 
     @staticmethod
-    def describe_options(scenario: Scenario, N: int, T_bounds: tuple[float, float] = DEFAULT_T_BOUNDS,
+    def describe_options(scenario: OcpScenario, N: int, T_bounds: tuple[float, float] = DEFAULT_T_BOUNDS,
                          max_violation: float = DEFAULT_MAX_VIOLATION) -> dict[str, Any]:
         """The options an OCP of (scenario, N) would use, without building it."""
         return {"N": int(N), "transcription": "hermite-simpson-separated, T carried per sample", "rotor_scale": ROTOR_SCALE,

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from quad_model import RotorLimits, load_params
 from quad_model.state import M_EXT_NAMES, M_EXT_UNITS, NX, NX_ADAPTIVE, STATE_NAMES, STATE_UNITS
 
-from .scenarios import load_scenario
+from .scenarios import load_ocp_scenario
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,6 @@ class ScenarioInfo:
 
 def scenario_info(name: str) -> ScenarioInfo:
     """The ScenarioInfo of a scenario of config/scenarios.yaml; unknown names raise ValueError."""
-    s = load_scenario(name)
+    s = load_ocp_scenario(name)
     return ScenarioInfo(name=s.name, task=s.target, variant="adaptive" if s.adaptive else "nominal",
                         limits_name=s.limits_name)

@@ -1,7 +1,7 @@
 """Offline scenarios (SPEC section 2): sampling boxes, targets and rotor limits, from one YAML.
 
-``config/scenarios.yaml`` is the only place these numbers live. ``load_scenario(name)`` gives a
-frozen :class:`Scenario`; errors name the file and the key at fault.
+``config/scenarios.yaml`` is the only place these numbers live. ``load_ocp_scenario(name)`` gives a
+frozen :class:`OcpScenario`; errors name the file and the key at fault.
 """
 from __future__ import annotations
 
@@ -27,12 +27,12 @@ TARGET_KINDS = ("hover", "waypoint")
 FULL_REGION = "full"   # the sampling box of SPEC section 2; other regions are named in the YAML
 
 
-class ScenarioError(ValueError):
+class OcpScenarioError(ValueError):
     """A scenario name, file or box entry is bad (the message names the key)."""
 
 
 @dataclass(frozen=True)
-class Scenario:
+class OcpScenario:
     """One offline problem: its target, rotor limits and uniform sampling box of initial states.
 
     ``box_low``/``box_high``: (nx,) bounds in the units of quad_model.state (rpm for rotors,
@@ -82,18 +82,18 @@ _OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, as
 def parse_number(raw: Any, key: str, source: str = "<scenarios>") -> float:
     """A YAML number or an arithmetic expression of numbers and ``pi`` ("2*pi/9") -> float."""
     if isinstance(raw, bool):
-        raise ScenarioError(f"{source}: key {key!r} must be a number, got {raw!r}")
+        raise OcpScenarioError(f"{source}: key {key!r} must be a number, got {raw!r}")
     if isinstance(raw, (int, float)):
         value = float(raw)
     elif isinstance(raw, str):
         try:
             value = float(_eval(ast.parse(raw.strip(), mode="eval").body))
         except (SyntaxError, ValueError, ZeroDivisionError) as exc:
-            raise ScenarioError(f"{source}: key {key!r}: cannot read {raw!r} as a number ({exc})") from None
+            raise OcpScenarioError(f"{source}: key {key!r}: cannot read {raw!r} as a number ({exc})") from None
     else:
-        raise ScenarioError(f"{source}: key {key!r} must be a number, got {raw!r}")
+        raise OcpScenarioError(f"{source}: key {key!r} must be a number, got {raw!r}")
     if not math.isfinite(value):
-        raise ScenarioError(f"{source}: key {key!r} must be finite, got {raw!r}")
+        raise OcpScenarioError(f"{source}: key {key!r} must be finite, got {raw!r}")
     return value
 
 
@@ -111,7 +111,7 @@ def _eval(node: ast.AST) -> float:
 
 def default_scenarios_path() -> Path:
     """Where scenarios.yaml is: the source tree, else an installed share/gcnet_training/config."""
-    return find_config("gcnet_training", SCENARIOS_FILE_NAME, __file__, ScenarioError)
+    return find_config("gcnet_training", SCENARIOS_FILE_NAME, __file__, OcpScenarioError)
 
 
 def read_scenarios_file(path: str | os.PathLike | None = None) -> tuple[dict, str]:
@@ -120,11 +120,11 @@ def read_scenarios_file(path: str | os.PathLike | None = None) -> tuple[dict, st
     try:
         data = yaml.safe_load(file.read_text())
     except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {file}: {exc.strerror}") from None
+        raise OcpScenarioError(f"cannot read scenario file {file}: {exc.strerror}") from None
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"{file}: malformed YAML: {exc}") from None
+        raise OcpScenarioError(f"{file}: malformed YAML: {exc}") from None
     if not isinstance(data, dict):
-        raise ScenarioError(f"{file}: top level must be a mapping")
+        raise OcpScenarioError(f"{file}: top level must be a mapping")
     return data, str(file)
 
 
@@ -132,7 +132,7 @@ def scenario_names(path: str | os.PathLike | None = None) -> list[str]:
     data, source = read_scenarios_file(path)
     scen = data.get("scenarios")
     if not isinstance(scen, dict) or not scen:
-        raise ScenarioError(f"{source}: key 'scenarios' must map scenario names to definitions")
+        raise OcpScenarioError(f"{source}: key 'scenarios' must map scenario names to definitions")
     return sorted(scen)
 
 
@@ -143,27 +143,27 @@ def _region_box(box: dict, regions, region: str, where: str, source: str,
     Returns (box, YAML key of the region) so that errors name the entry at fault.
     """
     if regions is not None and not isinstance(regions, dict):
-        raise ScenarioError(f"{source}: key '{where}.regions' must map region names to partial boxes")
+        raise OcpScenarioError(f"{source}: key '{where}.regions' must map region names to partial boxes")
     regions = regions or {}
     if FULL_REGION in regions:
-        raise ScenarioError(f"{source}: key '{where}.regions.{FULL_REGION}' is reserved for the box itself")
+        raise OcpScenarioError(f"{source}: key '{where}.regions.{FULL_REGION}' is reserved for the box itself")
     if region == FULL_REGION:
         return box, f"{where}.box"
     if region not in regions:
-        raise ScenarioError(f"unknown region {region!r} of scenario {where.split('.', 1)[1]!r}; known: "
+        raise OcpScenarioError(f"unknown region {region!r} of scenario {where.split('.', 1)[1]!r}; known: "
                             f"{sorted([FULL_REGION, *regions])}")
     key = f"{where}.regions.{region}"
     part = regions[region]
     if not isinstance(part, dict) or not part:
-        raise ScenarioError(f"{source}: key {key!r} must map state names to [low, high]")
+        raise OcpScenarioError(f"{source}: key {key!r} must map state names to [low, high]")
     extra = sorted(set(part) - set(names))
     if extra:
-        raise ScenarioError(f"{source}: key {key!r} has unknown state(s) {', '.join(map(repr, extra))}")
+        raise OcpScenarioError(f"{source}: key {key!r} has unknown state(s) {', '.join(map(repr, extra))}")
     return {**box, **part}, key
 
 
-def scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, source: str = "<scenarios>",
-                          region: str = FULL_REGION) -> Scenario:
+def ocp_scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, source: str = "<scenarios>",
+                          region: str = FULL_REGION) -> OcpScenario:
     """Validate one scenario of a parsed scenarios file (``data`` is the whole file's mapping).
 
     ``region``: 'full' (the box) or a name under the scenario's ``regions`` (a smaller box,
@@ -171,95 +171,95 @@ def scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, sourc
     """
     scenarios = data.get("scenarios")
     if not isinstance(scenarios, dict) or not scenarios:
-        raise ScenarioError(f"{source}: key 'scenarios' must map scenario names to definitions")
+        raise OcpScenarioError(f"{source}: key 'scenarios' must map scenario names to definitions")
     if name not in scenarios:
-        raise ScenarioError(f"unknown scenario {name!r}; known: {sorted(scenarios)}")
+        raise OcpScenarioError(f"unknown scenario {name!r}; known: {sorted(scenarios)}")
     entry = scenarios[name]
     where = f"scenarios.{name}"
     if not isinstance(entry, dict):
-        raise ScenarioError(f"{source}: key {where!r} must be a mapping")
+        raise OcpScenarioError(f"{source}: key {where!r} must be a mapping")
     required = {"target", "rotor_limits", "adaptive", "box"}
     missing = sorted(required - set(entry))
     extra = sorted(set(entry) - required - {"regions"})
     if missing:
-        raise ScenarioError(f"{source}: key {where!r} is missing {', '.join(map(repr, missing))}")
+        raise OcpScenarioError(f"{source}: key {where!r} is missing {', '.join(map(repr, missing))}")
     if extra:
-        raise ScenarioError(f"{source}: key {where!r} has unknown key(s) {', '.join(map(repr, extra))}")
+        raise OcpScenarioError(f"{source}: key {where!r} has unknown key(s) {', '.join(map(repr, extra))}")
     target = entry["target"]
     if target not in TARGET_KINDS:
-        raise ScenarioError(f"{source}: key '{where}.target' must be one of {TARGET_KINDS}, got {target!r}")
+        raise OcpScenarioError(f"{source}: key '{where}.target' must be one of {TARGET_KINDS}, got {target!r}")
     if not isinstance(entry["adaptive"], bool):
-        raise ScenarioError(f"{source}: key '{where}.adaptive' must be true or false, got {entry['adaptive']!r}")
+        raise OcpScenarioError(f"{source}: key '{where}.adaptive' must be true or false, got {entry['adaptive']!r}")
     try:
         limits = params.limits(str(entry["rotor_limits"]))
     except ValueError as exc:
-        raise ScenarioError(f"{source}: key '{where}.rotor_limits': {exc}") from None
+        raise OcpScenarioError(f"{source}: key '{where}.rotor_limits': {exc}") from None
     adaptive = entry["adaptive"]
     names = STATE_NAMES + (M_EXT_NAMES if adaptive else ())
     box = entry["box"]
     if not isinstance(box, dict):
-        raise ScenarioError(f"{source}: key '{where}.box' must map state names to [low, high]")
+        raise OcpScenarioError(f"{source}: key '{where}.box' must map state names to [low, high]")
     box, box_key = _region_box(box, entry.get("regions"), region, where, source, names)
     missing = [n for n in names if n not in box]
     extra = sorted(set(box) - set(names))
     if missing:
-        raise ScenarioError(f"{source}: key '{where}.box' is missing {', '.join(map(repr, missing))}")
+        raise OcpScenarioError(f"{source}: key '{where}.box' is missing {', '.join(map(repr, missing))}")
     if extra:
-        raise ScenarioError(f"{source}: key '{where}.box' has unknown state(s) {', '.join(map(repr, extra))}")
+        raise OcpScenarioError(f"{source}: key '{where}.box' has unknown state(s) {', '.join(map(repr, extra))}")
     low, high = np.zeros(len(names)), np.zeros(len(names))
     for i, n in enumerate(names):
         key, pair = f"{box_key}.{n}", box[n]
         if pair == "limits" and n.startswith("w"):
             pair = [limits.w_min, limits.w_max]
         if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-            raise ScenarioError(f"{source}: key {key!r} must be [low, high], got {pair!r}")
+            raise OcpScenarioError(f"{source}: key {key!r} must be [low, high], got {pair!r}")
         low[i], high[i] = (parse_number(v, key, source) for v in pair)
         if not low[i] <= high[i]:
-            raise ScenarioError(f"{source}: key {key!r} needs low <= high, got {pair!r}")
+            raise OcpScenarioError(f"{source}: key {key!r} needs low <= high, got {pair!r}")
     max_tilt = parse_number(data.get("max_tilt", "80*pi/180"), "max_tilt", source)
     if not 0.0 < max_tilt < math.pi / 2:
-        raise ScenarioError(f"{source}: key 'max_tilt' must lie in (0, pi/2), got {max_tilt}")
+        raise OcpScenarioError(f"{source}: key 'max_tilt' must lie in (0, pi/2), got {max_tilt}")
     for i in (6, 7):
         if max(abs(low[i]), abs(high[i])) >= max_tilt:
-            raise ScenarioError(f"{source}: key '{box_key}.{names[i]}' reaches the tilt limit {max_tilt:.4f} rad")
+            raise OcpScenarioError(f"{source}: key '{box_key}.{names[i]}' reaches the tilt limit {max_tilt:.4f} rad")
     for i in range(12, 16):
         if low[i] < limits.w_min or high[i] > limits.w_max:
-            raise ScenarioError(f"{source}: key '{box_key}.{names[i]}' leaves the rotor limits "
+            raise OcpScenarioError(f"{source}: key '{box_key}.{names[i]}' leaves the rotor limits "
                                 f"{limits.w_min}..{limits.w_max} rpm")
     targets = data.get("targets", {}) or {}
     tgt = targets.get(target, {}) or {}
     if not isinstance(tgt, dict):
-        raise ScenarioError(f"{source}: key 'targets.{target}' must be a mapping")
+        raise OcpScenarioError(f"{source}: key 'targets.{target}' must be a mapping")
     target_psi = parse_number(tgt.get("psi", 0.0), f"targets.{target}.psi", source)
     if target == "hover" and target_psi != 0.0:
-        raise ScenarioError(f"{source}: key 'targets.hover.psi' must be 0 (the hover target is at zero yaw)")
+        raise OcpScenarioError(f"{source}: key 'targets.hover.psi' must be 0 (the hover target is at zero yaw)")
     min_vx = parse_number(tgt.get("min_vx", 0.0), f"targets.{target}.min_vx", source)
     if target == "hover" and "min_vx" in tgt:
-        raise ScenarioError(f"{source}: key 'targets.hover.min_vx' does not apply (the hover target is at rest)")
+        raise OcpScenarioError(f"{source}: key 'targets.hover.min_vx' does not apply (the hover target is at rest)")
     if not 0.0 <= min_vx <= 10.0:
-        raise ScenarioError(f"{source}: key 'targets.{target}.min_vx' must be in [0, 10] m/s, got {min_vx}")
+        raise OcpScenarioError(f"{source}: key 'targets.{target}.min_vx' must be in [0, 10] m/s, got {min_vx}")
     low.flags.writeable = False
     high.flags.writeable = False
-    return Scenario(name=name, target=target, limits_name=str(entry["rotor_limits"]), limits=limits,
+    return OcpScenario(name=name, target=target, limits_name=str(entry["rotor_limits"]), limits=limits,
                     adaptive=adaptive, box_low=low, box_high=high, target_psi=target_psi, max_tilt=max_tilt,
                     region=region, target_min_vx=min_vx)
 
 
-def load_scenario(name: str, params: VehicleParams | None = None,
-                  path: str | os.PathLike | None = None, region: str = FULL_REGION) -> Scenario:
+def load_ocp_scenario(name: str, params: VehicleParams | None = None,
+                  path: str | os.PathLike | None = None, region: str = FULL_REGION) -> OcpScenario:
     """The named scenario ('hover_nominal', 'hover_adaptive', 'waypoint_adaptive') from the YAML,
     with the sampling box of ``region`` ('full' or one of the scenario's ``regions``)."""
     if not isinstance(name, str):
-        raise ScenarioError(f"scenario name must be a string, got {name!r}")
+        raise OcpScenarioError(f"scenario name must be a string, got {name!r}")
     if not isinstance(region, str):
-        raise ScenarioError(f"region name must be a string, got {region!r}")
+        raise OcpScenarioError(f"region name must be a string, got {region!r}")
     if path is None and params is None:
         return _load_default(name, region)
     data, source = read_scenarios_file(path)
-    return scenario_from_mapping(name, data, params if params is not None else load_params(), source, region)
+    return ocp_scenario_from_mapping(name, data, params if params is not None else load_params(), source, region)
 
 
 @lru_cache(maxsize=16)
-def _load_default(name: str, region: str) -> Scenario:
+def _load_default(name: str, region: str) -> OcpScenario:
     data, source = read_scenarios_file(None)
-    return scenario_from_mapping(name, data, load_params(), source, region)
+    return ocp_scenario_from_mapping(name, data, load_params(), source, region)

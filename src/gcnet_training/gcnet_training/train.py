@@ -88,7 +88,7 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def read_manifest(data_dir: str | os.PathLike) -> tuple[dict, str]:
+def manifest_and_hash(data_dir: str | os.PathLike) -> tuple[dict, str]:
     """(manifest dict, sha256 of its bytes) of a dataset folder."""
     path = Path(data_dir) / "manifest.json"
     if not path.is_file():
@@ -111,13 +111,13 @@ def _load_one(data_dir: Path) -> tuple[dict, str, tuple[np.ndarray, ...]]:
     from .dataset import load_samples  # the dataset engineer's reader (contract)
 
     for _attempt in range(5):
-        manifest, sha = read_manifest(data_dir)
+        manifest, sha = manifest_and_hash(data_dir)
         # verify: a shard whose bytes are not the ones the manifest hashed is refused (one line
         # naming the file and both hashes), never trained on; every shard is read for the train
         # split (filtered after reading), so checking here covers the test split's files too
         x_tr, u_tr, t_tr = load_samples(data_dir, split="train", only_success=True, verify=True)
         x_te, u_te, t_te = load_samples(data_dir, split="test", only_success=True)
-        _, sha_after = read_manifest(data_dir)
+        _, sha_after = manifest_and_hash(data_dir)
         if sha_after == sha:
             return manifest, sha, (x_tr, u_tr, t_tr, x_te, u_te, t_te)
     raise RuntimeError(f"{data_dir}/manifest.json kept changing while it was read; retry later")

@@ -25,18 +25,18 @@ import numpy as np
 from quad_model.params import VehicleParams, RotorLimits
 
 
-class ConfigError(ValueError):
+class PlantConfigError(ValueError):
     """A malformed scenario entry or plant parameter (one line naming the file and the key)."""
 
 
 def validate(model, data: Any, source: str, prefix: str):
-    """quad_model.schema.validate, raising ConfigError (pydantic is imported here, on first use)."""
+    """quad_model.schema.validate, raising PlantConfigError (pydantic is imported here, on first use)."""
     from quad_model.schema import SchemaError, validate as check
 
     try:
         return check(model, data, source, prefix)
     except SchemaError as exc:
-        raise ConfigError(str(exc)) from None
+        raise PlantConfigError(str(exc)) from None
 
 #: the bebop.yaml coefficients ``model_scale`` may scale (not the limits, gravity or the mass)
 SCALABLE = tuple(sorted({f.name for f in dataclasses.fields(VehicleParams)}
@@ -68,7 +68,7 @@ class DisturbanceConfig:
         """The plant's own parameter set: the nominal one with model_scale factors applied."""
         unknown = sorted(set(self.model_scale) - set(SCALABLE))
         if unknown:
-            raise ConfigError(f"disturbances.model_scale: {unknown[0]!r} is not a scalable bebop.yaml key; "
+            raise PlantConfigError(f"disturbances.model_scale: {unknown[0]!r} is not a scalable bebop.yaml key; "
                               f"known: {', '.join(SCALABLE)}")
         return dataclasses.replace(nominal, **{k: getattr(nominal, k) * s for k, s in self.model_scale.items()})
 

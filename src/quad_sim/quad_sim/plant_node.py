@@ -63,7 +63,7 @@ from quad_model.crash import CrashRules
 from quad_model.trim import hover_command, hover_state
 from quad_model.units import rpm_to_rad_s
 
-from .disturbances import ConfigError, DisturbanceConfig
+from .disturbances import PlantConfigError, DisturbanceConfig
 from .mocap import MocapConfig, MocapCore
 from .plant import PlantCore
 from .sensors import SensorConfig
@@ -88,7 +88,7 @@ def mocap_config(params: dict) -> MocapConfig:
     launcher did (``schema_checked``)."""
     flat = list(params["mocap.dropouts"])
     if len(flat) % 2 == 1 and flat != [0.0]:
-        raise ConfigError("parameter mocap.dropouts must hold pairs t_start, t_end")
+        raise PlantConfigError("parameter mocap.dropouts must hold pairs t_start, t_end")
     windows = [flat[i:i + 2] for i in range(0, len(flat) - 1, 2)]
     if not params["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
         raw = {k.split(".", 1)[1]: params[k] for k in MOCAP_PARAMETERS if k != "mocap.dropouts"}
@@ -169,7 +169,7 @@ class PlantNode(FlightNode):
         physics_rate, control_rate = P["physics_rate"], P["control_rate"]
         substeps = int(round(physics_rate / control_rate))
         if substeps < 1 or abs(substeps * control_rate - physics_rate) > 1e-6:
-            raise ConfigError("parameter physics_rate must be an integer multiple of control_rate")
+            raise PlantConfigError("parameter physics_rate must be an integer multiple of control_rate")
         self.lockstep = P["lockstep"]
         self.duration = P["duration"]
         self.cmd_timeout = P["cmd_timeout"]
@@ -179,7 +179,7 @@ class PlantNode(FlightNode):
         scale_keys = list(P["disturbances.model_scale_keys"])
         scale_values = list(P["disturbances.model_scale_values"])
         if len(scale_keys) != len(scale_values):
-            raise ConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
+            raise PlantConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
         model_scale = {k: v for k, v in zip(scale_keys, scale_values) if k}
         if not P["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
             DisturbanceConfig.from_mapping({

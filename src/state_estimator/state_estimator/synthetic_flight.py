@@ -100,7 +100,7 @@ class Flight:
     m_ext: np.ndarray   # (K, 3) [N m] external moment acting at each sample
 
 
-def fly(params: VehicleParams, reference: Reference, duration: float, limits: str = "hover",
+def fly_reference(params: VehicleParams, reference: Reference, duration: float, limits: str = "hover",
         m_ext: Callable[[float], np.ndarray] | None = None, feedforward: bool = True,
         dt: float = 1e-3) -> Flight:
     """Fly the pilot along ``reference`` for ``duration`` [s]; ``m_ext(t)`` (3,) [N m] is applied
