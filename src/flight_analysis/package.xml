@@ -9,7 +9,6 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>quad_model</exec_depend>
-  <exec_depend>dfbc_indi</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>

@@ -12,7 +12,6 @@
   <exec_depend>quad_model</exec_depend>
   <exec_depend>quad_sim</exec_depend>
   <exec_depend>state_estimator</exec_depend>
-  <exec_depend>dfbc_indi</exec_depend>
   <exec_depend>flight_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>flight_analysis</exec_depend>

@@ -1,18 +1,6 @@
-# DFBC baseline (SPEC section 5): track, minimum-snap planner, INDI tracker, alpha sweep.
-# The G&CNet consecutive-waypoint flights use the same track corners.
-track:
-  # NED [m], flight order: 4 m along +x, 3 m along +y, back along -x, back along -y
-  # (clockwise seen from above), centred in the 10 x 10 m arena, 1.5 m above the floor.
-  corners:
-    - [-2.0, -1.5, -1.5]
-    - [ 2.0, -1.5, -1.5]
-    - [ 2.0,  1.5, -1.5]
-    - [-2.0,  1.5, -1.5]
-  laps: 10
-  total_time: 40.0        # s, at alpha = 1
-  start_yaw_deg: 0.0      # hover start on corners[0]
-  first_yaw_deg: 45.0     # yaw at corners[1]; +yaw_step at each next waypoint (unwrapped)
-  yaw_step_deg: 90.0
+# DFBC baseline (SPEC section 5): minimum-snap planner, INDI tracker, alpha sweep.
+# track: the experiments' track is quad_model's config/track.yaml (one definition, shared with the
+# G&CNet's track flights); a dfbc.yaml given as config_file may hold a track: section of its own
 planner:
   mu_r: 1.0
   mu_psi: 1.0

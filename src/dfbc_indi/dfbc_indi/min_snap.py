@@ -493,8 +493,14 @@ def default_config_path() -> Path:
 
 
 def track_from_config(cfg: dict, source: str = "<config>") -> TrackSpec:
-    """TrackSpec from the 'track' section (angles in degrees there)."""
-    t = _section(cfg, "track", source)
+    """TrackSpec from the config's 'track' section (angles in degrees there), else the experiments'
+    track (quad_model.track: config/track.yaml)."""
+    if "track" in cfg:
+        t = _section(cfg, "track", source)
+    else:
+        from quad_model.track import track_file, track_section
+
+        t, source = track_section(), str(track_file())
     known = {"corners", "laps", "total_time", "start_yaw_deg", "first_yaw_deg", "yaw_step_deg"}
     _no_extra(t, known, f"{source}: track")
     if "corners" not in t:

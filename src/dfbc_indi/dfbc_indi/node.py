@@ -48,7 +48,7 @@ def _defaults():
     setup = DfbcSetup.load()
     tr, g = setup.track, setup.gains
     table = {
-        "config_file": Param("", "another dfbc.yaml for the track, planner and gains; empty: the package's"),
+        "config_file": Param("", "another dfbc.yaml for the planner and gains (and a track of its own); empty: the package's"),
         "alpha": Param(1.0, "time scale of the plan: p(alpha t); > 1 flies faster"),
         "corners": Param([float(v) for v in tr.corners.ravel()], "m, NED track corners as a flat x, y, z list"),
         "laps": Param(int(tr.laps), "laps of the plan"),

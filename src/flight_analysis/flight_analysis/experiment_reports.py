@@ -149,10 +149,10 @@ def track_section(flights: dict, figdir: Path, tag: str) -> tuple[list[str], dic
 
 
 def _track_corners() -> np.ndarray:
-    """(4, 3) the track's corners [m], from their one definition (dfbc_indi's dfbc.yaml)."""
-    from dfbc_indi.controller import DfbcSetup
+    """(4, 3) the track's corners [m], from their one definition (quad_model's config/track.yaml)."""
+    from quad_model.track import track_corners
 
-    return np.array(DfbcSetup.load().track.corners, dtype=float)
+    return np.array(track_corners(), dtype=float)
 
 
 def altitude_section(flights: dict, figdir: Path) -> tuple[list[str], dict]:

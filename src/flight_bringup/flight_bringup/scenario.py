@@ -29,7 +29,7 @@ parameters of each node of the graph (written to a --params-file by the launcher
       model: hover_nominal        # gcnet: a shipped model name or an .onnx path
       mode: timed | gates         # gcnet: switch targets every switch_period s, or on reaching a gate
       targets: [[x, y, z], ...]   # gcnet waypoints (NED, m), or 'track' for the track corners
-                                  # (dfbc_indi's dfbc.yaml); track_offset: [[dx, dy, dz], ...] shifts them
+                                  # (quad_model's config/track.yaml); track_offset: [[dx, dy, dz], ...] shifts them
       switch_period: 4.0
       params: {...}               # extra parameters of the controller node
     record: {storage: mcap, segment_seconds: 1.0}   # 0: one indexed file for the whole flight
@@ -51,6 +51,7 @@ from pydantic import Field, field_validator
 
 from quad_model.faults import Fault, FaultError, encode, isolated_nodes, parse_faults, parse_on_death, process_actions
 from quad_model import vehicle_names
+from quad_model.track import track_corners
 from quad_model.controller_plugin import ControllerError, ControllerSection, Flight, controller_sections
 from quad_model.params import DEFAULT_VEHICLE
 from quad_model.schema import MAX_DURATION, SchemaError, Section, Vec3, closest, validate
@@ -219,17 +220,6 @@ class Scenario:
                   self.controller_node: {**self.section.params, **self.section.node_parameters(self.flight),
                                          "vehicle": m.vehicle}}
         return {n: params[n] for n in nodes if n in params}
-
-
-def track_corners(offset: list | None = None) -> list[list[float]]:
-    """The corners of the experiments' 4 x 3 m track: the one definition is the DFBC's dfbc.yaml,
-    so the G&CNet and the baseline fly the same track. ``offset`` (M, 3) shifts corners."""
-    from dfbc_indi.controller import DfbcSetup
-
-    corners = DfbcSetup.load().track.corners.tolist()
-    for i, d in enumerate(offset or []):
-        corners[i] = [a + b for a, b in zip(corners[i], d)]
-    return corners
 
 
 def _fail(source: str, key: str, problem: str) -> ScenarioError:

@@ -238,7 +238,7 @@ def fly_estimated_points(controller: str, policy, keys: list[tuple[str, float]],
 
 def track_start_states(n: int, p, rng: np.random.Generator) -> np.ndarray:
     """(n, 16) track starts drawn uniformly from verdicts.yaml's maps.track_start_box around hover
-    at the track's first corner with the plan's start heading (dfbc.yaml: 0, as the graph's
+    at the track's first corner with the plan's start heading (track.yaml: 0, as the graph's
     track flights start): position, velocity, attitude, rates and rotor speeds offset."""
     from quad_model import hover_state
 
@@ -268,7 +268,8 @@ def fly_track_points(controller: str, keys: list[tuple[str, float]], seeds: int,
     from quad_model import BatchSimulator, Disturbance, load_params
     from quad_model.crash import CrashRules
 
-    from flight_bringup.scenario import load_scenario, track_corners
+    from flight_bringup.scenario import load_scenario
+    from quad_model.track import track_corners
 
     policy = GcnetPolicy.load(model_path(TRACK_CONTROLLERS[controller]))
     p = load_params()
@@ -363,7 +364,7 @@ def _dfbc_flights(plants: list[BatchPlant], alphas: list[float], x0: np.ndarray)
 
 @functools.lru_cache(maxsize=1)
 def _track():
-    """The DFBC's minimum-snap plan of the track (dfbc.yaml), planned once per process."""
+    """The DFBC's minimum-snap plan of the track (quad_model's track.yaml), planned once per process."""
     from dfbc_indi.controller import DfbcSetup
     from dfbc_indi.min_snap import plan_track
 
