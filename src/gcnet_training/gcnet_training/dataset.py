@@ -36,7 +36,6 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import numpy as np
 
-from quad_model import load_params
 
 from .ocp_settings import DEFAULT_N
 from .scenarios import OcpScenario, OcpScenarioError, load_ocp_scenario
@@ -134,7 +133,8 @@ def _ocp_for(scenario: OcpScenario, N: int) -> EnergyOptimalOCP:
     if cache is None:
         cache = _local.ocps = {}
     key = (scenario.name, scenario.target, scenario.target_psi, scenario.target_min_vx, scenario.limits,
-           scenario.adaptive, scenario.max_tilt, scenario.box_low.tobytes(), scenario.box_high.tobytes(), N)
+           scenario.adaptive, scenario.max_tilt, scenario.box_low.tobytes(), scenario.box_high.tobytes(), N,
+           scenario.params.name, scenario.params.content_hash)
     if key not in cache:
         cache[key] = EnergyOptimalOCP(scenario, N)
     return cache[key]
@@ -265,7 +265,8 @@ def _check_int(name: str, value, low: int) -> int:
 
 
 def model_parameters(params) -> dict[str, float]:
-    """The scalar Bebop parameters (the model the trajectories were computed with)."""
+    """The vehicle's scalar parameters, its name and content hash (the model the trajectories were
+    computed with)."""
     from dataclasses import fields
 
     return {f.name: getattr(params, f.name) for f in fields(params) if f.name != "rotor_limits"}
@@ -291,7 +292,7 @@ def plan_manifest(scenario: OcpScenario, count: int, seed: int, N: int, shard_si
         "count": int(count), "shard_size": int(shard_size),
         "walk": walk,
         "solver": ocp_options,
-        "model": model_parameters(load_params()),
+        "model": model_parameters(scenario.params),   # its name and content_hash: the vehicle
         "split": {"rule": "test iff traj_id % 10 == splitmix64(traj_id // 10 ^ splitmix64(seed)) % 10",
                   "seed": int(seed), "test_fraction": 1.0 / TEST_FRACTION_DENOM},
         "arrays": {"t": "(n, 2N+1) s, node0, mid0, node1, ..., nodeN", "x": "(n, 2N+1, nx) state (rpm, N m)",
@@ -385,6 +386,12 @@ def generate(scenario: str | OcpScenario, count: int, out: str | os.PathLike, wo
         old = read_manifest(out)
         # JSON round trip so tuples and floats compare as they are stored
         planned = json.loads(json.dumps(manifest))
+        # the vehicle first (a manifest from before the vehicle's name and hash were recorded counts as this one)
+        was, now = old.get("model") or {}, planned["model"]
+        if any(was.get(k, now[k]) != now[k] for k in ("name", "content_hash")):
+            raise DatasetError(f"{out} holds trajectories of vehicle {was.get('name')!r} (file hash "
+                               f"{was.get('content_hash')!r}), this run asks for {now['name']!r} ({now['content_hash']!r}); "
+                               "use another --out")
         for key in _IDENTITY_KEYS:
             if old.get(key) != planned.get(key):
                 raise DatasetError(f"{out} holds a different dataset: manifest key {key!r} is {old.get(key)!r}, "

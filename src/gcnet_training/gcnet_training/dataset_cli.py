@@ -30,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--scenario", required=True, help="hover_nominal, hover_adaptive or waypoint_adaptive")
     g.add_argument("--region", default=FULL_REGION,
                    help="sampling region of the scenario (default: the full box; 'near': around the target)")
+    g.add_argument("--vehicle", default=None, help="the vehicle to solve for: a shipped vehicle file's name "
+                                                  "(default: bebop); the manifest records it, training reads it")
     g.add_argument("--count", required=True, type=int, help="number of trajectories")
     g.add_argument("--out", required=True, help="dataset directory (created; an existing one is continued)")
     g.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -77,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "generate":
             try:
-                scenario = load_ocp_scenario(args.scenario, region=args.region)
+                scenario = load_ocp_scenario(args.scenario, region=args.region, vehicle=args.vehicle)
             except OcpScenarioError as exc:
                 raise DatasetError(str(exc)) from None
             m = generate(scenario, args.count, args.out, workers=args.workers, seed=args.seed, N=args.N,

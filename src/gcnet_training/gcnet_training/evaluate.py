@@ -126,15 +126,16 @@ def dataset_initial_states(data_dir: str | os.PathLike, split: str = "test",
 
 
 def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100,
-                cache: str | os.PathLike | None = None, log=print) -> HeldOut:
-    """n fresh initial states drawn uniformly from the box (seed), solved with the OCP.
+                cache: str | os.PathLike | None = None, log=print, vehicle: str | None = None) -> HeldOut:
+    """n fresh initial states drawn uniformly from the box (seed), solved with the OCP of
+    ``vehicle`` (a vehicle file's name; default: the default vehicle).
 
     Failed solves are dropped (reported). With ``cache``, solved states are stored there (.npz,
     written atomically every 50 solves) and a later call continues from them.
     """
     from .ocp import EnergyOptimalOCP
 
-    scen = load_ocp_scenario(scenario_name)
+    scen = load_ocp_scenario(scenario_name, vehicle=vehicle)
     x_all = scen.sample_uniform(np.random.default_rng(seed), n)
     done = {"x0": np.zeros((0, scen.nx)), "T": np.zeros(0), "energy": np.zeros(0),
             "success": np.zeros(0, dtype=bool)}
@@ -255,7 +256,7 @@ def fly_policy(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, E_opt: np
     """
     x0 = np.asarray(x0, dtype=float)[:, :NX]
     B = len(x0)
-    p = load_params()
+    p = policy_vehicle(policy)   # the vehicle the network was made for
     task = policy.task
     sim = BatchSimulator(p if plant is None else plant.params, policy.limits, dt=dt, crash_rules=CRASH_RULES,
                          backend=backend)
@@ -360,10 +361,11 @@ def unsolved_draw_check(model: str | os.PathLike, scenario_name: str, n: int, wi
     Flying is cheap and solving is not: 48,000 draws fly in minutes where 1,000 solves take
     many, so this measures the failure rate with a sample large enough to tell 99 % from 98 %.
     """
-    info = scenario_info(scenario_name)
+    vehicle = GcnetPolicy.load(model).vehicle[0]
+    info = scenario_info(scenario_name, vehicle)
     pol = GcnetPolicy.load(model, expect_variant=info.variant, expect_task=info.task,
                            expect_limits=info.limits())
-    x0 = load_ocp_scenario(scenario_name).sample_uniform(np.random.default_rng(seed), n)
+    x0 = load_ocp_scenario(scenario_name, vehicle=vehicle).sample_uniform(np.random.default_rng(seed), n)
     m = fly_unsolved(pol, x0, window)
     return {"n": int(n), "seed": int(seed), "window_s": float(window),
             "success_fraction": float(np.mean(m.success)), "failures": int(np.sum(~m.success)),
@@ -373,7 +375,7 @@ def unsolved_draw_check(model: str | os.PathLike, scenario_name: str, n: int, wi
 def evaluate(model: str | os.PathLike, held: HeldOut, scenario_name: str,
              contrast_model: str | os.PathLike | None = None) -> dict[str, FlightMetrics]:
     """Closed-loop conditions of a model on held-out states -> {condition label: metrics}."""
-    info = scenario_info(scenario_name)
+    info = scenario_info(scenario_name, GcnetPolicy.load(model).vehicle[0])
     pol = GcnetPolicy.load(model, expect_variant=info.variant, expect_task=info.task,
                            expect_limits=info.limits())
     out: dict[str, FlightMetrics] = {}
@@ -517,3 +519,8 @@ def write_report(out_dir: str | os.PathLike, model: str | os.PathLike, scenario_
     fig.savefig(out / "report.png", dpi=100)
     plt.close(fig)
     return metrics
+
+
+def policy_vehicle(policy: GcnetPolicy):
+    """The model parameters of the vehicle a network was made for (its metadata's ``vehicle``)."""
+    return load_params(vehicle=policy.vehicle[0])

@@ -21,8 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from gcnet_controller.policy import GcnetPolicy
+from quad_model.params import DEFAULT_VEHICLE
 
 from .core_install import training_command
+from .scenario_info import manifest_vehicle
 from .evaluate import (FRESH_SEED, HeldOut, assert_unseen, dataset_initial_states, evaluate, solve_fresh,
                        unsolved_draw_check, write_report)
 
@@ -35,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="further datasets of the scenario the model never saw: all their trajectories "
                          "are held out (checked against every training set the model names)")
     ap.add_argument("--scenario", help="scenario name (default: the dataset manifest's)")
+    ap.add_argument("--vehicle", default=None, help="the vehicle of fresh solves without --model or --data "
+                                                  "(default: the model's, else the dataset's, else bebop)")
     ap.add_argument("--out", help="report folder")
     ap.add_argument("--n-min", type=int, default=1000, help="held-out states at least")
     ap.add_argument("--fresh", type=int, default=None,
@@ -92,13 +96,19 @@ def main(argv: list[str] | None = None) -> int:
             test = HeldOut.concat([h for h in (test, *others) if h is not None])
         n_test = 0 if test is None else len(test)
         n_fresh = args.fresh if args.fresh is not None else max(0, int(np.ceil((args.n_min - n_test) * 1.02)))
+        # fresh states are solved for the model's vehicle (else the dataset's, else --vehicle's)
+        vehicle = (GcnetPolicy.load(args.model).vehicle[0] if args.model else
+                   manifest_vehicle(manifest)[0] if args.data else args.vehicle)
+        if args.vehicle is not None and vehicle != args.vehicle:
+            raise ValueError(f"--vehicle {args.vehicle} is not the vehicle of the model or dataset ({vehicle})")
         cache = args.fresh_cache
         if cache is None and n_fresh:
             if not args.out:
                 raise ValueError("give --out or --fresh-cache")
-            cache = str(Path(args.out) / f"fresh_{scenario}_seed{args.seed}.npz")
+            of = "" if vehicle in (None, DEFAULT_VEHICLE) else f"_{vehicle}"   # (the Bebop's caches keep their names)
+            cache = str(Path(args.out) / f"fresh_{scenario}{of}_seed{args.seed}.npz")
         fresh = solve_fresh(scenario, n_fresh, args.seed, args.ocp_n, cache,
-                            log=lambda s: print(s, flush=True)) if n_fresh else None
+                            log=lambda s: print(s, flush=True), vehicle=vehicle) if n_fresh else None
         if args.solve_only:
             return 0
         if not (args.model and args.out):

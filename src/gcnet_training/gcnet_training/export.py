@@ -44,10 +44,14 @@ PARITY_TOL = 1e-5
 
 def build_metadata(rec: dict) -> dict[str, str]:
     """metadata_props (str -> str) of a best.pt record."""
-    info = scenario_info(rec["scenario"])
+    info = scenario_info(rec["scenario"], rec.get("vehicle"))
     lim = info.limits()
-    # the vehicle the datasets and training used (the default one: training takes no other yet)
-    vehicle = load_params()
+    # the vehicle the datasets were solved for (a record from before it was kept: the default one)
+    vehicle = load_params(vehicle=info.vehicle)
+    made_for = rec.get("vehicle_hash") or vehicle.content_hash
+    if made_for != vehicle.content_hash:
+        raise ValueError(f"the vehicle file of {info.vehicle!r} changed since the datasets were solved (hash "
+                         f"{made_for}, now {vehicle.content_hash}): solve them again for this file")
     model_state = rec["model"]
     return {
         "gcnet_format": FORMAT_VERSION,
@@ -162,9 +166,9 @@ def export_onnx(run: str | os.PathLike, out_path: str | os.PathLike,
     tmp = out.with_name(out.name + ".tmp")
     onnx.save_model(model, str(tmp))
     try:
-        info = scenario_info(rec["scenario"])
+        info = scenario_info(rec["scenario"], rec.get("vehicle"))
         GcnetPolicy.load(tmp, expect_variant=info.variant, expect_task=info.task,
-                         expect_limits=info.limits())
+                         expect_limits=info.limits(), expect_vehicle=load_params(vehicle=info.vehicle))
         if check_parity:
             err = parity_error(net, tmp)
             if not err <= PARITY_TOL:

@@ -29,7 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from quad_model import VehicleParams, hover_rpm, load_params
+from quad_model import VehicleParams, hover_rpm
 from quad_model.dynamics import rhs_components
 from quad_model.params import RotorLimits
 from quad_model.state import NX
@@ -115,7 +115,7 @@ class EnergyOptimalOCP:
             raise ValueError(f"T_bounds must satisfy 0 < low < high, got {T_bounds}")
         self.scenario = scenario
         self.N = int(N)
-        self.params = params if params is not None else load_params()
+        self.params = params if params is not None else scenario.params
         self.lim = scenario.limits
         self.T_bounds = (float(T_bounds[0]), float(T_bounds[1]))
         self.max_violation = max_violation

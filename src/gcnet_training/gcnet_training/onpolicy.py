@@ -46,7 +46,7 @@ def visited_states(policy: GcnetPolicy, x0: np.ndarray, T_opt: np.ndarray, per_f
     if x0.ndim != 2 or x0.shape[1] != policy.n_inputs or T_opt.shape != (B,):
         raise ValueError(f"x0 must be (B, {policy.n_inputs}) and T_opt (B,), got {x0.shape}, {T_opt.shape}")
     m_ext = x0[:, NX:] if policy.adaptive else None
-    sim = BatchSimulator(load_params(), policy.limits, dt=dt, crash_rules=CRASH_RULES)
+    sim = BatchSimulator(load_params(vehicle=policy.vehicle[0]), policy.limits, dt=dt, crash_rules=CRASH_RULES)
 
     def control(_t: float, x: np.ndarray) -> np.ndarray:
         return policy(x if m_ext is None else np.hstack([x, m_ext]))

@@ -88,10 +88,10 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
         rng = np.random.default_rng(seed)
         longest = float(np.max(held.T_opt))
         if start == "box":
-            x0 = load_ocp_scenario(name).sample_uniform(rng, flights)
+            x0 = load_ocp_scenario(name, vehicle=policy.vehicle[0]).sample_uniform(rng, flights)
             window = np.full(flights, longest)
         elif start == "failures":
-            x0 = load_ocp_scenario(name).sample_uniform(rng, candidates)
+            x0 = load_ocp_scenario(name, vehicle=policy.vehicle[0]).sample_uniform(rng, candidates)
             fails = failing_starts(policy, x0, longest)
             log(f"flew {candidates} box draws: {int(fails.sum())} failed "
                 f"({100.0 * fails.mean():.2f} %), using {min(flights, int(fails.sum()))}")
@@ -108,6 +108,6 @@ def generate_onpolicy(model: str | os.PathLike, source: str | os.PathLike, fligh
             f"on-policy initial states from {stats['flights_used']} of them")
         if len(states) == 0:
             raise DatasetError("the flights gave no usable states")
-    scenario = dataclasses.replace(load_ocp_scenario(name), region=ONPOLICY_REGION)
+    scenario = dataclasses.replace(load_ocp_scenario(name, vehicle=policy.vehicle[0]), region=ONPOLICY_REGION)
     return generate(scenario, len(states), out, workers=workers, seed=seed, N=N, shard_size=shard_size,
                     progress=progress, initial_states=states, source=request)

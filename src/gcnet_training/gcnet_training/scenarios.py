@@ -9,7 +9,7 @@ import ast
 import math
 import operator
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
@@ -50,6 +50,13 @@ class OcpScenario:
     max_tilt: float
     region: str = FULL_REGION
     target_min_vx: float = 0.0   # waypoint: lower bound of vx at T [m/s] (SPEC: vx > 0)
+    #: the vehicle the problem is posed for (its file's parameters); None: the default vehicle
+    vehicle: VehicleParams | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def params(self) -> VehicleParams:
+        """The vehicle's model parameters (the OCP's dynamics, the dataset's record)."""
+        return self.vehicle if self.vehicle is not None else load_params()
 
     def target_dict(self) -> dict[str, float | str]:
         """The target as recorded in dataset manifests (JSON-ready)."""
@@ -163,7 +170,7 @@ def _region_box(box: dict, regions, region: str, where: str, source: str,
 
 
 def ocp_scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, source: str = "<scenarios>",
-                          region: str = FULL_REGION) -> OcpScenario:
+                              region: str = FULL_REGION) -> OcpScenario:
     """Validate one scenario of a parsed scenarios file (``data`` is the whole file's mapping).
 
     ``region``: 'full' (the box) or a name under the scenario's ``regions`` (a smaller box,
@@ -242,13 +249,20 @@ def ocp_scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, s
     high.flags.writeable = False
     return OcpScenario(name=name, target=target, limits_name=str(entry["rotor_limits"]), limits=limits,
                     adaptive=adaptive, box_low=low, box_high=high, target_psi=target_psi, max_tilt=max_tilt,
-                    region=region, target_min_vx=min_vx)
+                    region=region, target_min_vx=min_vx, vehicle=params)
 
 
 def load_ocp_scenario(name: str, params: VehicleParams | None = None,
-                  path: str | os.PathLike | None = None, region: str = FULL_REGION) -> OcpScenario:
+                      path: str | os.PathLike | None = None, region: str = FULL_REGION,
+                      vehicle: str | None = None) -> OcpScenario:
     """The named scenario ('hover_nominal', 'hover_adaptive', 'waypoint_adaptive') from the YAML,
-    with the sampling box of ``region`` ('full' or one of the scenario's ``regions``)."""
+    with the sampling box of ``region`` ('full' or one of the scenario's ``regions``), posed for
+    ``params`` or the shipped vehicle file named ``vehicle`` (default: the default vehicle): its
+    rotor limits and its dynamics."""
+    if vehicle is not None:
+        if params is not None:
+            raise OcpScenarioError("give the vehicle's params or its name, not both")
+        params = load_params(vehicle=vehicle)
     if not isinstance(name, str):
         raise OcpScenarioError(f"scenario name must be a string, got {name!r}")
     if not isinstance(region, str):

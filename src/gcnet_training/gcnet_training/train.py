@@ -32,7 +32,7 @@ import torch
 from torch import nn
 
 from .network import HIDDEN, GcNet
-from .scenario_info import ScenarioInfo, scenario_info
+from .scenario_info import ScenarioInfo, manifest_vehicle, scenario_info
 from .train_config import (BEST, CHECKPOINT, CHECKPOINT_VERSION, HISTORY, LOSS_CURVE, RESULT,  # noqa: F401
                            TrainConfig)
 
@@ -56,6 +56,7 @@ class TrainingData:
     # dicts of data_dir, manifest_sha256, region, shard_files, n_traj_train, n_traj_test
     extra: tuple[dict, ...] = ()
     n_samples_test_primary: int | None = None   # the primary's share of x_test (None: all)
+    vehicle_hash: str = ""   # the content hash of the vehicle file the datasets were solved with ("": unknown)
 
     def fingerprint(self) -> dict:
         """What a resumed training must find unchanged."""
@@ -148,14 +149,20 @@ def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike
     repeat = [1] * len(dirs) if repeat is None else [int(r) for r in repeat]
     if len(repeat) != len(dirs) or min(repeat) < 1:
         raise ValueError(f"repeat needs one integer >= 1 per dataset folder ({len(dirs)}), got {repeat}")
-    parts, extra, info, target = [], [], None, None
+    parts, extra, info, target, vehicle = [], [], None, None, None
     for k, data_dir in enumerate(dirs):
         manifest, sha, arrays = _load_one(data_dir)
         name = manifest.get("scenario")
         if name is None:
             raise ValueError(f"{data_dir}/manifest.json has no 'scenario' key")
+        this_vehicle = manifest_vehicle(manifest)
+        if vehicle is None:
+            vehicle = this_vehicle
+        elif this_vehicle[0] != vehicle[0] or (this_vehicle[1] and vehicle[1] and this_vehicle[1] != vehicle[1]):
+            raise ValueError(f"{data_dir} holds trajectories of vehicle {this_vehicle[0]!r}, the first dataset of "
+                             f"{vehicle[0]!r}: a network is trained for one vehicle")
         if info is None:
-            info, target = scenario_info(name), manifest.get("target")
+            info, target = scenario_info(name, vehicle[0]), manifest.get("target")
         elif name != info.name:
             raise ValueError(f"{data_dir} holds scenario {name!r}, the first dataset {info.name!r}: "
                              f"a network is trained on one scenario")
@@ -193,7 +200,7 @@ def load_training_data(data_dirs: str | os.PathLike | Sequence[str | os.PathLike
                         primary["n_traj_train"] + sum(e["n_traj_train"] for e in extra),
                         primary["n_traj_test"] + sum(e["n_traj_test"] for e in extra),
                         primary["n_traj_manifest"], primary["data_dir"], tuple(primary["shard_files"]),
-                        tuple(extra), primary["n_samples_test"])
+                        tuple(extra), primary["n_samples_test"], vehicle[1])
 
 
 def _atomic_torch_save(obj, path: Path) -> None:
@@ -435,6 +442,8 @@ def _save_best(out: Path, data: TrainingData, config: TrainConfig, state: dict) 
         "variant": s.variant,
         "task": s.task,
         "limits_name": s.limits_name,
+        "vehicle": s.vehicle,                # the datasets' vehicle: the export writes it into the model
+        "vehicle_hash": data.vehicle_hash,
         "manifest_sha256": data.manifest_sha256,
         "data_dir": data.data_dir,
         "shard_files": list(data.shard_files),

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from .dataset import DatasetError, load_trajectories, read_manifest
+from .scenario_info import manifest_vehicle
 from .scenarios import load_ocp_scenario
 
 ENERGY_TOLERANCE = 0.002  # relative energy difference to the 2N solution (issue 3 goal: 0.2%)
@@ -20,7 +21,8 @@ ENERGY_TOLERANCE = 0.002  # relative energy difference to the 2N solution (issue
 
 def _scenario_of(manifest: dict):
     """The scenario as recorded in the manifest (box from the manifest, the rest from the YAML)."""
-    sc = load_ocp_scenario(manifest["scenario"])  # the region only changes where x0 were drawn
+    # the region only changes where x0 were drawn; the vehicle is the one it was solved for
+    sc = load_ocp_scenario(manifest["scenario"], vehicle=manifest_vehicle(manifest)[0])
     box = manifest.get("box")
     if box is not None and sc.box_dict() != box:
         raise DatasetError(f"the sampling box of scenario {sc.name!r} changed since the dataset was made")

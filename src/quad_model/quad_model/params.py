@@ -86,6 +86,12 @@ class VehicleParams:
 
         return np.array([self.Ix, self.Iy, self.Iz])
 
+    def __reduce__(self):
+        # picklable (worker processes, Dask): the read-only limits mapping travels as a dict
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["rotor_limits"] = dict(self.rotor_limits)
+        return _rebuild, (values,)
+
     def limits(self, name: str) -> RotorLimits:
         """Rotor limits of a named problem ('hover' or 'waypoint')."""
         try:
@@ -94,6 +100,10 @@ class VehicleParams:
             raise ParameterError(
                 f"no rotor limits named {name!r}; known: {sorted(self.rotor_limits)}"
             ) from None
+
+
+def _rebuild(values: dict) -> VehicleParams:
+    return VehicleParams(**{**values, "rotor_limits": MappingProxyType(values["rotor_limits"])})
 
 
 #: the model's numbers (every field but the limits and the vehicle's identity)
