@@ -24,5 +24,6 @@ setup(
         "gcnet-eval = gcnet_training.evaluate_cli:main",
         "gcnet-export = gcnet_training.export:main",
         "gcnet-ship = gcnet_training.model_card:main",
+        "gcnet-make = gcnet_training.make:main",
     ]},
 )

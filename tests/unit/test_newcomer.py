@@ -75,6 +75,8 @@ TRAINING_USES = [  # a real use of each training command that needs a training-o
     ["gcnet-eval", "--scenario", "hover_nominal", "--fresh", "1", "--fresh-cache", "c.npz", "--solve-only"],
     ["gcnet-export", "r", "--out", "m.onnx"],
     ["gcnet-ship", "--name", "x", "--run", "r", "--eval", "e"],
+    ["gcnet-make", "--vehicle", "bebop", "--task", "hover", "--variant", "nominal", "--budget-minutes", "1",
+     "--out", "m"],
 ]
 
 

@@ -11,6 +11,10 @@
 # "rest" samples hover-to-hover starts: at rest, level, rotors near trim, anywhere in the
 # box; the uniform box starts almost every trajectory tumbling with random rotor speeds,
 # and networks trained on it alone overshoot a 4 m leg from rest by 1.8 m (measured).
+# Rotor speeds written as numbers are the rotor_reference vehicle's (the regions' boxes about its
+# hover trim); posed for another vehicle they are scaled by its hover rpm over the reference's
+# (the Crazyflie's near box about its own trim, within its own limits).
+rotor_reference: bebop
 scenarios:
   hover_nominal:
     target: hover

@@ -1,6 +1,6 @@
 """The core install (``make setup``) against the training install (``make setup-train``).
 
-The training commands (gcnet-dataset, gcnet-train, gcnet-eval, gcnet-export, gcnet-ship) are
+The training commands (gcnet-dataset, gcnet-train, gcnet-eval, gcnet-export, gcnet-ship, gcnet-make) are
 installed by both, but the packages of requirements-train.txt only by the second. Each command
 answers ``--help`` without them (their modules import those packages only where a command uses
 them), and :func:`training_command` turns the ModuleNotFoundError of a real use into one line

@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from quad_model import VehicleParams, load_params
+from quad_model.params import DEFAULT_VEHICLE
 from quad_model.config_files import find_config
 from quad_model.params import RotorLimits
 from quad_model.state import M_EXT_NAMES, NX, NX_ADAPTIVE, STATE_NAMES
@@ -169,6 +170,19 @@ def _region_box(box: dict, regions, region: str, where: str, source: str,
     return {**box, **part}, key
 
 
+def _rotor_scale(data: Mapping, params: VehicleParams, source: str) -> float:
+    """What the file's rotor speeds (its ``rotor_reference`` vehicle's) are multiplied by for the
+    vehicle ``params``: its hover rpm over the reference's (exactly 1 for the reference itself)."""
+    from quad_model import hover_rpm
+
+    ref = data.get("rotor_reference", DEFAULT_VEHICLE)
+    if not isinstance(ref, str):
+        raise OcpScenarioError(f"{source}: key 'rotor_reference' must be a vehicle name, got {ref!r}")
+    if params.name == ref:
+        return 1.0
+    return hover_rpm(params) / hover_rpm(load_params(vehicle=ref))
+
+
 def ocp_scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, source: str = "<scenarios>",
                               region: str = FULL_REGION) -> OcpScenario:
     """Validate one scenario of a parsed scenarios file (``data`` is the whole file's mapping).
@@ -214,13 +228,15 @@ def ocp_scenario_from_mapping(name: str, data: Mapping, params: VehicleParams, s
     if extra:
         raise OcpScenarioError(f"{source}: key '{where}.box' has unknown state(s) {', '.join(map(repr, extra))}")
     low, high = np.zeros(len(names)), np.zeros(len(names))
+    rotor_scale = _rotor_scale(data, params, source)
     for i, n in enumerate(names):
         key, pair = f"{box_key}.{n}", box[n]
+        scale = rotor_scale if n.startswith("w") else 1.0
         if pair == "limits" and n.startswith("w"):
-            pair = [limits.w_min, limits.w_max]
+            pair, scale = [limits.w_min, limits.w_max], 1.0
         if not isinstance(pair, (list, tuple)) or len(pair) != 2:
             raise OcpScenarioError(f"{source}: key {key!r} must be [low, high], got {pair!r}")
-        low[i], high[i] = (parse_number(v, key, source) for v in pair)
+        low[i], high[i] = (parse_number(v, key, source) * scale for v in pair)
         if not low[i] <= high[i]:
             raise OcpScenarioError(f"{source}: key {key!r} needs low <= high, got {pair!r}")
     max_tilt = parse_number(data.get("max_tilt", "80*pi/180"), "max_tilt", source)
