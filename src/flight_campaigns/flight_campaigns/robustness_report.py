@@ -133,8 +133,9 @@ def tolerated_table(points: list[dict], raw: list[dict]) -> list[str]:
         cells = []
         for c in controllers:
             whole = cell(points, c, name)
-            each = [cell(per_set[s], c, name) for s in sets]
-            cells.append(whole if len(sets) < 2 or all(e == whole for e in each) else
+            # the sets that flew this map (a map flown on fewer sets than the others compares those)
+            each = [e for e in (cell(per_set[s], c, name) for s in sets) if e != "not swept"]
+            cells.append(whole if len(each) < 2 or all(e == whole for e in each) else
                          f"{whole} (sets: {'; '.join(each)})")
         a = AXES[name]
         lines.append(f"| {a.label} [{a.unit}] | " + " | ".join(cells) + " |")
@@ -297,6 +298,8 @@ def write_report(points: list[dict], reports: Path, spots: list[dict] | None = N
                  sag: dict[str, list[dict]] | None = None) -> Path:
     """The report and its figures under ``reports``; ``points``: every record of every seed set
     (``load_points``); -> the page."""
+    from quad_sim.gaps import AXES
+
     from .robustness_flights import WEIGHT_CONTROLLER
     from .robustness_points import pooled
 
@@ -329,8 +332,15 @@ def write_report(points: list[dict], reports: Path, spots: list[dict] | None = N
         sets = sorted({s for p in merged for s in p["seed_sets"]})
         short = [p for p in merged if p["n"] < rule.draws * rule.seed_sets]
         if short:
+            by_axis: dict[str, set] = {}
+            for p in short:
+                by_axis.setdefault(p["axis"], set()).add((p["n"], len(p["seed_sets"])))
+            which = "; ".join(f"{AXES[a].label}: " + ", ".join(f"{n} flights on {k} seed set{'s' * (k > 1)}"
+                                                                for n, k in sorted(v))
+                              for a, v in ((a, by_axis[a]) for a in AXES if a in by_axis))
             lines += ["", f"**{len(short)} of {len(merged)} points hold fewer flights than the rule's {rule.draws} x "
-                      f"{rule.seed_sets} seed sets: a trial run, not the campaign.**"]
+                      f"{rule.seed_sets} seed sets ({which}): their intervals are wider, and where they come from "
+                      "one seed set no spread is shown.**"]
         lines += ["", f"{len(merged)} points, {', '.join(map(str, ns))} flights each pooled over seed sets "
                   f"{', '.join(map(str, sets))}. Tolerated range: the values around the nominal where the lower end of "
                   f"the pooled rate's interval is at least {rule.criterion:g} (hover: reach and hold the target; "
@@ -350,7 +360,10 @@ def write_report(points: list[dict], reports: Path, spots: list[dict] | None = N
         success_plots(merged, figdir / "success.png", rule.criterion)
         energy_heatmaps(merged, figdir / "energy.png")
         lines += ["![success](robustness_maps/success.png)", "", "![energy](robustness_maps/energy.png)"]
-    if spots:
+    if not spots:
+        lines += ["", "## Graph spot checks", "", "None flown for these maps (`flight-robustness spot` flies them: "
+                  f"{rules.spots.starts} graph flights a point, several hours on 2 cores for every map)."]
+    else:
         lines += ["", "## Graph spot checks", "",
                   "Points of each map flown through the ROS 2 graph (`flight-robustness spot`: the nominal, the map's "
                   "edge points where the batch rate crosses the criterion, and the first value past the tolerated "
