@@ -7,6 +7,7 @@ from quad_model import hover_command, hover_state, load_params
 from quad_sim.disturbances import PlantConfigError, DisturbanceConfig
 from quad_sim.gaps import AXES, BatchPlant
 from quad_sim.plant import PlantCore
+from quad_sim.config_check import checked_disturbances
 
 
 @pytest.mark.parametrize("axis", [a for a in AXES if not AXES[a].estimator])
@@ -50,14 +51,14 @@ def test_plant_core_caps_commands_by_the_battery_and_delays_them():
 
     cmds = [hover_command(p, lim)] * 5 + [1.0] * 40      # from trim: a repeated first command changes nothing
     free = rotors(DisturbanceConfig(), cmds)
-    late = rotors(DisturbanceConfig.from_mapping({"cmd_delay_ticks": 2}), cmds)
+    late = rotors(checked_disturbances({"cmd_delay_ticks": 2}), cmds)
     assert np.allclose(late[2:], free[:-2])                  # the same response, two ticks later
-    capped = rotors(DisturbanceConfig.from_mapping({"battery_sag": 0.2}), [1.0] * 400)
+    capped = rotors(checked_disturbances({"battery_sag": 0.2}), [1.0] * 400)
     assert capped[-1] == pytest.approx(0.8 * lim.w_max, rel=1e-3)
     with pytest.raises(PlantConfigError, match="disturbances.battery_sag: input should be less than 1"):
-        DisturbanceConfig.from_mapping({"battery_sag": 1.5})
+        checked_disturbances({"battery_sag": 1.5})
     with pytest.raises(PlantConfigError, match="disturbances.cmd_delay_ticks: input should be a valid integer"):
-        DisturbanceConfig.from_mapping({"cmd_delay_ticks": 1.5})
+        checked_disturbances({"cmd_delay_ticks": 1.5})
 
 
 def test_a_sweep_resumes_reads_the_tolerated_range_and_flies_the_same_on_dask(tmp_path):

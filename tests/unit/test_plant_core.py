@@ -5,17 +5,18 @@ import numpy as np
 import pytest
 
 from quad_model import BatchSimulator, Disturbance, hover_command, hover_state
-from quad_sim.disturbances import PlantConfigError, DisturbanceConfig, DisturbanceState
+from quad_sim.disturbances import PlantConfigError, DisturbanceState
 from quad_sim.mocap import MocapConfig, MocapCore
 from quad_sim.plant import PlantCore
 from quad_sim.sensors import SensorConfig
+from quad_sim.config_check import checked_disturbances, checked_mocap
 
 
 def test_plant_core_matches_batch_simulator(params):
     """With perfect sensors the plant core is the batch simulator, tick by tick."""
     lim = params.limits("hover")
     x0 = hover_state(params, (0.0, 0.0, -1.5))
-    dist = DisturbanceConfig.from_mapping({"constant_moment": [0.004, -0.003, 0.0],
+    dist = checked_disturbances({"constant_moment": [0.004, -0.003, 0.0],
                                            "side_weight": {"moment": [-0.01, 0, 0], "mass": 0.02}})
     plant = PlantCore(params, lim, x0, 1e-3, 2, dist)
     u_seq = [np.full(4, hover_command(params, lim)) + 0.02 * np.sin([k, 2 * k, 3 * k, 4 * k]) for k in range(100)]
@@ -54,7 +55,7 @@ def test_plant_crash_ends_stepping(params):
 
 
 def test_forward_pitch_moment_is_negative_and_low_pass():
-    cfg = DisturbanceConfig.from_mapping({"forward_pitch": {"gain": 0.004, "cutoff_hz": 1.0}})
+    cfg = checked_disturbances({"forward_pitch": {"gain": 0.004, "cutoff_hz": 1.0}})
     st = DisturbanceState(cfg)
     m_first = st.moment(2.0, 1e-3)[1]
     for _ in range(3000):
@@ -65,17 +66,17 @@ def test_forward_pitch_moment_is_negative_and_low_pass():
 
 
 def test_model_scale_and_bad_disturbances(params):
-    cfg = DisturbanceConfig.from_mapping({"model_scale": {"kw": 0.95, "tau": 1.5}})
+    cfg = checked_disturbances({"model_scale": {"kw": 0.95, "tau": 1.5}})
     pp = cfg.plant_params(params)
     assert pp.kw == pytest.approx(0.95 * params.kw) and pp.tau == pytest.approx(0.09)
     with pytest.raises(PlantConfigError, match="'kww'"):
-        DisturbanceConfig.from_mapping({"model_scale": {"kww": 1.0}}).plant_params(params)
+        checked_disturbances({"model_scale": {"kww": 1.0}}).plant_params(params)
     with pytest.raises(PlantConfigError, match="constant_moment"):
-        DisturbanceConfig.from_mapping({"constant_moment": [1, 2]})
+        checked_disturbances({"constant_moment": [1, 2]})
     with pytest.raises(PlantConfigError, match="disturbances.wind: unknown key"):
-        DisturbanceConfig.from_mapping({"wind": 3})
+        checked_disturbances({"wind": 3})
     with pytest.raises(PlantConfigError, match="side_weight.mass"):
-        DisturbanceConfig.from_mapping({"side_weight": {"mass": "heavy"}})
+        checked_disturbances({"side_weight": {"mass": "heavy"}})
 
 
 def test_mocap_rate_latency_dropouts():
@@ -95,7 +96,7 @@ def test_mocap_rate_latency_dropouts():
 
 def test_mocap_config_errors():
     with pytest.raises(PlantConfigError, match=r"mocap.dropouts: window 0: the end must come after the start"):
-        MocapConfig.from_mapping({"dropouts": [[1.0, 0.5]]})
+        checked_mocap({"dropouts": [[1.0, 0.5]]})
     with pytest.raises(PlantConfigError, match="rate"):
-        MocapConfig.from_mapping({"rate": 0})
-    assert MocapConfig.from_mapping({"attitude_noise_deg": 0.2}).attitude_noise == pytest.approx(math.radians(0.2))
+        checked_mocap({"rate": 0})
+    assert checked_mocap({"attitude_noise_deg": 0.2}).attitude_noise == pytest.approx(math.radians(0.2))

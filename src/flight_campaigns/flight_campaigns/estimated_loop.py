@@ -23,10 +23,9 @@ from quad_model.crash import CrashRules
 from quad_model.dynamics import MATH_OPS, rotation_entries
 from quad_model.frames import quat_to_euler_one
 from quad_model.params import RotorLimits
-from quad_sim.disturbances import DisturbanceConfig
-from quad_sim.mocap import MocapConfig, MocapCore
+from quad_sim.mocap import MocapCore
 from quad_sim.plant import PlantCore
-from quad_sim.sensors import SensorConfig
+from quad_sim.config_check import checked_disturbances, checked_mocap, checked_sensors
 from state_estimator.ekf import EkfConfig, MocapImuEkf
 from state_estimator.moment_estimator import MomentEstimator, MomentEstimatorConfig
 
@@ -49,10 +48,10 @@ class _Vehicle:
 
     def __init__(self, x0: np.ndarray, raw: dict, limits: RotorLimits, seed: int, tick: float, crash: CrashRules):
         p = load_params()
-        self.core = PlantCore(p, limits, x0, tick / 2, 2, DisturbanceConfig.from_mapping(raw.get("disturbances")),
-                              SensorConfig.from_mapping(raw.get("sensors")), crash, seed=seed)
+        self.core = PlantCore(p, limits, x0, tick / 2, 2, checked_disturbances(raw.get("disturbances")),
+                              checked_sensors(raw.get("sensors")), crash, seed=seed)
         mocap = {k: v for k, v in (raw.get("mocap") or {}).items() if k != "inline"}
-        self.mocap = MocapCore(MocapConfig.from_mapping(mocap), np.random.default_rng([seed, 2]))
+        self.mocap = MocapCore(checked_mocap(mocap), np.random.default_rng([seed, 2]))
         est = raw.get("estimator") or {}   # the scenario's extra EKF / moment estimator parameters
         self.ekf = MocapImuEkf(EkfConfig.load(p.gravity, **(est.get("ekf") or {})))
         self.moment = MomentEstimator(p, MomentEstimatorConfig.load(**(est.get("moment") or {})))

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from . import onnx_reader
+from .metadata import LEGACY_VEHICLE_TEXT, check_metadata
 from .onnx_reader import OnnxModel
 
 SUPPORTED = ("Add", "Constant", "Div", "Gemm", "Identity", "LeakyRelu", "MatMul", "Mul", "Relu",
@@ -40,7 +41,6 @@ SUPPORTED = ("Add", "Constant", "Div", "Gemm", "Identity", "LeakyRelu", "MatMul"
 N_OUT = 4
 #: the vehicle every shipped model was trained for, unless the model's metadata names another (what
 #: an earlier gcnet-export wrote as metadata ``vehicle``; policy.model_vehicle reads it as the Bebop)
-DEFAULT_VEHICLE = "Parrot Bebop 1: the identified model of quad_model (config/bebop.yaml, docs/model.md)"
 GENERATOR = "gcnet_controller.c_export"
 
 # What each input of a G&CNet means; x is the state relative to the target (docs/model.md frames)
@@ -528,7 +528,7 @@ def _header(ex_name: str, stem: str, net: Network, meta: dict, sha: str, onnx_fi
     frame = (" *   For this waypoint model x..vz are in the target's frame: rotated about the down\n"
              " *   axis by minus the target yaw (position first made relative to the target).\n") if waypoint else ""
     acts = ", ".join(f"{v} {k}" for k, v in net.activations.items())
-    vehicle = meta.get("vehicle", DEFAULT_VEHICLE)
+    vehicle = meta.get("vehicle", LEGACY_VEHICLE_TEXT)
     if re.fullmatch(r"[a-z][a-z0-9_]*", vehicle):   # a vehicle's name (metadata vehicle, vehicle_hash)
         vehicle = (f"{vehicle} (quad_model config/vehicles/{vehicle}.yaml, content hash "
                    f"{meta.get('vehicle_hash') or 'unknown'})")
@@ -622,7 +622,6 @@ def export(onnx_path: str | Path, stem: str | None = None) -> CExport:
 
     Refuses (UnsupportedModel, one line) a graph with an operator outside SUPPORTED, and (the
     policy's ModelError) a model without the G&CNet metadata the header documents."""
-    from .policy import check_metadata
 
     path = Path(onnx_path)
     data = path.read_bytes() if path.is_file() else None

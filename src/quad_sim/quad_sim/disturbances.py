@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -28,15 +27,6 @@ from quad_model.params import VehicleParams, RotorLimits
 class PlantConfigError(ValueError):
     """A malformed scenario entry or plant parameter (one line naming the file and the key)."""
 
-
-def validate(model, data: Any, source: str, prefix: str):
-    """quad_model.schema.validate, raising PlantConfigError (pydantic is imported here, on first use)."""
-    from quad_model.schema import SchemaError, validate as check
-
-    try:
-        return check(model, data, source, prefix)
-    except SchemaError as exc:
-        raise PlantConfigError(str(exc)) from None
 
 #: the bebop.yaml coefficients ``model_scale`` may scale (not the limits, gravity or the mass)
 SCALABLE = tuple(sorted({f.name for f in dataclasses.fields(VehicleParams)}
@@ -56,13 +46,6 @@ class DisturbanceConfig:
     model_scale: dict = field(default_factory=dict)
     battery_sag: float = 0.0
     cmd_delay_ticks: int = 0
-
-    @classmethod
-    def from_mapping(cls, data: Any, key: str = "disturbances", source: str = "scenario") -> "DisturbanceConfig":
-        """A scenario's ``disturbances`` mapping (None: none) -> the validated configuration."""
-        from .sections import Disturbances   # the schema (pydantic) only where a mapping is checked
-
-        return validate(Disturbances, data, source, key).config()
 
     def plant_params(self, nominal: VehicleParams) -> VehicleParams:
         """The plant's own parameter set: the nominal one with model_scale factors applied."""

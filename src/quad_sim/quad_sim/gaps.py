@@ -35,7 +35,7 @@ import numpy as np
 
 from quad_model.params import VehicleParams, RotorLimits
 
-from .disturbances import DisturbanceConfig
+from .config_check import checked_disturbances
 
 
 @dataclass(frozen=True)
@@ -142,7 +142,7 @@ class BatchPlant:
     @classmethod
     def from_overrides(cls, overrides: dict, nominal: VehicleParams, limits: RotorLimits) -> "BatchPlant":
         """The plant of a scenario's ``disturbances`` overrides (what the ROS plant would fly)."""
-        d = DisturbanceConfig.from_mapping((overrides or {}).get("disturbances"))
+        d = checked_disturbances((overrides or {}).get("disturbances"))
         extra = sorted(set(overrides or {}) - {"disturbances"})
         if extra:
             raise ValueError(f"gap overrides: only disturbances act in the batch simulator, not {extra}")

@@ -8,13 +8,11 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from quad_model.frames import euler_to_quat_one, quat_exp, quat_mul
 
-from .disturbances import validate
 
 
 @dataclass(frozen=True)
@@ -29,13 +27,6 @@ class MocapConfig:
     attitude_noise: float = 0.0
     dropouts: tuple = ()
     drop_probability: float = 0.0
-
-    @classmethod
-    def from_mapping(cls, data: Any, key: str = "mocap", source: str = "scenario") -> "MocapConfig":
-        """A scenario's ``mocap`` mapping (None: the defaults) -> the validated configuration."""
-        from .sections import Mocap   # the schema (pydantic) only where a mapping is checked
-
-        return validate(Mocap, data, source, key).config()
 
 
 @dataclass

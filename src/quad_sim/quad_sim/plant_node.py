@@ -68,6 +68,7 @@ from .mocap import MocapConfig, MocapCore
 from .plant import PlantCore
 from .sensors import SensorConfig
 from .settings import DEFAULTS as _P
+from .config_check import checked_disturbances, checked_mocap, checked_sensors
 
 # the defaults are the cores' own (and the scenario schema's, quad_sim.sections, which takes them)
 _D, _S, _M, _C = DisturbanceConfig(), SensorConfig(), MocapConfig(), CrashRules()
@@ -92,7 +93,7 @@ def mocap_config(params: dict) -> MocapConfig:
     windows = [flat[i:i + 2] for i in range(0, len(flat) - 1, 2)]
     if not params["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
         raw = {k.split(".", 1)[1]: params[k] for k in MOCAP_PARAMETERS if k != "mocap.dropouts"}
-        MocapConfig.from_mapping({**raw, "dropouts": windows}, source="parameters")
+        checked_mocap({**raw, "dropouts": windows}, source="parameters")
     return MocapConfig(params["mocap.rate"], params["mocap.latency"], params["mocap.position_noise"],
                        math.radians(params["mocap.attitude_noise_deg"]), tuple(map(tuple, windows)),
                        params["mocap.drop_probability"])
@@ -182,7 +183,7 @@ class PlantNode(FlightNode):
             raise PlantConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
         model_scale = {k: v for k, v in zip(scale_keys, scale_values) if k}
         if not P["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
-            DisturbanceConfig.from_mapping({
+            checked_disturbances({
                 "constant_moment": list(P["disturbances.constant_moment"]),
                 "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
                                 "mass": P["disturbances.side_weight_mass"]},
@@ -191,7 +192,7 @@ class PlantNode(FlightNode):
                 "model_scale": model_scale,
                 "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
             }, source="parameters")
-            SensorConfig.from_mapping({
+            checked_sensors({
                 "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
                 "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
                 "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")

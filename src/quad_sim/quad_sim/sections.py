@@ -3,7 +3,7 @@ start, crash rule, disturbances, sensors and mocap, with their ranges and meanin
 
 Their defaults are the plant's own (quad_sim.settings and the cores' configurations), so there is
 one value of each. Only what checks a mapping imports this module (the launcher, the cores'
-``from_mapping``, a plant started by hand): a node started by the launcher gets parameters that
+``quad_sim.config_check``, a plant started by hand): a node started by the launcher gets parameters that
 passed it already and spends no start-up time on pydantic.
 """
 from __future__ import annotations

@@ -2,11 +2,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from .disturbances import validate
 
 
 @dataclass(frozen=True)
@@ -20,13 +18,6 @@ class SensorConfig:
     rotor_noise: float = 0.0
     accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
     gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-    @classmethod
-    def from_mapping(cls, data: Any, key: str = "sensors", source: str = "scenario") -> "SensorConfig":
-        """A scenario's ``sensors`` mapping (None: perfect sensing) -> the validated configuration."""
-        from .sections import Sensors   # the schema (pydantic) only where a mapping is checked
-
-        return validate(Sensors, data, source, key).config()
 
 
 class SensorModel:
