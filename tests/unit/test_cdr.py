@@ -81,6 +81,20 @@ def test_fast_decode_reads_as_the_message(msg):
         assert type(view).__name__ == type(msg).__name__
 
 
+@pytest.mark.parametrize("msg", [s for s in _samples() if cdr.deserializer(type(s)) is not None],
+                         ids=lambda x: type(x).__name__)
+def test_the_one_reader_reads_big_endian_bytes_as_the_message(msg):
+    # quad_model.cdr_views reads both byte orders: the nodes' inputs and the bags' records alike
+    from quad_model import cdr_views
+
+    name = f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
+    little = cdr.serialize(msg)
+    big = bytes(TYPESTORE.serialize_cdr(TYPESTORE.deserialize_cdr(little, name), name, little_endian=False))
+    assert big[:2] == b"\x00\x00"
+    assert _same_fields(cdr_views.reader(name)(big), msg) and _same_fields(cdr.deserializer(type(msg))(big), msg)
+    assert cdr_views.leading_stamp_ns(big) == cdr_views.leading_stamp_ns(little)
+
+
 @pytest.mark.parametrize("msg", [m.imu_msg(5, np.ones(3), np.ones(3)), m.odom_msg(5, np.ones(12), True),
                                  m.rotor_msg(5, np.ones(4)), m.vector_msg(5, np.ones(3))],
                          ids=lambda x: type(x).__name__)

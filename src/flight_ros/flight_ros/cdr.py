@@ -8,21 +8,18 @@ endian (encapsulation 00 01 00 00), fields aligned to their size from the start 
 padding bytes are zero (rclpy leaves them unset, so compare decoded messages, never bytes). Any
 other type goes to rclpy's serializer.
 
-``deserializer(msg_type)`` -> a function from CDR bytes to a read-only *view* of the message:
-named tuples with the message's field names and nesting (``m.header.stamp.sec``,
-``m.pose.pose.position.x``, ``m.pose.covariance[0]``), the fixed arrays as read-only float64
-numpy views of the bytes, sequences as tuples. A view reads as the message does for everything
-a subscriber reads; it costs 3-8 us where rclpy's take builds the Python message in 15-60 us
-(an Odometry: 62 us, measured), which is most of a separate-process node's work per tick.
-Bytes in any other encapsulation (big endian, XCDR2) go to rclpy's deserializer.
+``deserializer(msg_type)`` -> a function from CDR bytes to a read-only *view* of the message
+(quad_model.cdr_views, the one reader: named tuples with the message's field names and nesting,
+in either byte order). A view reads as the message does for everything a subscriber reads; it
+costs 3-8 us where rclpy's take builds the Python message in 15-60 us (an Odometry: 62 us,
+measured), which is most of a separate-process node's work per tick. Bytes in any other
+encapsulation (XCDR2) go to rclpy's deserializer.
 """
 from __future__ import annotations
 
 import struct
-from collections import namedtuple
 from typing import Any, Callable
 
-import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"
@@ -165,194 +162,19 @@ def serialize(msg) -> bytes:
     return enc(msg) if enc is not None else serialize_message(msg)
 
 
-# -- decoding: read-only views with the messages' field names
-TimeView = namedtuple("Time", "sec nanosec")
-HeaderView = namedtuple("Header", "stamp frame_id")
-Vector3View = namedtuple("Vector3", "x y z")
-QuaternionView = namedtuple("Quaternion", "x y z w")
-PoseView = namedtuple("Pose", "position orientation")
-PoseWithCovarianceView = namedtuple("PoseWithCovariance", "pose covariance")
-TwistView = namedtuple("Twist", "linear angular")
-TwistWithCovarianceView = namedtuple("TwistWithCovariance", "twist covariance")
-ImuView = namedtuple("Imu", "header orientation orientation_covariance angular_velocity "
-                            "angular_velocity_covariance linear_acceleration linear_acceleration_covariance")
-OdometryView = namedtuple("Odometry", "header child_frame_id pose twist")
-PoseStampedView = namedtuple("PoseStamped", "header pose")
-Vector3StampedView = namedtuple("Vector3Stamped", "header vector")
-JointStateView = namedtuple("JointState", "header name position velocity effort")
-ClockView = namedtuple("Clock", "clock")
+# -- decoding: quad_model.cdr_views, the one reader (the views and the stamps re-exported here)
+from quad_model.cdr_views import (LEADING_STAMP_TYPES, ClockView, HeaderView, ImuView, JointStateView,  # noqa: E402,F401
+                                  OdometryView, PoseStampedView, PoseView, QuaternionView, TimeView, TwistView,
+                                  Vector3StampedView, Vector3View, first_transform_stamp_ns, leading_stamp_ns,
+                                  reader_table, stamp_if_any, stamp_reader, string_data)
 
-_U32_AT = _U32.unpack_from
-_TIME_AT = _TIME.unpack_from
-_D3_AT = _D3.unpack_from
-_D4_AT = _D4.unpack_from
-_D7_AT = _D7.unpack_from
+#: the stream types read as views (any other type: rclpy's message)
+_VIEW_TYPES = ("rosgraph_msgs/msg/Clock", "sensor_msgs/msg/Imu", "nav_msgs/msg/Odometry",
+               "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Vector3Stamped", "sensor_msgs/msg/JointState")
 
 
-def _f64(data: bytes, count: int, at: int) -> np.ndarray:
-    return np.frombuffer(data, "<f8", count, at)
-
-
-def _string_at(data: bytes, at: int) -> tuple[str, int]:
-    """A CDR string at absolute offset ``at`` (4-aligned by the caller) -> (text, offset after it)."""
-    n = _U32_AT(data, at)[0]
-    if n == 0 or data[at + 3 + n] != 0:  # the length counts the terminating NUL
-        raise ValueError(f"malformed CDR string at byte {at}")
-    return data[at + 4:at + 3 + n].decode(), at + 4 + n
-
-
-def _align(at: int, n: int) -> int:
-    """Absolute offset ``at`` aligned to ``n`` from the body's start (4 bytes in)."""
-    return at + (-(at - 4)) % n
-
-
-def _header_at(data: bytes) -> tuple[HeaderView, int]:
-    frame, at = _string_at(data, 12)
-    return HeaderView(TimeView(*_TIME_AT(data, 4)), frame), at
-
-
-def string_data(data: bytes) -> str:
-    """A std_msgs/String's text from its CDR bytes ("" for bytes that are not one: a malformed
-    message counts as unsigned where it is checked)."""
-    try:
-        return _string_at(data, 4)[0]
-    except (ValueError, IndexError, UnicodeDecodeError, struct.error):
-        return ""
-
-
-def leading_stamp_ns(data: bytes) -> int:
-    """The stamp [ns] of a message whose first field is a Time or a Header (a Clock, every stamped
-    type), read from its CDR bytes without decoding the rest."""
-    sec, nanosec = _TIME_AT(data, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
-#: message types whose first field is a Header or a Time: ``leading_stamp_ns`` reads their stamp
-LEADING_STAMP_TYPES = frozenset({
-    "rosgraph_msgs/msg/Clock", "sensor_msgs/msg/Imu", "sensor_msgs/msg/JointState",
-    "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/TransformStamped",
-    "nav_msgs/msg/Odometry", "nav_msgs/msg/Path", "diagnostic_msgs/msg/DiagnosticArray",
-})
-
-
-def first_transform_stamp_ns(data: bytes) -> int | None:
-    """The stamp [ns] of a tf2_msgs/TFMessage's first transform (None when it holds none)."""
-    (n,) = _U32_AT(data, 4)
-    return leading_stamp_ns(data[4:]) if n else None
-
-
-def stamp_reader(msgtype: str):
-    """'pkg/msg/Name' -> a function of CDR bytes giving the message's own stamp [ns] (None: it has
-    none to give), or None for a type that carries no stamp (a String, a Float64MultiArray)."""
-    if msgtype in LEADING_STAMP_TYPES:
-        return stamp_if_any
-    if msgtype == "tf2_msgs/msg/TFMessage":
-        def tf_stamp(data: bytes) -> int | None:
-            try:
-                return first_transform_stamp_ns(data)
-            except struct.error:
-                return None
-        return tf_stamp
-    return None
-
-
-def stamp_if_any(data: bytes) -> int | None:
-    """``leading_stamp_ns``, or None for bytes too short to hold a stamp (a refused message's)."""
-    try:
-        return leading_stamp_ns(data)
-    except struct.error:
-        return None
-
-
-def _read_clock(data: bytes) -> ClockView:
-    return ClockView(TimeView(*_TIME_AT(data, 4)))
-
-
-def _read_imu(data: bytes) -> ImuView:
-    h, at = _header_at(data)
-    at = _align(at, 8)
-    return ImuView(h, QuaternionView(*_D4_AT(data, at)), _f64(data, 9, at + 32),
-                   Vector3View(*_D3_AT(data, at + 104)), _f64(data, 9, at + 128),
-                   Vector3View(*_D3_AT(data, at + 200)), _f64(data, 9, at + 224))
-
-
-def _read_odometry(data: bytes) -> OdometryView:
-    h, at = _header_at(data)
-    child, at = _string_at(data, _align(at, 4))
-    at = _align(at, 8)
-    px, py, pz, qx, qy, qz, qw = _D7_AT(data, at)
-    lin, ang = _D3_AT(data, at + 344), _D3_AT(data, at + 368)
-    return OdometryView(h, child,
-                        PoseWithCovarianceView(PoseView(Vector3View(px, py, pz), QuaternionView(qx, qy, qz, qw)),
-                                               _f64(data, 36, at + 56)),
-                        TwistWithCovarianceView(TwistView(Vector3View(*lin), Vector3View(*ang)),
-                                                _f64(data, 36, at + 392)))
-
-
-def _read_pose_stamped(data: bytes) -> PoseStampedView:
-    h, at = _header_at(data)
-    px, py, pz, qx, qy, qz, qw = _D7_AT(data, _align(at, 8))
-    return PoseStampedView(h, PoseView(Vector3View(px, py, pz), QuaternionView(qx, qy, qz, qw)))
-
-
-def _read_vector3_stamped(data: bytes) -> Vector3StampedView:
-    h, at = _header_at(data)
-    return Vector3StampedView(h, Vector3View(*_D3_AT(data, _align(at, 8))))
-
-
-def _float64_seq_at(data: bytes, at: int) -> tuple[tuple, int]:
-    at = _align(at, 4)
-    n = _U32_AT(data, at)[0]
-    at += 4
-    if not n:
-        return (), at
-    at = _align(at, 8)
-    if at + 8 * n > len(data):
-        raise ValueError(f"CDR sequence of {n} float64 runs past the message's {len(data)} bytes")
-    return struct.unpack_from(f"<{n}d", data, at), at + 8 * n
-
-
-# the last name sequence decoded, as (its bytes from the count on, the names): rotor names repeat,
-# and a CDR sequence of strings is prefix-free, so equal leading bytes are equal names
-_last_names: tuple[bytes, tuple] = (b"", ())
-
-
-def _read_joint_state(data: bytes) -> JointStateView:
-    global _last_names
-    h, at = _header_at(data)
-    at = _align(at, 4)
-    encoded, names = _last_names
-    if encoded and data.startswith(encoded, at):
-        at += len(encoded)
-    else:
-        start = at
-        count = _U32_AT(data, at)[0]
-        at += 4
-        if count > len(data) // 5:  # each name takes at least 5 bytes: a wrong count, not a huge message
-            raise ValueError(f"CDR name sequence of {count} strings in a {len(data)}-byte message")
-        decoded = []
-        for _ in range(count):
-            name, at = _string_at(data, _align(at, 4))
-            decoded.append(name)
-        names = tuple(decoded)
-        _last_names = (data[start:at], names)
-    position, at = _float64_seq_at(data, at)
-    velocity, at = _float64_seq_at(data, at)
-    effort, at = _float64_seq_at(data, at)
-    return JointStateView(h, names, position, velocity, effort)
-
-
-def _decoders() -> dict[type, Callable[[bytes], Any]]:
-    from geometry_msgs.msg import PoseStamped, Vector3Stamped
-    from nav_msgs.msg import Odometry
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import Imu, JointState
-
-    return {Clock: _read_clock, Imu: _read_imu, Odometry: _read_odometry, PoseStamped: _read_pose_stamped,
-            Vector3Stamped: _read_vector3_stamped, JointState: _read_joint_state}
-
-
-_READERS = _decoders()
+def _type_name(msg_type) -> str:
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
 class MalformedMessage(ValueError):
@@ -364,19 +186,21 @@ def deserializer(msg_type) -> Callable[[bytes], Any] | None:
 
     Raises MalformedMessage, naming the type, for bytes that do not decode (too short, a string
     without its NUL, a count past the end)."""
-    read = _READERS.get(msg_type)
-    if read is None:
+    type_name = _type_name(msg_type)
+    table = reader_table(type_name) if type_name in _VIEW_TYPES else {}
+    if not table:
         return None
     name = msg_type.__name__
 
-    def decode(data: bytes, _read=read) -> Any:
-        if data[:4] != _ENCAPSULATION:
+    def decode(data: bytes, _table=table) -> Any:
+        read = _table.get(data[:4])
+        if read is None:   # not plain CDR (XCDR2, say): rclpy's deserializer
             try:
                 return deserialize_message(data, msg_type)
             except Exception as exc:  # rclpy raises its own error types
                 raise MalformedMessage(f"{name}: {exc}") from None
         try:
-            return _read(data)
+            return read(data)
         except (struct.error, ValueError, IndexError, UnicodeDecodeError) as exc:
             raise MalformedMessage(f"{name} of {len(data)} bytes does not decode: {exc}") from None
 
