@@ -421,35 +421,29 @@ def _exit_words(rc: int) -> str:
     return f"was killed by {_signame(-rc)}" if rc < 0 else f"exited with code {rc}"
 
 
-def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", run_name: str | None = None,
-                 overrides: dict | None = None, match_timeout: float = 60.0, wall_timeout: float | None = None,
-                 progress: bool = True, param_overrides: dict | None = None,
-                 on_started=None, compose: str | None = None) -> RunResult:
-    """Fly one scenario through the ROS 2 graph; returns the bag path and the flight's summary.
+def _run_env(domain: int, run_fds: tuple[int, ...]) -> dict[str, str]:
+    """The environment of the run's processes: its domain on this host only, one BLAS thread, the
+    run's descriptors, the Fast DDS profile (a user's own file wins); the launcher's own
+    participant takes the same discovery range and profile."""
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1",
+           "RCUTILS_COLORIZED_OUTPUT": "0", RUN_FDS_ENV: ",".join(map(str, run_fds))}
+    for var in FASTDDS_PROFILE_VARS:
+        env[var] = _USER_PROFILES.get(var) or str(FASTDDS_PROFILES)
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [sys.prefix, os.environ.get("AMENT_PREFIX_PATH", "")]))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # the launcher's own participant too (it takes the file at its first participant)
+    for var in FASTDDS_PROFILE_VARS:
+        os.environ.setdefault(var, env[var])
+    return env
 
-    ``compose``: the process arrangement (ARRANGEMENTS; default the scenario's ``compose`` key,
-    default ``all``). ``param_overrides``: {node: {param: value}} merged over the
-    scenario's node parameters. ``on_started``: called with {process: subprocess.Popen} once
-    the graph is matched (for monitors).
-    Raises BadInput (nothing started: the output directory cannot be made, the run name is
-    taken), LaunchError when the graph does not come up, RunFailed when the flight ends early
-    (a node's death, the plant's process killed, a storage fault, the wall-time limit) and
-    RunInterrupted on SIGINT/SIGTERM to this process; the last two carry the run's result,
-    whose bag holds an ``end`` event and whose summary says ``interrupted: <reason>``.
-    """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
 
-    from flight_ros.params import format_counts
-    from flight_ros.qos import LATCHED_QOS
-
-    s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
+def _prepare_run(s: Scenario, out: Path, run_name: str | None,
+                 param_overrides: dict | None) -> tuple[str, Path, Path, Path, str]:
+    """The run's name, bag path, run folder (made here: two runs of one name never share files),
+    its params.yaml (every node's parameters, the senders, the overrides) and the run's key.
+    Raises BadInput before anything is written where the folder or the name cannot be had."""
     name = run_name or f"{s.name}_{time.strftime('%Y%m%d_%H%M%S')}"
-    compose = compose or s.compose
-    procs = processes(s, compose)
-    out = Path(out_dir)
     run_dir = out / f"{name}.run"
     bag = out / name
     try:
@@ -490,23 +484,44 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         (run_dir / "scenario.yaml").write_text(yaml.safe_dump(s.raw, sort_keys=False))
     except OSError as exc:
         raise LaunchError(f"cannot write the run's files in {run_dir}: {exc.strerror or exc}") from None
+    return name, bag, run_dir, params_file, key
 
+
+def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", run_name: str | None = None,
+                 overrides: dict | None = None, match_timeout: float = 60.0, wall_timeout: float | None = None,
+                 progress: bool = True, param_overrides: dict | None = None,
+                 on_started=None, compose: str | None = None) -> RunResult:
+    """Fly one scenario through the ROS 2 graph; returns the bag path and the flight's summary.
+
+    ``compose``: the process arrangement (ARRANGEMENTS; default the scenario's ``compose`` key,
+    default ``all``). ``param_overrides``: {node: {param: value}} merged over the
+    scenario's node parameters. ``on_started``: called with {process: subprocess.Popen} once
+    the graph is matched (for monitors).
+    Raises BadInput (nothing started: the output directory cannot be made, the run name is
+    taken), LaunchError when the graph does not come up, RunFailed when the flight ends early
+    (a node's death, the plant's process killed, a storage fault, the wall-time limit) and
+    RunInterrupted on SIGINT/SIGTERM to this process; the last two carry the run's result,
+    whose bag holds an ``end`` event and whose summary says ``interrupted: <reason>``.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    from flight_ros.params import format_counts
+    from flight_ros.qos import LATCHED_QOS
+
+    s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
+    compose = compose or s.compose
+    procs = processes(s, compose)
+    _, bag, run_dir, params_file, key = _prepare_run(s, Path(out_dir), run_name, param_overrides)
     lease = DomainLease()
     domain = lease.domain
     # every process of the run holds the domain lock and the lifeline's write end: the domain stays
     # taken, and the launcher knows when the last of them (the bag writer too) has ended
     lifeline_r, lifeline_w = os.pipe()
     run_fds = (lease.fd, lifeline_w)
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1",
-           "RCUTILS_COLORIZED_OUTPUT": "0", RUN_FDS_ENV: ",".join(map(str, run_fds))}
-    for var in FASTDDS_PROFILE_VARS:   # a user's own profile file wins
-        env[var] = _USER_PROFILES.get(var) or str(FASTDDS_PROFILES)
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(filter(None, [sys.prefix, os.environ.get("AMENT_PREFIX_PATH", "")]))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    # the launcher's own participant too (it takes the file at its first participant)
-    for var in FASTDDS_PROFILE_VARS:
-        os.environ.setdefault(var, env[var])
+    env = _run_env(domain, run_fds)
     # every process of the run gets the key: the plant and the controller sign and check commands
     # with it, every node signs and checks its events (a rogue commander, a fault flown on purpose,
     # signs its bookkeeping events, never its commands)
@@ -574,40 +589,8 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
                        mininterval=0.5 if sys.stderr.isatty() else 10.0,
                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
         limit = wall_timeout if wall_timeout is not None else 60.0 + 20.0 * s.duration
-        while graph.procs[plant_proc].poll() is None:
-            executor.spin_once(timeout_sec=0.1)
-            if bar is not None:
-                bar.update(round(min(sim_t[0], s.duration) - bar.n, 2))
-            if faults.record_failed:   # the bag cannot be written any more: nothing flown now would count
-                early = faults.record_failed
-                break
-            try:
-                faults.check_deaths(ignore=(plant_proc,))
-            except NodeDied as exc:
-                t_end = time.monotonic() + 0.5   # the node_died event reaches the recorder first
-                while time.monotonic() < t_end:
-                    executor.spin_once(timeout_sec=0.05)
-                # one line: what died, and where its log is (the log's tail is in that file)
-                failure = str(exc).splitlines()[0].rstrip(":")
-                early = failure.split("; log ")[0]
-                break
-            if time.monotonic() - t_wall0 > limit:
-                early = f"flight did not end within {limit:.0f} s of wall time"
-                break
-        else:
-            rc = graph.procs[plant_proc].returncode
-            if rc != 0:
-                early = f"process {plant_proc!r} (the plant) {_exit_words(rc)}"
-                failure = f"{early}; log {graph.logs[plant_proc]}"
-            else:
-                # the recorder stops itself once the end event has arrived and the streams drained
-                try:
-                    graph.procs[rec_proc].wait(timeout=RECORDER_DRAIN_S)
-                except subprocess.TimeoutExpired:
-                    graph.stop(rec_proc)
-                executor.spin_once(timeout_sec=0.0)
-                if faults.record_failed:
-                    early = faults.record_failed
+        early, failure = _fly_to_end(executor, graph, faults, plant_proc, rec_proc, bar, sim_t, s.duration,
+                                     t_wall0 + limit, limit)
     except RunInterrupted as exc:
         interrupted = exc
         early = f"{_signame(exc.signum)} to the launcher"
@@ -668,6 +651,49 @@ def run_scenario(scenario: Scenario | str | Path, out_dir: str | Path = "bags", 
         words = failure or f"the flight ended early: {summary['interrupted']}"
         raise RunFailed(f"{words}{''.join('; ' + n for n in notes)} (bag {bag}, logs in {run_dir})", result)
     return result
+
+
+def _fly_to_end(executor, graph: "_Graph", faults: FaultRunner, plant_proc: str, rec_proc: str, bar, sim_t: list,
+                duration: float, deadline: float, limit: float) -> tuple[str | None, str | None]:
+    """Spin the launcher until the plant's process ends (then let the recorder drain), a node dies,
+    the bag cannot be written or the wall ``deadline`` (monotonic s) passes -> (why the flight
+    ended early, or None; RunFailed's longer message where there is more to say, or None)."""
+    early: str | None = None
+    failure: str | None = None
+    while graph.procs[plant_proc].poll() is None:
+        executor.spin_once(timeout_sec=0.1)
+        if bar is not None:
+            bar.update(round(min(sim_t[0], duration) - bar.n, 2))
+        if faults.record_failed:   # the bag cannot be written any more: nothing flown now would count
+            return faults.record_failed, None
+        try:
+            faults.check_deaths(ignore=(plant_proc,))
+        except NodeDied as exc:
+            t_end = time.monotonic() + 0.5   # the node_died event reaches the recorder first
+            while time.monotonic() < t_end:
+                executor.spin_once(timeout_sec=0.05)
+            # one line: what died, and where its log is (the log's tail is in that file)
+            failure = str(exc).splitlines()[0].rstrip(":")
+            early = failure.split("; log ")[0]
+            break
+        if time.monotonic() > deadline:
+            early = f"flight did not end within {limit:.0f} s of wall time"
+            break
+    else:
+        rc = graph.procs[plant_proc].returncode
+        if rc != 0:
+            early = f"process {plant_proc!r} (the plant) {_exit_words(rc)}"
+            failure = f"{early}; log {graph.logs[plant_proc]}"
+        else:
+            # the recorder stops itself once the end event has arrived and the streams drained
+            try:
+                graph.procs[rec_proc].wait(timeout=RECORDER_DRAIN_S)
+            except subprocess.TimeoutExpired:
+                graph.stop(rec_proc)
+            executor.spin_once(timeout_sec=0.0)
+            if faults.record_failed:
+                early = faults.record_failed
+    return early, failure
 
 
 def _wait_gone(fd: int, timeout: float) -> bool:
