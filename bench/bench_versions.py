@@ -3,7 +3,9 @@ tree alternated with flights of another commit (a git worktree of it, put first 
 that every node process of its flights runs its code), and the ratio of their real-time factors.
 
 What it prints: each pair's real-time factors (the plant's own clock while flying) and their ratio,
-then the medians and the median of the pairs' ratios. Figures only, never pass/fail: the machines
+then the medians and the median of the pairs' ratios, and whether the two versions flew the same
+flight bit for bit (every command, true state and estimate of each pair's bags: in lockstep a
+change that is not meant to change a flight must not). Figures only, never pass/fail: the machines
 are noisy, and only ratios of one run compare. Both versions share the venv (its packages and
 built message types), so a commit that needs other packages than the venv holds cannot be measured
 this way.
@@ -38,6 +40,17 @@ def _rtf(pythonpath: str, out: Path, name: str, args: argparse.Namespace) -> flo
     return float(m.group(1))
 
 
+def _same_flight(a: Path, b: Path) -> bool:
+    """Whether two bags hold the same commands, true states and estimates, bit for bit."""
+    import numpy as np
+
+    from flight_analysis.bag_reader import read_flight
+
+    fa, fb = read_flight(a, only={"cmd", "truth", "state"}), read_flight(b, only={"cmd", "truth", "state"})
+    return all(np.array_equal(getattr(fa, k).t, getattr(fb, k).t) and np.array_equal(getattr(fa, k).v, getattr(fb, k).v)
+               for k in ("cmd", "truth", "state"))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="HEAD", help="the commit to compare the working tree with (default HEAD: "
@@ -62,6 +75,9 @@ def main() -> None:
                 base.append(got["base"])
                 here.append(got["here"])
                 print(f"pair {k + 1}: base {got['base']:.3f}x  here {got['here']:.3f}x  ratio {got['here'] / got['base']:.3f}")
+            same = all(_same_flight(Path(tmp) / "bags" / f"base_{k}", Path(tmp) / "bags" / f"here_{k}")
+                       for k in range(args.pairs))
+            print(f"the same flight bit for bit (commands, truth, estimate) in every pair: {'yes' if same else 'NO'}")
             ratios = [h / b for h, b in zip(here, base)]
             print(f"median real-time factor: base {statistics.median(base):.3f}x, here {statistics.median(here):.3f}x; "
                   f"median of the pairs' ratios (here / base): {statistics.median(ratios):.3f} "
