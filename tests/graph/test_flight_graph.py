@@ -73,6 +73,21 @@ def test_lockstep_streams_do_not_depend_on_the_process_arrangement(tmp_path):
 
 
 
+def test_the_mock_optitrack_node_flies_the_mocap_when_it_is_not_inline(tmp_path):
+    """``mocap: {inline: false}``: a mock_optitrack node of its own (the wiring brings it for the
+    EKF's optitrack/pose) turns ground truth into poses at the capture rate; the flight holds the
+    point through it. (Its params file once held YAML aliases, the plant's and its shared mocap
+    values, which rcl refuses: no flight started.)"""
+    s = load_scenario("hover_point", {"duration": 2.0, "mocap": {"inline": False}})
+    assert "mock_optitrack" in s.nodes and s.publishers()["optitrack/pose"] == "mock_optitrack"
+    run = run_scenario(s, tmp_path, "mock", progress=False)
+    r = run.summary
+    assert r["end"] == "duration" and not r["crashed"] and r["failsafes"] == 0, r
+    f = read_flight(run.bag)
+    assert f.counts.get("/optitrack/pose", 0) >= 2.0 * 120 * 0.9   # 120 Hz capture (defaults.yaml)
+    assert np.linalg.norm(f.state.v[-1, 0:3] - f.truth.v[-1, 0:3]) < 0.02   # the EKF fused its poses
+
+
 def test_compiled_kernels_fly_the_flight_of_their_python_twins(tmp_path, monkeypatch):
     """The plant's RK4, the EKF's prediction, pose update and outputs and the moment estimator's
     sample run compiled by default; with FLIGHT_COMPILED=0 every node runs their Python twins.

@@ -151,6 +151,14 @@ def senders(s: Scenario) -> str:
     return ",".join(f"{t}={n}" for t, n in sorted(table.items()))
 
 
+class _PlainDumper(yaml.SafeDumper):
+    """YAML without anchors and aliases: rcl refuses a params file that has them ("Will not support
+    aliasing"), and two nodes given one value (the plant's and mock_optitrack's mocap) would get one."""
+
+    def ignore_aliases(self, data) -> bool:
+        return True
+
+
 def _prune(d: dict) -> dict:
     """Drop empty mappings: a params file cannot hold a parameter without a value."""
     out = {}
@@ -479,8 +487,8 @@ def _prepare_run(s: Scenario, out: Path, run_name: str | None,
         params.setdefault(node, {}).update(extra)
     params_file = run_dir / "params.yaml"
     try:
-        params_file.write_text(yaml.safe_dump({n: {"ros__parameters": _prune(p)} for n, p in params.items()},
-                                              sort_keys=False))
+        params_file.write_text(yaml.dump({n: {"ros__parameters": _prune(p)} for n, p in params.items()},
+                                         Dumper=_PlainDumper, sort_keys=False))
         (run_dir / "scenario.yaml").write_text(yaml.safe_dump(s.raw, sort_keys=False))
     except OSError as exc:
         raise LaunchError(f"cannot write the run's files in {run_dir}: {exc.strerror or exc}") from None

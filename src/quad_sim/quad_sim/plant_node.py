@@ -112,6 +112,50 @@ def _gids_by_key(endpoints: dict[str, dict[tuple[str, str], set[bytes]]]) -> dic
     return out
 
 
+def _plant_core(P: dict, p, lim) -> tuple["PlantCore", "MocapCore | None", float]:
+    """The plant's pure core from its parameters ``P`` (vehicle ``p``, rotor limits ``lim``): its
+    disturbances, sensors and crash rule (checked by the schema when the launcher has not), the
+    inline mocap where asked -> (core, mocap or None, the largest command the rotors reach)."""
+    physics_rate, control_rate = P["physics_rate"], P["control_rate"]
+    substeps = int(round(physics_rate / control_rate))
+    if substeps < 1 or abs(substeps * control_rate - physics_rate) > 1e-6:
+        raise PlantConfigError("parameter physics_rate must be an integer multiple of control_rate")
+    seed = P["seed"]
+    scale_keys = list(P["disturbances.model_scale_keys"])
+    scale_values = list(P["disturbances.model_scale_values"])
+    if len(scale_keys) != len(scale_values):
+        raise PlantConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
+    model_scale = {k: v for k, v in zip(scale_keys, scale_values) if k}
+    if not P["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
+        checked_disturbances({
+            "constant_moment": list(P["disturbances.constant_moment"]),
+            "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
+                            "mass": P["disturbances.side_weight_mass"]},
+            "forward_pitch": {"gain": P["disturbances.forward_pitch_gain"],
+                              "cutoff_hz": P["disturbances.forward_pitch_cutoff_hz"]},
+            "model_scale": model_scale,
+            "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
+        }, source="parameters")
+        checked_sensors({
+            "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
+            "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
+            "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")
+    # one construction whoever checked them
+    dist = DisturbanceConfig(
+        np.array(P["disturbances.constant_moment"], dtype=float),
+        np.array(P["disturbances.side_weight_moment"], dtype=float), P["disturbances.side_weight_mass"],
+        P["disturbances.forward_pitch_gain"], P["disturbances.forward_pitch_cutoff_hz"], model_scale,
+        P["disturbances.battery_sag"], P["disturbances.cmd_delay_ticks"])
+    sensors = SensorConfig(P["sensors.accel_noise"], P["sensors.gyro_noise"], P["sensors.rotor_noise"],
+                           np.array(P["sensors.accel_bias"], dtype=float), np.array(P["sensors.gyro_bias"], dtype=float))
+    crash = CrashRules(ground_z=P["crash.ground_z"], arena_half_size=P["crash.arena_half_size"])
+    pos, yaw = list(P["initial_position"]), P["initial_yaw"]
+    core = PlantCore(p, lim, hover_state(p, pos, yaw), 1.0 / physics_rate, substeps,
+                      dist, sensors, crash, seed)
+    mocap = MocapCore(mocap_config(P), np.random.default_rng([seed, 2])) if P["mocap_inline"] else None
+    return core, mocap, dist.u_max(lim)
+
+
 class PlantNode(FlightNode):
     PARAMETERS = {
         **VEHICLE_PARAMETERS,
@@ -167,49 +211,13 @@ class PlantNode(FlightNode):
         P = self.params
         self.p = load_vehicle(P, P["params_file"])
         self.lim = self.p.limits(P["rotor_limits"])
-        physics_rate, control_rate = P["physics_rate"], P["control_rate"]
-        substeps = int(round(physics_rate / control_rate))
-        if substeps < 1 or abs(substeps * control_rate - physics_rate) > 1e-6:
-            raise PlantConfigError("parameter physics_rate must be an integer multiple of control_rate")
         self.lockstep = P["lockstep"]
         self.duration = P["duration"]
         self.cmd_timeout = P["cmd_timeout"]
         self.init_hold = P["init_hold"]
         self.wait_for_start = P["wait_for_start"]
-        seed = P["seed"]
-        scale_keys = list(P["disturbances.model_scale_keys"])
-        scale_values = list(P["disturbances.model_scale_values"])
-        if len(scale_keys) != len(scale_values):
-            raise PlantConfigError("parameters disturbances.model_scale_keys and model_scale_values must have equal lengths")
-        model_scale = {k: v for k, v in zip(scale_keys, scale_values) if k}
-        if not P["schema_checked"]:   # started by hand: the schema checks them (the launcher did already)
-            checked_disturbances({
-                "constant_moment": list(P["disturbances.constant_moment"]),
-                "side_weight": {"moment": list(P["disturbances.side_weight_moment"]),
-                                "mass": P["disturbances.side_weight_mass"]},
-                "forward_pitch": {"gain": P["disturbances.forward_pitch_gain"],
-                                  "cutoff_hz": P["disturbances.forward_pitch_cutoff_hz"]},
-                "model_scale": model_scale,
-                "battery_sag": P["disturbances.battery_sag"], "cmd_delay_ticks": P["disturbances.cmd_delay_ticks"],
-            }, source="parameters")
-            checked_sensors({
-                "accel_noise": P["sensors.accel_noise"], "gyro_noise": P["sensors.gyro_noise"],
-                "rotor_noise": P["sensors.rotor_noise"], "accel_bias": list(P["sensors.accel_bias"]),
-                "gyro_bias": list(P["sensors.gyro_bias"])}, source="parameters")
-        # one construction whoever checked them
-        dist = DisturbanceConfig(
-            np.array(P["disturbances.constant_moment"], dtype=float),
-            np.array(P["disturbances.side_weight_moment"], dtype=float), P["disturbances.side_weight_mass"],
-            P["disturbances.forward_pitch_gain"], P["disturbances.forward_pitch_cutoff_hz"], model_scale,
-            P["disturbances.battery_sag"], P["disturbances.cmd_delay_ticks"])
-        sensors = SensorConfig(P["sensors.accel_noise"], P["sensors.gyro_noise"], P["sensors.rotor_noise"],
-                               np.array(P["sensors.accel_bias"], dtype=float), np.array(P["sensors.gyro_bias"], dtype=float))
-        crash = CrashRules(ground_z=P["crash.ground_z"], arena_half_size=P["crash.arena_half_size"])
-        pos, yaw = list(P["initial_position"]), P["initial_yaw"]
-        self._u_max = dist.u_max(self.lim)
-        self.core = PlantCore(self.p, self.lim, hover_state(self.p, pos, yaw), 1.0 / physics_rate, substeps,
-                              dist, sensors, crash, seed)
-        self.mocap = MocapCore(mocap_config(P), np.random.default_rng([seed, 2])) if P["mocap_inline"] else None
+        control_rate = P["control_rate"]
+        self.core, self.mocap, self._u_max = _plant_core(P, self.p, self.lim)
         self.tick_ns = int(round(1e9 / control_rate))
         self.trim = np.full(4, hover_command(self.p, self.lim))
         self.u = self.trim.copy()
