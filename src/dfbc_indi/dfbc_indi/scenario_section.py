@@ -20,18 +20,23 @@ class DfbcControl(ControllerSection):
                                                                     "duration when the scenario does not)")
     params: dict[str, Any] = Field({}, description="more parameters of dfbc_indi (docs/nodes.md), e.g. alpha")
 
-    def resolved(self, flight: Flight, node_defaults: dict[str, Any]) -> "DfbcControl":
+    def _alpha(self) -> float | None:
+        """params.alpha (default 1), or None where it is not a positive number."""
         alpha = self.params.get("alpha", 1.0)
-        if not (isinstance(alpha, (int, float)) and not isinstance(alpha, bool) and alpha > 0):
-            raise ControllerError("params.alpha", f"must be positive, got {alpha!r}")
+        ok = isinstance(alpha, (int, float)) and not isinstance(alpha, bool) and alpha > 0
+        return float(alpha) if ok else None
+
+    def resolved(self, flight: Flight, node_defaults: dict[str, Any]) -> "DfbcControl":
+        if self._alpha() is None:
+            raise ControllerError("params.alpha", f"must be positive, got {self.params.get('alpha')!r}")
         return self
 
     def default_duration(self) -> float | None:
         """``laps_flown`` laps of the time-scaled plan, + 1 s to settle at the end."""
         if self.laps_flown is None:
             return None
-        alpha = self.params.get("alpha", 1.0)
-        if not (isinstance(alpha, (int, float)) and not isinstance(alpha, bool) and alpha > 0):
+        alpha = self._alpha()
+        if alpha is None:
             return None   # refused by ``resolved``
         from .controller import DfbcSetup
 
