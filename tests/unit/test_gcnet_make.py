@@ -42,3 +42,25 @@ def test_a_tiny_make_for_the_crazyflie_runs_every_stage_and_says_its_verdict(tmp
     # another request in the same folder is refused in one line
     assert main([*TINY, "--out", str(out)]) == 2
     assert "holds a make of" in capsys.readouterr().err
+
+
+def test_fresh_states_solved_in_parallel_chunks_are_the_serial_ones_and_resume(tmp_path, monkeypatch):
+    from gcnet_training import evaluate as ev
+
+    monkeypatch.setattr(ev, "FRESH_CHUNK", 2)
+    args = ("hover_nominal", 5, 7, 20)
+    serial = ev.solve_fresh(*args, log=lambda s: None, vehicle="crazyflie")
+    cache = tmp_path / "fresh.npz"
+    lines = []
+    parallel = ev.solve_fresh(*args, cache=cache, log=lines.append, vehicle="crazyflie", workers=2)
+    assert len(serial.x0) >= 4 and (parallel.x0 == serial.x0).all()
+    assert (parallel.E_opt == serial.E_opt).all() and (parallel.T_opt == serial.T_opt).all()
+    assert lines[-1].startswith("hover_nominal: solved 5/5")
+    # a cache of the first chunk only (an interrupted run): the rest is solved, the chunk kept
+    import numpy as np
+    with np.load(cache) as z:
+        part = {k: z[k] for k in z.files}
+    np.savez(cache, **{k: (v[:2] if k in ("x0", "T", "energy", "success") else v) for k, v in part.items()})
+    again = []
+    resumed = ev.solve_fresh(*args, cache=cache, log=again.append, vehicle="crazyflie", workers=2)
+    assert (resumed.E_opt == serial.E_opt).all() and again[0].startswith("hover_nominal: solved 4/5")

@@ -114,6 +114,7 @@ class ShardTask:
     count: int
     walk_step: float
     x0: np.ndarray | None = None   # (count, nx) given initial states; None: the shard's random walk
+    warm: bool = True              # warm-start each solve from the shard's last success (False: cold)
 
 
 _local = threading.local()  # one OCP per (scenario, N) per worker thread (CasADi solvers are not shared)
@@ -158,7 +159,7 @@ def solve_shard(task: ShardTask) -> dict[str, Any]:
     for i, x0 in enumerate(X0):
         if _parent_pid is not None and os.getppid() != _parent_pid:
             os._exit(3)  # the generating process died: stop instead of solving for nobody
-        sol = ocp.solve(x0, warm_from=prev)
+        sol = ocp.solve(x0, warm_from=prev if task.warm else None)
         out["t"][i], out["x"][i], out["u"][i] = sol.t, sol.x, sol.u
         out["T"][i], out["energy"][i], out["success"][i] = sol.T, sol.energy, sol.success
         status.append(sol.status if sol.success or sol.status != "Solve_Succeeded" else "Constraint_Violation")

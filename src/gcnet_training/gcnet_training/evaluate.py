@@ -125,15 +125,23 @@ def dataset_initial_states(data_dir: str | os.PathLike, split: str = "test",
     return HeldOut(np.concatenate(xs), np.concatenate(Ts), np.concatenate(Es), np.concatenate(src))
 
 
+#: fresh states a worker solves at a time (and the cache's step)
+FRESH_CHUNK = 25
+
+
 def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100,
-                cache: str | os.PathLike | None = None, log=print, vehicle: str | None = None) -> HeldOut:
+                cache: str | os.PathLike | None = None, log=print, vehicle: str | None = None,
+                workers: int = 1, scheduler: str | None = None) -> HeldOut:
     """n fresh initial states drawn uniformly from the box (seed), solved with the OCP of
     ``vehicle`` (a vehicle file's name; default: the default vehicle).
 
-    Failed solves are dropped (reported). With ``cache``, solved states are stored there (.npz,
-    written atomically every 50 solves) and a later call continues from them.
+    Each state is solved cold (from the straight-line guess, as its own problem), in chunks of
+    ``FRESH_CHUNK`` on ``workers`` local processes or on the Dask cluster at ``scheduler``; the
+    results do not depend on either. Failed solves are dropped (reported). With ``cache``, solved
+    states are stored there (.npz, written atomically as each run of finished chunks completes)
+    and a later call continues from them.
     """
-    from .ocp import EnergyOptimalOCP
+    from .dataset import DEFAULT_WALK_STEP, ShardTask, _run_dask, _run_local, solve_shard
 
     scen = load_ocp_scenario(scenario_name, vehicle=vehicle)
     x_all = scen.sample_uniform(np.random.default_rng(seed), n)
@@ -147,7 +155,6 @@ def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100
             done = {k: z[k] for k in done}
         if not np.allclose(done["x0"], x_all[:len(done["x0"])]):
             raise ValueError(f"{cache_path}: cached states are not the ones of seed {seed}")
-    ocp = EnergyOptimalOCP(scen, N=N) if len(done["x0"]) < n else None
     t0 = time.monotonic()
 
     def save():
@@ -158,15 +165,31 @@ def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100
         np.savez(tmp, scenario=scenario_name, seed=seed, N=N, **done)
         os.replace(tmp, cache_path)
 
-    for i in range(len(done["x0"]), n):
-        sol = ocp.solve(x_all[i])
-        for k, v in (("x0", x_all[i][None]), ("T", [sol.T]), ("energy", [sol.energy]),
-                     ("success", [sol.success])):
-            done[k] = np.concatenate([done[k], np.asarray(v, dtype=done[k].dtype)])
-        if (i + 1) % 50 == 0 or i + 1 == n:
+    start = len(done["x0"])
+    tasks = [ShardTask(scen, N, seed, k, first, min(FRESH_CHUNK, n - first), DEFAULT_WALK_STEP,
+                       x_all[first:first + FRESH_CHUNK], warm=False)
+             for k, first in enumerate(range(start, n, FRESH_CHUNK))]
+    waiting: dict[int, dict] = {}   # chunks finished ahead of an earlier one: kept until it comes
+
+    def finished(result: dict) -> None:
+        waiting[result["index"]] = result["arrays"]
+        while waiting and min(waiting) == finished.next:
+            a = waiting.pop(finished.next)
+            finished.next += 1
+            for k in done:
+                done[k] = np.concatenate([done[k], np.asarray(a[k], dtype=done[k].dtype)])
             save()
-            log(f"{scenario_name}: solved {i + 1}/{n} fresh states "
+            log(f"{scenario_name}: solved {len(done['x0'])}/{n} fresh states "
                 f"({int(done['success'].sum())} ok, {time.monotonic() - t0:.0f} s)")
+    finished.next = 0
+
+    if tasks and scheduler is not None:
+        _run_dask(scheduler, tasks, finished, None)
+    elif tasks and workers > 1:
+        _run_local(workers, tasks, finished, None)
+    else:
+        for t in tasks:
+            finished(solve_shard(t))
     ok = done["success"].astype(bool)
     if (~ok).any():
         log(f"{scenario_name}: {int((~ok).sum())} fresh solves failed and are left out")

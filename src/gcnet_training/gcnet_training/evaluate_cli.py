@@ -53,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--unsolved-draws", type=int, default=0,
                     help="also fly this many further uniform box draws (seed --seed + 1) without solving "
                          "them: a large-sample success rate (judged with the longest held-out optimal time)")
+    ap.add_argument("--workers", type=int, default=2, help="local processes solving the fresh states")
+    ap.add_argument("--scheduler", default=None, help="Dask scheduler (tcp://HOST:PORT) solving the fresh states")
     ap.add_argument("--solve-only", action="store_true", help="only solve and cache fresh states")
     return ap
 
@@ -108,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
             of = "" if vehicle in (None, DEFAULT_VEHICLE) else f"_{vehicle}"   # (the Bebop's caches keep their names)
             cache = str(Path(args.out) / f"fresh_{scenario}{of}_seed{args.seed}.npz")
         fresh = solve_fresh(scenario, n_fresh, args.seed, args.ocp_n, cache,
-                            log=lambda s: print(s, flush=True), vehicle=vehicle) if n_fresh else None
+                            log=lambda s: print(s, flush=True), vehicle=vehicle, workers=args.workers,
+                            scheduler=args.scheduler) if n_fresh else None
         if args.solve_only:
             return 0
         if not (args.model and args.out):

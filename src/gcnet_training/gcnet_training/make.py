@@ -173,7 +173,7 @@ def make(vehicle: str, task: str, variant: str, budget_minutes: float, out: str 
 
     progress.stage(f"fresh verdict states: {p.fresh} box draws solved for their optimum")
     fresh_held = solve_fresh(problem, p.fresh, FRESH_SEED, p.N, out / "fresh.npz", log=lambda s: None,
-                             vehicle=vehicle)
+                             vehicle=vehicle, workers=workers, scheduler=scheduler)
     done["fresh"] = {"file": str(out / "fresh.npz"), "solved": len(fresh_held)}
     save()
 
