@@ -46,6 +46,10 @@ REGIONS = {"hover": ("near", "rest"), "waypoint": ()}
 DEFAULT_SOLVES_PER_S = 9.0
 #: the budget's shares: solving datasets (box, regions, on-policy), the fresh verdict states, training
 SHARE_DATA, SHARE_ONPOLICY, SHARE_FRESH, SHARE_TRAIN = 0.40, 0.15, 0.10, 0.35
+#: the on-policy datasets' samples enter every epoch this many times (gcnet-train --repeat)
+ONPOLICY_REPEAT = 2
+#: a refinement's learning rate over the first fit's
+REFINE_LR_FACTOR = 0.5
 
 
 @dataclass(frozen=True)
@@ -159,8 +163,14 @@ def make(vehicle: str, task: str, variant: str, budget_minutes: float, out: str 
         model = run / f"{problem}.onnx"
         if done.get(f"train_{run.name}", {}).get("model") == str(model) and model.is_file():
             return model   # finished earlier
-        data = load_training_data(dirs)
-        cfg = TrainConfig(max_minutes=max(minutes, 0.02), init_from=str(init) if init else None)
+        # the on-policy sets weigh double: they hold the states where the network went wrong
+        data = load_training_data(dirs, repeat=[ONPOLICY_REPEAT if d.name.startswith("onpolicy") else 1
+                                                for d in dirs])
+        # nothing else runs beside a make's training: it takes the workers' cores; a refinement
+        # starts at half the first fit's rate (it starts near a minimum: the full rate undoes it)
+        cfg = TrainConfig(max_minutes=max(minutes, 0.02), init_from=str(init) if init else None,
+                          threads=max(1, min(workers, os.cpu_count() or 1)),
+                          lr=TrainConfig.lr * (REFINE_LR_FACTOR if init else 1.0))
         train(data, run, cfg, log=lambda s: None)
         export_onnx(run, model)
         return model
