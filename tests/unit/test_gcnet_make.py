@@ -35,6 +35,7 @@ def test_a_tiny_make_for_the_crazyflie_runs_every_stage_and_says_its_verdict(tmp
     props = {p.key: p.value for p in onnx.load(v["model"]).metadata_props}
     assert (props["vehicle"], props["vehicle_hash"]) == ("crazyflie", load_params(vehicle="crazyflie").content_hash)
     assert rec["seconds_spent"] > 6.0 and "onpolicy1" not in rec["stages"]   # the budget was spent before a round
+    assert rec["rounds_stopped"].startswith("round 1 not begun: it would take")
     # again: the stages' outputs are reused (the datasets are complete, nothing is solved again)
     before = {p: p.stat().st_mtime_ns for p in (out / "data").rglob("*.npz")}
     assert main([*TINY, "--out", str(out), "--criterion", "1.0", "--energy-ratio", "1.0"]) == 1

@@ -11,7 +11,8 @@ again (an interrupted make goes on where it stopped; ``make.json`` records what 
 2. a first training on them (``gcnet-train``), exported to ONNX with the vehicle in its metadata;
 3. on-policy rounds: fly the network from box draws, solve the OCP again where its flights fail,
    refine the network on everything (``gcnet-dataset onpolicy --start failures``), until the
-   verdict passes or the budget is spent;
+   verdict passes or the next round would not end within the budget (its expected time: the last
+   round's, else the plan's estimate; ``make.json`` says why the rounds stopped);
 4. the verdict: closed-loop flights from fresh box draws that no dataset holds, each solved by the
    OCP for its optimal time and energy (``gcnet-eval``): it passes when the share that reaches and
    holds the target is at least ``--criterion`` and the median energy over the optimal one at most
@@ -50,13 +51,18 @@ SHARE_DATA, SHARE_ONPOLICY, SHARE_FRESH, SHARE_TRAIN = 0.40, 0.15, 0.10, 0.35
 ONPOLICY_REPEAT = 2
 #: a refinement's learning rate over the first fit's
 REFINE_LR_FACTOR = 0.5
+#: on-policy states solve this many times slower than the box's random walks (the states where a
+#: network goes wrong; measured on the Crazyflie's 30-min make: 1,817 in 16.4 min against 9.4 a second)
+ONPOLICY_SLOWDOWN = 5.0
+#: states a failing flight gives a round: its start and two it visited
+ONPOLICY_PER_FLIGHT = 2
 
 
 @dataclass(frozen=True)
 class Plan:
     """Sizes of one make: trajectories of the box and of each region, on-policy flights a round
-    (each gives up to 2 states), rounds, fresh verdict states, N, training minutes of the first fit
-    and of each round."""
+    (each gives its start and up to ``ONPOLICY_PER_FLIGHT`` visited states), rounds, fresh verdict
+    states, N, training minutes of the first fit and of each round."""
 
     box: int
     regions: dict
@@ -138,6 +144,7 @@ def make(vehicle: str, task: str, variant: str, budget_minutes: float, out: str 
     rec = {"request": want, "plan": asdict(p), "budget_minutes": budget_minutes, **{k: v for k, v in rec.items()
                                                                                    if k not in ("request", "plan")}}
     done = rec.setdefault("stages", {})
+    rec.pop("rounds_stopped", None)   # an earlier run's reason; this run decides again
 
     def save() -> None:
         rec["seconds_spent"] = round(progress.spent, 1)   # the budget counts every run of the make
@@ -197,17 +204,28 @@ def make(vehicle: str, task: str, variant: str, budget_minutes: float, out: str 
                                and first["energy_ratio_median"] <= energy_ratio), "results": results}
 
     v = verdict(model)
+    # what a round costs: the last one's measured time, else the plan's estimate
+    round_s = (p.onpolicy_flights * (ONPOLICY_PER_FLIGHT + 1) / (solves_per_s / ONPOLICY_SLOWDOWN)
+               + p.round_minutes * 60.0)
     for r in range(1, p.rounds + 1):
-        if v["passed"] or progress.spent > budget_minutes * 60.0:
-            break   # verified, or the budget is spent: the verdict below says which
+        if v["passed"]:
+            break
         op = out / "data" / f"onpolicy{r}"
         if "skipped" in done.get(f"onpolicy{r}", {}):
             break
+        left = budget_minutes * 60.0 - progress.spent
+        if f"onpolicy{r}" not in done and round_s > left:
+            # a round is begun only when it can end within the budget (a begun one is finished)
+            rec["rounds_stopped"] = (f"round {r} not begun: it would take ~{round_s / 60:.1f} min, "
+                                     f"{max(left, 0) / 60:.1f} min of the budget left")
+            log(rec["rounds_stopped"])
+            break
+        t_round = progress.spent
         if f"onpolicy{r}" not in done:
             progress.stage(f"on-policy round {r}: {p.onpolicy_flights} failing flights of {model.parent.name}, "
                            "solved again")
             try:
-                generate_onpolicy(model, data_dirs[0], p.onpolicy_flights, 2, op, workers=workers, seed=100 + r,
+                generate_onpolicy(model, data_dirs[0], p.onpolicy_flights, ONPOLICY_PER_FLIGHT, op, workers=workers, seed=100 + r,
                                   N=p.N, progress=False, start="failures", candidates=20 * p.onpolicy_flights,
                                   log=lambda s: None)
             except DatasetError as exc:
@@ -222,9 +240,11 @@ def make(vehicle: str, task: str, variant: str, budget_minutes: float, out: str 
         run = out / "runs" / f"r{r}"
         progress.stage(f"refining on {len(data_dirs)} datasets ({p.round_minutes:.1f} min)")
         model = fit(run, data_dirs, p.round_minutes, out / "runs" / f"r{r - 1}")
-        done[f"train_r{r}"] = {"run": str(run), "model": str(model)}
-        save()
+        measured = done.get(f"train_r{r}", {}).get("round_s")   # an earlier run's, when it finished the round
         v = verdict(model)
+        round_s = measured if measured is not None else round(progress.spent - t_round, 1)
+        done[f"train_r{r}"] = {"run": str(run), "model": str(model), "round_s": round_s}
+        save()
     progress.stage(f"verdict of {model}")
     results = v.pop("results")
     write_report(out / "eval", model, problem, fresh_held, results, command=f"gcnet-make ({out})")
