@@ -9,7 +9,7 @@ Prints, for the model's vehicle:
    a finite gain, and how steep it learns that gain decides whether it holds);
 2. the largest real parts of the eigenvalues of the network's closed loop linearized at hover;
 3. flights from the first ``--n`` states of ``--fresh`` (a ``gcnet-make`` fresh.npz, or the model's
-   own box draws when absent) for 8 s: over their last 2 s, the median of each flight's largest
+   own box draws when absent, unsolved: a few may have no solution and crash) for 8 s: over their last 2 s, the median of each flight's largest
    position, speed and attitude errors, what the reach-and-hold criterion (0.1 m, 0.1 m/s, 5 deg)
    judges.
 Figures only; nothing is decided or written.
