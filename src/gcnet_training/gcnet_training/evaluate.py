@@ -170,18 +170,19 @@ def solve_fresh(scenario_name: str, n: int, seed: int = FRESH_SEED, N: int = 100
                        x_all[first:first + FRESH_CHUNK], warm=False)
              for k, first in enumerate(range(start, n, FRESH_CHUNK))]
     waiting: dict[int, dict] = {}   # chunks finished ahead of an earlier one: kept until it comes
+    next_chunk = 0
 
     def finished(result: dict) -> None:
+        nonlocal next_chunk
         waiting[result["index"]] = result["arrays"]
-        while waiting and min(waiting) == finished.next:
-            a = waiting.pop(finished.next)
-            finished.next += 1
+        while next_chunk in waiting:
+            a = waiting.pop(next_chunk)
+            next_chunk += 1
             for k in done:
                 done[k] = np.concatenate([done[k], np.asarray(a[k], dtype=done[k].dtype)])
             save()
             log(f"{scenario_name}: solved {len(done['x0'])}/{n} fresh states "
                 f"({int(done['success'].sum())} ok, {time.monotonic() - t0:.0f} s)")
-    finished.next = 0
 
     if tasks and scheduler is not None:
         _run_dask(scheduler, tasks, finished, None)
