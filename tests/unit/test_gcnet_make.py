@@ -3,6 +3,7 @@ the verdict on fresh solved draws with its report, the vehicle in the model; an 
 said as such (exit 1, the model kept), and the same command again reuses every finished stage."""
 import json
 
+import numpy as np
 import onnx
 import pytest
 
@@ -58,7 +59,6 @@ def test_fresh_states_solved_in_parallel_chunks_are_the_serial_ones_and_resume(t
     assert (parallel.E_opt == serial.E_opt).all() and (parallel.T_opt == serial.T_opt).all()
     assert lines[-1].startswith("hover_nominal: solved 5/5")
     # a cache of the first chunk only (an interrupted run): the rest is solved, the chunk kept
-    import numpy as np
     with np.load(cache) as z:
         part = {k: z[k] for k in z.files}
     np.savez(cache, **{k: (v[:2] if k in ("x0", "T", "energy", "success") else v) for k, v in part.items()})
