@@ -9,9 +9,9 @@ Prints, for the model's vehicle:
    a finite gain, and how steep it learns that gain decides whether it holds);
 2. the largest real parts of the eigenvalues of the network's closed loop linearized at hover;
 3. flights from the first ``--n`` states of ``--fresh`` (a ``gcnet-make`` fresh.npz, or the model's
-   own box draws when absent, unsolved: a few may have no solution and crash) for 8 s: over their last 2 s, the median of each flight's largest
-   position, speed and attitude errors, what the reach-and-hold criterion (0.1 m, 0.1 m/s, 5 deg)
-   judges.
+   own box draws when absent, unsolved: a few may have no solution and crash) for 8 s: over their
+   last 2 s, the median of each flight's largest position, speed and attitude errors, what the
+   reach-and-hold criterion (``gcnet_training.evaluate``'s tolerances, printed beside them) judges.
 Figures only; nothing is decided or written.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ import argparse
 import numpy as np
 
 from gcnet_controller.policy import GcnetPolicy
-from gcnet_training.evaluate import CRASH_RULES
+from gcnet_training.evaluate import ANG_TOL, CRASH_RULES, POS_TOL, VEL_TOL, _wrap
 from gcnet_training.ocp import EnergyOptimalOCP
 from gcnet_training.scenarios import load_ocp_scenario
 from quad_model import BatchSimulator, hover_rpm, load_params
@@ -81,10 +81,11 @@ def main() -> None:
     ok = ~res.crashed
     pos = np.linalg.norm(last[..., 0:3], axis=-1).max(0)[ok]
     vel = np.linalg.norm(last[..., 3:6], axis=-1).max(0)[ok]
-    ang = np.degrees(np.abs((last[..., 6:9] + np.pi) % (2 * np.pi) - np.pi).max(0)[ok])
+    ang = np.degrees(np.abs(_wrap(last[..., 6:9])).max(0)[ok])
     print(f"{len(starts)} flights, {int(res.crashed.sum())} crashed; over the last 2 s, medians of the largest: "
           f"position {np.median(pos):.3f} m, speed {np.median(vel):.3f} m/s, roll/pitch/yaw "
-          f"{', '.join(f'{a:.1f}' for a in np.median(ang, axis=0))} deg")
+          f"{', '.join(f'{a:.1f}' for a in np.median(ang, axis=0))} deg (hold: within {POS_TOL} m, {VEL_TOL} m/s, "
+          f"{np.degrees(ANG_TOL):.0f} deg)")
 
 
 if __name__ == "__main__":

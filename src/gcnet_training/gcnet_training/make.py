@@ -225,9 +225,9 @@ def make(vehicle: str, task: str, variant: str, budget_minutes: float, out: str 
             progress.stage(f"on-policy round {r}: {p.onpolicy_flights} failing flights of {model.parent.name}, "
                            "solved again")
             try:
-                generate_onpolicy(model, data_dirs[0], p.onpolicy_flights, ONPOLICY_PER_FLIGHT, op, workers=workers, seed=100 + r,
-                                  N=p.N, progress=False, start="failures", candidates=20 * p.onpolicy_flights,
-                                  log=lambda s: None)
+                generate_onpolicy(model, data_dirs[0], p.onpolicy_flights, ONPOLICY_PER_FLIGHT, op, workers=workers,
+                                  seed=100 + r, N=p.N, progress=False, start="failures",
+                                  candidates=20 * p.onpolicy_flights, log=lambda s: None)
             except DatasetError as exc:
                 if "none of the" not in str(exc):
                     raise
